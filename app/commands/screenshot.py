@@ -1,0 +1,28 @@
+"""`python -m app screenshot FORM OUT.png`: render a form offscreen to a PNG."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+NAME = "screenshot"
+HELP = "render a form offscreen to a PNG (startup, help, calibration, homography, tracking, archive)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("form", help="which form to render")
+    parser.add_argument("out", help="PNG file to write")
+    parser.add_argument("--width", type=int, default=0, help="window width in pixels")
+    parser.add_argument("--height", type=int, default=0, help="window height in pixels")
+    parser.add_argument(
+        "--units", choices=("metric", "imperial"), default=None, help="unit system to show"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from ..gui.screenshot import render_form
+
+    path = render_form(args.form, args.out, width=args.width, height=args.height, units=args.units)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,273 @@
+"""The camera model: intrinsics, lens distortion, and their calibration file.
+
+Files are OpenCV FileStorage YAML with the keys of OpenCV's own calibration tools
+(`image_width`, `image_height`, `camera_matrix`, `distortion_coefficients`,
+`avg_reprojection_error`) plus optional extras (camera name, pattern, per-view errors, date).
+
+"Undistorted pixels" throughout RollerPath are pixel coordinates of an ideal pinhole camera with
+the same camera matrix: what `cv2.undistortPoints(..., P=K)` returns. Homographies map those to
+ground metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .errors import CameraError
+from .fileio import WriteError, atomic_path
+
+_STANDARD_KEYS = (
+    "image_width",
+    "image_height",
+    "camera_matrix",
+    "distortion_coefficients",
+    "avg_reprojection_error",
+    "camera_name",
+)
+
+
+@dataclass
+class CameraModel:
+    image_width: int
+    image_height: int
+    camera_matrix: np.ndarray
+    distortion_coefficients: np.ndarray
+    avg_reprojection_error: float = float("nan")
+    camera_name: str = ""
+    # Anything else stored in the file: str, int, float or numpy arrays.
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.camera_matrix = np.asarray(self.camera_matrix, dtype=np.float64).reshape(3, 3)
+        self.distortion_coefficients = np.asarray(
+            self.distortion_coefficients, dtype=np.float64
+        ).reshape(1, -1)
+        self.image_width = int(self.image_width)
+        self.image_height = int(self.image_height)
+        self._maps: tuple[np.ndarray, np.ndarray] | None = None
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def nominal(
+        cls,
+        image_width: int,
+        image_height: int,
+        hfov_deg: float,
+        vfov_deg: float,
+        camera_name: str = "",
+    ) -> CameraModel:
+        """A distortion-free model from the image size and the fields of view."""
+        fx = (image_width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        fy = (image_height / 2.0) / math.tan(math.radians(vfov_deg) / 2.0)
+        k = np.array(
+            [[fx, 0.0, image_width / 2.0], [0.0, fy, image_height / 2.0], [0.0, 0.0, 1.0]]
+        )
+        return cls(image_width, image_height, k, np.zeros((1, 5)), camera_name=camera_name)
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def fx(self) -> float:
+        return float(self.camera_matrix[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.camera_matrix[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.camera_matrix[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.camera_matrix[1, 2])
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height), OpenCV's order."""
+        return (self.image_width, self.image_height)
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(np.abs(self.distortion_coefficients) > 1e-12))
+
+    def fov_deg(self) -> tuple[float, float]:
+        h = 2.0 * math.degrees(math.atan(self.image_width / (2.0 * self.fx)))
+        v = 2.0 * math.degrees(math.atan(self.image_height / (2.0 * self.fy)))
+        return h, v
+
+    # ----------------------------------------------------------------- checks
+    def check_image_size(self, width: int, height: int, what: str = "The images") -> None:
+        """Raise a CameraError when frames of this size do not fit the calibration."""
+        if (int(width), int(height)) != self.image_size:
+            raise CameraError(
+                f"{what} are {width}x{height} pixels but the calibration"
+                f"{' of ' + self.camera_name if self.camera_name else ''} is for "
+                f"{self.image_width}x{self.image_height}. Load the calibration of this camera "
+                "or calibrate it."
+            )
+
+    # ----------------------------------------------------------------- geometry
+    def undistort_points(self, points: np.ndarray) -> np.ndarray:
+        """Raw pixel coordinates (N,2) -> undistorted pixel coordinates (N,2), float64."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
+        if len(pts) == 0:
+            return np.zeros((0, 2))
+        if not self.has_distortion:
+            return pts.reshape(-1, 2).copy()
+        out = cv2.undistortPoints(
+            pts, self.camera_matrix, self.distortion_coefficients, P=self.camera_matrix
+        )
+        return out.reshape(-1, 2)
+
+    def distort_points(self, points: np.ndarray) -> np.ndarray:
+        """Undistorted pixel coordinates (N,2) -> raw pixel coordinates (N,2)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if len(pts) == 0:
+            return np.zeros((0, 2))
+        if not self.has_distortion:
+            return pts.copy()
+        kinv = np.linalg.inv(self.camera_matrix)
+        homog = np.hstack([pts, np.ones((len(pts), 1))]) @ kinv.T
+        obj = homog.reshape(-1, 1, 3)
+        img, _ = cv2.projectPoints(
+            obj, np.zeros(3), np.zeros(3), self.camera_matrix, self.distortion_coefficients
+        )
+        return img.reshape(-1, 2)
+
+    def undistort_image(self, image: np.ndarray) -> np.ndarray:
+        """The image as the ideal pinhole camera with the same camera matrix would see it."""
+        if not self.has_distortion:
+            return image.copy()
+        if self._maps is None:
+            self._maps = cv2.initUndistortRectifyMap(
+                self.camera_matrix,
+                self.distortion_coefficients,
+                None,
+                self.camera_matrix,
+                self.image_size,
+                cv2.CV_16SC2,
+            )
+        return cv2.remap(image, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
+
+
+# --------------------------------------------------------------------- files
+def save_camera(model: CameraModel, path: str | Path) -> Path:
+    """Write a calibration file atomically; a failure leaves any previous file intact."""
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml", ".xml", ".json"):
+        path = path.with_suffix(".yaml")
+    try:
+        with atomic_path(path) as tmp:
+            fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+            if not fs.isOpened():
+                raise WriteError(f"Could not open {path} for writing.")
+            try:
+                fs.write("image_width", int(model.image_width))
+                fs.write("image_height", int(model.image_height))
+                fs.write("camera_matrix", model.camera_matrix)
+                fs.write("distortion_coefficients", model.distortion_coefficients)
+                err = model.avg_reprojection_error
+                fs.write("avg_reprojection_error", float(err) if np.isfinite(err) else -1.0)
+                fs.write("camera_name", model.camera_name or "")
+                write_extra(fs, model.extra)
+            finally:
+                fs.release()
+    except cv2.error as exc:
+        raise WriteError(f"Could not write the calibration file {path}: {exc}") from exc
+    return path
+
+
+def write_extra(fs: cv2.FileStorage, extra: dict[str, Any]) -> None:
+    """Write extra scalar / string / array entries to an open FileStorage."""
+    for key, value in extra.items():
+        if value is None:
+            continue
+        if isinstance(value, bool):
+            fs.write(key, int(value))
+        elif isinstance(value, int | float | str):
+            fs.write(key, value)
+        else:
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.ndim == 0:
+                fs.write(key, float(arr))
+            else:
+                fs.write(key, arr.reshape(arr.shape[0], -1) if arr.ndim > 1 else arr.reshape(1, -1))
+
+
+def read_node(node: cv2.FileNode) -> Any:
+    """A FileStorage node as a Python value (None when empty)."""
+    if node.empty() or node.isNone():
+        return None
+    if node.isString():
+        return node.string()
+    if node.isInt():
+        return int(node.real())
+    if node.isReal():
+        return float(node.real())
+    if node.isMap() and node.mat() is not None:
+        return node.mat()
+    if node.isSeq():
+        return [read_node(node.at(i)) for i in range(node.size())]
+    mat = node.mat()
+    return mat
+
+
+def open_storage(path: str | Path, what: str) -> cv2.FileStorage:
+    """Open a FileStorage file for reading, with clear errors for missing or corrupt files."""
+    path = Path(path)
+    if not path.is_file():
+        raise CameraError(f"The {what} file {path} does not exist.")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        raise CameraError(
+            f"The {what} file {path} is corrupt or not an OpenCV YAML/XML file."
+        ) from exc
+    if not fs.isOpened():
+        raise CameraError(f"The {what} file {path} could not be opened (corrupt or unreadable).")
+    return fs
+
+
+def load_camera(path: str | Path) -> CameraModel:
+    """Read a calibration file; raise CameraError naming the problem if it is unusable."""
+    path = Path(path)
+    fs = open_storage(path, "calibration")
+    try:
+        root = fs.root()
+        values = {key: read_node(fs.getNode(key)) for key in root.keys()}
+    finally:
+        fs.release()
+    missing = [k for k in ("camera_matrix", "distortion_coefficients") if values.get(k) is None]
+    if missing:
+        raise CameraError(
+            f"The calibration file {path} lacks {', '.join(missing)}; it is not a camera "
+            "calibration."
+        )
+    k = np.asarray(values["camera_matrix"], dtype=np.float64)
+    dist = np.asarray(values["distortion_coefficients"], dtype=np.float64)
+    if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
+        raise CameraError(f"The calibration file {path} has an invalid camera_matrix.")
+    if dist.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
+        raise CameraError(f"The calibration file {path} has invalid distortion_coefficients.")
+    width = values.get("image_width")
+    height = values.get("image_height")
+    if not isinstance(width, int) or not isinstance(height, int) or width <= 0 or height <= 0:
+        raise CameraError(f"The calibration file {path} lacks a valid image_width/image_height.")
+    err = values.get("avg_reprojection_error")
+    err = float(err) if isinstance(err, int | float) and err >= 0 else float("nan")
+    extra = {k: v for k, v in values.items() if k not in _STANDARD_KEYS}
+    return CameraModel(
+        width,
+        height,
+        k,
+        dist,
+        avg_reprojection_error=err,
+        camera_name=str(values.get("camera_name") or ""),
+        extra=extra,
+    )

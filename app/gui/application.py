@@ -1,0 +1,52 @@
+"""Starting the desktop application: QApplication, logging, settings, the start window."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+from ..core.logs import setup_logging
+from ..core.settings import load_settings_or_defaults
+from .context import AppContext
+
+log = logging.getLogger(__name__)
+
+
+def make_context(screenshot_mode: bool = False) -> AppContext:
+    logs = setup_logging()
+    settings, warning = load_settings_or_defaults()
+    if warning:
+        log.warning(warning)
+    return AppContext(
+        settings=settings,
+        settings_warning=warning,
+        log_warning=logs.warning,
+        screenshot_mode=screenshot_mode,
+    )
+
+
+def ensure_qapp():
+    import pyqtgraph as pg
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is None:
+        app = QApplication(sys.argv[:1])
+        app.setApplicationName("RollerPath")
+        app.setOrganizationName("RollerPath")
+        pg.setConfigOptions(imageAxisOrder="row-major", antialias=True)
+    return app
+
+
+def run_gui() -> int:
+    app = ensure_qapp()
+    from .errors import install_excepthook
+    from .startup import StartupWindow
+    from .style import app_icon
+
+    install_excepthook()
+    app.setWindowIcon(app_icon())
+    ctx = make_context()
+    window = StartupWindow(ctx)
+    window.show()
+    return app.exec()
