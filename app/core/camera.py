@@ -225,7 +225,7 @@ def open_storage(path: str | Path, what: str) -> cv2.FileStorage:
         raise CameraError(f"The {what} file {path} does not exist.")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # OpenCV raises SystemError on some parse errors
         raise CameraError(
             f"The {what} file {path} is corrupt or not an OpenCV YAML/XML file."
         ) from exc

@@ -1,0 +1,102 @@
+"""The start window: five entries, each doing something sensible; screenshots; errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from PySide6.QtWidgets import QApplication, QMessageBox, QWidget
+
+from app.gui import forms
+from app.gui.application import make_context
+from app.gui.startup import ENTRIES, StartupWindow
+
+
+@pytest.fixture
+def window(qtbot):
+    ctx = make_context(screenshot_mode=True)
+    win = StartupWindow(ctx)
+    qtbot.addWidget(win)
+    win.show()
+    yield win
+    for w in list(win.forms.values()):
+        w.close()
+    for w in QApplication.topLevelWidgets():
+        if isinstance(w, QMessageBox):
+            w.close()
+
+
+def test_title_and_five_entries(window):
+    assert window.windowTitle() == "Path Count Mapping"
+    labels = [window.buttons[n].text() for n in ENTRIES]
+    assert labels == [
+        "Calibrate the Camera",
+        "Ground Plane (homography)",
+        "Start Tracking",
+        "View the Archive",
+        "Help",
+    ]
+    assert not window.windowIcon().isNull()
+
+
+@pytest.mark.parametrize("name", ENTRIES)
+def test_each_entry_opens_its_form_or_says_it_is_not_ready(window, qtbot, name, monkeypatch):
+    # Forms that would start long work on their own are not started here: only opened.
+    window.buttons[name].click()
+    qtbot.wait(50)
+    form = window.forms.get(name)
+    if form is not None:
+        assert isinstance(form, QWidget) and form.isVisible()
+        assert form.windowTitle()
+        # a second click raises the same window instead of opening a second one
+        window.buttons[name].click()
+        assert window.forms[name] is form
+        form.close()
+    else:
+        boxes = [w for w in QApplication.topLevelWidgets() if w.objectName() == "unavailable"]
+        assert boxes and "not available" in boxes[-1].text()
+
+
+def test_unavailable_form_is_polite(window, qtbot, monkeypatch):
+    monkeypatch.setitem(
+        forms.FORMS,
+        "calibration",
+        forms.FormInfo("calibration", "Calibrate the Camera", "app.gui._no_such_form", "x"),
+    )
+    assert window.open_form("calibration") is None
+    boxes = [w for w in QApplication.topLevelWidgets() if w.objectName() == "unavailable"]
+    assert boxes and "not available in this version yet" in boxes[-1].text()
+
+
+def test_help_shows_the_guide(qtbot):
+    from app.gui.help_form import HelpForm
+
+    form = HelpForm(make_context(screenshot_mode=True))
+    qtbot.addWidget(form)
+    assert form.topics.count() >= 5
+    assert "RollerPath" in form.browser.toPlainText()
+    form.topics.setCurrentRow(1)
+    assert "Calibrate" in form.browser.toPlainText()
+
+
+def test_corrupt_settings_start_with_a_notice(qtbot, private_home):
+    cfg = private_home / "config"
+    cfg.mkdir(parents=True, exist_ok=True)
+    (cfg / "settings.json").write_text(json.dumps({"schema_version": 1, "units": 7}))
+    ctx = make_context(screenshot_mode=True)
+    win = StartupWindow(ctx)
+    qtbot.addWidget(win)
+    assert ctx.settings.units == "metric"
+    assert "units" in win.notice.text() and win.notice.isVisibleTo(win)
+
+
+@pytest.mark.parametrize("name", ["startup", "help"])
+def test_screenshot_command_writes_a_real_picture(tmp_path, name, qapp):
+    import cv2
+
+    from app.gui.screenshot import render_form
+
+    out = render_form(name, tmp_path / f"{name}.png")
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape[0] > 200 and img.shape[1] > 300
+    assert img.std() > 10  # not a blank image
