@@ -15,10 +15,12 @@ import logging
 import pkgutil
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import __version__, commands
 from .core.errors import RollerPathError
 from .core.logs import setup_logging, user_message
+from .core.settings import ARCHIVE_SUFFIX
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +45,12 @@ def build_parser(found: dict[str, object] | None = None) -> argparse.ArgumentPar
         "Without a command it opens the application.",
     )
     parser.add_argument("--version", action="version", version=f"RollerPath {__version__}")
+    parser.add_argument(
+        "--self-test",
+        action="store_true",
+        help="check headless that this installation works (calibration, rendering, tracking, "
+        "video, archive, drawing), exit non-zero on failure",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in found.items():
         p = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP))
@@ -52,9 +60,19 @@ def build_parser(found: dict[str, object] | None = None) -> argparse.ArgumentPar
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) == 1 and argv[0].lower().endswith(ARCHIVE_SUFFIX) and Path(argv[0]).is_file():
+        # a job archive double-clicked in the file manager: open it in the archive viewer
+        from .gui.application import run_gui
+
+        return run_gui(archive=Path(argv[0]))
     found = discover_commands()
     parser = build_parser(found)
     args = parser.parse_args(argv)
+    if args.self_test:
+        from .selftest import run_self_test
+
+        setup_logging()
+        return run_self_test()
     if not args.command:
         from .gui.application import run_gui
 

@@ -22,6 +22,8 @@ SCHEMA_VERSION = 1
 UNITS = ("metric", "imperial")
 CAMERA_BACKENDS = ("auto", "dshow", "msmf", "v4l2", "any")
 PRESETS = ("auto", "low", "medium", "high")
+# The job archive (SQLite) uses its own extension so that Windows can associate it with us.
+ARCHIVE_SUFFIX = ".rollerpath"
 
 
 @dataclass
@@ -57,7 +59,7 @@ class Settings:
     def archive_file(self) -> Path:
         if self.archive_path:
             return Path(self.archive_path)
-        return paths.user_data_dir() / "archive.rollerpath.sqlite"
+        return paths.user_data_dir() / f"jobs{ARCHIVE_SUFFIX}"
 
 
 def settings_file() -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 from ..core.logs import setup_logging
 from ..core.settings import load_settings_or_defaults
@@ -38,7 +39,8 @@ def ensure_qapp():
     return app
 
 
-def run_gui() -> int:
+def run_gui(archive: Path | None = None) -> int:
+    """Open the start window (and the archive viewer on `archive`, for a double-clicked file)."""
     app = ensure_qapp()
     from .errors import install_excepthook
     from .startup import StartupWindow
@@ -49,4 +51,7 @@ def run_gui() -> int:
     ctx = make_context()
     window = StartupWindow(ctx)
     window.show()
+    if archive is not None:
+        ctx.settings.archive_path = str(archive)  # for this session only; not saved
+        window.open_form("archive")
     return app.exec()

@@ -1,0 +1,159 @@
+"""`rollerpath --self-test`: a headless check that an installation works end to end.
+
+It loads the shipped calibration, renders a few seconds of the demo scene, tracks them, writes
+and reads a video, records into a temporary archive and draws the start window offscreen. Each
+check prints one line; the exit status is non-zero if any failed. Used by CI on the frozen build.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+
+def _check_files() -> str:
+    from .core.paths import resources_dir
+
+    needed = [
+        resources_dir() / "help" / "index.md",
+        resources_dir() / "icons" / "rollerpath-256.png",
+    ]
+    missing = [str(p) for p in needed if not p.is_file()]
+    if missing:
+        raise RuntimeError("missing resources: " + ", ".join(missing))
+    return f"resources in {resources_dir()}"
+
+
+def _check_calibration() -> str:
+    from .core.camera import load_camera
+    from .core.paths import default_calibration_file
+
+    cam = load_camera(default_calibration_file())
+    hfov, vfov = cam.fov_deg()
+    if cam.image_size != (320, 240) or abs(hfov - 36) > 0.5 or abs(vfov - 27) > 0.5:
+        raise RuntimeError(f"unexpected default calibration {cam.image_size}, {hfov:.1f}x{vfov:.1f} deg")
+    return f"default calibration {cam.camera_name}: {cam.image_width}x{cam.image_height}, fx {cam.fx:.1f}"
+
+
+def _check_tracking(seconds: float = 4.0) -> str:
+    from .core.ground import ground_from_picks
+    from .core.simulate import make_scenario
+    from .core.tracker import Tracker
+
+    scenario = make_scenario("demo-night", seconds=seconds)
+    setup = scenario.setup
+    ground = ground_from_picks(
+        scenario.camera,
+        setup["points_px"],
+        setup["lane_width_m"],
+        setup["d1_m"],
+        setup["d2_m"],
+        setup["d3_m"],
+    )
+    tracker = Tracker(scenario.camera, ground)
+    result = None
+    started = time.perf_counter()
+    frames = 0
+    for frames, image in enumerate(scenario.iter_frames(), start=1):
+        result = tracker.process(image, (frames - 1) / scenario.fps)
+    elapsed = time.perf_counter() - started
+    truth = scenario.truth
+    n = frames
+    true_len = float(np.sum(np.hypot(np.diff(truth.x_m[:n]), np.diff(truth.y_m[:n]))))
+    if result is None or not math.isfinite(result.distance_m):
+        raise RuntimeError("the tracker produced no result")
+    if true_len > 0.5 and abs(result.distance_m - true_len) > 0.15 * true_len + 0.1:
+        raise RuntimeError(
+            f"tracked distance {result.distance_m:.2f} m against {true_len:.2f} m of truth"
+        )
+    return (
+        f"tracked {frames} demo frames at {frames / max(elapsed, 1e-6):.0f} frames/s: "
+        f"{result.distance_m:.2f} m against {true_len:.2f} m"
+    )
+
+
+def _check_video(folder: Path) -> str:
+    import cv2
+
+    path = folder / "check.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (64, 48), False)
+    if not writer.isOpened():
+        raise RuntimeError("OpenCV cannot write MJPG video")
+    for i in range(10):
+        writer.write(np.full((48, 64), i * 20, np.uint8))
+    writer.release()
+    cap = cv2.VideoCapture(str(path))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    cap.release()
+    if count != 10:
+        raise RuntimeError(f"read back {count} of 10 video frames")
+    return "video write/read (MJPG)"
+
+
+def _check_archive(folder: Path) -> str:
+    try:
+        from .core.archive import Archive
+    except ModuleNotFoundError:
+        return "archive module not in this build (skipped)"
+    archive = Archive.open(folder / f"selftest{_suffix()}")
+    jobs = archive.list_jobs()
+    archive.close() if hasattr(archive, "close") else None
+    return f"archive opens (jobs: {len(jobs)})"
+
+
+def _suffix() -> str:
+    from .core.settings import ARCHIVE_SUFFIX
+
+    return ARCHIVE_SUFFIX
+
+
+def _check_gui(folder: Path) -> str:
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("QT_LOGGING_RULES", "qt.qpa.*=false")
+    from .gui.screenshot import render_form
+
+    out = render_form("startup", folder / "startup.png")
+    import cv2
+
+    img = cv2.imread(str(out))
+    if img is None or img.std() < 5:
+        raise RuntimeError("the start window rendered blank")
+    return f"start window drawn offscreen ({img.shape[1]}x{img.shape[0]})"
+
+
+def run_self_test(print_fn: Callable[[str], None] = print) -> int:
+    from . import __version__
+
+    print_fn(f"RollerPath {__version__} self-test")
+    failures = 0
+    with tempfile.TemporaryDirectory(prefix="rollerpath-selftest-") as tmp:
+        folder = Path(tmp)
+        os.environ.setdefault("ROLLERPATH_HOME", str(folder / "home"))
+        checks: list[tuple[str, Callable[[], str]]] = [
+            ("files", _check_files),
+            ("calibration", _check_calibration),
+            ("video", lambda: _check_video(folder)),
+            ("tracking", _check_tracking),
+            ("archive", lambda: _check_archive(folder)),
+            ("gui", lambda: _check_gui(folder)),
+        ]
+        for name, check in checks:
+            try:
+                detail = check()
+                print_fn(f"  ok    {name:12s} {detail}")
+            except Exception as exc:  # report every failure, then exit non-zero
+                failures += 1
+                print_fn(f"  FAIL  {name:12s} {type(exc).__name__}: {exc}")
+                if os.environ.get("ROLLERPATH_DEBUG"):
+                    print_fn(traceback.format_exc())
+    print_fn("self-test passed" if failures == 0 else f"self-test FAILED ({failures} checks)")
+    return 0 if failures == 0 else 1
