@@ -1,0 +1,186 @@
+"""`python -m app homography`: set up the ground plane from four picks or from height and tilt."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+NAME = "homography"
+HELP = "set up the ground plane (homography file) from four picks or from camera height + tilt"
+DESCRIPTION = (
+    "Compute the ground-plane homography (undistorted pixel -> ground metres) and save it.\n"
+    "Either four raw image points as clicked, in the order near-left, near-right, far-right, "
+    "far-left, on the two mat edges, with the lane width W and the distances d1 (camera to the "
+    "left edge, sideways), d2 (camera foot point to the rectangle's near side) and d3 (the "
+    "rectangle's length); or the camera height with its tilt (degrees down) or the distance D "
+    "ahead where the optical axis meets the road."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument(
+        "--calibration",
+        default=None,
+        help="camera calibration YAML (default: the shipped FLIR PathFindIR nominal file)",
+    )
+    parser.add_argument(
+        "--points", help='four raw pixels "u1,v1 u2,v2 u3,v3 u4,v4" in the order NL NR FR FL'
+    )
+    parser.add_argument("--lane-width", type=float, help="lane (mat) width W, metres")
+    parser.add_argument("--d1", type=float, help="camera to the left mat edge, sideways, metres")
+    parser.add_argument("--d2", type=float, help="camera foot point to the near side, metres")
+    parser.add_argument("--d3", type=float, help="length of the rectangle along the road, metres")
+    parser.add_argument("--height", type=float, help="camera height above the road, metres")
+    parser.add_argument("--tilt", type=float, help="camera tilt, degrees down from horizontal")
+    parser.add_argument(
+        "--distance", type=float, help="distance ahead where the optical axis meets the road, m"
+    )
+    parser.add_argument(
+        "--image-size", help="size WxH of the frames the points were picked on (checked)"
+    )
+    parser.add_argument("--out", required=True, help="homography YAML file to write")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def parse_points(text: str) -> np.ndarray:
+    from ..core.ground import GroundPlaneError
+
+    pairs = [p for p in re.split(r"[\s;]+", text.strip()) if p]
+    pts = []
+    for pair in pairs:
+        parts = pair.split(",")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            pts.append((float(parts[0]), float(parts[1])))
+        except ValueError:
+            pts = None
+            break
+    if pts is None or len(pts) != 4:
+        raise GroundPlaneError(
+            f'--points must be four pixel pairs "u1,v1 u2,v2 u3,v3 u4,v4" (NL NR FR FL); got '
+            f'"{text}".'
+        )
+    return np.array(pts, dtype=np.float64)
+
+
+def _parse_size(text: str | None) -> tuple[int, int] | None:
+    from ..core.ground import GroundPlaneError
+
+    if not text:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX*,]\s*(\d+)\s*", text)
+    if not m:
+        raise GroundPlaneError(f"--image-size must look like 320x240; got {text!r}.")
+    return int(m.group(1)), int(m.group(2))
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.camera import load_camera
+    from ..core.ground import (
+        GroundPlaneError,
+        ground_from_height_tilt,
+        ground_from_picks,
+        ground_points,
+        save_ground,
+    )
+    from ..core.paths import default_calibration_file
+
+    calib_path = Path(args.calibration) if args.calibration else default_calibration_file()
+    camera = load_camera(calib_path)
+    size = _parse_size(args.image_size)
+    picks_mode = args.points is not None
+    geo_mode = args.height is not None
+    if picks_mode == geo_mode:
+        raise GroundPlaneError(
+            "Give either --points with --lane-width --d1 --d2 --d3, or --height with --tilt "
+            "(or --distance)."
+        )
+    if picks_mode:
+        missing = [
+            name
+            for name, value in (
+                ("--lane-width", args.lane_width),
+                ("--d1", args.d1),
+                ("--d2", args.d2),
+                ("--d3", args.d3),
+            )
+            if value is None
+        ]
+        if missing:
+            raise GroundPlaneError(f"With --points also give {', '.join(missing)} (metres).")
+        points = parse_points(args.points)
+        plane = ground_from_picks(
+            camera,
+            points,
+            args.lane_width,
+            args.d1,
+            args.d2,
+            args.d3,
+            image_size=size,
+            calibration_file=calib_path.name,
+        )
+    else:
+        if args.tilt is None and args.distance is None:
+            raise GroundPlaneError("With --height also give --tilt DEG or --distance D.")
+        plane = ground_from_height_tilt(
+            camera,
+            args.height,
+            args.tilt,
+            distance_m=args.distance,
+            image_size=size,
+            calibration_file=calib_path.name,
+        )
+    out = save_ground(plane, args.out)
+    print(f"wrote {out}", file=sys.stderr)
+
+    hz = plane.horizon_row
+    result: dict = {
+        "file": str(out),
+        "mode": plane.inputs["mode"],
+        "calibration": str(calib_path),
+        "image_width": plane.image_width,
+        "image_height": plane.image_height,
+        "homography": plane.homography.tolist(),
+        "horizon_row": hz if math.isfinite(hz) else None,
+        "sky_row": plane.sky_row,
+        "ground_row": plane.ground_row,
+        "metres_per_pixel_at_ground_row": plane.metres_per_pixel(plane.ground_row),
+    }
+    if picks_mode:
+        undist = camera.undistort_points(plane.inputs["points_px"])
+        mapped = plane.to_ground(undist)
+        truth = ground_points(args.lane_width, args.d1, args.d2, args.d3)
+        result["points_px"] = plane.inputs["points_px"].tolist()
+        result["picks_m"] = mapped.tolist()
+        result["ground_points_m"] = truth.tolist()
+        result["pick_error_m"] = float(np.hypot(*(mapped - truth).T).max())
+        for key in ("implied_height_m", "implied_tilt_deg", "implied_pan_deg"):
+            if key in plane.inputs:
+                result[key] = plane.inputs[key]
+    else:
+        result["height_m"] = plane.inputs["height_m"]
+        result["tilt_deg"] = plane.inputs["tilt_deg"]
+        result["distance_m"] = plane.inputs["distance_m"]
+
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"ground plane ({result['mode']}) saved to {out}")
+        print(f"  {plane.describe()}")
+        if picks_mode:
+            for name, (x, y) in zip(("NL", "NR", "FR", "FL"), result["picks_m"]):
+                print(f"  {name}: x = {x:+.3f} m, y = {y:.3f} m")
+            if "implied_height_m" in result:
+                print(
+                    f"  implied camera height {result['implied_height_m']:.2f} m, "
+                    f"tilt {result['implied_tilt_deg']:.1f} deg"
+                )
+    return 0

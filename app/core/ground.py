@@ -1,0 +1,584 @@
+"""The ground plane: a homography from undistorted image pixels to metres on the road.
+
+Ground frame (DESIGN.md): metres, x to the right, y forward, origin at the camera's foot point
+(the point on the road straight under the camera).
+
+Two ways to build it:
+
+* **From four picks** (the dissertation's homography form). The user clicks four raw pixels on
+  the two mat edges, near-left, near-right, far-right, far-left (NL, NR, FR, FL), and enters the
+  lane width W, d1 (camera to the left edge, sideways), d2 (camera foot point to the near side of
+  the rectangle, forward) and d3 (the rectangle's length). The picks are undistorted with the
+  camera model and their ground points are (-d1, d2), (W-d1, d2), (W-d1, d2+d3), (-d1, d2+d3).
+  Four correspondences fix the 8 degrees of freedom of the homography exactly
+  (`cv2.getPerspectiveTransform`).
+* **From camera height and tilt** (or height H and the distance D ahead where the optical axis
+  meets the road, tilt = atan(H/D)). A pinhole camera with the calibration's camera matrix K at
+  height H, pitched down by the tilt, no roll, no pan: a ground point (x, y, 0) has camera
+  coordinates X = x, Y = H cos(t) - y sin(t), Z = H sin(t) + y cos(t) (OpenCV axes: X right,
+  Y down, Z along the optical axis), so ground -> image is K [r1 r2 t] and its inverse is the
+  homography. Along the centre column this is the dissertation's y = H / tan(tilt + angle).
+
+The horizon is where the homography's third row vanishes: the image line
+h31 u + h32 v + h33 = 0; `horizon_row` evaluates it at the centre column. Pixels on the horizon
+map to infinity and pixels above it to points behind the camera, so `to_ground` returns NaN for
+them.
+
+Suggested regions (rows of the image, row 0 at the top):
+
+* ``sky_row`` = the horizon minus a margin (3 % of the image height, at least 4 rows), so that
+  sky features are clearly above the road's vanishing line; at least `MIN_SKY_ROWS` rows.
+* ``ground_row`` = the first row whose pixel covers at most `MAX_GROUND_METRES_PER_PIXEL` of road
+  (further away a one-pixel tracking error is a large ground error, and the road there is seen
+  too obliquely to track well), and at least the horizon plus the same margin. At least
+  `min_ground_rows` rows are left below it.
+
+Both are clamped into the image. The rows between them are the dead zone.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .camera import CameraModel, open_storage, read_node, write_extra
+from .errors import CameraError, RollerPathError
+from .fileio import WriteError, atomic_path
+
+PICK_NAMES = ("near-left (NL)", "near-right (NR)", "far-right (FR)", "far-left (FL)")
+PICK_SHORT = ("NL", "NR", "FR", "FL")
+
+#: ground rows start where one pixel covers at most this much road (metres, along the road)
+MAX_GROUND_METRES_PER_PIXEL = 0.15
+#: picks closer than this (pixels) count as the same point
+MIN_PICK_SEPARATION_PX = 3.0
+#: the smallest sky region suggested, rows
+MIN_SKY_ROWS = 8
+
+
+class GroundPlaneError(RollerPathError):
+    """The ground-plane inputs or file are unusable; the message says what to fix."""
+
+
+def _dead_zone_margin(image_height: int) -> int:
+    return max(4, int(round(0.03 * image_height)))
+
+
+def _min_sky_rows(image_height: int) -> int:
+    return max(MIN_SKY_ROWS, int(round(0.05 * image_height)))
+
+
+def _min_ground_rows(image_height: int) -> int:
+    return max(16, int(round(0.2 * image_height)))
+
+
+# ============================================================================ the model
+@dataclass
+class GroundPlane:
+    """Maps undistorted pixels to ground metres (x right, y forward) and back."""
+
+    homography: np.ndarray
+    image_width: int
+    image_height: int
+    inputs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        h = np.asarray(self.homography, dtype=np.float64).reshape(3, 3)
+        if not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-300:
+            raise GroundPlaneError(
+                "The homography is singular or not finite; compute the ground plane again."
+            )
+        # Scale so that the third coordinate is positive below the horizon (the road side,
+        # where image rows grow) and the matrix has unit Frobenius norm. The sign matters:
+        # it is how `to_ground` tells road pixels from sky pixels.
+        h = h / np.linalg.norm(h)
+        if h[2, 1] < 0 or (h[2, 1] == 0 and h[2, 2] < 0):
+            h = -h
+        self.homography = h
+        self.image_width = int(self.image_width)
+        self.image_height = int(self.image_height)
+        self._inverse = np.linalg.inv(h)
+
+    # ------------------------------------------------------------------ mapping
+    def _w_scale(self) -> float:
+        a, b, c = self.homography[2]
+        return abs(a) * self.image_width + abs(b) * self.image_height + abs(c)
+
+    def to_ground(self, undist_px: np.ndarray) -> np.ndarray:
+        """Undistorted pixels (N,2) -> ground metres (N,2); NaN at or above the horizon."""
+        pts = np.asarray(undist_px, dtype=np.float64).reshape(-1, 2)
+        homog = np.hstack([pts, np.ones((len(pts), 1))]) @ self.homography.T
+        w = homog[:, 2]
+        out = np.full((len(pts), 2), np.nan)
+        ok = w > 1e-9 * self._w_scale()
+        out[ok] = homog[ok, :2] / w[ok, None]
+        return out
+
+    def to_image(self, ground_m: np.ndarray) -> np.ndarray:
+        """Ground metres (N,2) -> undistorted pixels (N,2); NaN for points behind the camera."""
+        pts = np.asarray(ground_m, dtype=np.float64).reshape(-1, 2)
+        homog = np.hstack([pts, np.ones((len(pts), 1))]) @ self._inverse.T
+        w = homog[:, 2]
+        # inverse of a positive-below-horizon homography: the image point's weight has the
+        # sign of 1/w_ground, so the road in front of the camera has w > 0 here as well.
+        out = np.full((len(pts), 2), np.nan)
+        scale = np.abs(self._inverse[2]).sum()
+        ok = w > 1e-12 * max(scale, 1e-300)
+        out[ok] = homog[ok, :2] / w[ok, None]
+        return out
+
+    # ------------------------------------------------------------------ horizon & regions
+    @property
+    def centre_column(self) -> float:
+        return (self.image_width - 1) / 2.0
+
+    def horizon_row_at(self, column: float) -> float:
+        """Image row of the horizon at `column` (undistorted px); -inf when it is at infinity."""
+        a, b, c = self.homography[2]
+        if abs(b) < 1e-12 * self._w_scale():
+            return -math.inf
+        return float(-(a * column + c) / b)
+
+    @property
+    def horizon_row(self) -> float:
+        """Image row of the horizon at the centre column (undistorted pixels)."""
+        return self.horizon_row_at(self.centre_column)
+
+    def metres_per_pixel(self, row: float) -> float:
+        """Ground size (m) of one pixel at `row`, centre column: the longer side of its
+        footprint (for a forward-looking camera the along-road side). inf at or above the
+        horizon."""
+        u = self.centre_column
+        pts = np.array(
+            [[u, row - 0.5], [u, row + 0.5], [u - 0.5, row], [u + 0.5, row]], dtype=np.float64
+        )
+        g = self.to_ground(pts)
+        if not np.all(np.isfinite(g)):
+            return math.inf
+        along = float(np.hypot(*(g[1] - g[0])))
+        across = float(np.hypot(*(g[3] - g[2])))
+        return max(along, across)
+
+    def _suggested_rows(self) -> tuple[int, int]:
+        h = self.image_height
+        margin = _dead_zone_margin(h)
+        min_sky = _min_sky_rows(h)
+        min_ground = _min_ground_rows(h)
+        horizon = self.horizon_row
+        if not math.isfinite(horizon):
+            horizon = -1e9
+        sky = int(math.floor(horizon - margin)) if horizon > -1e8 else min_sky
+        sky = min(max(sky, min_sky), h - min_ground - 1)
+        # first row whose pixel covers little enough road
+        start = max(0, int(math.ceil(horizon + margin)) if horizon > -1e8 else 0)
+        ground = h - min_ground
+        for row in range(start, h):
+            if self.metres_per_pixel(row) <= MAX_GROUND_METRES_PER_PIXEL:
+                ground = row
+                break
+        ground = min(max(ground, sky + 1), h - min_ground)
+        return sky, ground
+
+    @property
+    def sky_row(self) -> int:
+        """Suggested first row that is NOT sky (sky = rows < sky_row)."""
+        return self._suggested_rows()[0]
+
+    @property
+    def ground_row(self) -> int:
+        """Suggested first ground row (ground = rows >= ground_row)."""
+        return self._suggested_rows()[1]
+
+    # ------------------------------------------------------------------ checks
+    def check_image_size(self, width: int, height: int, what: str = "The images") -> None:
+        if (int(width), int(height)) != (self.image_width, self.image_height):
+            raise GroundPlaneError(
+                f"{what} are {width}x{height} pixels but the ground plane was set up on "
+                f"{self.image_width}x{self.image_height} images. Set up the ground plane again "
+                "with frames from this camera."
+            )
+
+    def check_camera(self, camera: CameraModel) -> None:
+        """Raise when the calibration is for another image size than this plane."""
+        if camera.image_size != (self.image_width, self.image_height):
+            raise GroundPlaneError(
+                f"The ground plane was set up on {self.image_width}x{self.image_height} images "
+                f"but the calibration is for {camera.image_width}x{camera.image_height}. Use the "
+                "calibration the ground plane was made with, or set it up again."
+            )
+
+    def describe(self) -> str:
+        hz = self.horizon_row
+        hz_text = f"{hz:.1f} px" if math.isfinite(hz) else "above the image (at infinity)"
+        return f"horizon row {hz_text}, sky rows < {self.sky_row}, ground rows >= {self.ground_row}"
+
+
+# ============================================================================ validation
+def _as_points(points_px: Any) -> np.ndarray:
+    try:
+        pts = np.asarray(points_px, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GroundPlaneError(
+            "The four picks must be pixel coordinates (u, v); some are not numbers."
+        ) from exc
+    if pts.size != 8:
+        raise GroundPlaneError(
+            f"Pick exactly four points (NL, NR, FR, FL); got {pts.size // 2 if pts.size % 2 == 0 else pts.size}."
+        )
+    pts = pts.reshape(4, 2)
+    if not np.all(np.isfinite(pts)):
+        raise GroundPlaneError("Some picks are not finite numbers; pick the four points again.")
+    return pts
+
+
+def _check_positive(value: Any, name: str, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise GroundPlaneError(f"{name} must be a number of metres; got {value!r}.") from exc
+    if not math.isfinite(v):
+        raise GroundPlaneError(f"{name} must be a finite number of metres; got {value!r}.")
+    if v < 0 or (v == 0 and not allow_zero):
+        need = "zero or more" if allow_zero else "more than zero"
+        raise GroundPlaneError(
+            f"{name} must be {need} metres; got {v:g} m. Enter the measured value."
+        )
+    return v
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def _segments_cross(p1, p2, p3, p4) -> bool:
+    d1 = _cross(p3, p4, p1)
+    d2 = _cross(p3, p4, p2)
+    d3 = _cross(p1, p2, p3)
+    d4 = _cross(p1, p2, p4)
+    return d1 * d2 < 0 and d3 * d4 < 0
+
+
+def validate_picks(points_undist: np.ndarray) -> None:
+    """Refuse repeated, collinear, crossing or mis-ordered picks (undistorted pixels)."""
+    pts = np.asarray(points_undist, dtype=np.float64).reshape(4, 2)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            if np.hypot(*(pts[i] - pts[j])) < MIN_PICK_SEPARATION_PX:
+                raise GroundPlaneError(
+                    f"The {PICK_NAMES[i]} and {PICK_NAMES[j]} picks are the same point. "
+                    "Pick four distinct corners of the rectangle on the mat edges."
+                )
+    span = max(float(np.ptp(pts[:, 0])), float(np.ptp(pts[:, 1])), 1.0)
+    for skip in range(4):
+        tri = [k for k in range(4) if k != skip]
+        a, b, c = pts[tri[0]], pts[tri[1]], pts[tri[2]]
+        # distance of the middle-most point from the line through the other two, relative
+        # to the quadrilateral's size
+        area2 = abs(_cross(a, b, c))
+        longest = max(np.hypot(*(b - a)), np.hypot(*(c - b)), np.hypot(*(a - c)))
+        if area2 / longest < max(1.0, 0.01 * span):
+            names = ", ".join(PICK_SHORT[k] for k in tri)
+            raise GroundPlaneError(
+                f"The picks {names} lie on one line. The four picks must be the corners of a "
+                "rectangle on the road: two on the left mat edge, two on the right."
+            )
+    if _segments_cross(pts[0], pts[1], pts[2], pts[3]) or _segments_cross(
+        pts[1], pts[2], pts[3], pts[0]
+    ):
+        raise GroundPlaneError(
+            "The picks cross each other (a bow-tie, not a rectangle). Pick them in the order "
+            "near-left, near-right, far-right, far-left, going round the rectangle."
+        )
+    crosses = [_cross(pts[i], pts[(i + 1) % 4], pts[(i + 2) % 4]) for i in range(4)]
+    if not (all(c < 0 for c in crosses) or all(c > 0 for c in crosses)):
+        raise GroundPlaneError(
+            "The picks do not form a convex four-sided shape; a rectangle on the road always "
+            "looks convex. Move the handles onto the mat edges."
+        )
+    near_v = (pts[0, 1] + pts[1, 1]) / 2.0
+    far_v = (pts[2, 1] + pts[3, 1]) / 2.0
+    if near_v <= far_v:
+        raise GroundPlaneError(
+            "The near picks (NL, NR) are higher in the image than the far picks (FR, FL). "
+            "Pick the near side of the rectangle first (lower in the image), then the far side."
+        )
+    if crosses[0] > 0:
+        # in image coordinates (rows down) NL -> NR -> FR -> FL turns anticlockwise on screen
+        raise GroundPlaneError(
+            "Left and right are swapped: pick near-left, near-right, far-right, far-left "
+            "(left = the left mat edge as seen in the image)."
+        )
+
+
+def _check_picks_in_image(pts: np.ndarray, camera: CameraModel) -> None:
+    w, h = camera.image_size
+    outside = [
+        PICK_SHORT[i]
+        for i in range(4)
+        if not (-0.5 <= pts[i, 0] <= w - 0.5 and -0.5 <= pts[i, 1] <= h - 0.5)
+    ]
+    if outside:
+        raise GroundPlaneError(
+            f"The picks {', '.join(outside)} lie outside the {w}x{h} image of the calibration. "
+            "Is the calibration for another image size? Load the calibration of this camera, or "
+            "pick points inside the image."
+        )
+
+
+def _check_frame_size(camera: CameraModel, image_size: tuple[int, int] | None) -> None:
+    if image_size is None:
+        return
+    try:
+        camera.check_image_size(int(image_size[0]), int(image_size[1]), what="The frames")
+    except CameraError as exc:
+        raise GroundPlaneError(str(exc)) from exc
+
+
+def _implied_pose(camera: CameraModel, homography: np.ndarray) -> dict[str, float]:
+    """Camera height, tilt, and foot-point offset implied by a homography and K.
+
+    Ground -> image is K [r1 r2 t] up to scale; with K known, the columns give the camera's
+    rotation and position. Inconsistent picks (or a wrong calibration) show up as r1, r2 that
+    are not orthonormal: `consistency` is |r1|/|r2| (1 for a perfect rectangle).
+    """
+    g = np.linalg.inv(homography)
+    m = np.linalg.inv(camera.camera_matrix) @ g
+    n1, n2 = np.linalg.norm(m[:, 0]), np.linalg.norm(m[:, 1])
+    if n1 < 1e-300 or n2 < 1e-300:
+        return {}
+    m = m / math.sqrt(n1 * n2)
+    r1, r2, t = m[:, 0], m[:, 1], m[:, 2]
+    # the overall sign is free: choose the one that puts the camera above the road
+    r3 = np.cross(r1, r2)
+    rot = np.column_stack([r1, r2, r3])
+    centre = -rot.T @ t
+    if centre[2] < 0:
+        r1, r2, t = -r1, -r2, -t
+        r3 = np.cross(r1, r2)
+        rot = np.column_stack([r1, r2, r3])
+        centre = -rot.T @ t
+    axis = rot[2]  # optical axis in ground coordinates
+    tilt = math.degrees(math.asin(max(-1.0, min(1.0, -axis[2] / np.linalg.norm(axis)))))
+    pan = math.degrees(math.atan2(axis[0], axis[1]))
+    return {
+        "implied_height_m": float(centre[2]),
+        "implied_tilt_deg": float(tilt),
+        "implied_pan_deg": float(pan),
+        "implied_foot_x_m": float(centre[0]),
+        "implied_foot_y_m": float(centre[1]),
+        "consistency": float(n1 / n2),
+    }
+
+
+# ============================================================================ builders
+def ground_points(lane_width_m: float, d1_m: float, d2_m: float, d3_m: float) -> np.ndarray:
+    """Ground points (m) of the picks NL, NR, FR, FL."""
+    w, d1, d2, d3 = float(lane_width_m), float(d1_m), float(d2_m), float(d3_m)
+    return np.array([[-d1, d2], [w - d1, d2], [w - d1, d2 + d3], [-d1, d2 + d3]], dtype=np.float64)
+
+
+def ground_from_picks(
+    camera: CameraModel,
+    points_px: Any,
+    lane_width_m: float,
+    d1_m: float,
+    d2_m: float,
+    d3_m: float,
+    *,
+    image_size: tuple[int, int] | None = None,
+    calibration_file: str | Path | None = None,
+) -> GroundPlane:
+    """The ground plane from four RAW pixel picks NL, NR, FR, FL and the measured distances.
+
+    `image_size` (width, height) of the frame the picks were made on, if known, is checked
+    against the calibration.
+    """
+    _check_frame_size(camera, image_size)
+    raw = _as_points(points_px)
+    lane_width = _check_positive(lane_width_m, "The lane width W")
+    try:
+        d1 = float(d1_m)
+    except (TypeError, ValueError) as exc:
+        raise GroundPlaneError(f"d1 must be a number of metres; got {d1_m!r}.") from exc
+    if not math.isfinite(d1):
+        raise GroundPlaneError(f"d1 must be a finite number of metres; got {d1_m!r}.")
+    d2 = _check_positive(d2_m, "d2 (distance ahead to the rectangle's near side)", allow_zero=True)
+    d3 = _check_positive(d3_m, "d3 (the rectangle's length along the road)")
+    _check_picks_in_image(raw, camera)
+    undist = camera.undistort_points(raw)
+    validate_picks(undist)
+    ground = ground_points(lane_width, d1, d2, d3)
+    # float32 inputs (OpenCV's requirement) round by ~1e-5 px: negligible on the road
+    h = cv2.getPerspectiveTransform(undist.astype(np.float32), ground.astype(np.float32))
+    plane = GroundPlane(h, camera.image_width, camera.image_height)
+    # every pick must be on the road side of the horizon (its ray hits the ground in front)
+    for i, (u, v) in enumerate(undist):
+        hz = plane.horizon_row_at(u)
+        if not v > hz + 0.5:
+            raise GroundPlaneError(
+                f"The {PICK_NAMES[i]} pick is at or above the horizon these picks imply "
+                f"(row {hz:.0f}): its ray never reaches the road. The far picks are probably too "
+                "far apart or the near picks too close together; move them onto the mat edges."
+            )
+    plane.inputs = {
+        "mode": "picks",
+        "points_px": raw.copy(),
+        "points_undistorted_px": undist.copy(),
+        "lane_width_m": lane_width,
+        "d1_m": d1,
+        "d2_m": d2,
+        "d3_m": d3,
+        "calibration_file": str(calibration_file) if calibration_file else "",
+        "camera_name": camera.camera_name,
+    }
+    plane.inputs.update(_implied_pose(camera, plane.homography))
+    return plane
+
+
+def ground_from_height_tilt(
+    camera: CameraModel,
+    height_m: float,
+    tilt_deg: float | None = None,
+    *,
+    distance_m: float | None = None,
+    image_size: tuple[int, int] | None = None,
+    calibration_file: str | Path | None = None,
+) -> GroundPlane:
+    """The ground plane of a camera at `height_m` above the road pitched down by `tilt_deg`
+    (no roll, no pan), or pitched so that its optical axis meets the road `distance_m` ahead."""
+    _check_frame_size(camera, image_size)
+    height = _check_positive(height_m, "The camera height H")
+    if distance_m is not None:
+        distance = _check_positive(
+            distance_m, "The distance D (where the optical axis meets the road)"
+        )
+        tilt = math.degrees(math.atan2(height, distance))
+        if tilt_deg is not None and abs(float(tilt_deg) - tilt) > 0.05:
+            raise GroundPlaneError(
+                f"Give either the tilt or the distance D, not both: tilt {float(tilt_deg):g} deg "
+                f"disagrees with atan(H/D) = {tilt:.2f} deg."
+            )
+    elif tilt_deg is None:
+        raise GroundPlaneError("Give the camera tilt (degrees down) or the distance D.")
+    else:
+        try:
+            tilt = float(tilt_deg)
+        except (TypeError, ValueError) as exc:
+            raise GroundPlaneError(
+                f"The tilt must be a number of degrees; got {tilt_deg!r}."
+            ) from exc
+        distance = None
+    if not math.isfinite(tilt) or not 0.0 <= tilt <= 89.0:
+        raise GroundPlaneError(
+            f"The tilt must be between 0 and 89 degrees down from horizontal; got {tilt_deg}. "
+            "Measure how far the camera looks down."
+        )
+    t = math.radians(tilt)
+    s, c = math.sin(t), math.cos(t)
+    # ground (x, y, 1) -> camera (X, Y, Z): columns r1, r2 and the translation
+    ground_to_camera = np.array([[1.0, 0.0, 0.0], [0.0, -s, height * c], [0.0, c, height * s]])
+    g = camera.camera_matrix @ ground_to_camera
+    plane = GroundPlane(np.linalg.inv(g), camera.image_width, camera.image_height)
+    bottom = camera.image_height - 1
+    if not plane.horizon_row < bottom - 1:
+        raise GroundPlaneError(
+            f"With a tilt of {tilt:g} deg the camera sees no road; increase the tilt."
+        )
+    plane.inputs = {
+        "mode": "geometric",
+        "height_m": height,
+        "tilt_deg": tilt,
+        "distance_m": distance if distance is not None else height / math.tan(t) if t > 0 else -1.0,
+        "calibration_file": str(calibration_file) if calibration_file else "",
+        "camera_name": camera.camera_name,
+    }
+    return plane
+
+
+# ============================================================================ files
+_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_RESERVED = {"homography", "image_width", "image_height", "horizon_row", "sky_row", "ground_row"}
+
+
+def save_ground(plane: GroundPlane, path: str | Path) -> Path:
+    """Write the ground plane as OpenCV FileStorage YAML, atomically.
+
+    Keys: `homography` (3x3, undistorted px -> ground m), `image_width`, `image_height`,
+    `horizon_row`, `sky_row`, `ground_row` and the inputs (mode, points_px, lane_width_m, d1_m,
+    d2_m, d3_m or height_m, tilt_deg, calibration_file, ...).
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml", ".xml"):
+        path = path.with_suffix(".yaml")
+    extra: dict[str, Any] = {}
+    for key, value in plane.inputs.items():
+        if key in _RESERVED or not _KEY_RE.match(str(key)) or value is None:
+            continue
+        if isinstance(value, float) and not math.isfinite(value):
+            continue
+        extra[key] = value
+    extra.setdefault("created", _dt.datetime.now().isoformat(timespec="seconds"))
+    hz = plane.horizon_row
+    try:
+        with atomic_path(path) as tmp:
+            fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+            if not fs.isOpened():
+                raise WriteError(f"Could not open {path} for writing.")
+            try:
+                fs.write("homography", plane.homography)
+                fs.write("image_width", int(plane.image_width))
+                fs.write("image_height", int(plane.image_height))
+                fs.write("horizon_row", float(hz) if math.isfinite(hz) else -1e9)
+                fs.write("sky_row", int(plane.sky_row))
+                fs.write("ground_row", int(plane.ground_row))
+                write_extra(fs, extra)
+            finally:
+                fs.release()
+    except cv2.error as exc:
+        raise WriteError(f"Could not write the ground-plane file {path}: {exc}") from exc
+    return path
+
+
+def load_ground(path: str | Path) -> GroundPlane:
+    """Read a ground-plane (homography) file; GroundPlaneError names what is wrong."""
+    path = Path(path)
+    try:
+        fs = open_storage(path, "ground-plane (homography)")
+    except CameraError as exc:
+        raise GroundPlaneError(str(exc)) from exc
+    try:
+        root = fs.root()
+        values = {key: read_node(fs.getNode(key)) for key in root.keys()}
+    except cv2.error as exc:
+        raise GroundPlaneError(f"The ground-plane file {path} is corrupt: {exc}") from exc
+    finally:
+        fs.release()
+    hom = values.get("homography")
+    if hom is None:
+        raise GroundPlaneError(
+            f"The file {path} has no `homography`; it is not a ground-plane file. Load a file "
+            "saved by the homography form or `python -m app homography`."
+        )
+    hom = np.asarray(hom, dtype=np.float64)
+    if hom.shape != (3, 3) or not np.all(np.isfinite(hom)) or abs(np.linalg.det(hom)) < 1e-300:
+        raise GroundPlaneError(f"The `homography` in {path} is not a valid 3x3 matrix.")
+    width, height = values.get("image_width"), values.get("image_height")
+    if not isinstance(width, int) or not isinstance(height, int) or width <= 0 or height <= 0:
+        raise GroundPlaneError(
+            f"The ground-plane file {path} lacks a valid image_width/image_height."
+        )
+    inputs = {k: v for k, v in values.items() if k not in _RESERVED}
+    if isinstance(inputs.get("points_px"), np.ndarray):
+        inputs["points_px"] = inputs["points_px"].reshape(-1, 2)
+    if isinstance(inputs.get("points_undistorted_px"), np.ndarray):
+        inputs["points_undistorted_px"] = inputs["points_undistorted_px"].reshape(-1, 2)
+    if "mode" not in inputs:
+        inputs["mode"] = "file"
+    return GroundPlane(hom, width, height, inputs)

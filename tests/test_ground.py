@@ -1,0 +1,323 @@
+"""The ground plane: picks and geometry against a pinhole camera of known pose, bad input,
+files, and the `homography` command."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from app.core.camera import CameraModel, save_camera
+from app.core.ground import (
+    GroundPlane,
+    GroundPlaneError,
+    ground_from_height_tilt,
+    ground_from_picks,
+    ground_points,
+    load_ground,
+    save_ground,
+)
+
+HEIGHT_M = 2.8
+TILT_DEG = 9.0
+LANE = (3.6, 1.2, 9.0, 10.0)  # W, d1, d2, d3
+
+
+def project(camera: CameraModel, ground_xy: np.ndarray, height: float, tilt_deg: float):
+    """Independent pinhole projection (rotation + translation + K + distortion) of ground
+    points, written with cv2.projectPoints rather than the module's own formula."""
+    t = math.radians(tilt_deg)
+    # world (x right, y forward, z up) -> camera (x right, y down, z forward)
+    rot = np.array([[1, 0, 0], [0, -math.sin(t), -math.cos(t)], [0, math.cos(t), -math.sin(t)]])
+    centre = np.array([0.0, 0.0, height])
+    obj = np.column_stack([ground_xy, np.zeros(len(ground_xy))]).astype(np.float64)
+    rvec, _ = cv2.Rodrigues(rot)
+    tvec = -rot @ centre
+    img, _ = cv2.projectPoints(
+        obj, rvec, tvec, camera.camera_matrix, camera.distortion_coefficients
+    )
+    return img.reshape(-1, 2)
+
+
+def true_horizon_row(camera: CameraModel, tilt_deg: float) -> float:
+    return camera.cy - camera.fy * math.tan(math.radians(tilt_deg))
+
+
+@pytest.fixture
+def camera() -> CameraModel:
+    return CameraModel.nominal(320, 240, 36, 27, camera_name="test")
+
+
+@pytest.fixture
+def distorted_camera() -> CameraModel:
+    cam = CameraModel.nominal(320, 240, 36, 27)
+    cam.distortion_coefficients = np.array([[-0.25, 0.08, 0.001, -0.001, 0.0]])
+    return CameraModel(320, 240, cam.camera_matrix, cam.distortion_coefficients)
+
+
+def picks_for(camera, height=HEIGHT_M, tilt=TILT_DEG, lane=LANE):
+    return project(camera, ground_points(*lane), height, tilt)
+
+
+# ------------------------------------------------------------------ known pose
+@pytest.mark.parametrize("cam_name", ["camera", "distorted_camera"])
+def test_picks_map_to_ground_points_and_horizon(cam_name, request):
+    camera = request.getfixturevalue(cam_name)
+    raw = picks_for(camera)
+    plane = ground_from_picks(camera, raw, *LANE)
+    mapped = plane.to_ground(camera.undistort_points(raw))
+    err = np.hypot(*(mapped - ground_points(*LANE)).T)
+    assert err.max() < 0.01
+    assert abs(plane.horizon_row - true_horizon_row(camera, TILT_DEG)) < 1.0
+    # the implied pose recovers the camera
+    assert plane.inputs["implied_height_m"] == pytest.approx(HEIGHT_M, abs=0.02)
+    assert plane.inputs["implied_tilt_deg"] == pytest.approx(TILT_DEG, abs=0.1)
+    # other road points, not just the picks, land where they are
+    others = np.array([[0.0, 12.0], [-1.0, 25.0], [2.0, 7.5]])
+    est = plane.to_ground(camera.undistort_points(project(camera, others, HEIGHT_M, TILT_DEG)))
+    assert np.abs(est - others).max() < 0.01
+
+
+def test_geometric_mode_matches_pinhole(camera):
+    plane = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    assert abs(plane.horizon_row - true_horizon_row(camera, TILT_DEG)) < 1e-6
+    pts = np.array([[0.0, 7.0], [1.5, 10.0], [-2.0, 20.0], [3.0, 40.0]])
+    img = project(camera, pts, HEIGHT_M, TILT_DEG)
+    assert np.abs(plane.to_ground(img) - pts).max() < 1e-6
+    assert np.abs(plane.to_image(pts) - img).max() < 1e-6
+    # the dissertation's form along the centre column: y = H / tan(tilt + angle)
+    row = 180.0
+    angle = math.atan((row - camera.cy) / camera.fy)
+    y = HEIGHT_M / math.tan(math.radians(TILT_DEG) + angle)
+    assert plane.to_ground([[camera.cx, row]])[0, 1] == pytest.approx(y, rel=1e-9)
+
+
+def test_height_and_distance_equals_tilt(camera):
+    d = 15.0
+    a = ground_from_height_tilt(camera, HEIGHT_M, distance_m=d)
+    b = ground_from_height_tilt(camera, HEIGHT_M, math.degrees(math.atan(HEIGHT_M / d)))
+    assert np.allclose(a.homography, b.homography)
+    assert a.inputs["tilt_deg"] == pytest.approx(math.degrees(math.atan(HEIGHT_M / d)))
+
+
+def test_modes_agree(distorted_camera):
+    camera = distorted_camera
+    picks = ground_from_picks(camera, picks_for(camera), *LANE)
+    geo = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    # over the whole suggested ground region
+    rows = np.arange(geo.ground_row, camera.image_height, 5)
+    cols = np.arange(0, camera.image_width, 20)
+    grid = np.array([[u, v] for v in rows for u in cols], dtype=float)
+    diff = np.hypot(*(picks.to_ground(grid) - geo.to_ground(grid)).T)
+    assert diff.max() < 0.02
+    assert abs(picks.horizon_row - geo.horizon_row) < 1.0
+
+
+def test_noisy_picks_still_close(camera):
+    rng = np.random.default_rng(1)
+    raw = picks_for(camera) + rng.normal(0, 0.3, (4, 2))
+    plane = ground_from_picks(camera, raw, *LANE)
+    geo = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    pt = np.array([[160.0, 200.0]])
+    assert np.hypot(*(plane.to_ground(pt) - geo.to_ground(pt))[0]) < 0.1
+
+
+def test_rows_and_metres_per_pixel(camera):
+    plane = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    hz = plane.horizon_row
+    assert plane.sky_row < hz < plane.ground_row
+    assert plane.sky_row >= 8
+    assert plane.ground_row <= camera.image_height - 16
+    # a pixel covers less road nearer the camera, infinite road above the horizon
+    assert math.isinf(plane.metres_per_pixel(hz - 5))
+    assert plane.metres_per_pixel(100) > plane.metres_per_pixel(200) > 0
+    # analytic along-road footprint at row 200: H * fy_angle / sin^2(tilt + angle)
+    a = math.radians(TILT_DEG) + math.atan((200 - camera.cy) / camera.fy)
+    expected = HEIGHT_M / math.sin(a) ** 2 / camera.fy * math.cos(a - math.radians(TILT_DEG)) ** 2
+    assert plane.metres_per_pixel(200) == pytest.approx(expected, rel=0.02)
+    assert plane.metres_per_pixel(plane.ground_row) <= 0.15
+    # sky pixels have no ground point
+    assert np.all(np.isnan(plane.to_ground([[160, hz - 3]])))
+
+
+def test_rows_clamped_for_steep_camera(camera):
+    plane = ground_from_height_tilt(camera, 3.0, 60.0)
+    assert plane.horizon_row < 0
+    assert 8 <= plane.sky_row < plane.ground_row <= camera.image_height - 16
+
+
+# ------------------------------------------------------------------ bad input
+def _good(camera):
+    return picks_for(camera)
+
+
+@pytest.mark.parametrize(
+    "mutate, words",
+    [
+        (lambda p: p[[0, 0, 2, 3]], "same point"),
+        (lambda p: np.array([[50, 200], [150, 200], [250, 200], [120, 100]]), "one line"),
+        (lambda p: p[[0, 1, 3, 2]], "cross"),
+        (lambda p: p[[1, 0, 3, 2]], "swapped"),
+        (lambda p: p[[3, 2, 1, 0]], "near picks"),
+        (lambda p: p[:3], "four"),
+        (lambda p: np.array([[90, 200], [230, 200], [300, 20], [10, 20]]), "horizon"),
+        (lambda p: p + np.array([400, 0]), "another image size"),
+    ],
+)
+def test_bad_picks_refused(camera, tmp_path, mutate, words):
+    with pytest.raises(GroundPlaneError, match=words):
+        ground_from_picks(camera, mutate(_good(camera)), *LANE)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "lane, words",
+    [
+        ((0.0, 1.2, 9.0, 10.0), "lane width"),
+        ((-3.0, 1.2, 9.0, 10.0), "lane width"),
+        ((3.6, 1.2, -1.0, 10.0), "d2"),
+        ((3.6, 1.2, 9.0, 0.0), "d3"),
+        ((3.6, float("nan"), 9.0, 10.0), "d1"),
+        ((3.6, 1.2, 9.0, "ten"), "d3"),
+    ],
+)
+def test_bad_distances_refused(camera, lane, words):
+    with pytest.raises(GroundPlaneError, match=words):
+        ground_from_picks(camera, _good(camera), *lane)
+
+
+def test_wrong_image_size_refused(camera):
+    with pytest.raises(GroundPlaneError, match="640x480"):
+        ground_from_picks(camera, _good(camera), *LANE, image_size=(640, 480))
+    with pytest.raises(GroundPlaneError, match="640x480"):
+        ground_from_height_tilt(camera, 2.0, 10.0, image_size=(640, 480))
+    plane = ground_from_height_tilt(camera, 2.0, 10.0)
+    with pytest.raises(GroundPlaneError, match="set up on 320x240"):
+        plane.check_image_size(640, 480)
+    with pytest.raises(GroundPlaneError, match="calibration is for 640x480"):
+        plane.check_camera(CameraModel.nominal(640, 480, 36, 27))
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"height_m": 0.0, "tilt_deg": 10.0}, "height"),
+        ({"height_m": -2.0, "tilt_deg": 10.0}, "height"),
+        ({"height_m": 2.0, "tilt_deg": -5.0}, "between 0 and 89"),
+        ({"height_m": 2.0, "tilt_deg": 95.0}, "between 0 and 89"),
+        ({"height_m": 2.0, "tilt_deg": None}, "tilt"),
+        ({"height_m": 2.0, "tilt_deg": None, "distance_m": 0.0}, "distance"),
+        ({"height_m": 2.0, "tilt_deg": 30.0, "distance_m": 10.0}, "not both"),
+    ],
+)
+def test_bad_geometry_refused(camera, kwargs, words):
+    with pytest.raises(GroundPlaneError, match=words):
+        ground_from_height_tilt(camera, **kwargs)
+
+
+# ------------------------------------------------------------------ files
+def test_save_load_round_trip(distorted_camera, tmp_path):
+    plane = ground_from_picks(
+        distorted_camera, picks_for(distorted_camera), *LANE, calibration_file="cam.yaml"
+    )
+    path = save_ground(plane, tmp_path / "h.yaml")
+    assert [p.name for p in tmp_path.iterdir()] == ["h.yaml"]  # no temp file left
+    back = load_ground(path)
+    assert np.allclose(back.homography, plane.homography)
+    assert (back.image_width, back.image_height) == (320, 240)
+    assert back.inputs["mode"] == "picks"
+    assert back.inputs["calibration_file"] == "cam.yaml"
+    assert np.allclose(back.inputs["points_px"], plane.inputs["points_px"])
+    for key in ("lane_width_m", "d1_m", "d2_m", "d3_m"):
+        assert back.inputs[key] == pytest.approx(plane.inputs[key])
+    assert back.horizon_row == pytest.approx(plane.horizon_row)
+    assert (back.sky_row, back.ground_row) == (plane.sky_row, plane.ground_row)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("horizon_row").real() == pytest.approx(plane.horizon_row)
+    assert fs.getNode("homography").mat().shape == (3, 3)
+    fs.release()
+
+
+def test_geometric_round_trip(camera, tmp_path):
+    plane = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    back = load_ground(save_ground(plane, tmp_path / "g"))
+    assert back.inputs["mode"] == "geometric"
+    assert back.inputs["height_m"] == pytest.approx(HEIGHT_M)
+    assert np.allclose(back.to_ground([[160, 200]]), plane.to_ground([[160, 200]]))
+
+
+def test_load_errors(tmp_path, camera):
+    with pytest.raises(GroundPlaneError, match="does not exist"):
+        load_ground(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("this: [is not: yaml {{{")
+    with pytest.raises(GroundPlaneError, match="corrupt|could not be opened|no `homography`"):
+        load_ground(bad)
+    calib = save_camera(camera, tmp_path / "cam.yaml")
+    with pytest.raises(GroundPlaneError, match="not a ground-plane file"):
+        load_ground(calib)
+
+
+def test_sign_of_foreign_homography_normalised(camera):
+    geo = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
+    flipped = GroundPlane(-5.0 * geo.homography, 320, 240)
+    assert np.allclose(flipped.to_ground([[100, 200]]), geo.to_ground([[100, 200]]))
+    assert flipped.horizon_row == pytest.approx(geo.horizon_row)
+
+
+# ------------------------------------------------------------------ command line
+def _run_cli(args):
+    from app.cli import main
+
+    return main(args)
+
+
+def test_cli_picks_json(camera, tmp_path, capsys):
+    calib = save_camera(camera, tmp_path / "cam.yaml")
+    raw = picks_for(camera)
+    points = " ".join(f"{u:.4f},{v:.4f}" for u, v in raw)
+    out = tmp_path / "h.yaml"
+    W, d1, d2, d3 = LANE
+    code = _run_cli(
+        ["homography", "--calibration", str(calib), "--points", points, "--lane-width", str(W),
+         "--d1", str(d1), "--d2", str(d2), "--d3", str(d3), "--out", str(out), "--json"]
+    )  # fmt: skip
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert np.array(data["homography"]).shape == (3, 3)
+    assert abs(data["horizon_row"] - true_horizon_row(camera, TILT_DEG)) < 1.0
+    assert data["sky_row"] < data["horizon_row"] < data["ground_row"]
+    mapped = np.array(data["picks_m"])
+    assert np.abs(mapped - ground_points(*LANE)).max() < 0.01
+    assert load_ground(out).inputs["mode"] == "picks"
+
+
+def test_cli_geometric_and_errors(camera, tmp_path, capsys):
+    calib = save_camera(camera, tmp_path / "cam.yaml")
+    out = tmp_path / "g.yaml"
+    code = _run_cli(
+        ["homography", "--calibration", str(calib), "--height", "2.8", "--tilt", "9",
+         "--out", str(out), "--json"]
+    )  # fmt: skip
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["horizon_row"] == pytest.approx(true_horizon_row(camera, 9.0), abs=1e-6)
+    # bad picks: a clear error, exit 2, nothing written
+    bad_out = tmp_path / "bad.yaml"
+    code = _run_cli(
+        ["homography", "--calibration", str(calib), "--points", "10,200 10,200 200,100 100,100",
+         "--lane-width", "3.6", "--d1", "1", "--d2", "8", "--d3", "10", "--out", str(bad_out)]
+    )  # fmt: skip
+    assert code == 2
+    assert "same point" in capsys.readouterr().err
+    assert not bad_out.exists()
+    code = _run_cli(
+        ["homography", "--calibration", str(calib), "--points", "1,2 3", "--lane-width", "3",
+         "--d1", "1", "--d2", "8", "--d3", "10", "--out", str(bad_out)]
+    )  # fmt: skip
+    assert code == 2
+    assert "--points" in capsys.readouterr().err
+    assert not bad_out.exists()
