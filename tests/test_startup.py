@@ -100,3 +100,19 @@ def test_screenshot_command_writes_a_real_picture(tmp_path, name, qapp):
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 200 and img.shape[1] > 300
     assert img.std() > 10  # not a blank image
+
+
+def test_settings_dialog_saves_and_validates(qtbot, private_home):
+    from app.core.settings import load_settings, settings_file
+    from app.gui.settings_dialog import SettingsDialog
+
+    ctx = make_context(screenshot_mode=True)
+    dialog = SettingsDialog(ctx)
+    qtbot.addWidget(dialog)
+    dialog.units.setCurrentText("imperial")
+    dialog.required.setValue(6)
+    dialog.backend.setCurrentIndex(dialog.backend.findData("dshow"))
+    dialog.accept()
+    saved = load_settings(settings_file())
+    assert (saved.units, saved.required_passes, saved.camera_backend) == ("imperial", 6, "dshow")
+    assert ctx.settings == saved

@@ -84,22 +84,43 @@ class StartupWindow(QMainWindow):
             outer.addLayout(row)
 
         outer.addStretch(1)
+        settings_row = QHBoxLayout()
+        settings_row.addStretch(1)
+        self.settings_button = QPushButton("Settings…")
+        self.settings_button.setObjectName("open_settings")
+        self.settings_button.clicked.connect(self.edit_settings)
+        settings_row.addWidget(self.settings_button)
+        outer.addLayout(settings_row)
         self.notice = QLabel()
         self.notice.setWordWrap(True)
         self.notice.setObjectName("notice")
         self.notice.setStyleSheet("color: #a05a00;")
         outer.addWidget(self.notice)
         self.setCentralWidget(central)
-        self.statusBar().showMessage(
-            f"Version {__version__} · units: {ctx.settings.units} · "
-            f"roller {ctx.settings.roller_width_m:g} m · {ctx.settings.required_passes} passes required"
-        )
+        self._show_settings_summary()
         warnings = [w for w in (ctx.settings_warning, ctx.log_warning) if w]
         self.notice.setText("\n".join(warnings))
         self.notice.setVisible(bool(warnings))
         self.resize(640, 420)
         self._restore_geometry()
         _ = icon_path  # icons are plain files under resources/icons
+
+    def _show_settings_summary(self) -> None:
+        s = self.ctx.settings
+        self.statusBar().showMessage(
+            f"Version {__version__} · units: {s.units} · roller {s.roller_width_m:g} m · "
+            f"{s.required_passes} passes required · preset {s.preset}"
+        )
+
+    def edit_settings(self) -> bool:
+        from .settings_dialog import SettingsDialog
+
+        dialog = SettingsDialog(self.ctx, self)
+        accepted = dialog.exec() == SettingsDialog.DialogCode.Accepted
+        if accepted:
+            self._show_settings_summary()
+            self.notice.setVisible(False)
+        return accepted
 
     # ------------------------------------------------------------------ forms
     def open_form(self, name: str, **kwargs) -> QWidget | None:
