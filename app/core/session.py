@@ -376,6 +376,8 @@ class JobRun:
             if with_grid:
                 stats, grid = self._stats_and_grid()
                 last_grid_at = now
+                if self.recorder is not None:
+                    self.recorder.on_passmap(self.zone, grid, stats)
             summary.elapsed_s = time.perf_counter() - run_clock0 - paused_s
             yield update(result=result, with_grid=with_grid)
 

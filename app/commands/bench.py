@@ -1,0 +1,113 @@
+"""`python -m app bench`: accuracy and speed of every preset on the simulated site scenarios."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+NAME = "bench"
+HELP = "benchmark every preset on the simulated site scenarios (accuracy, speed, memory)"
+DESCRIPTION = """\
+Render (once; cached in the user data folder under bench/) the simulator's four site
+scenarios freeway-day-a, freeway-day-b, county-day and freeway-night, each also with 0.3 deg
+RMS camera vibration and with moving objects, run every preset through the tracking pipeline
+on the video file (decoding included, one core) and print one table: per-pass distance error
+(mean, max), cumulative error, max lateral error, pass-map agreement and frames per second.
+Then a speed section (high preset at 320x240 and 1280x720) and, with --memory, a two-hour
+memory check (108,000 frames; takes several minutes).
+
+--quick runs a short subset (two scenarios, 25 s each, base and vibration, auto and high).
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..core.bench import PRESET_NAMES, SITE_SCENARIOS, VARIANTS
+
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("--quick", action="store_true", help="a short subset (~1-2 minutes)")
+    parser.add_argument("--presets", nargs="+", choices=PRESET_NAMES, default=None)
+    parser.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=None,
+        help=f"scenarios (default: {' '.join(SITE_SCENARIOS)})",
+    )
+    parser.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=None)
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="render only the first N seconds of each scenario",
+    )
+    parser.add_argument("--no-speed", action="store_true", help="skip the speed section")
+    parser.add_argument(
+        "--memory", action="store_true", help="also run the two-hour memory check (several minutes)"
+    )
+    parser.add_argument(
+        "--memory-frames",
+        type=int,
+        default=108_000,
+        metavar="N",
+        help="frames of the memory check (default 108000 = 2 h at 15 frames/s)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core import bench
+    from ..core.errors import RollerPathError
+
+    if args.quick:
+        scenarios = args.scenarios or list(bench.QUICK_SCENARIOS)
+        variants = args.variants or list(bench.QUICK_VARIANTS)
+        presets = args.presets or list(bench.QUICK_PRESETS)
+        seconds = args.seconds or bench.QUICK_SECONDS
+        speed_seconds = 10.0
+    else:
+        scenarios = args.scenarios or list(bench.SITE_SCENARIOS)
+        variants = args.variants or list(bench.VARIANTS)
+        presets = args.presets or list(bench.PRESET_NAMES)
+        seconds = args.seconds
+        speed_seconds = 20.0
+    if seconds is not None and seconds <= 0:
+        raise RollerPathError("--seconds must be positive.")
+    if args.memory_frames < 2000:
+        raise RollerPathError("--memory-frames must be at least 2000.")
+
+    def progress(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    started = time.perf_counter()
+    cases = bench.run_accuracy(scenarios, variants, presets, seconds=seconds, progress=progress)
+    speed = [] if args.no_speed else bench.run_speed(seconds=speed_seconds, progress=progress)
+    memory = bench.run_memory(args.memory_frames, progress=progress) if args.memory else None
+    elapsed = time.perf_counter() - started
+
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "cases": [c.as_dict() for c in cases],
+                    "speed": speed,
+                    "memory": memory,
+                    "seconds": seconds,
+                    "elapsed_s": round(elapsed, 1),
+                }
+            )
+        )
+        return 0
+    print(bench.format_table(cases))
+    if speed:
+        print()
+        print(bench.format_speed(speed))
+    if memory:
+        print()
+        print(bench.format_memory(memory))
+    print()
+    print(
+        f"({len(cases)} cases{', ' + str(int(seconds)) + ' s each' if seconds else ''}; "
+        f"bench took {elapsed:.0f} s)"
+    )
+    return 0 if all(not c.error for c in cases) else 1
