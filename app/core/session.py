@@ -18,6 +18,7 @@ memory of a run stays flat however long it lasts.
 from __future__ import annotations
 
 import collections
+import copy
 import dataclasses
 import logging
 import threading
@@ -88,6 +89,15 @@ def check_sizes(camera: CameraModel, ground: GroundPlane, size: tuple[int, int] 
             f"homography are for {cam[0]}x{cam[1]}. Load the calibration and homography of "
             "this camera (or calibrate it and pick the ground rectangle again)."
         )
+
+
+def _without_image(result: Any) -> Any:
+    """The result without its frame image (what keeping many results costs least)."""
+    if dataclasses.is_dataclass(result):
+        return dataclasses.replace(result, frame=None)
+    clone = copy.copy(result)
+    clone.frame = None
+    return clone
 
 
 class _RateMeter:
@@ -369,7 +379,7 @@ class JobRun:
             if result.low_confidence:
                 summary.low_confidence_frames += 1
             if self.keep_results:
-                self.results.append(dataclasses.replace(result, frame=None))
+                self.results.append(_without_image(result))
             now = time.monotonic()
             meter.tick(now)
             with_grid = now - last_grid_at >= self.grid_interval_s
