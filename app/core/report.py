@@ -365,7 +365,11 @@ def render_map(
 
 
 def job_map(
-    data: JobData, zone: int | None = None, georef: Georef | None = None, with_title: bool = True
+    data: JobData,
+    zone: int | None = None,
+    georef: Georef | None = None,
+    with_title: bool = True,
+    target_px: int = 900,
 ) -> MapPicture:
     zone = data.main_zone() if zone is None else zone
     grid = data.grid(zone)
@@ -392,6 +396,7 @@ def job_map(
         georef=georef,
         title=title,
         subtitle=subtitle,
+        target_px=target_px,
     )
 
 

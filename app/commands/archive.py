@@ -1,0 +1,268 @@
+"""`python -m app archive ...`: list, show, export, rename and delete archived jobs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+NAME = "archive"
+HELP = "list, show, export (png, csv, trajectory, geojson, pdf), rename or delete archived jobs"
+DESCRIPTION = (
+    "Work with the archive of tracked jobs (one SQLite file; default: the archive file of the "
+    "settings). Exports: png = pass map with legend, arrow and scale bar; csv = one row per "
+    "rolled cell in a Veta-compatible layout; trajectory = the per-frame path; geojson = path "
+    "and cells; pdf = the one-page report. Coordinates are local metres unless a start "
+    "--easting/--northing and a --bearing (degrees clockwise from grid north of the first "
+    "forward direction) are given."
+)
+
+
+def _add_archive_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--archive",
+        default=None,
+        metavar="DB",
+        help="archive file (default: the archive of the settings)",
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="archive_command", metavar="ACTION")
+    sub.required = True
+
+    p = sub.add_parser("list", help="the jobs with status, frames and distance")
+    _add_archive_option(p)
+    p.add_argument(
+        "--search", default="", help="only jobs whose name, site, roller ... contain this"
+    )
+    p.add_argument(
+        "--sort",
+        default="started",
+        choices=("started", "name", "status", "frames", "distance", "site", "duration"),
+    )
+    p.add_argument("--ascending", action="store_true", help="oldest / smallest first")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("show", help="one job's details, coverage statistics and events")
+    p.add_argument("name", help="job name (or id)")
+    _add_archive_option(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("export", help="write a report file of one job")
+    p.add_argument("name", help="job name (or id)")
+    _add_archive_option(p)
+    p.add_argument(
+        "--format", required=True, choices=("png", "csv", "trajectory", "geojson", "pdf")
+    )
+    p.add_argument("--out", required=True, help="file to write")
+    p.add_argument("--zone", type=int, default=None, help="zone for png/pdf (default: largest)")
+    p.add_argument("--easting", type=float, default=None, help="easting of the start point, m")
+    p.add_argument("--northing", type=float, default=None, help="northing of the start point, m")
+    p.add_argument(
+        "--bearing",
+        type=float,
+        default=None,
+        help="compass bearing of the first forward direction, degrees clockwise from north",
+    )
+    p.add_argument("--epsg", type=int, default=None, help="EPSG code of the grid (GeoJSON crs)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("rename", help="give a job a new (unique) name")
+    p.add_argument("old")
+    p.add_argument("new")
+    _add_archive_option(p)
+
+    p = sub.add_parser("delete", help="delete a job and all its data")
+    p.add_argument("name")
+    _add_archive_option(p)
+    p.add_argument("--yes", action="store_true", help="confirm the deletion")
+
+    p = sub.add_parser("check", help="check the archive file's integrity")
+    _add_archive_option(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _archive_path(args: argparse.Namespace) -> Path:
+    if args.archive:
+        return Path(args.archive)
+    from ..core.settings import load_settings_or_defaults
+
+    settings, warning = load_settings_or_defaults()
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    return settings.archive_file()
+
+
+def _open(args: argparse.Namespace):
+    from ..core.archive import Archive
+
+    archive = Archive.open(_archive_path(args), create=False)
+    for name in archive.interrupted_on_open:
+        print(
+            f"note: job {name!r} was left recording by a process that ended; marked interrupted",
+            file=sys.stderr,
+        )
+    return archive
+
+
+def _georef(args: argparse.Namespace):
+    from ..core.report import Georef
+
+    values = (args.easting, args.northing, args.bearing)
+    if all(v is None for v in values):
+        if args.epsg is not None:
+            from ..core.report import ReportError
+
+            raise ReportError(
+                "--epsg needs the georeference too: --easting, --northing, --bearing."
+            )
+        return None
+    return Georef(
+        easting_m=args.easting or 0.0,
+        northing_m=args.northing or 0.0,
+        bearing_deg=args.bearing or 0.0,
+        epsg=args.epsg,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    action = args.archive_command
+    if action == "delete" and not args.yes:
+        from ..core.archive import ArchiveError
+
+        raise ArchiveError(f"Deleting {args.name!r} removes all its data; add --yes to confirm.")
+    with _open(args) as archive:
+        return {
+            "list": _list,
+            "show": _show,
+            "export": _export,
+            "rename": _rename,
+            "delete": _delete,
+            "check": _check,
+        }[action](archive, args)
+
+
+def _list(archive, args) -> int:
+    jobs = archive.list_jobs(search=args.search, sort=args.sort, descending=not args.ascending)
+    if args.json:
+        print(json.dumps({"archive": str(archive.path), "jobs": [j.summary() for j in jobs]}))
+        return 0
+    if not jobs:
+        print("no jobs" + (f" matching {args.search!r}" if args.search else ""))
+        return 0
+    width = max(4, *(len(j.name) for j in jobs))
+    print(
+        f"{'name':<{width}}  {'status':<11}  {'frames':>7}  {'distance':>10}  started (UTC)         site"
+    )
+    for j in jobs:
+        print(
+            f"{j.name:<{width}}  {j.status:<11}  {j.frames:>7}  {j.distance_m:>8.1f} m  "
+            f"{j.started_iso.replace('T', ' ').rstrip('Z'):<20}  {j.site}"
+        )
+    return 0
+
+
+def _show(archive, args) -> int:
+    from ..core.report import details_table, load_job_data
+
+    data = load_job_data(archive, args.name)
+    zones = {}
+    for zone in data.zones:
+        s = data.zone_stats(zone)
+        zones[str(zone)] = {
+            "area_rolled_m2": round(s.area_rolled_m2, 3),
+            "cells_rolled": s.cells_rolled,
+            "pct_below": round(s.pct_below, 2),
+            "pct_at": round(s.pct_at, 2),
+            "pct_above": round(s.pct_above, 2),
+            "histogram": {str(k): v for k, v in sorted(s.histogram.items())},
+        }
+    if args.json:
+        out = data.job.as_dict()
+        out["zones"] = zones
+        out["events"] = [
+            {"time_s": e.time_s, "frame": e.frame, "kind": e.kind, "message": e.message}
+            for e in data.events
+        ]
+        print(json.dumps(out))
+        return 0
+    for label, value in details_table(data):
+        print(f"{label + ':':<17} {value}")
+    for zone, s in zones.items():
+        print(
+            f"zone {zone}: {s['area_rolled_m2']:.1f} m2 rolled, {s['pct_at']:.1f} % at target, "
+            f"{s['pct_below']:.1f} % below, {s['pct_above']:.1f} % over-rolled"
+        )
+        hist = ", ".join(f"{k}: {v}" for k, v in s["histogram"].items())
+        print(f"  cells per pass count: {hist or '-'}")
+    if data.events:
+        print("events:")
+        for e in data.events:
+            print(f"  {e.time_s:8.2f} s  {e.kind:<12} {e.message}")
+    return 0
+
+
+def _export(archive, args) -> int:
+    from ..core.report import export_job, load_job_data
+
+    georef = _georef(args)
+    data = load_job_data(archive, args.name)
+    out = Path(args.out)
+    if args.format == "pdf":
+        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+        from ..gui.report_pdf import write_pdf_report
+
+        path = write_pdf_report(data, out, zone=args.zone, georef=georef)
+    else:
+        path = export_job(data, args.format, out, georef=georef, zone=args.zone)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "job": data.job.name,
+                    "format": args.format,
+                    "out": str(path),
+                    "bytes": path.stat().st_size,
+                }
+            )
+        )
+    else:
+        print(f"wrote {path}")
+    return 0
+
+
+def _rename(archive, args) -> int:
+    job = archive.rename(args.old, args.new)
+    print(f"renamed {args.old!r} to {job.name!r}")
+    return 0
+
+
+def _delete(archive, args) -> int:
+    job = archive.get_job(args.name)
+    archive.delete(job.id)
+    print(f"deleted {job.name!r} ({job.frames} frames)")
+    return 0
+
+
+def _check(archive, args) -> int:
+    result = archive.integrity_check()
+    jobs = archive.list_jobs()
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "archive": str(archive.path),
+                    "integrity": result,
+                    "schema_version": archive.schema_version,
+                    "jobs": len(jobs),
+                }
+            )
+        )
+    else:
+        print(
+            f"{archive.path}: integrity {result}, schema {archive.schema_version}, {len(jobs)} jobs"
+        )
+    return 0 if result == "ok" else 1
