@@ -196,63 +196,69 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise RollerPathError("--max-frames must be at least 1.")
 
-    camera, cal_path, ground, hom_path, ground_source, setup, setup_path = _resolve_inputs(
-        args, settings
-    )
-    setup = setup or {}
-
-    def pick(value, setup_key, default):
-        if value is not None:
-            return value
-        if setup_key in setup:
-            return type(default)(setup[setup_key])
-        return default
-
-    passmap_config = PassMapConfig(
-        cell_size_m=pick(args.cell_size, "cell_size_m", float(settings.cell_size_m)),
-        roller_width_m=pick(args.roller_width, "roller_width_m", float(settings.roller_width_m)),
-        required_passes=pick(
-            args.required_passes, "required_passes", int(settings.required_passes)
-        ),
-        reference_offset_m=pick(args.reference_offset, "reference_offset_m", 0.0),
-    )
-    try:
-        passmap_config.validate()
-    except RollerPathError:
-        raise
-    except ValueError as exc:
-        raise RollerPathError(str(exc)) from exc
-
-    try:
-        from ..core.tracker import TrackerConfig
-    except ImportError as exc:
-        raise RollerPathError("The tracking engine (app.core.tracker) is not available.") from exc
-
-    preset = args.preset or settings.preset
-    sky_row = args.sky_row if args.sky_row is not None else int(ground.sky_row)
-    ground_row = args.ground_row if args.ground_row is not None else int(ground.ground_row)
-    height = camera.image_height
-    if not (0 < sky_row <= ground_row < height):
-        raise RollerPathError(
-            f"Sky row {sky_row} and ground row {ground_row} must satisfy 0 < sky row <= ground "
-            f"row < {height} (the image height)."
-        )
-    tracker_config = TrackerConfig(preset=preset, sky_row=sky_row, ground_row=ground_row)
-
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RollerPathError(f"Cannot create the output folder {out}: {exc.strerror}.") from exc
-
     backend = args.backend or settings.camera_backend
     kw = {"fps": args.fps} if args.fps else {}
-    source = open_source(args.source, backend=backend, **kw)
+    source = open_source(args.source, backend=backend, **kw)  # a bad source is named first
+    archive_recorder = None
     try:
+        camera, cal_path, ground, hom_path, ground_source, setup, setup_path = _resolve_inputs(
+            args, settings
+        )
+        setup = setup or {}
+
+        def pick(value, setup_key, default):
+            if value is not None:
+                return value
+            if setup_key in setup:
+                return type(default)(setup[setup_key])
+            return default
+
+        passmap_config = PassMapConfig(
+            cell_size_m=pick(args.cell_size, "cell_size_m", float(settings.cell_size_m)),
+            roller_width_m=pick(
+                args.roller_width, "roller_width_m", float(settings.roller_width_m)
+            ),
+            required_passes=pick(
+                args.required_passes, "required_passes", int(settings.required_passes)
+            ),
+            reference_offset_m=pick(args.reference_offset, "reference_offset_m", 0.0),
+        )
+        try:
+            passmap_config.validate()
+        except RollerPathError:
+            raise
+        except ValueError as exc:
+            raise RollerPathError(str(exc)) from exc
+
+        try:
+            from ..core.tracker import TrackerConfig
+        except ImportError as exc:
+            raise RollerPathError(
+                "The tracking engine (app.core.tracker) is not available."
+            ) from exc
+
+        preset = args.preset or settings.preset
+        sky_row = args.sky_row if args.sky_row is not None else int(ground.sky_row)
+        ground_row = args.ground_row if args.ground_row is not None else int(ground.ground_row)
+        height = camera.image_height
+        if not (0 < sky_row <= ground_row < height):
+            raise RollerPathError(
+                f"Sky row {sky_row} and ground row {ground_row} must satisfy 0 < sky row <= ground "
+                f"row < {height} (the image height)."
+            )
+        tracker_config = TrackerConfig(preset=preset, sky_row=sky_row, ground_row=ground_row)
+
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RollerPathError(
+                f"Cannot create the output folder {out}: {exc.strerror}."
+            ) from exc
+
         check_sizes(camera, ground, source.size)
         if hom_path is None:  # keep the homography that was used, beside the results
             hom_path = save_ground(ground, out / "homography.yaml")
-        archive_recorder = None
         if args.archive:
             archive_recorder = _start_archive_job(
                 args, camera, cal_path, ground, hom_path, passmap_config, preset, source, setup
@@ -268,8 +274,11 @@ def run(args: argparse.Namespace) -> int:
             recorder=recorder,
             realtime=args.realtime,
         )
+
     except BaseException:
         source.close()
+        if archive_recorder is not None:
+            archive_recorder.close("failed")
         raise
 
     progress.message(
