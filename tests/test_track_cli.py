@@ -1,0 +1,164 @@
+"""`python -m app track`: end to end on a short simulated clip, and its error messages."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.core.camera import load_camera
+from app.core.ground import ground_from_height_tilt, save_ground
+from app.core.paths import default_calibration_file
+
+
+@pytest.fixture
+def homography_320(tmp_path):
+    cam = load_camera(default_calibration_file())
+    return save_ground(ground_from_height_tilt(cam, 2.5, 10.0), tmp_path / "h320.yaml")
+
+
+def tiny_video(path, size=(64, 48), n=5):
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, size, False)
+    for i in range(n):
+        writer.write(np.full((size[1], size[0]), 20 * i, np.uint8))
+    writer.release()
+    return path
+
+
+def test_bad_source_is_named(tmp_path, capsys):
+    rc = main(["track", str(tmp_path / "missing.mp4"), "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "missing.mp4 does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_homography_required_without_setup(tmp_path, capsys):
+    video = tiny_video(tmp_path / "clip.avi")
+    rc = main(["track", str(video), "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "--homography is required" in capsys.readouterr().err
+
+
+def test_size_mismatch_names_both_sizes(tmp_path, capsys, homography_320):
+    pytest.importorskip("app.core.tracker")
+    video = tiny_video(tmp_path / "clip.avi", size=(64, 48))
+    out = tmp_path / "out"
+    rc = main(["track", str(video), "--homography", str(homography_320), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "64x48" in err and "320x240" in err
+    assert not (out / "trajectory.csv").exists() and not (out / "summary.json").exists()
+
+
+def test_archive_needs_job(tmp_path, capsys, homography_320):
+    video = tiny_video(tmp_path / "clip.avi")
+    rc = main(
+        [
+            "track",
+            str(video),
+            "--homography",
+            str(homography_320),
+            "--out",
+            str(tmp_path / "o"),
+            "--archive",
+            str(tmp_path / "a.sqlite"),
+        ]
+    )
+    assert rc == 2 and "--archive and --job go together" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def demo_clip(tmp_path_factory):
+    pytest.importorskip("app.core.tracker")
+    simulate = pytest.importorskip("app.core.simulate")
+    if not hasattr(simulate, "make_scenario"):
+        pytest.skip("simulator not ready")
+    folder = tmp_path_factory.mktemp("sim") / "clip"
+    scenario = simulate.make_scenario("demo-night", seconds=3)
+    return simulate.write_scenario(scenario, folder)
+
+
+def test_track_simulated_clip_end_to_end(demo_clip, tmp_path, capsys):
+    from app.core.metrics import evaluate, load_trajectory
+    from app.core.passmap import PassMapConfig, load_passmap_csv
+
+    out = tmp_path / "out"
+    rc = main(
+        ["track", str(demo_clip / "video.avi"), "--out", str(out), "--preset", "high", "--json"]
+    )
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    summary = json.loads(captured.out)  # one JSON object on stdout
+    assert "frames/s" in captured.err  # progress went to stderr
+    for name in ("trajectory.csv", "passmap.csv", "passmap.png", "summary.json", "homography.yaml"):
+        assert (out / name).is_file(), name
+    assert json.loads((out / "summary.json").read_text()) == summary
+
+    truth = load_trajectory(demo_clip / "truth.csv")
+    with open(out / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    assert header[:5] == ["frame", "time_s", "x_m", "y_m", "heading_deg"]
+    assert {"confidence", "n_features", "low_confidence", "status"} <= set(header)
+    assert len(rows) - 1 == len(truth) == summary["frames"]
+
+    est = load_trajectory(out / "trajectory.csv")
+    assert np.array_equal(est.frame, truth.frame)
+    assert np.allclose(est.time_s, truth.time_s, atol=1e-3)
+    setup = json.loads((demo_clip / "setup.json").read_text())
+    config = PassMapConfig(
+        cell_size_m=setup["cell_size_m"],
+        roller_width_m=setup["roller_width_m"],
+        required_passes=setup["required_passes"],
+        reference_offset_m=setup.get("reference_offset_m", 0.0),
+    )
+    metrics = evaluate(est, truth, config)
+    assert metrics.true_length_m > 1.0
+    assert metrics.cumulative_error_pct < 10.0
+    assert metrics.max_lateral_error_m < 0.5
+
+    assert summary["frames"] == len(truth)
+    assert summary["distance_m"] == pytest.approx(metrics.estimated_length_m, rel=0.05)
+    assert summary["preset"] == "high" and summary["status"] == "complete"
+    grid = load_passmap_csv(out / "passmap.csv")
+    assert summary["coverage"]["cells_rolled"] == int(np.count_nonzero(grid.counts))
+    assert summary["coverage"]["area_rolled_m2"] == pytest.approx(
+        np.count_nonzero(grid.counts) * grid.cell_size_m**2, rel=1e-3
+    )
+    png = cv2.imread(str(out / "passmap.png"))
+    assert png is not None and png.size > 0
+    # sky/ground rows default to the homography's suggestions
+    from app.core.ground import load_ground
+
+    plane = load_ground(out / "homography.yaml")
+    assert summary["sky_row"] == plane.sky_row and summary["ground_row"] == plane.ground_row
+
+
+def test_track_records_into_archive(demo_clip, tmp_path, capsys):
+    archive = pytest.importorskip("app.core.archive")
+    db = tmp_path / "jobs.sqlite"
+    rc = main(
+        [
+            "track",
+            str(demo_clip),
+            "--out",
+            str(tmp_path / "o"),
+            "--archive",
+            str(db),
+            "--job",
+            "night test",
+            "--max-frames",
+            "20",
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    with archive.Archive.open(db) as arc:
+        job = arc.get_job("night test")
+        assert job.status == "stopped"
+        assert len(arc.load_samples(job)) == 20
+        kinds = [e.kind for e in arc.load_events(job)]
+    assert kinds[0] == "start" and "stop" in kinds
