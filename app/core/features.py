@@ -1,0 +1,303 @@
+"""Corner features of the roller camera: detection per region, tracking, maturity.
+
+The frame is split by two rows into the sky (distant features, used for rotation), a dead zone
+around the horizon (ignored) and the ground (translation). Harris corners
+(`cv2.goodFeaturesToTrack` with the Harris measure, dissertation ch. 2/3) are found per region in
+a coarse grid of cells, each with its share of the region's budget, so that features stay spread
+out instead of piling up on the most textured patch. Each frame the set is only topped up where
+it has gaps: a mask blanks a disc around every live feature.
+
+Tracking is pyramidal Lucas-Kanade (`cv2.calcOpticalFlowPyrLK`) with a forward-backward check:
+a feature survives when tracking it back lands within `fb_threshold_px` of where it started.
+Features that drift into the dead zone, leave the image or change region are dropped.
+
+Maturity follows the dissertation: red when new, yellow after 3 tracked frames, green after 5.
+Only green features are used for motion.
+
+Presets are the dissertation's table 4 (low / medium / high computation effort) plus extra
+tuning fields with defaults; `auto` is handled by the tracker (it adapts the quality level to the
+scene's feature supply).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import cv2
+import numpy as np
+
+REGION_SKY = 0
+REGION_GROUND = 1
+MATURITY_RED = 0
+MATURITY_YELLOW = 1
+MATURITY_GREEN = 2
+YELLOW_AGE = 3
+GREEN_AGE = 5
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Feature and line-detection parameters (dissertation table 4) plus tuning extras."""
+
+    name: str
+    max_corners: int  # total corner budget over sky + ground
+    block_size: int  # Harris block size (px)
+    quality_level: float  # relative to the strongest corner of a cell
+    min_distance: float  # px between corners
+    hough_max_lines: int  # longest line segments kept
+    hough_max_gap: float  # px
+    hough_min_length: float  # px
+    # --- extras (not in the dissertation) ---
+    sky_share: float = 0.3  # share of the budget for the sky while it has features
+    lk_window: int = 0  # Lucas-Kanade window (px, odd); 0 = from the image size
+    lk_levels: int = 0  # pyramid levels above the base; 0 = from the image size
+    fb_threshold_px: float = 0.5  # forward-backward tolerance
+    grid_cols: int = 4  # bucketing cells across
+    grid_rows_ground: int = 3  # bucketing cells down the ground region
+    grid_rows_sky: int = 1
+    gap_radius_px: float = 6.0  # no new corner closer than this to a live one
+    canny_low: float = 30.0
+    canny_high: float = 90.0
+    hough_threshold: int = 15
+
+    def with_overrides(self, overrides: dict) -> Preset:
+        """A copy with some fields replaced (unknown names are an error)."""
+        if not overrides:
+            return self
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            from .errors import SettingsError
+
+            raise SettingsError(
+                f"Unknown tracker override(s): {', '.join(unknown)}. "
+                f"Known names: {', '.join(sorted(known))}."
+            )
+        return replace(self, **overrides)
+
+
+PRESETS: dict[str, Preset] = {
+    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5),
+    "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10),
+    "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
+}
+
+
+@dataclass
+class TrackStep:
+    """Feature pairs of one tracking step (all arrays aligned)."""
+
+    prev_px: np.ndarray  # (N,2) float32 raw px in the previous frame
+    cur_px: np.ndarray  # (N,2) float32 raw px in this frame
+    age: np.ndarray  # (N,) int32 tracked frames (after this step)
+    region: np.ndarray  # (N,) uint8
+
+
+def maturity_of(age: np.ndarray) -> np.ndarray:
+    """0 red, 1 yellow, 2 green from the number of tracked frames."""
+    return (age >= YELLOW_AGE).astype(np.uint8) + (age >= GREEN_AGE).astype(np.uint8)
+
+
+class FeatureTracker:
+    """Keeps the live feature set of one video: detect, track, age, drop."""
+
+    def __init__(self, width: int, height: int, sky_row: int, ground_row: int, preset: Preset):
+        self.width = int(width)
+        self.height = int(height)
+        self.sky_row = int(np.clip(sky_row, 0, height))
+        self.ground_row = int(np.clip(max(ground_row, self.sky_row), 0, height))
+        self.preset = preset
+        self.quality_scale = 1.0  # set by the tracker's auto mode
+        self.pts = np.zeros((0, 2), np.float32)
+        self.age = np.zeros(0, np.int32)
+        self.region = np.zeros(0, np.uint8)
+        self._prev_pyr: np.ndarray | None = None
+        self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
+        self._cells = self._make_cells()
+        self._cell_lut: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ setup
+    @property
+    def lk_window(self) -> int:
+        if self.preset.lk_window > 0:
+            return int(self.preset.lk_window) | 1
+        return int(9 * max(1.0, (self.width / 320.0) ** 0.5)) | 1
+
+    @property
+    def lk_levels(self) -> int:
+        if self.preset.lk_levels > 0:
+            return int(self.preset.lk_levels)
+        return 2 + int(round(np.log2(max(1.0, self.width / 320.0))))
+
+    def set_preset(self, preset: Preset) -> None:
+        self.preset = preset
+        self._cells = self._make_cells()
+        self._cell_lut = None
+
+    def _make_cells(self) -> list[tuple[int, int, int, int, int, int]]:
+        """Grid cells (region, x0, y0, x1, y1, index) over sky and ground."""
+        p = self.preset
+        cells = []
+        for region, y0, y1, rows in (
+            (REGION_SKY, 0, self.sky_row, p.grid_rows_sky),
+            (REGION_GROUND, self.ground_row, self.height, p.grid_rows_ground),
+        ):
+            if y1 - y0 < 8:
+                continue
+            ys = np.linspace(y0, y1, rows + 1).round().astype(int)
+            xs = np.linspace(0, self.width, p.grid_cols + 1).round().astype(int)
+            for r in range(rows):
+                for c in range(p.grid_cols):
+                    cells.append((region, xs[c], ys[r], xs[c + 1], ys[r + 1], len(cells)))
+        return cells
+
+    def reset(self) -> None:
+        """Forget all features (after a bad frame)."""
+        self.pts = np.zeros((0, 2), np.float32)
+        self.age = np.zeros(0, np.int32)
+        self.region = np.zeros(0, np.uint8)
+        self._prev_pyr = None
+
+    def budgets(self) -> tuple[int, int]:
+        """(sky, ground) corner budgets; an empty sky hands its share to the ground."""
+        p = self.preset
+        if self.sky_row < 8:
+            return 0, p.max_corners
+        sky = int(round(p.max_corners * p.sky_share))
+        if self._sky_supply is not None and self._sky_supply < sky:
+            # Keep probing the sky with a few corners; the rest goes to the ground.
+            sky = max(min(sky, 4), min(sky, self._sky_supply + 4))
+        return sky, p.max_corners - sky
+
+    # ------------------------------------------------------------------ per frame
+    def step(self, grey: np.ndarray) -> TrackStep:
+        """Track the live features into `grey`, then top up; returns the tracked pairs."""
+        p = self.preset
+        pyr = grey  # (the Python binding cannot take a pre-built pyramid)
+        step = TrackStep(
+            np.zeros((0, 2), np.float32),
+            np.zeros((0, 2), np.float32),
+            np.zeros(0, np.int32),
+            np.zeros(0, np.uint8),
+        )
+        if self._prev_pyr is not None and len(self.pts):
+            p0 = self.pts.reshape(-1, 1, 2)
+            win = (self.lk_window, self.lk_window)
+            crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+            p1, st1, _ = cv2.calcOpticalFlowPyrLK(
+                self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=self.lk_levels, criteria=crit
+            )
+            # Backward check started at the original position: cheap (no coarse levels) and
+            # it still fails when the patch at p1 does not match the one at p0.
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+                pyr,
+                self._prev_pyr,
+                p1,
+                p0.copy(),
+                winSize=win,
+                maxLevel=1,
+                criteria=crit,
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            )
+            p1 = p1.reshape(-1, 2)
+            fb = np.abs(p0b.reshape(-1, 2) - self.pts).max(axis=1)
+            ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < p.fb_threshold_px)
+            u, v = p1[:, 0], p1[:, 1]
+            ok &= (u >= 1) & (u <= self.width - 2) & (v >= 1) & (v <= self.height - 2)
+            in_sky = v < self.sky_row
+            in_ground = v >= self.ground_row
+            ok &= np.where(self.region == REGION_SKY, in_sky, in_ground)
+            step = TrackStep(
+                self.pts[ok], p1[ok].astype(np.float32), self.age[ok] + 1, self.region[ok]
+            )
+            self.pts, self.age, self.region = step.cur_px, step.age, step.region
+        self._prev_pyr = pyr
+        self._detect(grey)
+        return step
+
+    def _detect(self, grey: np.ndarray) -> None:
+        """Top up each grid cell that has fewer corners than its budget."""
+        p = self.preset
+        sky_budget, ground_budget = self.budgets()
+        n_cells = {REGION_SKY: 0, REGION_GROUND: 0}
+        for cell in self._cells:
+            n_cells[cell[0]] += 1
+        per_cell = {
+            REGION_SKY: sky_budget / max(n_cells[REGION_SKY], 1),
+            REGION_GROUND: ground_budget / max(n_cells[REGION_GROUND], 1),
+        }
+        counts = self._cell_counts()
+        todo = []
+        for cell in self._cells:
+            want = per_cell[cell[0]]
+            have = counts[cell[5]]
+            # Top up when the cell has lost a real share of its budget (saves detector calls).
+            if want - have >= max(1.0, 0.25 * want):
+                todo.append((cell, int(np.ceil(want - have))))
+        if not todo:
+            return
+        mask = self._gap_mask()
+        new_pts, new_region = [], []
+        sky_found = 0
+        sky_tried = False
+        quality = float(np.clip(p.quality_level * self.quality_scale, 1e-5, 0.5))
+        for (region, x0, y0, x1, y1, _), n in todo:
+            found = cv2.goodFeaturesToTrack(
+                grey[y0:y1, x0:x1],
+                maxCorners=n,
+                qualityLevel=quality,
+                minDistance=max(p.min_distance, 1.0),
+                mask=mask[y0:y1, x0:x1],
+                blockSize=p.block_size,
+                useHarrisDetector=True,
+                k=0.04,
+            )
+            if region == REGION_SKY:
+                sky_tried = True
+            if found is None:
+                continue
+            found = found.reshape(-1, 2)
+            found += (x0, y0)
+            new_pts.append(found)
+            new_region.append(np.full(len(found), region, np.uint8))
+            if region == REGION_SKY:
+                sky_found += len(found)
+        if sky_tried:
+            n_sky_live = int(np.count_nonzero(self.region == REGION_SKY))
+            self._sky_supply = n_sky_live + sky_found
+        if new_pts:
+            pts = np.concatenate(new_pts).astype(np.float32)
+            reg = np.concatenate(new_region)
+            self.pts = np.concatenate([self.pts, pts])
+            self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
+            self.region = np.concatenate([self.region, reg])
+
+    def _cell_counts(self) -> np.ndarray:
+        n = len(self._cells)
+        if not len(self.pts):
+            return np.zeros(n, np.int64)
+        if self._cell_lut is None:
+            lut = np.full((self.height, self.width), n, np.int32)
+            for _, x0, y0, x1, y1, idx in self._cells:
+                lut[y0:y1, x0:x1] = idx
+            self._cell_lut = lut
+        iu = np.clip(self.pts[:, 0].astype(np.int32), 0, self.width - 1)
+        iv = np.clip(self.pts[:, 1].astype(np.int32), 0, self.height - 1)
+        return np.bincount(self._cell_lut[iv, iu], minlength=n + 1)[:n]
+
+    def _gap_mask(self) -> np.ndarray:
+        """255 where a new corner may go: away from live features."""
+        mask = np.full((self.height, self.width), 255, np.uint8)
+        if len(self.pts):
+            iu = np.clip(self.pts[:, 0].round().astype(int), 0, self.width - 1)
+            iv = np.clip(self.pts[:, 1].round().astype(int), 0, self.height - 1)
+            mask[iv, iu] = 0
+            r = int(max(self.preset.gap_radius_px, self.preset.min_distance))
+            mask = cv2.erode(
+                mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            )
+        return mask
+
+    # ------------------------------------------------------------------ views
+    def maturity(self) -> np.ndarray:
+        return maturity_of(self.age)

@@ -1,0 +1,284 @@
+"""Heading of the roller: from distant (sky) features, from the mat edges, fused.
+
+* **Sky features** (dissertation eq. 27): a distant feature's azimuth changes by the roller's
+  change of heading; translation barely moves it. Azimuths are taken in the level ground frame
+  (see `vo_geometry`), positive to the right, so turning left (heading +) moves every distant
+  azimuth by +dheading. Forward motion makes features off the axis drift outwards by about
+  (dy / r) sin(az) cos(az); a robust fit of dheading + c sin(2 az) removes that bias when the
+  sky has features on both sides.
+* **Mat edges** (dissertation eq. 28-30, done better): Canny + probabilistic Hough in the ground
+  region give line segments. Mapped to the top-down (ground) view, a mat edge is a straight line
+  along the set-up's forward axis (the homography's rectangle lies on the two edges, so in the
+  set-up frame the edges are the lines x = -d1 and x = W - d1). In the camera's ground frame the
+  edge's direction is (sin heading, cos heading) and its perpendicular offset is
+  edge_x - camera_x: one visible edge gives the absolute heading and the absolute lateral
+  position. That stops heading drift while an edge is in view.
+* **Fusion**: the per-frame relative rotations (sky features, the rigid fit of the ground
+  features, edge angle changes) go into one pool; its weighted median is the frame's rotation
+  (the dissertation's pooled median, with weights so that one noisy edge cannot outvote sixty
+  sky features). The absolute edge measurements then pull heading and lateral position towards
+  the mat in a complementary filter, with a small gain, so the edge's pixel noise is averaged
+  over many frames and never jumps the pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .features import Preset
+from .vo_geometry import ViewGeometry
+
+
+# ============================================================================ pooling
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The weighted median (NaN for an empty pool)."""
+    values = np.asarray(values, np.float64)
+    weights = np.asarray(weights, np.float64)
+    if not len(values):
+        return float("nan")
+    order = np.argsort(values)
+    cw = np.cumsum(weights[order])
+    k = int(np.searchsorted(cw, 0.5 * cw[-1]))
+    return float(values[order][min(k, len(values) - 1)])
+
+
+# ============================================================================ sky
+@dataclass
+class SkyRotation:
+    dheading_rad: float  # NaN when not measurable
+    per_feature_rad: np.ndarray  # debiased azimuth changes (for the pool)
+    sigma_rad: float  # standard error of dheading
+    dpitch_rad: float  # common change of elevation (camera pitching up = +)
+    droll_rad: float  # roll change estimate
+    n: int
+
+
+def sky_rotation(
+    az0: np.ndarray, el0: np.ndarray, az1: np.ndarray, el1: np.ndarray, min_features: int = 4
+) -> SkyRotation:
+    """Rotation of the camera between two frames from distant features' level-frame angles."""
+    n = len(az0)
+    nan = float("nan")
+    if n < min_features:
+        return SkyRotation(nan, np.zeros(0), nan, nan, nan, n)
+    daz = az1 - az0
+    med = float(np.median(daz))
+    mad = float(np.median(np.abs(daz - med))) + 1e-6
+    keep = np.abs(daz - med) < 4.0 * 1.4826 * mad + 2e-4
+    daz_k, az_k = daz[keep], az0[keep]
+    # Forward-motion parallax: outward drift ~ sin(2 az). Fit it when both sides are covered.
+    s = np.sin(2.0 * az_k)
+    per = daz_k
+    if len(daz_k) >= 8 and (s > 0.05).sum() >= 3 and (s < -0.05).sum() >= 3:
+        a = np.column_stack([np.ones_like(s), s])
+        coef, *_ = np.linalg.lstsq(a, daz_k, rcond=None)
+        per = daz_k - coef[1] * s
+    dh = float(np.median(per))
+    spread = float(np.median(np.abs(per - dh))) * 1.4826 + 1e-5
+    sigma = 1.2533 * spread / math.sqrt(len(per))
+    # Pitch / roll jitter: common elevation change; roll shows as elevation change growing with
+    # azimuth (rotation about the optical axis lifts one side and drops the other).
+    del_ = (el1 - el0)[keep]
+    dpitch = float(np.median(del_))
+    droll = nan
+    if len(az_k) >= 6 and np.ptp(az_k) > 0.1:
+        a = np.column_stack([np.ones_like(az_k), az_k])
+        coef, *_ = np.linalg.lstsq(a, del_, rcond=None)
+        dpitch = float(coef[0])
+        droll = float(-coef[1])
+    return SkyRotation(dh, per, sigma, dpitch, droll, int(len(per)))
+
+
+# ============================================================================ edges
+def edge_band_mask(
+    geometry: ViewGeometry,
+    ground_h: np.ndarray,
+    ground_row: int,
+    reference_edges_x: list[float],
+    heading_rad: float,
+    x_m: float,
+    band_m: float,
+) -> np.ndarray | None:
+    """Mask (ground rows only) of where the known mat edges should appear, +-band_m.
+
+    Searching only there keeps the Hough transform cheap and keeps pavement joints and
+    texture from posing as mat edges. None when no edge can be in view."""
+    cam = geometry.camera
+    w, h = cam.image_width, cam.image_height
+    if h - ground_row < 8 or not reference_edges_x:
+        return None
+    probe = geometry.to_ground(
+        geometry.undistort(np.array([[w / 2.0, h - 1.0], [w / 2.0, float(ground_row)]])), ground_h
+    )
+    if not np.all(np.isfinite(probe)):
+        return None
+    y_near = max(0.3, float(probe[0, 1]) - 2.0)
+    y_far = min(60.0, float(probe[1, 1]) + 2.0)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    if c < 0.5:
+        return None
+    hinv = np.linalg.inv(ground_h)
+    ys = np.linspace(y_near, y_far, 4)
+    mask = np.zeros((h - ground_row, w), np.uint8)
+    drawn = False
+    for ref in reference_edges_x:
+        off = ref - x_m
+        left = np.column_stack([(off - band_m + ys * s) / c, ys])
+        right = np.column_stack([(off + band_m + ys * s) / c, ys])
+        poly = np.concatenate([left, right[::-1]])
+        img = geometry.apply(hinv, poly)
+        if not np.all(np.isfinite(img)):
+            continue
+        if cam.has_distortion:
+            img = cam.distort_points(img)
+        img[:, 1] -= ground_row
+        if img[:, 0].max() < 0 or img[:, 0].min() > w:
+            continue
+        pts = np.clip(img, -4 * w, 4 * w).round().astype(np.int32)
+        cv2.fillPoly(mask, [pts], 255)
+        drawn = True
+    return mask if drawn else None
+
+
+def detect_edge_segments(
+    grey: np.ndarray, ground_row: int, preset: Preset, band_mask: np.ndarray | None = None
+) -> np.ndarray:
+    """Probabilistic-Hough line segments (M,4 raw px x1,y1,x2,y2) in the ground region.
+
+    Nearly horizontal segments (roller marks, joints across the lane) are dropped; of the rest
+    the longest `hough_max_lines` are kept (OpenCV returns them in no useful order). With a
+    band mask only edge pixels inside it count."""
+    h = grey.shape[0]
+    if h - ground_row < 8:
+        return np.zeros((0, 4), np.float32)
+    roi = grey[ground_row:, :]
+    edges = cv2.Canny(roi, preset.canny_low, preset.canny_high, L2gradient=False)
+    if band_mask is not None:
+        edges = cv2.bitwise_and(edges, band_mask)
+    lines = cv2.HoughLinesP(
+        edges,
+        1.0,
+        math.pi / 180.0,
+        preset.hough_threshold,
+        minLineLength=preset.hough_min_length,
+        maxLineGap=preset.hough_max_gap,
+    )
+    if lines is None:
+        return np.zeros((0, 4), np.float32)
+    seg = lines.reshape(-1, 4).astype(np.float32)
+    seg[:, 1] += ground_row
+    seg[:, 3] += ground_row
+    dx = seg[:, 2] - seg[:, 0]
+    dy = seg[:, 3] - seg[:, 1]
+    steep = np.abs(dy) > 0.25 * np.abs(dx)
+    seg = seg[steep]
+    length = np.hypot(dx[steep], dy[steep])
+    order = np.argsort(-length)[: preset.hough_max_lines]
+    return seg[order]
+
+
+@dataclass
+class EdgeFix:
+    """Absolute measurement from one mat edge."""
+
+    edge_x_m: float  # the reference edge's x in the set-up frame
+    heading_rad: float  # measured heading
+    camera_x_m: float  # measured lateral position of the camera foot point
+    length_m: float  # ground length the measurement spans
+    n_segments: int
+    residual_m: float
+
+
+def measure_edges(
+    segments_raw: np.ndarray,
+    geometry: ViewGeometry,
+    ground_h: np.ndarray,
+    heading_pred_rad: float,
+    x_pred_m: float,
+    reference_edges_x: list[float],
+    max_range_m: float = 25.0,
+    gate_m: float = 0.35,
+    gate_rad: float = math.radians(4.0),
+) -> list[EdgeFix]:
+    """Match segments to the known mat edges in the top-down view; one fix per seen edge."""
+    if not len(segments_raw) or not reference_edges_x:
+        return []
+    ends = geometry.undistort(segments_raw.reshape(-1, 2))
+    g = geometry.to_ground(ends, ground_h).reshape(-1, 2, 2)
+    ok = np.all(np.isfinite(g), axis=(1, 2)) & np.all(
+        (g[:, :, 1] > 0.5) & (g[:, :, 1] < max_range_m), axis=1
+    )
+    g = g[ok]
+    if not len(g):
+        return []
+    p, q = g[:, 0], g[:, 1]
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    # orient along +y, angle from the forward axis (= heading for an edge along world y)
+    d = np.where((d[:, 1] < 0)[:, None], -d, d)
+    ang = np.arctan2(d[:, 0], d[:, 1])
+    mid = 0.5 * (p + q)
+    # signed perpendicular offset of each segment's line from the camera foot point; for a
+    # line along world y this is its world x minus the camera's x
+    offset = mid[:, 0] * np.cos(ang) - mid[:, 1] * np.sin(ang)
+    seg_world_x = x_pred_m + offset
+    fixes = []
+    for ref in reference_edges_x:
+        sel = (np.abs(seg_world_x - ref) < gate_m) & (np.abs(ang - heading_pred_rad) < gate_rad)
+        sel &= length > 0.3
+        if np.count_nonzero(sel) == 0:
+            continue
+        pts = np.concatenate([p[sel], q[sel], mid[sel]])
+        w = np.concatenate([length[sel]] * 3)
+        # weighted least squares x = a + b y (the edge is near the forward axis)
+        ys, xs = pts[:, 1], pts[:, 0]
+        wy = w * (1.0 / (1.0 + (ys / 10.0) ** 2))  # far points are less precise
+        sw = wy.sum()
+        my, mx = (wy * ys).sum() / sw, (wy * xs).sum() / sw
+        syy = (wy * (ys - my) ** 2).sum()
+        if syy < 0.25 * sw:  # spans less than ~0.5 m along the road: angle too uncertain
+            continue
+        b = (wy * (ys - my) * (xs - mx)).sum() / syy
+        a = mx - b * my
+        res = float(np.sqrt((wy * (xs - (a + b * ys)) ** 2).sum() / sw))
+        heading = math.atan(b)
+        offset_m = a * math.cos(heading)
+        span = float(np.ptp(ys))
+        fixes.append(EdgeFix(ref, heading, ref - offset_m, span, int(np.count_nonzero(sel)), res))
+    return fixes
+
+
+# ============================================================================ fusion
+class PoseFilter:
+    """Complementary filter of heading and lateral position against absolute edge fixes."""
+
+    def __init__(self, heading_gain: float = 0.05, lateral_gain: float = 0.05):
+        self.heading_gain = heading_gain
+        self.lateral_gain = lateral_gain
+
+    def correction(
+        self, heading_rad: float, x_m: float, fixes: list[EdgeFix], moving: bool
+    ) -> tuple[float, float]:
+        """(dheading, dx) to add to the predicted pose."""
+        if not fixes:
+            return 0.0, 0.0
+        w = np.array([min(f.length_m, 10.0) / (1.0 + 20.0 * f.residual_m) for f in fixes])
+        hs = np.array([f.heading_rad for f in fixes])
+        xs = np.array([f.camera_x_m for f in fixes])
+        h_meas = float((w * hs).sum() / w.sum())
+        x_meas = float((w * xs).sum() / w.sum())
+        q = min(1.0, float(w.sum()) / 8.0)
+        dh = self.heading_gain * q * _wrap(h_meas - heading_rad)
+        dx = self.lateral_gain * q * (x_meas - x_m) if moving else 0.0
+        # never let one frame's correction be large
+        dh = float(np.clip(dh, -math.radians(0.1), math.radians(0.1)))
+        dx = float(np.clip(dx, -0.01, 0.01))
+        return dh, dx
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

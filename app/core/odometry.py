@@ -1,0 +1,130 @@
+"""Per-frame ground motion of the camera and the pose it integrates to.
+
+Green ground features of the previous and the current frame are mapped to the ground plane
+with the set-up's homography (undistort, then H; with vibration, a de-jitter rotation first).
+Both sets are in the camera's own ground frame (x right, y forward of the camera foot point).
+A static road point seen at p_prev and p_cur satisfies p_prev = R(dh) p_cur + d, where d is the
+camera's displacement in the previous camera frame and dh its change of heading (positive to
+the left). The fit is robust (median start, residuals scaled by each point's metres-per-pixel,
+outliers such as moving objects dropped, weighted rigid least squares on the rest); the
+translation is then taken again for the pooled rotation (DESIGN.md step 6: de-rotate, then a
+robust mean of the shifts).
+
+Integration (DESIGN.md step 7): the world pose of the camera foot point is
+C_t = C_{t-1} + R(heading_{t-1}) d_t, heading_t = heading_{t-1} + dh_t, with R(a) the
+counter-clockwise rotation. Reversing gives a negative forward shift and keeps the heading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def rigid_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[float, np.ndarray]:
+    """Weighted least-squares dst ~ R(a) src + t (2-D Procrustes); returns (a, t)."""
+    sw = w.sum()
+    ms = (w[:, None] * src).sum(0) / sw
+    md = (w[:, None] * dst).sum(0) / sw
+    s = src - ms
+    d = dst - md
+    sxx = (w * (s[:, 0] * d[:, 0] + s[:, 1] * d[:, 1])).sum()
+    sxy = (w * (s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0])).sum()
+    a = math.atan2(sxy, sxx)
+    t = md - rot(a) @ ms
+    return a, t
+
+
+@dataclass
+class GroundMotion:
+    dheading_rad: float  # from the rigid fit (NaN when not measurable)
+    sigma_heading_rad: float
+    shift_m: np.ndarray  # (2,) displacement for dheading_rad
+    inliers: np.ndarray  # bool mask over the input pairs
+    n_inliers: int
+    residual_px: float  # RMS residual of the inliers in pixels (scaled)
+
+
+def ground_motion(
+    p_prev: np.ndarray,
+    p_cur: np.ndarray,
+    px_scale_m: np.ndarray,
+    prior_dheading: float = 0.0,
+    min_pairs: int = 3,
+    inlier_px: float = 1.0,
+) -> GroundMotion:
+    """Robust rigid motion between matched ground points (metres, camera ground frame).
+
+    `px_scale_m` is each point's ground size of one pixel: residuals are judged in pixels, so
+    distant points (coarse) and near ones (fine) get fair thresholds and weights."""
+    n = len(p_prev)
+    nan = float("nan")
+    if n < min_pairs:
+        return GroundMotion(nan, nan, np.zeros(2), np.zeros(n, bool), 0, nan)
+    w = 1.0 / np.maximum(px_scale_m, 1e-4) ** 2
+    r0 = rot(prior_dheading)
+    shifts = p_prev - p_cur @ r0.T
+    t = np.median(shifts, axis=0)
+    a = prior_dheading
+    inl = np.ones(n, bool)
+    for it in range(3):
+        res = np.hypot(*(p_prev - p_cur @ rot(a).T - t).T) / px_scale_m
+        if it == 0:
+            mad = float(np.median(res)) * 1.4826
+            thr = max(inlier_px, 3.0 * mad)
+        else:
+            thr = max(inlier_px * 0.6, 3.0 * float(np.sqrt(np.mean(res[inl] ** 2))))
+        inl = res < thr
+        if np.count_nonzero(inl) < min_pairs:
+            return GroundMotion(nan, nan, t, inl, int(np.count_nonzero(inl)), nan)
+        a, t = rigid_fit(p_cur[inl], p_prev[inl], w[inl])
+    res = np.hypot(*(p_prev - p_cur @ rot(a).T - t).T) / px_scale_m
+    rms = float(np.sqrt(np.mean(res[inl] ** 2)))
+    # standard error of the angle: residual noise over the spread of the points
+    src = p_cur[inl]
+    ws = w[inl]
+    ms = (ws[:, None] * src).sum(0) / ws.sum()
+    spread2 = float((ws * ((src - ms) ** 2).sum(1)).sum() / ws.sum())
+    noise_m = max(rms, 0.05) * float(np.sqrt(np.sum(ws * px_scale_m[inl] ** 2) / ws.sum()))
+    sigma = noise_m / math.sqrt(max(spread2, 1e-6) * max(np.count_nonzero(inl) - 2, 1))
+    return GroundMotion(a, sigma, t, inl, int(np.count_nonzero(inl)), rms)
+
+
+def shift_for_rotation(
+    p_prev: np.ndarray, p_cur: np.ndarray, px_scale_m: np.ndarray, inliers: np.ndarray, a: float
+) -> np.ndarray:
+    """Camera displacement d for a given rotation: weighted mean of p_prev - R(a) p_cur."""
+    if not np.any(inliers):
+        return np.zeros(2)
+    w = 1.0 / np.maximum(px_scale_m[inliers], 1e-4) ** 2
+    s = p_prev[inliers] - p_cur[inliers] @ rot(a).T
+    return (w[:, None] * s).sum(0) / w.sum()
+
+
+class PoseIntegrator:
+    """World pose of the camera foot point (set-up frame)."""
+
+    def __init__(self) -> None:
+        self.x = 0.0
+        self.y = 0.0
+        self.heading = 0.0  # radians, + = left
+
+    def apply(self, shift_cam: np.ndarray, dheading: float) -> tuple[float, float]:
+        """Move by `shift_cam` (previous camera frame) and turn; returns the world (dx, dy)."""
+        dw = rot(self.heading) @ np.asarray(shift_cam, np.float64)
+        self.x += float(dw[0])
+        self.y += float(dw[1])
+        self.heading += dheading
+        return float(dw[0]), float(dw[1])
+
+    def nudge(self, dheading: float, dx: float) -> None:
+        """Absolute corrections (from the mat edges)."""
+        self.heading += dheading
+        self.x += dx

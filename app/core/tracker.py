@@ -1,0 +1,473 @@
+"""The tracking engine: one camera frame in, one pose out (monocular visual odometry).
+
+Per frame (DESIGN.md, the method; the modules named here hold the formulas):
+
+1. Check the frame: black, featureless or frozen (identical to the last) frames are flagged
+   low-confidence and add no motion.
+2. Track and top up the Harris features of the sky and ground regions (`features`).
+3. Vibration: distant features shift together when the camera pitches or rolls on its mount;
+   their common elevation change is accumulated (leaking back to the mount's rest position)
+   and removed from the ground points before they are projected (`vo_geometry`).
+4. Rotation: the pooled weighted median of the sky features' azimuth changes, the ground
+   features' rigid fit and the mat edges' angle changes (`heading`).
+5. Translation: the green ground features' shift on the ground plane for that rotation, robust
+   to moving objects (`odometry`). Near-zero motion snaps to zero (standing still adds no
+   drift); an implausible step (a sudden jump) is held at zero and flagged.
+6. Integration and the absolute mat-edge fix of heading and lateral position (`heading`).
+
+`Tracker.process` is the only entry point; the GUI, the CLI and the tests call it per frame.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .camera import CameraModel
+from .errors import RollerPathError
+from .features import (
+    GREEN_AGE,
+    PRESETS,
+    REGION_GROUND,
+    REGION_SKY,
+    FeatureTracker,
+    Preset,
+    maturity_of,
+)
+from .heading import (
+    EdgeFix,
+    PoseFilter,
+    detect_edge_segments,
+    edge_band_mask,
+    measure_edges,
+    sky_rotation,
+    weighted_median,
+)
+from .odometry import PoseIntegrator, ground_motion, shift_for_rotation
+
+DEFAULT_FPS = 15.0
+MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
+MAX_TURN_DEG_S = 45.0
+STANDSTILL_PX = 0.06  # median image flow below this = standing still
+STANDSTILL_M = 0.002
+
+
+class TrackerError(RollerPathError):
+    """The tracker cannot work with these inputs; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    preset: str = "auto"
+    sky_row: int | None = None
+    ground_row: int | None = None
+    overrides: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    index: int
+    time_s: float
+    x_m: float
+    y_m: float
+    heading_deg: float
+    dx_m: float
+    dy_m: float
+    dheading_deg: float
+    speed_m_s: float
+    distance_m: float
+    points: np.ndarray
+    region: np.ndarray
+    maturity: np.ndarray
+    edge_lines: np.ndarray
+    heading_pool_deg: np.ndarray
+    n_features: int
+    n_green_sky: int
+    n_green_ground: int
+    confidence: float
+    low_confidence: bool
+    status: str
+    processing_ms: float
+    sky_row: int
+    ground_row: int
+    preset: str
+    frame: np.ndarray | None = None
+
+
+def preset_for(name_or_preset: str | Preset) -> tuple[str, Preset]:
+    """(name, base parameters) for a preset name or object; `auto` starts from `high`."""
+    if isinstance(name_or_preset, Preset):
+        return name_or_preset.name, name_or_preset
+    name = str(name_or_preset).strip().lower()
+    if name == "auto":
+        return "auto", PRESETS["high"]
+    if name not in PRESETS:
+        raise TrackerError(
+            f"Unknown preset {name_or_preset!r}; choose one of auto, {', '.join(PRESETS)}."
+        )
+    return name, PRESETS[name]
+
+
+class Tracker:
+    """Monocular visual odometry of the roller camera; call `process` once per frame."""
+
+    def __init__(self, camera: CameraModel, ground, config: TrackerConfig | None = None):
+        config = config or TrackerConfig()
+        from .vo_geometry import ViewGeometry
+
+        self.camera = camera
+        self.ground = ground
+        self.config = config
+        w, h = camera.image_width, camera.image_height
+        if (getattr(ground, "image_width", w), getattr(ground, "image_height", h)) != (w, h):
+            raise TrackerError(
+                f"The ground plane was set up on {ground.image_width}x{ground.image_height} "
+                f"images but the calibration is for {w}x{h}. Use matching files."
+            )
+        self.width, self.height = w, h
+        self.geometry = ViewGeometry(camera, ground.homography)
+        sky = config.sky_row if config.sky_row is not None else ground.sky_row
+        gr = config.ground_row if config.ground_row is not None else ground.ground_row
+        sky = int(np.clip(sky, 0, h))
+        gr = int(np.clip(gr, sky, h))
+        self.sky_row, self.ground_row = sky, gr
+        self._preset_name, base = preset_for(config.preset)
+        self._preset = base.with_overrides(dict(config.overrides))
+        self.features = FeatureTracker(w, h, sky, gr, self._preset)
+        self.pose = PoseIntegrator()
+        self.filter = PoseFilter()
+        inputs = getattr(ground, "inputs", {}) or {}
+        self.reference_edges: list[float] = []
+        try:
+            lane = float(inputs["lane_width_m"])
+            d1 = float(inputs["d1_m"])
+            if math.isfinite(lane) and math.isfinite(d1) and lane > 0:
+                self.reference_edges = [-d1, lane - d1]
+        except (KeyError, TypeError, ValueError):
+            pass
+        self._index = 0
+        self._last_time: float | None = None
+        self._prev_small: np.ndarray | None = None
+        self._distance = 0.0
+        self._pitch = 0.0  # estimated jitter of the camera (rad), relative to the set-up
+        self._roll = 0.0
+        self._prev_pitch = 0.0
+        self._prev_roll = 0.0
+        self._last_speed = 0.0
+        self._bad_run = 0
+        self._frames_without_fix = 0
+
+    # ------------------------------------------------------------------ presets
+    @property
+    def preset(self) -> Preset:
+        return self._preset
+
+    @property
+    def preset_name(self) -> str:
+        return self._preset_name
+
+    def set_preset(self, name_or_preset: str | Preset) -> None:
+        self._preset_name, base = preset_for(name_or_preset)
+        self._preset = base.with_overrides(dict(self.config.overrides))
+        self.features.set_preset(self._preset)
+        self.features.quality_scale = 1.0
+
+    # ------------------------------------------------------------------ per frame
+    def process(self, image: np.ndarray, time_s: float | None = None) -> FrameResult:
+        t_start = time.perf_counter()
+        grey = self._grey(image)
+        index = self._index
+        self._index += 1
+        if time_s is None:
+            time_s = index / DEFAULT_FPS
+        time_s = float(time_s)
+        dt = 1.0 / DEFAULT_FPS
+        if self._last_time is not None and time_s > self._last_time:
+            dt = time_s - self._last_time
+        self._last_time = time_s
+
+        status = self._frame_status(grey)
+        if status != "ok":
+            self._bad_run += 1
+            if status != "frozen":
+                self.features.reset()
+            return self._result(index, time_s, grey, t_start, (0.0, 0.0, 0.0), 0.0, status, 0.0)
+
+        step = self.features.step(grey)
+        self._auto_adapt()
+        green = step.age >= GREEN_AGE
+        sky = green & (step.region == REGION_SKY)
+        gnd = green & (step.region == REGION_GROUND)
+        warming = False
+        # Until enough features have matured (start, after a bad frame), younger ones stand in
+        # rather than losing the motion of those frames; the result says so.
+        if np.count_nonzero(gnd) < 8:
+            gnd = step.region == REGION_GROUND
+            warming = True
+        if np.count_nonzero(sky) < 4:
+            sky = step.region == REGION_SKY
+        geo = self.geometry
+        pool_vals: list[np.ndarray] = []
+        pool_w: list[np.ndarray] = []
+
+        # --- sky: rotation and jitter
+        n_sky = int(np.count_nonzero(sky))
+        rot_sky = None
+        if n_sky >= 4:
+            s0 = geo.undistort(step.prev_px[sky])
+            s1 = geo.undistort(step.cur_px[sky])
+            az0, el0 = geo.azimuth_elevation(s0)
+            az1, el1 = geo.azimuth_elevation(s1)
+            rot_sky = sky_rotation(az0, el0, az1, el1)
+            if math.isfinite(rot_sky.dheading_rad):
+                pool_vals.append(rot_sky.per_feature_rad)
+                pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
+        self._update_jitter(rot_sky)
+
+        # --- ground: rigid motion
+        n_gnd = int(np.count_nonzero(gnd))
+        motion = None
+        g0 = g1 = scale = None
+        flow_px = 0.0
+        if n_gnd >= 3:
+            u0 = geo.undistort(step.prev_px[gnd])
+            u1 = geo.undistort(step.cur_px[gnd])
+            h0 = geo.jitter_homography(self._prev_pitch, self._prev_roll)
+            h1 = geo.jitter_homography(self._pitch, self._roll)
+            g0 = geo.to_ground(u0, h0)
+            g1 = geo.to_ground(u1, h1)
+            ok = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)
+            g0, g1 = g0[ok], g1[ok]
+            # ground size of one pixel at each point (along the road dominates)
+            y = np.maximum(g1[:, 1], 0.1)
+            h2 = geo.height_m**2
+            scale = (y * y + h2) / (geo.fy * geo.height_m)
+            flow = step.cur_px[gnd][ok] - step.prev_px[gnd][ok]
+            if len(flow):
+                flow_px = float(np.median(np.hypot(flow[:, 0], flow[:, 1])))
+            prior = rot_sky.dheading_rad if rot_sky and math.isfinite(rot_sky.dheading_rad) else 0.0
+            motion = ground_motion(g0, g1, scale, prior)
+            if math.isfinite(motion.dheading_rad):
+                # weight: as many sky features as the ground fit is worth in precision
+                sky_sigma = (
+                    rot_sky.sigma_rad * math.sqrt(max(rot_sky.n, 1))
+                    if rot_sky and math.isfinite(rot_sky.sigma_rad)
+                    else 1e-4
+                )
+                wgt = (sky_sigma / max(motion.sigma_heading_rad, 1e-7)) ** 2
+                pool_vals.append(np.array([motion.dheading_rad]))
+                pool_w.append(np.array([min(max(wgt, 0.5), 1e4)]))
+
+        # --- mat edges: searched in a band around where the known edges should be
+        h1 = geo.jitter_homography(self._pitch, self._roll)
+        fixes: list[EdgeFix] = []
+        if self.reference_edges:
+            band = min(0.35 + 0.05 * self._frames_without_fix * dt, 1.5)
+            mask = edge_band_mask(
+                geo,
+                h1,
+                self.ground_row,
+                self.reference_edges,
+                self.pose.heading,
+                self.pose.x,
+                band,
+            )
+            segments = (
+                detect_edge_segments(grey, self.ground_row, self._preset, mask)
+                if mask is not None
+                else np.zeros((0, 4), np.float32)
+            )
+            if len(segments):
+                fixes = measure_edges(
+                    segments,
+                    geo,
+                    h1,
+                    self.pose.heading,
+                    self.pose.x,
+                    self.reference_edges,
+                    gate_m=band,
+                )
+        else:
+            segments = detect_edge_segments(grey, self.ground_row, self._preset)
+        self._frames_without_fix = 0 if fixes else self._frames_without_fix + 1
+
+        # --- pooled rotation
+        if pool_vals:
+            vals = np.concatenate(pool_vals)
+            wts = np.concatenate(pool_w)
+            dh = weighted_median(vals, wts)
+        else:
+            vals = np.zeros(0)
+            dh = float("nan")
+
+        # --- translation
+        status = "ok"
+        confidence = 1.0
+        shift = np.zeros(2)
+        if motion is not None and motion.n_inliers >= 3:
+            if not math.isfinite(dh):
+                dh = 0.0
+            shift = shift_for_rotation(g0, g1, scale, motion.inliers, dh)
+            if flow_px < STANDSTILL_PX and math.hypot(*shift) < STANDSTILL_M + 0.02 * dt:
+                shift = np.zeros(2)
+                if abs(dh) < math.radians(0.02):
+                    dh = 0.0
+                status = "standstill"
+            confidence = min(1.0, motion.n_inliers / 15.0)
+            if warming:
+                status = "warming up" if status == "ok" else status
+                confidence = min(confidence, 0.6)
+        else:
+            if math.isfinite(dh) and n_sky >= 4:
+                status = "no ground features"
+                confidence = 0.3
+            else:
+                dh = 0.0
+                status = "featureless" if len(self.features.pts) < 5 else "warming up"
+                confidence = 0.0 if status == "featureless" else 0.2
+        if not math.isfinite(dh):
+            dh = 0.0
+        speed = math.hypot(*shift) / dt
+        if speed > MAX_SPEED_M_S or abs(math.degrees(dh)) / dt > MAX_TURN_DEG_S:
+            shift = np.zeros(2)
+            dh = 0.0
+            status = "jump held"
+            confidence = 0.0
+            self.features.reset()
+
+        x_before, y_before, h_before = self.pose.x, self.pose.y, self.pose.heading
+        self.pose.apply(shift, dh)
+        moving = status in ("ok", "warming up")
+        corr_h, corr_x = self.filter.correction(self.pose.heading, self.pose.x, fixes, moving)
+        self.pose.nudge(corr_h, corr_x)
+        if fixes and confidence < 1.0:
+            confidence = min(1.0, confidence + 0.2)
+        if status in ("ok", "standstill", "warming up"):
+            self._bad_run = 0
+        motion_w = (
+            self.pose.x - x_before,
+            self.pose.y - y_before,
+            self.pose.heading - h_before,
+        )
+        self._edge_segments = segments
+        self._pool = vals
+        return self._result(index, time_s, grey, t_start, motion_w, dt, status, confidence)
+
+    # ------------------------------------------------------------------ helpers
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        img = np.asarray(image)
+        if img.ndim == 3 and img.shape[2] == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        elif img.ndim == 3 and img.shape[2] == 4:
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)
+        elif img.ndim == 3 and img.shape[2] == 1:
+            img = img[:, :, 0]
+        if img.ndim != 2:
+            raise TrackerError(f"A frame must be a grey or colour image; got shape {img.shape}.")
+        if img.dtype != np.uint8:
+            if img.dtype == np.uint16:
+                img = (img >> 8).astype(np.uint8)
+            else:
+                img = np.clip(img, 0, 255).astype(np.uint8)
+        h, w = img.shape
+        if (w, h) != (self.width, self.height):
+            raise TrackerError(
+                f"The frames are {w}x{h} pixels but the calibration is for "
+                f"{self.width}x{self.height}. Load the calibration and ground plane of this camera."
+            )
+        return np.ascontiguousarray(img)
+
+    def _frame_status(self, grey: np.ndarray) -> str:
+        small = grey[::4, ::4]
+        mean, std = cv2.meanStdDev(small)
+        prev = self._prev_small
+        self._prev_small = small.copy()
+        if float(std[0, 0]) < 2.0:
+            return "black" if float(mean[0, 0]) < 16 else "featureless"
+        if (
+            prev is not None
+            and prev.shape == small.shape
+            and cv2.norm(small, prev, cv2.NORM_INF) == 0
+        ):
+            return "frozen"
+        return "ok"
+
+    def _update_jitter(self, rot_sky) -> None:
+        self._prev_pitch, self._prev_roll = self._pitch, self._roll
+        if rot_sky is None or not math.isfinite(rot_sky.dpitch_rad):
+            self._pitch *= 0.9
+            self._roll *= 0.9
+            return
+        leak = 0.97
+        self._pitch = leak * (self._pitch - rot_sky.dpitch_rad)
+        if math.isfinite(rot_sky.droll_rad):
+            self._roll = leak * (self._roll - rot_sky.droll_rad)
+        else:
+            self._roll *= leak
+
+    def _auto_adapt(self) -> None:
+        """`auto`: lower the Harris quality level while the ground gives too few corners."""
+        if self._preset_name != "auto":
+            return
+        ft = self.features
+        _, ground_budget = ft.budgets()
+        n_ground = int(np.count_nonzero(ft.region == REGION_GROUND))
+        if n_ground < 0.6 * ground_budget:
+            ft.quality_scale = max(ft.quality_scale * 0.9, 0.05)
+        elif n_ground >= 0.95 * ground_budget:
+            ft.quality_scale = min(ft.quality_scale * 1.02, 10.0)
+
+    def _result(self, index, time_s, grey, t_start, motion, dt, status, confidence) -> FrameResult:
+        dx, dy, dh = motion
+        step_len = math.hypot(dx, dy)
+        self._distance += step_len
+        speed = step_len / dt if dt > 0 else 0.0
+        ft = self.features
+        mat = maturity_of(ft.age)
+        green = mat == 2
+        n_green_sky = int(np.count_nonzero(green & (ft.region == REGION_SKY)))
+        n_green_ground = int(np.count_nonzero(green & (ft.region == REGION_GROUND)))
+        edges = getattr(self, "_edge_segments", None)
+        pool = getattr(self, "_pool", None)
+        if status in ("black", "featureless", "frozen"):
+            edges = np.zeros((0, 4), np.float32)
+            pool = np.zeros(0)
+            self._edge_segments = edges
+            self._pool = pool
+        low = confidence < 0.5
+        return FrameResult(
+            index=index,
+            time_s=time_s,
+            x_m=self.pose.x,
+            y_m=self.pose.y,
+            heading_deg=math.degrees(self.pose.heading),
+            dx_m=dx,
+            dy_m=dy,
+            dheading_deg=math.degrees(dh),
+            speed_m_s=speed,
+            distance_m=self._distance,
+            points=ft.pts.copy(),
+            region=ft.region.copy(),
+            maturity=mat,
+            edge_lines=(edges if edges is not None else np.zeros((0, 4), np.float32)).astype(
+                np.float32
+            ),
+            heading_pool_deg=np.degrees(pool if pool is not None else np.zeros(0)).astype(
+                np.float32
+            ),
+            n_features=len(ft.pts),
+            n_green_sky=n_green_sky,
+            n_green_ground=n_green_ground,
+            confidence=float(np.clip(confidence, 0.0, 1.0)),
+            low_confidence=bool(low),
+            status=status,
+            processing_ms=(time.perf_counter() - t_start) * 1000.0,
+            sky_row=self.sky_row,
+            ground_row=self.ground_row,
+            preset=self._preset_name,
+            frame=grey,
+        )
