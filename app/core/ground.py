@@ -582,3 +582,72 @@ def load_ground(path: str | Path) -> GroundPlane:
     if "mode" not in inputs:
         inputs["mode"] = "file"
     return GroundPlane(hom, width, height, inputs)
+
+
+# ============================================================================ top-down view
+@dataclass(frozen=True)
+class TopDownView:
+    """A bird's-eye image of the road: column = x, row 0 = the farthest y (forward is up)."""
+
+    image: np.ndarray  # HxW (or HxWx3) like the source image
+    x_min_m: float
+    y_max_m: float
+    px_per_m: float
+
+    def to_view(self, ground_m: np.ndarray) -> np.ndarray:
+        """Ground metres (N,2) -> view pixel coordinates (N,2)."""
+        g = np.asarray(ground_m, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack(
+            [(g[:, 0] - self.x_min_m) * self.px_per_m, (self.y_max_m - g[:, 1]) * self.px_per_m]
+        )
+
+
+def view_extent(plane: GroundPlane, margin_m: float = 1.5) -> tuple[float, float, float, float]:
+    """A sensible area for the top-down view: (x_min, x_max, y_min, y_max) metres.
+
+    Lateral: the picked lane plus a margin (or +-4 m); forward: from the road at the bottom of
+    the image to a bit past the far picks, at most to where the ground region starts.
+    """
+    h = plane.image_height
+    inp = plane.inputs
+    bottom = plane.to_ground(np.array([[plane.centre_column, h - 1.0]]))[0]
+    top = plane.to_ground(np.array([[plane.centre_column, float(plane.ground_row)]]))[0]
+    y_min = float(bottom[1]) if np.isfinite(bottom[1]) else 0.0
+    y_top = float(top[1]) if np.isfinite(top[1]) else y_min + 20.0
+    if inp.get("mode") == "picks" and all(k in inp for k in ("lane_width_m", "d1_m", "d2_m")):
+        lane, d1 = float(inp["lane_width_m"]), float(inp["d1_m"])
+        d2, d3 = float(inp["d2_m"]), float(inp.get("d3_m", 0.0))
+        x_min, x_max = -d1 - margin_m, lane - d1 + margin_m
+        y_max = max(d2 + d3 + margin_m, y_top)
+        y_min = min(y_min, d2 - margin_m)
+    else:
+        x_min, x_max = -4.0, 4.0
+        y_max = y_top
+    y_max = min(y_max, y_min + 60.0)
+    return x_min, x_max, max(0.0, y_min), max(y_max, y_min + 1.0)
+
+
+def top_down_view(
+    plane: GroundPlane,
+    undistorted_image: np.ndarray,
+    extent: tuple[float, float, float, float] | None = None,
+    px_per_m: float | None = None,
+    max_size_px: int = 480,
+) -> TopDownView:
+    """Warp an (undistorted) frame onto the ground: the result has square metres."""
+    x_min, x_max, y_min, y_max = extent or view_extent(plane)
+    if px_per_m is None:
+        px_per_m = max_size_px / max(x_max - x_min, y_max - y_min)
+    width = max(1, int(round((x_max - x_min) * px_per_m)))
+    height = max(1, int(round((y_max - y_min) * px_per_m)))
+    ground_to_view = np.array(
+        [[px_per_m, 0.0, -x_min * px_per_m], [0.0, -px_per_m, y_max * px_per_m], [0.0, 0.0, 1.0]]
+    )
+    m = ground_to_view @ plane.homography
+    img = np.ascontiguousarray(undistorted_image)
+    # every view pixel is a road point ahead of the foot point (y >= 0), so its source pixel
+    # is below the horizon: nothing wraps round from behind the camera
+    warped = cv2.warpPerspective(
+        img, m, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
+    return TopDownView(warped, float(x_min), float(y_max), float(px_per_m))

@@ -1,0 +1,110 @@
+"""A small top-down sketch that explains the ground-plane inputs W, d1, d2, d3 and the pick
+order NL, NR, FR, FL (drawn with QPainter, so it scales and needs no image file)."""
+
+from __future__ import annotations
+
+from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtGui import QColor, QFont, QPainter, QPaintEvent, QPen, QPolygonF
+from PySide6.QtWidgets import QSizePolicy, QWidget
+
+from .pick_view import PICK_COLOURS, PICK_LABELS
+
+
+class GroundDiagram(QWidget):
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.setMinimumSize(220, 200)
+        self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Preferred)
+        self.setToolTip(
+            "Seen from above. W: lane (mat) width. d1: from the camera sideways to the LEFT mat "
+            "edge. d2: from the point on the road under the camera forward to the rectangle's "
+            "near side. d3: the rectangle's length along the road. Pick the corners in the "
+            "order NL, NR, FR, FL."
+        )
+
+    def paintEvent(self, event: QPaintEvent) -> None:  # noqa: N802 - Qt's name
+        p = QPainter(self)
+        p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+        draw_ground_diagram(p, QRectF(self.rect()))
+
+
+def _arrow(p: QPainter, a: QPointF, b: QPointF, text: str, text_at: QPointF) -> None:
+    p.drawLine(a, b)
+    for tip, tail in ((a, b), (b, a)):
+        d = QPointF(tail.x() - tip.x(), tail.y() - tip.y())
+        length = max((d.x() ** 2 + d.y() ** 2) ** 0.5, 1e-6)
+        ux, uy = d.x() / length * 6, d.y() / length * 6
+        p.drawLine(tip, QPointF(tip.x() + ux - uy * 0.5, tip.y() + uy + ux * 0.5))
+        p.drawLine(tip, QPointF(tip.x() + ux + uy * 0.5, tip.y() + uy - ux * 0.5))
+    p.drawText(text_at, text)
+
+
+def draw_ground_diagram(p: QPainter, rect: QRectF) -> None:
+    p.fillRect(rect, QColor("#f6f6f2"))
+    w, h = rect.width(), rect.height()
+    x0, y0 = rect.left(), rect.top()
+    font = QFont(p.font())
+    font.setPointSizeF(max(7.0, min(w, h) / 26))
+    p.setFont(font)
+    # lane (mat) between two edges
+    left, right = x0 + w * 0.30, x0 + w * 0.80
+    top, bottom = y0 + h * 0.06, y0 + h * 0.80
+    p.fillRect(QRectF(left, top, right - left, bottom - top), QColor("#55585c"))
+    p.setPen(QPen(QColor("#202020"), 2))
+    p.drawLine(QPointF(left, top), QPointF(left, bottom))
+    p.drawLine(QPointF(right, top), QPointF(right, bottom))
+    # the picked rectangle
+    near, far = y0 + h * 0.58, y0 + h * 0.20
+    corners = [QPointF(left, near), QPointF(right, near), QPointF(right, far), QPointF(left, far)]
+    p.setPen(QPen(QColor("#ffe000"), 2))
+    p.drawPolygon(QPolygonF(corners))
+    for i, c in enumerate(corners):
+        p.setPen(QPen(QColor("black"), 1))
+        p.setBrush(QColor(PICK_COLOURS[i]))
+        p.drawEllipse(c, 4.5, 4.5)
+        dx = -30 if i in (0, 3) else 8
+        p.setPen(QColor("#101010") if i in (0, 3) else QColor("white"))
+        if i in (1, 2):
+            p.setPen(QColor("#101010"))
+            dx = 8
+        p.drawText(QPointF(c.x() + dx, c.y() + (14 if i < 2 else -6)), PICK_LABELS[i])
+    p.setBrush(Qt.BrushStyle.NoBrush)
+    # the roller, with the camera on its front edge
+    cam = QPointF(x0 + w * 0.47, y0 + h * 0.86)
+    p.setPen(QPen(QColor("#1060c0"), 1.5))
+    p.setBrush(QColor("#9cc4f0"))
+    p.drawRect(QRectF(cam.x() - w * 0.09, cam.y(), w * 0.18, h * 0.07))
+    p.setBrush(QColor("#1060c0"))
+    p.drawEllipse(cam, 3.5, 3.5)
+    p.setBrush(Qt.BrushStyle.NoBrush)
+    p.setPen(QColor("#1060c0"))
+    p.drawText(QPointF(cam.x() + w * 0.10, cam.y() + h * 0.06), "roller + camera")
+    # dimensions
+    p.setPen(QPen(QColor("#b00000"), 1.2))
+    yw = y0 + h * 0.12
+    _arrow(p, QPointF(left, yw), QPointF(right, yw), "W", QPointF((left + right) / 2 - 5, yw - 3))
+    yd1 = cam.y()
+    _arrow(
+        p,
+        QPointF(left, yd1),
+        QPointF(cam.x(), yd1),
+        "d1",
+        QPointF((left + cam.x()) / 2 - 6, yd1 - 4),
+    )
+    xd = cam.x()
+    p.setPen(QPen(QColor("#b00000"), 1.2, Qt.PenStyle.DotLine))
+    p.drawLine(QPointF(left - 10, near), QPointF(left, near))
+    p.setPen(QPen(QColor("#b00000"), 1.2))
+    _arrow(
+        p, QPointF(xd, cam.y()), QPointF(xd, near), "d2", QPointF(xd + 4, (cam.y() + near) / 2 + 4)
+    )
+    xd3 = left - w * 0.12
+    p.setPen(QPen(QColor("#b00000"), 1.0, Qt.PenStyle.DotLine))
+    p.drawLine(QPointF(xd3, near), QPointF(left, near))
+    p.drawLine(QPointF(xd3, far), QPointF(left, far))
+    p.setPen(QPen(QColor("#b00000"), 1.2))
+    _arrow(
+        p, QPointF(xd3, near), QPointF(xd3, far), "d3", QPointF(xd3 - w * 0.12, (near + far) / 2)
+    )
+    p.setPen(QColor("#404040"))
+    p.drawText(QPointF(x0 + 4, y0 + h * 0.99), "seen from above; forward is up")
