@@ -336,3 +336,27 @@ def test_camera_backends():
     assert cv2.CAP_ANY in camera_apis("auto")
     with pytest.raises(SourceError, match="Unknown camera backend"):
         camera_apis("gopro")
+
+
+def test_camera_lost_longer_than_stall_timeout_reports_lost_not_stalled():
+    feed = FakeFeed()
+    src = CameraSource(
+        0, capture_factory=feed.factory, stall_timeout_s=0.1, reconnect_delays_s=(0.05,)
+    )
+    try:
+        read_until(src, lambda i: isinstance(i, Frame))
+        with feed.lock:
+            feed.connected = False
+        read_until(src, lambda i: getattr(i, "kind", "") == "lost")
+        kinds = []
+        deadline = time.monotonic() + 0.4
+        while time.monotonic() < deadline:
+            item = src.read(timeout_s=0.05)
+            kinds.append(getattr(item, "kind", "frame"))
+        with feed.lock:
+            feed.connected = True
+        seen, _ = read_until(src, lambda i: getattr(i, "kind", "") == "reconnected")
+        kinds += [getattr(i, "kind", "frame") for i in seen]
+        assert "stalled" not in kinds and "frame" not in kinds[:-1]
+    finally:
+        src.close()

@@ -431,6 +431,7 @@ class CameraSource(FrameSource):
         self._t0: float | None = None
         self._last_delivery = clock()
         self._stalled = False
+        self._lost = False  # between "lost" and "reconnected": no "stalled" on top
 
         self._cap, self._api = self._open_first()
         reported = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
@@ -473,6 +474,8 @@ class CameraSource(FrameSource):
     # ------------------------------------------------------------ grabber thread
     def _post_event(self, kind: str, message: str) -> None:
         with self._lock:
+            if kind == "lost":
+                self._lost = True
             self._events.append(SourceEvent(kind, message))
             self._lock.notify_all()
 
@@ -544,6 +547,7 @@ class CameraSource(FrameSource):
                         "camera %s reconnected after %d attempts", self.index_number, attempt
                     )
                     with self._lock:
+                        self._lost = False
                         self._events.append(
                             SourceEvent(
                                 "reconnected",
@@ -595,7 +599,7 @@ class CameraSource(FrameSource):
                     return None
                 now = self._clock()
                 stall_at = self._last_delivery + self.stall_timeout_s
-                if not self._stalled and now >= stall_at:
+                if not self._stalled and not self._lost and now >= stall_at:
                     self._stalled = True
                     return SourceEvent(
                         "stalled",
