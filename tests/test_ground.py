@@ -149,6 +149,39 @@ def test_rows_clamped_for_steep_camera(camera):
     assert 8 <= plane.sky_row < plane.ground_row <= camera.image_height - 16
 
 
+def test_rows_hold_for_the_raw_frame_with_distortion(distorted_camera):
+    """Far road points (the horizon) projected through the real lens lie in the dead zone."""
+    camera = distorted_camera
+    plane = ground_from_picks(camera, picks_for(camera), *LANE)
+    far = np.column_stack([np.linspace(-2000, 2000, 41), np.full(41, 5000.0)])
+    raw = project(camera, far, HEIGHT_M, TILT_DEG)
+    raw = raw[(raw[:, 0] >= 0) & (raw[:, 0] < camera.image_width)]
+    assert len(raw) > 5
+    assert np.ptp(raw[:, 1]) > 1.0  # the horizon really is curved in the raw frame
+    assert plane.sky_row < raw[:, 1].min() and raw[:, 1].max() < plane.ground_row
+    margin = 7  # 3 % of 240 rows
+    assert plane.sky_row <= raw[:, 1].min() - margin + 1
+
+
+def test_top_down_view_is_metric(camera):
+    from app.core.ground import top_down_view
+
+    plane = ground_from_picks(camera, picks_for(camera), *LANE)
+    frame = np.zeros((240, 320), np.uint8)
+    # paint the picked rectangle's corners into the frame and find them in the view
+    for u, v in picks_for(camera):
+        frame[int(round(v)), int(round(u))] = 255
+    view = top_down_view(plane, frame, extent=(-3.0, 4.0, 8.0, 20.0), px_per_m=20.0)
+    assert view.image.shape == (240, 140)
+    expect = view.to_view(ground_points(*LANE))
+    for x, y in expect:
+        patch = view.image[int(y) - 8 : int(y) + 9, int(x) - 8 : int(x) + 9]
+        assert patch.max() > 0, "a corner is missing from the top-down view"
+    # one metre is px_per_m view pixels in both directions: square cells
+    a, b, c = view.to_view(np.array([[0.0, 10.0], [1.0, 10.0], [0.0, 11.0]]))
+    assert np.hypot(*(b - a)) == pytest.approx(20.0) and np.hypot(*(c - a)) == pytest.approx(20.0)
+
+
 # ------------------------------------------------------------------ bad input
 def _good(camera):
     return picks_for(camera)

@@ -26,11 +26,12 @@ them.
 
 Suggested regions (rows of the image, row 0 at the top):
 
-* ``sky_row`` = the horizon minus a margin (3 % of the image height, at least 4 rows), so that
+* ``sky_row`` = the highest point of the horizon (slanted by roll, curved in the raw frame by
+  lens distortion) minus a margin (3 % of the image height, at least 4 rows), so that
   sky features are clearly above the road's vanishing line; at least `MIN_SKY_ROWS` rows.
 * ``ground_row`` = the first row whose pixel covers at most `MAX_GROUND_METRES_PER_PIXEL` of road
   (further away a one-pixel tracking error is a large ground error, and the road there is seen
-  too obliquely to track well), and at least the horizon plus the same margin. At least
+  too obliquely to track well), and at least the horizon's lowest point plus the same margin. At least
   `min_ground_rows` rows are left below it.
 
 Both are clamped into the image. The rows between them are the dead zone.
@@ -166,24 +167,46 @@ class GroundPlane:
         across = float(np.hypot(*(g[3] - g[2])))
         return max(along, across)
 
+    def horizon_band(self) -> tuple[float, float]:
+        """Highest and lowest image row of the horizon across the image width.
+
+        With roll the horizon is slanted, and through lens distortion it is curved in the raw
+        frame; the builders store the raw rows it spans (`horizon_raw_rows`) so that the
+        suggested regions hold for the raw frames the tracker splits.
+        """
+        rows = [self.horizon_row_at(u) for u in (0.0, self.centre_column, self.image_width - 1.0)]
+        raw = self.inputs.get("horizon_raw_rows")
+        if raw is not None:
+            rows.extend(float(r) for r in np.asarray(raw, dtype=np.float64).ravel())
+        finite = [r for r in rows if math.isfinite(r)]
+        if not finite:
+            return -math.inf, -math.inf
+        return min(finite), max(finite)
+
     def _suggested_rows(self) -> tuple[int, int]:
+        raw = self.inputs.get("horizon_raw_rows")
+        key = (self.homography.tobytes(), None if raw is None else np.asarray(raw).tobytes())
+        cached = getattr(self, "_rows_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
         h = self.image_height
         margin = _dead_zone_margin(h)
         min_sky = _min_sky_rows(h)
         min_ground = _min_ground_rows(h)
-        horizon = self.horizon_row
-        if not math.isfinite(horizon):
-            horizon = -1e9
-        sky = int(math.floor(horizon - margin)) if horizon > -1e8 else min_sky
+        top, bottom = self.horizon_band()
+        far_above = not math.isfinite(bottom) or bottom < -1e6
+        sky = min_sky if far_above else int(math.floor(top - margin))
         sky = min(max(sky, min_sky), h - min_ground - 1)
-        # first row whose pixel covers little enough road
-        start = max(0, int(math.ceil(horizon + margin)) if horizon > -1e8 else 0)
+        # the first row whose pixel covers little enough road (the footprint shrinks
+        # monotonically downwards, so the first hit is the boundary)
+        start = 0 if far_above else max(0, int(math.ceil(bottom + margin)))
         ground = h - min_ground
         for row in range(start, h):
             if self.metres_per_pixel(row) <= MAX_GROUND_METRES_PER_PIXEL:
                 ground = row
                 break
         ground = min(max(ground, sky + 1), h - min_ground)
+        self._rows_cache = (key, (sky, ground))
         return sky, ground
 
     @property
@@ -377,6 +400,24 @@ def _implied_pose(camera: CameraModel, homography: np.ndarray) -> dict[str, floa
     }
 
 
+def _store_raw_horizon(plane: GroundPlane, camera: CameraModel) -> None:
+    """Record the raw-frame rows the horizon spans (differs from the undistorted rows only
+    with lens distortion)."""
+    if not camera.has_distortion:
+        return
+    # the raw frame's corners see beyond the undistorted width with barrel distortion
+    w = camera.image_width
+    us = np.linspace(-0.25 * w, 1.25 * w, 31)
+    vs = np.array([plane.horizon_row_at(u) for u in us])
+    if not np.all(np.isfinite(vs)) or vs.min() < -camera.image_height:
+        return
+    raw = camera.distort_points(np.column_stack([us, vs]))
+    inside = (raw[:, 0] >= 0) & (raw[:, 0] <= w - 1)
+    if inside.any():
+        rows = raw[inside, 1]
+        plane.inputs["horizon_raw_rows"] = np.array([[rows.min(), rows.max()]])
+
+
 # ============================================================================ builders
 def ground_points(lane_width_m: float, d1_m: float, d2_m: float, d3_m: float) -> np.ndarray:
     """Ground points (m) of the picks NL, NR, FR, FL."""
@@ -439,6 +480,7 @@ def ground_from_picks(
         "camera_name": camera.camera_name,
     }
     plane.inputs.update(_implied_pose(camera, plane.homography))
+    _store_raw_horizon(plane, camera)
     return plane
 
 
@@ -499,6 +541,7 @@ def ground_from_height_tilt(
         "calibration_file": str(calibration_file) if calibration_file else "",
         "camera_name": camera.camera_name,
     }
+    _store_raw_horizon(plane, camera)
     return plane
 
 
