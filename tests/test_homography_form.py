@@ -214,3 +214,29 @@ def test_screenshot_state(qtbot):
     homography_form.prepare_for_screenshot(w)
     assert w.plane is not None and w.top_down.view is not None
     assert len(w.picks()) == 4
+
+
+def test_video_start_and_grab(form, qtbot, tmp_path, scene):
+    import cv2
+
+    frame, camera, setup = scene
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (320, 240), False)
+    assert writer.isOpened()
+    for k in range(20):
+        writer.write(np.roll(frame, k, axis=1))
+    writer.release()
+    form.source_kind.setCurrentText("Video")
+    form.source_path.setText(str(path))
+    form.start_or_stop()
+    assert form.start_button.text() == "Stop"
+    qtbot.waitUntil(lambda: form.frame is not None, timeout=5000)
+    form.grab_frame()
+    assert form.worker is None
+    assert form.frame.shape == (240, 320)
+    assert form.last_error is None
+    # a missing video: a message, no crash, no thread left
+    form.source_path.setText(str(tmp_path / "missing.avi"))
+    form.start_or_stop()
+    qtbot.waitUntil(lambda: form.worker is None, timeout=5000)
+    assert "does not exist" in form.last_error

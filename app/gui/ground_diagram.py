@@ -36,6 +36,13 @@ def _arrow(p: QPainter, a: QPointF, b: QPointF, text: str, text_at: QPointF) -> 
         ux, uy = d.x() / length * 6, d.y() / length * 6
         p.drawLine(tip, QPointF(tip.x() + ux - uy * 0.5, tip.y() + uy + ux * 0.5))
         p.drawLine(tip, QPointF(tip.x() + ux + uy * 0.5, tip.y() + uy - ux * 0.5))
+    pen = p.pen()
+    rect = p.fontMetrics().boundingRect(text)
+    p.fillRect(
+        QRectF(text_at.x() - 2, text_at.y() - rect.height() + 3, rect.width() + 4, rect.height()),
+        QColor(255, 255, 255, 210),
+    )
+    p.setPen(pen)
     p.drawText(text_at, text)
 
 
@@ -48,7 +55,7 @@ def draw_ground_diagram(p: QPainter, rect: QRectF) -> None:
     p.setFont(font)
     # lane (mat) between two edges
     left, right = x0 + w * 0.30, x0 + w * 0.80
-    top, bottom = y0 + h * 0.06, y0 + h * 0.80
+    top, bottom = y0 + h * 0.06, y0 + h * 0.97
     p.fillRect(QRectF(left, top, right - left, bottom - top), QColor("#55585c"))
     p.setPen(QPen(QColor("#202020"), 2))
     p.drawLine(QPointF(left, top), QPointF(left, bottom))
@@ -78,7 +85,8 @@ def draw_ground_diagram(p: QPainter, rect: QRectF) -> None:
     p.drawEllipse(cam, 3.5, 3.5)
     p.setBrush(Qt.BrushStyle.NoBrush)
     p.setPen(QColor("#1060c0"))
-    p.drawText(QPointF(cam.x() + w * 0.10, cam.y() + h * 0.06), "roller + camera")
+    p.setPen(QColor("white"))
+    p.drawText(QPointF(cam.x() + w * 0.10, cam.y() + h * 0.06), "camera")
     # dimensions
     p.setPen(QPen(QColor("#b00000"), 1.2))
     yw = y0 + h * 0.12
@@ -107,4 +115,18 @@ def draw_ground_diagram(p: QPainter, rect: QRectF) -> None:
         p, QPointF(xd3, near), QPointF(xd3, far), "d3", QPointF(xd3 - w * 0.12, (near + far) / 2)
     )
     p.setPen(QColor("#404040"))
-    p.drawText(QPointF(x0 + 4, y0 + h * 0.99), "seen from above; forward is up")
+    p.drawText(QPointF(x0 + 4, y0 + h * 0.99), "forward is up")
+    p.drawText(QPointF(x0 + 4, y0 + h * 0.99 - p.fontMetrics().height()), "top view,")
+
+
+def render_diagram_png(path, width: int = 440, height: int = 400) -> bool:
+    """Draw the diagram into a PNG (resources/help/ground-diagram.png is made with this)."""
+    from PySide6.QtGui import QImage
+
+    image = QImage(width, height, QImage.Format.Format_ARGB32)
+    image.fill(QColor("white"))
+    p = QPainter(image)
+    p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+    draw_ground_diagram(p, QRectF(0, 0, width, height))
+    p.end()
+    return image.save(str(path))
