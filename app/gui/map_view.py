@@ -1,0 +1,272 @@
+"""The pass-count map: coloured cells, the roller's path and footprint, follow mode, a legend.
+
+Ground metres with x right and y forward (north up); the plot keeps a 1:1 aspect. The cells are
+one RGB `ImageItem` placed on the grid's extent (the tracking form refreshes it about four times
+a second, from the `PassGrid` the engine sends); the path is one curve, the footprint (drum
+rectangle across the reference line, and a triangle at the camera pointing along the heading) a
+few points. Follow mode keeps the roller centred at the current zoom; panning by hand turns it
+off. Imperial units scale the axes' labels to feet; the data stays in metres.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF
+from PySide6.QtGui import QPolygonF
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QGraphicsPolygonItem,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QSizePolicy,
+    QVBoxLayout,
+    QWidget,
+)
+
+from ..core.passmap import PassGrid, colour_table, pass_colour
+from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
+
+FT_PER_M = 3.280839895
+DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
+
+
+def legend_entries(
+    required_passes: int, over_margin: int
+) -> list[tuple[tuple[int, int, int], str]]:
+    entries = [(pass_colour(0, required_passes, over_margin), "not rolled")]
+    below = list(range(1, required_passes))
+    if len(below) > 6:  # keep the legend short: first, a few between, last
+        below = sorted({below[0], *below[1 : -1 : max(1, len(below) // 4)], below[-1]})
+    for k in below:
+        entries.append((pass_colour(k, required_passes, over_margin), f"{k}"))
+    top = required_passes + over_margin
+    at = f"{required_passes}" if over_margin == 0 else f"{required_passes}–{top}"
+    entries.append((pass_colour(required_passes, required_passes, over_margin), f"{at} target"))
+    entries.append((pass_colour(top + 1, required_passes, over_margin), f"> {top} over-rolled"))
+    return entries
+
+
+def _polygon(points) -> QPolygonF:
+    return QPolygonF([QPointF(float(x), float(y)) for x, y in points])
+
+
+class MapView(QWidget):
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent)
+        self.units = "metric"
+        self.roller_width_m = 2.0
+        self.reference_offset_m = 0.0
+        self.required_passes = 4
+        self.over_margin = 2
+        self._grid: PassGrid | None = None
+        self._pose: tuple[float, float, float] | None = None
+        self._auto_range_done = False
+
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(4)
+
+        self.plot = pg.PlotWidget(background="w")
+        self.plot.setObjectName("pass_map_plot")
+        self.plot.setAspectLocked(True, ratio=1.0)
+        self.plot.showGrid(x=True, y=True, alpha=0.25)
+        self.plot.setMenuEnabled(False)
+        self.plot.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+        for name in ("left", "bottom"):
+            axis = self.plot.getAxis(name)
+            axis.setPen(pg.mkPen((90, 90, 90)))
+            axis.setTextPen(pg.mkPen((50, 50, 50)))
+        self.cells = pg.ImageItem(axisOrder="row-major")
+        self.cells.setZValue(-10)
+        self.plot.addItem(self.cells)
+        self.path = pg.PlotCurveItem(pen=pg.mkPen((40, 80, 200), width=1.5))
+        self.plot.addItem(self.path)
+        self.drum = QGraphicsPolygonItem()
+        self.drum.setPen(pg.mkPen((20, 20, 20), width=2))
+        self.drum.setBrush(pg.mkBrush(60, 60, 60, 110))
+        self.plot.addItem(self.drum)
+        self.marker = QGraphicsPolygonItem()
+        self.marker.setPen(pg.mkPen((0, 0, 0), width=1.5))
+        self.marker.setBrush(pg.mkBrush(255, 255, 255, 230))
+        self.plot.addItem(self.marker)
+        self.plot.getViewBox().sigRangeChangedManually.connect(self._manual_range)
+        layout.addWidget(self.plot, 1)
+
+        controls = QHBoxLayout()
+        controls.setSpacing(4)
+        self.follow = QCheckBox("Follow roller")
+        self.follow.setObjectName("follow")
+        self.follow.setChecked(True)
+        self.follow.toggled.connect(lambda on: on and self._recentre())
+        controls.addWidget(self.follow)
+        controls.addStretch(1)
+        for text, tip, slot, name in (
+            ("−", "Zoom out", lambda: self.zoom(2.0), "zoom_out"),
+            ("+", "Zoom in", lambda: self.zoom(0.5), "zoom_in"),
+            ("Fit", "Show the whole map", self.fit, "zoom_fit"),
+        ):
+            button = QPushButton(text)
+            button.setObjectName(name)
+            button.setToolTip(tip)
+            button.setFixedWidth(44)
+            button.clicked.connect(slot)
+            controls.addWidget(button)
+        layout.addLayout(controls)
+
+        self.legend = QHBoxLayout()
+        self.legend.setSpacing(8)
+        self._legend_widget = QWidget()
+        self._legend_widget.setLayout(self.legend)
+        self._legend_widget.setObjectName("legend")
+        layout.addWidget(self._legend_widget)
+        self.set_units("metric")
+        self.set_targets(4, 2)
+        self.plot.setRange(xRange=(-6, 6), yRange=(-3, 12), padding=0)
+
+    # ------------------------------------------------------------------ settings
+    def set_units(self, units: str) -> None:
+        self.units = units
+        scale, unit = (FT_PER_M, "ft") if units == "imperial" else (1.0, "m")
+        self.plot.getAxis("bottom").setScale(scale)
+        self.plot.getAxis("left").setScale(scale)
+        self.plot.setLabel("bottom", f"x, across ({unit})")
+        self.plot.setLabel("left", f"y, forward ({unit})")
+
+    def set_roller(self, roller_width_m: float, reference_offset_m: float = 0.0) -> None:
+        self.roller_width_m = float(roller_width_m)
+        self.reference_offset_m = float(reference_offset_m)
+        if self._pose is not None:
+            self.set_pose(*self._pose)
+
+    def set_targets(self, required_passes: int, over_margin: int = 2) -> None:
+        changed = (required_passes, over_margin) != (self.required_passes, self.over_margin)
+        self.required_passes = int(required_passes)
+        self.over_margin = int(over_margin)
+        while self.legend.count():
+            item = self.legend.takeAt(0)
+            w = item.widget()
+            if w is not None:  # unparent now: deleteLater waits for an event loop
+                w.hide()
+                w.setParent(None)
+        title = QLabel("Passes:")
+        title.setStyleSheet("font-weight: bold;")
+        self.legend.addWidget(title)
+        for (r, g, b), text in legend_entries(self.required_passes, self.over_margin):
+            swatch = QLabel()
+            swatch.setFixedSize(14, 14)
+            swatch.setStyleSheet(f"background: rgb({r},{g},{b}); border: 1px solid #777;")
+            self.legend.addWidget(swatch)
+            self.legend.addWidget(QLabel(text))
+        self.legend.addStretch(1)
+        if changed and self._grid is not None:
+            self.set_grid(self._grid)
+
+    # ------------------------------------------------------------------ content
+    def clear(self) -> None:
+        self._grid = None
+        self._pose = None
+        self._auto_range_done = False
+        self.cells.clear()
+        self.path.setData(x=[], y=[])
+        self.drum.setPolygon(QPolygonF())
+        self.marker.setPolygon(QPolygonF())
+
+    def set_grid(self, grid: PassGrid | None) -> None:
+        self._grid = grid
+        if grid is None or grid.counts.size == 0:
+            self.cells.clear()
+            return
+        lut = colour_table(self.required_passes, self.over_margin)
+        rgb = lut[np.clip(grid.counts, 0, len(lut) - 1)]  # row 0 = smallest y = bottom here
+        x0, y0, x1, y1 = grid.extent_m()
+        self.cells.setImage(rgb, autoLevels=False, levels=(0, 255))
+        self.cells.setRect(x0, y0, x1 - x0, y1 - y0)
+
+    def set_path(self, xs: np.ndarray, ys: np.ndarray) -> None:
+        n = len(xs)
+        if n > 20000:  # plenty for the screen; keep the redraw cheap on long jobs
+            step = int(math.ceil(n / 20000))
+            idx = np.r_[np.arange(0, n - 1, step), n - 1]
+            xs, ys = np.asarray(xs)[idx], np.asarray(ys)[idx]
+        self.path.setData(x=np.asarray(xs, float), y=np.asarray(ys, float))
+
+    def set_pose(self, x_m: float, y_m: float, heading_deg: float) -> None:
+        self._pose = (float(x_m), float(y_m), float(heading_deg))
+        h = math.radians(heading_deg)
+        fwd = np.array([-math.sin(h), math.cos(h)])
+        right = np.array([math.cos(h), math.sin(h)])
+        foot = np.array([x_m, y_m])
+        ref = foot + self.reference_offset_m * fwd
+        w, d = self.roller_width_m / 2, DRUM_LENGTH_M / 2
+        corners = [
+            ref + sx * w * right + sy * d * fwd
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))
+        ]
+        self.drum.setPolygon(_polygon(corners))
+        size = max(0.5, 0.3 * self.roller_width_m)
+        tri = np.array(
+            [
+                foot + size * fwd,
+                foot - 0.5 * size * fwd + 0.5 * size * right,
+                foot - 0.5 * size * fwd - 0.5 * size * right,
+                foot + size * fwd,
+            ]
+        )
+        self.marker.setPolygon(_polygon(tri))
+        if self.follow.isChecked():
+            self._recentre()
+
+    # ------------------------------------------------------------------ view
+    def _recentre(self) -> None:
+        if self._pose is None:
+            return
+        vb = self.plot.getViewBox()
+        (x0, x1), (y0, y1) = vb.viewRange()
+        cx, cy = self._pose[0], self._pose[1]
+        hx, hy = (x1 - x0) / 2, (y1 - y0) / 2
+        if abs(cx - (x0 + hx)) > 0.02 * hx or abs(cy - (y0 + hy)) > 0.02 * hy:
+            vb.setRange(
+                xRange=(cx - hx, cx + hx), yRange=(cy - hy, cy + hy), padding=0, update=False
+            )
+
+    def _manual_range(self, *_a) -> None:
+        # a hand pan turns follow mode off (zooming with the wheel keeps it)
+        if self.follow.isChecked() and self._pose is not None:
+            vb = self.plot.getViewBox()
+            (x0, x1), (y0, y1) = vb.viewRange()
+            cx, cy = self._pose[0], self._pose[1]
+            if not (x0 < cx < x1 and y0 < cy < y1):
+                self.follow.setChecked(False)
+
+    def zoom(self, factor: float) -> None:
+        vb = self.plot.getViewBox()
+        centre = None
+        if self.follow.isChecked() and self._pose is not None:
+            centre = pg.Point(self._pose[0], self._pose[1])
+        vb.scaleBy((factor, factor), center=centre)
+
+    def fit(self) -> None:
+        boxes = []
+        if self._grid is not None and self._grid.counts.size:
+            boxes.append(self._grid.extent_m())
+        if self._pose is not None:
+            x, y = self._pose[:2]
+            r = self.roller_width_m
+            boxes.append((x - r, y - r, x + r, y + r))
+        if not boxes:
+            return
+        b = np.array(boxes)
+        self.follow.setChecked(False)
+        self.plot.setRange(
+            xRange=(b[:, 0].min(), b[:, 2].max()),
+            yRange=(b[:, 1].min(), b[:, 3].max()),
+            padding=0.05,
+        )
+
+    def view_span_m(self) -> tuple[float, float]:
+        (x0, x1), (y0, y1) = self.plot.getViewBox().viewRange()
+        return x1 - x0, y1 - y0

@@ -1,0 +1,269 @@
+"""The live tracking form: a whole demo job through the GUI, and source faults on the way."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+pytest.importorskip(
+    "app.core.tracker", reason="the tracking engine (app/core/tracker.py) is missing"
+)
+pytest.importorskip("app.core.session", reason="app/core/session.py (JobRun) is missing")
+
+import cv2  # noqa: E402
+import pyqtgraph as pg  # noqa: E402
+
+from app.core.camera import CameraModel  # noqa: E402
+from app.core.ground import ground_from_height_tilt  # noqa: E402
+from app.core.passmap import PassMapConfig, passmap_from_trajectory  # noqa: E402
+from app.core.settings import Settings  # noqa: E402
+from app.core.sources import CameraSource  # noqa: E402
+from app.gui.context import AppContext  # noqa: E402
+from app.gui.job_setup import JobSetup  # noqa: E402
+
+pg.setConfigOptions(imageAxisOrder="row-major")
+
+W, H = 320, 240
+
+
+@pytest.fixture
+def ctx() -> AppContext:
+    return AppContext(settings=Settings(), screenshot_mode=True)
+
+
+def _texture(seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur((rng.random((4000, 420)) * 255).astype(np.uint8), (0, 0), 2.0)
+    return cv2.normalize(tex, None, 0, 255, cv2.NORM_MINMAX)
+
+
+class ScriptedCapture:
+    """A fake camera: `frames` views of a texture sliding towards the camera, then a fault.
+
+    fault "unplug": read() fails (the camera is gone); "freeze": read() blocks until `thaw`
+    is set, then delivers again (a stalled driver).
+    """
+
+    def __init__(self, tex, start, frames, fault, thaw=None):
+        self.tex, self.k, self.frames, self.fault, self.thaw = tex, start, frames, fault, thaw
+        self.delivered = 0
+        self.released = False
+
+    def isOpened(self):  # noqa: N802 - OpenCV's name
+        return not self.released
+
+    def read(self):
+        if self.delivered >= self.frames:
+            if self.fault == "unplug":
+                return False, None
+            self.thaw.wait(10.0)
+            self.fault = "none"
+            self.frames += 10**6
+        time.sleep(1 / 60)
+        self.delivered += 1
+        self.k += 1
+        y = 3500 - 2 * self.k
+        img = self.tex[y : y + H, 40 : 40 + W].copy()
+        return True, cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+    def get(self, prop):
+        return 30.0 if prop == cv2.CAP_PROP_FPS else 0.0
+
+    def set(self, prop, value):
+        return True
+
+    def release(self):
+        self.released = True
+        if self.thaw is not None:
+            self.thaw.set()
+
+
+def _setup() -> JobSetup:
+    camera = CameraModel.nominal(W, H, 36.0, 27.0)
+    return JobSetup(camera, ground_from_height_tilt(camera, 2.5, 20.0))
+
+
+def _wait_finished(qtbot, form, timeout=120_000):
+    qtbot.waitUntil(lambda: not form.running, timeout=timeout)
+    assert form.error is None, form.error
+
+
+def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
+    from app.core.archive import Archive
+    from app.gui.tracking_form import create
+
+    tex = _texture()
+    opened = []
+
+    def factory(index, api):
+        # first capture: 25 frames then unplugged; the reconnected one: 25 frames, unplugged
+        # for good (the source then gives up and the job ends as complete)
+        if len(opened) >= 2:
+            return _Dead()
+        cap = ScriptedCapture(tex, 30 * len(opened), 25, "unplug")
+        opened.append(cap)
+        return cap
+
+    def source():
+        return CameraSource(
+            0,
+            capture_factory=factory,
+            reconnect_delays_s=(0.05,),
+            give_up_after_s=0.5,
+            stall_timeout_s=30,
+        )
+
+    form = create(ctx, source_factory=source, setup=_setup(), realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.start()
+    qtbot.waitUntil(lambda: form.state == "lost", timeout=60_000)
+    assert "Camera lost" in form.banner.text() and "Reconnecting" in form.banner.text()
+    qtbot.waitUntil(lambda: any(k == "reconnected" for k, _ in form.events), timeout=60_000)
+    _wait_finished(qtbot, form)
+
+    kinds = [k for k, _ in form.events]
+    assert kinds[:2] == ["lost", "reconnected"] and "ended" in kinds
+    states = [s for s, _ in form.state_history]
+    assert states.index("lost") < len(states) - 1
+    assert any("Camera back" in text for _s, text in form.state_history)
+    assert form.frames_done >= 40  # frames of both connections were tracked
+    assert len(form.trajectory()) == form.frames_done
+    assert form.state == "finished"
+
+    # the run is in the archive with its fault events
+    archive = Archive.open(ctx.settings.archive_file())
+    try:
+        (job,) = archive.list_jobs()
+        assert job.status == "complete" and job.frames == form.frames_done
+        events = [e.kind for e in archive.load_events(job)]
+        assert "camera_lost" in events and "camera_back" in events
+    finally:
+        archive.close()
+
+
+class _Dead:
+    def isOpened(self):  # noqa: N802
+        return False
+
+    def read(self):
+        return False, None
+
+    def get(self, prop):
+        return 0.0
+
+    def set(self, prop, value):
+        return False
+
+    def release(self):
+        pass
+
+
+def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
+    from app.core.archive import Archive
+    from app.gui.tracking_form import create
+
+    tex = _texture(1)
+    thaw = threading.Event()
+    caps = []
+
+    def factory(index, api):
+        cap = ScriptedCapture(tex, 0, 15, "freeze", thaw)
+        caps.append(cap)
+        return cap
+
+    def source():
+        return CameraSource(0, capture_factory=factory, stall_timeout_s=0.4)
+
+    form = create(ctx, source_factory=source, setup=_setup(), realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.start()
+    qtbot.waitUntil(lambda: form.state == "stalled", timeout=60_000)
+    assert "stalled" in form.banner.text() and "no frames" in form.banner.text()
+    assert form.buttons["stop"].isEnabled()
+    frames_at_stall = form.frames_done
+    thaw.set()  # the driver recovers: frames flow again and the banner says so
+    qtbot.waitUntil(lambda: form.frames_done > frames_at_stall + 5, timeout=60_000)
+    qtbot.waitUntil(lambda: form.state == "running", timeout=10_000)
+    form.set_units("imperial")
+    form._redraw(force=True)
+    assert form.readouts["distance"].text().endswith(" ft")
+    assert form.readouts["speed"].text().endswith(" mph")
+    assert form.coverage["area"].text().endswith(" ft²")
+    form.stop()
+    _wait_finished(qtbot, form)
+    assert caps[0].released
+    archive = Archive.open(ctx.settings.archive_file())
+    try:
+        (job,) = archive.list_jobs()
+        assert job.status == "stopped"
+        assert "stalled" in [e.kind for e in archive.load_events(job)]
+    finally:
+        archive.close()
+
+
+def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
+    from app.core.archive import Archive
+    from app.gui.tracking_form import create
+
+    tex = _texture(2)
+    thaw = threading.Event()
+
+    def source():
+        return CameraSource(
+            0, capture_factory=lambda i, a: ScriptedCapture(tex, 0, 10**6, "freeze", thaw)
+        )
+
+    form = create(ctx, source_factory=source, setup=_setup(), realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.start()
+    qtbot.waitUntil(lambda: form.frames_done >= 10, timeout=60_000)
+    worker = form.worker
+    form.close()
+    assert form.worker is None or not worker.isRunning()
+    assert worker.isFinished()
+    archive = Archive.open(ctx.settings.archive_file())
+    try:
+        (job,) = archive.list_jobs()
+        assert job.status == "stopped" and job.frames >= 10
+    finally:
+        archive.close()
+
+
+def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
+    pytest.importorskip("app.core.demo", reason="the demo scene (app/core/demo.py) is missing")
+    from app.gui.tracking_form import create
+
+    form = create(ctx, max_frames=150, realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    assert form.source_kind.currentData() == "demo"
+    form.start()
+    _wait_finished(qtbot, form, timeout=300_000)
+    assert form.state == "finished", form.banner.text()
+    assert form.frames_done == 150
+    final = form.final_update
+    assert final is not None and final.grid is not None
+
+    # recompute the pass map from the frame results the form received
+    traj = form.trajectory(final.zone)
+    assert len(traj) == 150
+    cfg = form.pm_config
+    own = passmap_from_trajectory(traj[:, 0], traj[:, 1], traj[:, 2], cfg)
+    mine, theirs = own.statistics(), final.stats
+    assert theirs.cells_rolled > 0
+    assert mine.histogram == theirs.histogram
+    assert mine.area_rolled_m2 == pytest.approx(theirs.area_rolled_m2)
+    assert np.array_equal(own.grid().counts, final.grid.counts)
+    # ... and the form shows those numbers
+    assert form.coverage["area"].text() == f"{theirs.area_rolled_m2:,.1f} m²"
+    assert form.coverage["below"].text() == f"{theirs.pct_below:.1f} %"
+    assert isinstance(cfg, PassMapConfig)
+    assert form.map.cells.image is not None
+    assert form.map.cells.image.shape[:2] == final.grid.counts.shape
