@@ -38,11 +38,17 @@ _app = None  # a QGuiApplication made here when none exists (command line)
 
 
 def _ensure_gui_app() -> None:
-    """QPdfWriter needs fonts, hence a Q(Gui)Application; make a headless one if needed."""
+    """QPdfWriter needs fonts, hence an application object; make a headless one if needed.
+
+    A full QApplication (not a QGuiApplication), so that widgets made later in the same
+    process (tests, the GUI) still work.
+    """
     global _app
     if QGuiApplication.instance() is None:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        _app = QGuiApplication([])
+        from .application import ensure_qapp
+
+        _app = ensure_qapp()
 
 
 def numpy_to_qimage(rgb: np.ndarray) -> QImage:
