@@ -1,0 +1,170 @@
+"""`python -m app simulate SCENARIO --out DIR`: render a synthetic roller scene with its truth."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+NAME = "simulate"
+HELP = "render a synthetic IR roller scene (video, calibration, setup, truth, true pass map)"
+DESCRIPTION = (
+    "Render a synthetic roof-camera (LWIR) scene of a roller compacting a lane, with exact "
+    "ground truth. Writes video.avi, calibration.yaml, setup.json (rectangle picks and region "
+    "rows), truth.csv and truth_passmap.csv/.png into the output folder. Use --benchmark to "
+    "measure rendering speed on one core without writing anything."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..core.simulate import SCENARIOS
+
+    parser.add_argument("scenario", help="one of: " + ", ".join(SCENARIOS))
+    parser.add_argument("--out", help="output folder (created if needed)")
+    parser.add_argument(
+        "--vibration",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="camera pitch/roll jitter, degrees RMS (default 0)",
+    )
+    parser.add_argument(
+        "--moving-objects",
+        action="store_true",
+        help="add a paver ahead and a worker walking on the shoulder",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="cut the scene short after S seconds",
+    )
+    parser.add_argument(
+        "--pass-length",
+        type=float,
+        default=None,
+        metavar="M",
+        help="override the pass length (metres)",
+    )
+    parser.add_argument("--passes", type=int, default=None, help="override the number of passes")
+    parser.add_argument(
+        "--lane-width",
+        type=float,
+        default=None,
+        metavar="M",
+        help="override the lane (mat) width (metres)",
+    )
+    parser.add_argument(
+        "--roller-width",
+        type=float,
+        default=None,
+        metavar="M",
+        help="override the roller drum width (metres)",
+    )
+    parser.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="only measure rendering speed (frames/s, one core); writes nothing",
+    )
+    parser.add_argument(
+        "--frames", type=int, default=300, help="frames to render with --benchmark (default 300)"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object as result")
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+
+    from ..core.errors import RollerPathError
+    from ..core.simulate import make_scenario, write_scenario
+
+    overrides = {
+        "pass_length_m": args.pass_length,
+        "passes": args.passes,
+        "lane_width_m": args.lane_width,
+        "roller_width_m": args.roller_width,
+    }
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if not args.benchmark and not args.out:
+        raise RollerPathError("Give an output folder with --out DIR (or use --benchmark).")
+    seconds = args.seconds
+    if args.benchmark and seconds is None:
+        seconds = (max(2, args.frames) + 1) / 15.0
+    t0 = time.perf_counter()
+    scenario = make_scenario(
+        args.scenario,
+        vibration_deg=args.vibration,
+        moving_objects=args.moving_objects,
+        seed=args.seed,
+        seconds=seconds,
+        **overrides,
+    )
+    setup_s = time.perf_counter() - t0
+    if args.benchmark:
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            n = min(scenario.frame_count, max(2, args.frames))
+            scenario.render_frame(0)  # warm the texture caches
+            t1 = time.perf_counter()
+            for i in range(n):
+                scenario.render_frame(i)
+            dt = time.perf_counter() - t1
+        finally:
+            cv2.setNumThreads(threads)
+        result = {
+            "scenario": scenario.name,
+            "frames": n,
+            "width": scenario.camera.image_width,
+            "height": scenario.camera.image_height,
+            "render_fps": round(n / dt, 1),
+            "ms_per_frame": round(1000 * dt / n, 3),
+            "setup_s": round(setup_s, 3),
+            "threads": 1,
+        }
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print(
+                f"{scenario.name}: {result['render_fps']} frames/s on one core "
+                f"({result['ms_per_frame']} ms per {result['width']}x{result['height']} frame, "
+                f"{n} frames; scene set up in {result['setup_s']} s)"
+            )
+        return 0
+
+    last = [-1.0]
+
+    def progress(fraction: float, message: str) -> None:
+        if fraction - last[0] >= 0.05 or fraction >= 1.0:
+            last[0] = fraction
+            print(
+                f"\r{scenario.name}: {100 * fraction:5.1f} % {message}   ",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    stats: dict = {}
+    out = write_scenario(scenario, args.out, progress=progress, stats=stats)
+    print(file=sys.stderr)
+    fps = stats["frames"] / stats["render_s"] if stats.get("render_s") else float("nan")
+    result = {
+        "scenario": scenario.name,
+        "out": str(out),
+        "frames": scenario.frame_count,
+        "duration_s": scenario.setup["duration_s"],
+        "coverage_length_m": scenario.setup["coverage_length_m"],
+        "render_fps": round(fps, 1),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"wrote {out}: {scenario.frame_count} frames ({scenario.setup['duration_s']:.1f} s), "
+            f"{scenario.setup['coverage_length_m']:.1f} m of rolling; rendered at {fps:.0f} "
+            "frames/s"
+        )
+    return 0

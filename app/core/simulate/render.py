@@ -1,0 +1,457 @@
+"""Ray-casting renderer of a roof camera's (infrared) view of a road being rolled.
+
+Every raw pixel has a fixed ray through the lens (its undistorted direction, computed once, so
+the lens distortion is exact). Per frame the rays are rotated into the world by the camera's
+pose and intersected with the flat ground (z = 0) and with the background cylinder. The ground
+is sampled from world-fixed textures (see textures.py) at a level pre-filtered for each image
+row's footprint on the ground (rip-maps: the footprint is much longer along the road than
+across, so the two directions are filtered separately), so the far field does not alias.
+Then: moving objects and poles, the optics' blur, the camera's automatic gain drift, fixed-
+pattern and temporal sensor noise.
+
+Conventions: ground frame x right, y forward, z up; camera axes x right, y down, z forward;
+heading positive counter-clockwise about z; pitch positive = looking further down.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..camera import CameraModel
+from . import textures as tx
+from .textures import World
+
+FAR_M = 5000.0  # rays that meet the ground further than this count as sky
+
+
+@dataclass(frozen=True)
+class Pose:
+    x_m: float
+    y_m: float
+    heading_deg: float
+    pitch_jitter_deg: float = 0.0
+    roll_jitter_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in the world (a part of a paver, a worker), with its brightness."""
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+    z0: float
+    z1: float
+    value: float
+
+
+def camera_rotation(heading_deg: float, tilt_deg: float, roll_deg: float = 0.0) -> np.ndarray:
+    """Rotation camera -> world (columns: camera x, y, z axes in world coordinates)."""
+    th = math.radians(tilt_deg)
+    r0 = np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [0.0, -math.sin(th), math.cos(th)],
+            [0.0, -math.cos(th), -math.sin(th)],
+        ]
+    )
+    ro = math.radians(roll_deg)
+    ry = np.array(
+        [[math.cos(ro), 0.0, math.sin(ro)], [0.0, 1.0, 0.0], [-math.sin(ro), 0.0, math.cos(ro)]]
+    )
+    h = math.radians(heading_deg)
+    rz = np.array([[math.cos(h), -math.sin(h), 0.0], [math.sin(h), math.cos(h), 0.0], [0, 0, 1.0]])
+    return rz @ ry @ r0
+
+
+def project_world(
+    camera: CameraModel, pose: Pose, height_m: float, tilt_deg: float, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N,3) -> raw pixels (N,2) and their depth along the optical axis (N,)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    rot = camera_rotation(pose.heading_deg, tilt_deg + pose.pitch_jitter_deg, pose.roll_jitter_deg)
+    centre = np.array([pose.x_m, pose.y_m, height_m])
+    cam = (pts - centre) @ rot  # = rot.T @ (p - c) for each row
+    depth = cam[:, 2].copy()
+    z = np.where(depth > 1e-6, depth, np.nan)
+    und = np.stack([cam[:, 0] / z, cam[:, 1] / z], axis=1)
+    und = und * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    ok = np.isfinite(und).all(axis=1)
+    raw = np.full_like(und, np.nan)
+    if np.any(ok):
+        raw[ok] = camera.distort_points(und[ok])
+    return raw, depth
+
+
+def ground_homography(pose: Pose, height_m: float, tilt_deg: float, camera: CameraModel):
+    """3x3 map undistorted pixel -> ground metres for a pose (the truth's homography)."""
+    rot = camera_rotation(pose.heading_deg, tilt_deg + pose.pitch_jitter_deg, pose.roll_jitter_deg)
+    m = rot @ np.linalg.inv(camera.camera_matrix)
+    a = np.array([[-height_m, 0.0, pose.x_m], [0.0, -height_m, pose.y_m], [0.0, 0.0, 1.0]])
+    hom = a @ np.array([m[0], m[1], m[2]])
+    return hom / hom[2, 2]
+
+
+@dataclass
+class _Band:
+    r0: int
+    r1: int
+    prof_res: float
+    prof_img: np.ndarray
+    macro_res: tuple[float, float]
+    macro_img: np.ndarray
+    grain_a: tuple[float, float, np.ndarray] | None
+    grain_b: tuple[float, float, np.ndarray] | None
+    end_blur_m: float
+
+
+class Renderer:
+    """Renders frames of one world through one camera."""
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        world: World,
+        height_m: float,
+        tilt_deg: float,
+        seed: int = 0,
+        blur_sigma_px: float = 0.6,
+    ) -> None:
+        self.camera = camera
+        self.world = world
+        self.height_m = float(height_m)
+        self.tilt_deg = float(tilt_deg)
+        self.blur_sigma_px = blur_sigma_px
+        w, h = camera.image_width, camera.image_height
+        self.width, self.height = w, h
+        uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        raw = np.stack([uu.ravel(), vv.ravel()], axis=1)
+        und = camera.undistort_points(raw)
+        kinv = np.linalg.inv(camera.camera_matrix)
+        rays = np.hstack([und, np.ones((len(und), 1))]) @ kinv.T
+        self._rays = np.ascontiguousarray(rays.T, dtype=np.float32)  # 3 x N camera rays
+        rng = np.random.default_rng([seed, 4242])
+        look = world.look
+        # fixed-pattern noise: column stripes plus per-pixel offsets (microbolometer)
+        fpn = rng.standard_normal((h, w)) * 0.7 + rng.standard_normal((1, w)) * 0.7
+        self._fpn = (fpn * look.fixed_pattern).astype(np.float32)
+        self._noise = np.empty((h, w), np.float32)
+        self._zeros = np.zeros((h, w), np.float32)
+        self._mask = np.zeros((h, w), np.float32)
+        self._agc = rng.uniform(0, 2 * np.pi, 3)
+        self._setup_bands()
+
+    # ------------------------------------------------------------------ geometry
+    def rays_world(self, pose: Pose) -> np.ndarray:
+        rot = camera_rotation(
+            pose.heading_deg, self.tilt_deg + pose.pitch_jitter_deg, pose.roll_jitter_deg
+        ).astype(np.float32)
+        return rot @ self._rays
+
+    def ground_xy(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Ground point of every pixel: X, Y (H x W), the ray parameter t and the ray z."""
+        d = self.rays_world(pose)
+        dz = d[2]
+        down = dz < -1e-5
+        t = np.where(down, self.height_m / np.where(down, -dz, 1.0), np.float32(np.inf))
+        t = np.minimum(t, FAR_M).astype(np.float32)
+        gx = (pose.x_m + t * d[0]).astype(np.float32)
+        gy = (pose.y_m + t * d[1]).astype(np.float32)
+        shape = (self.height, self.width)
+        return gx.reshape(shape), gy.reshape(shape), t.reshape(shape), d
+
+    def _setup_bands(self) -> None:
+        """Rows grouped by texture level, from the footprint of a pixel at the nominal pose."""
+        gx, gy, t, _ = self.ground_xy(Pose(0.0, 0.0, 0.0))
+        c = self.width // 2
+        fx = np.abs(gx[:, c + 1] - gx[:, c]).astype(np.float64)
+        fy = np.abs(np.gradient(gy[:, c].astype(np.float64)))
+        dist = t[:, c] * np.linalg.norm(
+            self._rays.reshape(3, self.height, self.width)[:, :, c], axis=0
+        )
+        ground = t[:, c] < FAR_M * 0.99
+        self.first_ground_row = int(np.argmax(ground)) if np.any(ground) else self.height
+        world = self.world
+
+        def lev(f, s, top):
+            return int(np.clip(math.floor(math.log2(max(f, s) / s) + 0.35), 0, top))
+
+        ang = math.radians(tx.GRAIN_B_ANGLE_DEG)
+        keys = []
+        for r in range(self.height):
+            if not ground[r]:
+                keys.append(None)
+                continue
+            fxr, fyr = fx[r], fy[r]
+            fxr = min(fxr, 50.0)
+            fyr = min(fyr, 400.0)
+            lp = lev(fxr, tx.PROFILE_RES_M, 12)
+            lmx, lmy = lev(fxr, tx.MACRO_RES_M, 8), lev(fyr, tx.MACRO_RES_M, 11)
+            la = (lev(fxr, tx.GRAIN_A_RES_M, 9), lev(fyr, tx.GRAIN_A_RES_M, 9))
+            fu = math.hypot(fxr * math.cos(ang), fyr * math.sin(ang))
+            fv = math.hypot(fxr * math.sin(ang), fyr * math.cos(ang))
+            lb = (lev(fu, tx.GRAIN_B_RES_M, 9), lev(fv, tx.GRAIN_B_RES_M, 9))
+            keys.append((lp, lmx, lmy, la, lb))
+        self.bands: list[_Band] = []
+        r = 0
+        while r < self.height:
+            k = keys[r]
+            r1 = r + 1
+            while r1 < self.height and keys[r1] == k:
+                r1 += 1
+            if k is not None:
+                lp, lmx, lmy, la, lb = k
+                ga = world.level("grain_a", *la)
+                gb = world.level("grain_b", *lb)
+                # grain averaged out over the footprint: not worth sampling
+                ga_t = (tx.GRAIN_A_RES_M * 2 ** la[0], tx.GRAIN_A_RES_M * 2 ** la[1], ga)
+                gb_t = (tx.GRAIN_B_RES_M * 2 ** lb[0], tx.GRAIN_B_RES_M * 2 ** lb[1], gb)
+                self.bands.append(
+                    _Band(
+                        r,
+                        r1,
+                        tx.PROFILE_RES_M * 2**lp,
+                        world.level("profile", lp),
+                        (tx.MACRO_RES_M * 2**lmx, tx.MACRO_RES_M * 2**lmy),
+                        world.level("macro", lmx, lmy),
+                        ga_t if ga.std() > 0.05 else None,
+                        gb_t if gb.std() > 0.05 else None,
+                        float(max(0.05, fy[r])),
+                    )
+                )
+            r = r1
+        # haze per row, towards the horizon radiance
+        look = world.look
+        self._haze = (1.0 - np.exp(-np.minimum(dist, FAR_M) / look.haze_m)).astype(np.float32)[
+            :, None
+        ]
+        # rows that may see the background: sky rows, ground beyond ~half the cylinder radius,
+        # with a margin for vibration and heading
+        far_rows = np.nonzero(t[:, c] > 0.3 * world.site.cylinder_radius_m)[0]
+        last = int(far_rows.max()) + 1 if far_rows.size else 0
+        self.sky_rows = min(self.height, last + int(0.06 * self.height))
+
+    # ------------------------------------------------------------------ rendering
+    def render_radiance(
+        self, pose: Pose, t_s: float = 0.0, boxes: tuple[Box, ...] = (), mat_end_y: float = 1e9
+    ) -> np.ndarray:
+        """The scene in display counts (float32, before the optics and the sensor)."""
+        world = self.world
+        look = world.look
+        gx, gy, tt, d = self.ground_xy(pose)
+        img = np.empty((self.height, self.width), np.float32)
+        mat_b, mat_a = look.surfaces["mat"]
+        mil_b, mil_a = look.surfaces["milled"]
+        px0 = tx.PROFILE_X0_M
+        mx0, my0 = world.x_range_m[0], world.y_range_m[0]
+        ca = math.cos(math.radians(tx.GRAIN_B_ANGLE_DEG))
+        sa = math.sin(math.radians(tx.GRAIN_B_ANGLE_DEG))
+        for b in self.bands:
+            X = gx[b.r0 : b.r1]
+            Y = gy[b.r0 : b.r1]
+            zeros = self._zeros[b.r0 : b.r1]
+            prof = cv2.remap(
+                b.prof_img,
+                (X - px0) * (1.0 / b.prof_res) - 0.5,
+                zeros,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            mac = cv2.remap(
+                b.macro_img,
+                (X - mx0) * (1.0 / b.macro_res[0]) - 0.5,
+                (Y - my0) * (1.0 / b.macro_res[1]) - 0.5,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REFLECT_101,
+            )
+            grain = None
+            if b.grain_a is not None:
+                sx, sy, tex = b.grain_a
+                grain = cv2.remap(
+                    tex,
+                    X * (1.0 / sx),
+                    Y * (1.0 / sy),
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_WRAP,
+                )
+            if b.grain_b is not None:
+                sx, sy, tex = b.grain_b
+                g2 = cv2.remap(
+                    tex,
+                    (X * ca + Y * sa) * (1.0 / sx),
+                    (Y * ca - X * sa) * (1.0 / sy),
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_WRAP,
+                )
+                grain = g2 if grain is None else grain + g2
+            base = prof[..., 0]
+            amp = prof[..., 1]
+            mat_prof = prof[..., 2]
+            if mat_end_y < 1e8:
+                ends = np.clip((mat_end_y - Y) * (1.0 / b.end_blur_m) + 0.5, 0.0, 1.0)
+                mat = mat_prof * ends
+                gone = mat_prof - mat
+                base = base - gone * (mat_b - mil_b)
+                amp = amp - gone * (mat_a - mil_a)
+            else:
+                mat = mat_prof
+            out = base + mac[..., 0] + mat * (mac[..., 1] - mac[..., 0])
+            if grain is not None:
+                out += amp * grain * 0.7
+            img[b.r0 : b.r1] = out
+        img[: self.first_ground_row] = look.sky_horizon
+        # atmospheric haze towards the horizon radiance
+        img += self._haze * (look.sky_horizon - img)
+        # the background cylinder
+        rows = self.sky_rows
+        if rows > 0:
+            self._background(img, pose, d, tt, rows)
+        if world.poles.size:
+            self._draw_poles(img, pose)
+        if boxes:
+            self._draw_boxes(img, pose, boxes)
+        return img
+
+    def _background(self, img, pose, d, tt, rows):
+        world = self.world
+        n = rows * self.width
+        dx, dy, dz = d[0, :n], d[1, :n], d[2, :n]
+        cxc, cyc = world.cylinder_centre
+        px, py = pose.x_m - cxc, pose.y_m - cyc
+        r = world.site.cylinder_radius_m
+        a = dx * dx + dy * dy + 1e-12
+        bb = 2.0 * (px * dx + py * dy)
+        cc = px * px + py * py - r * r
+        tc = (-bb + np.sqrt(np.maximum(bb * bb - 4.0 * a * cc, 0.0))) / (2.0 * a)
+        qx = px + tc * dx
+        qy = py + tc * dy
+        z = self.height_m + tc * dz
+        pano = world.panorama
+        wp = pano.shape[1]
+        mapx = (np.arctan2(qy, qx) * (wp / (2 * np.pi))).astype(np.float32)
+        mapy = np.clip((world.pano_z_top_m - z) / world.pano_res_m - 0.5, 0, pano.shape[0] - 1)
+        bg = cv2.remap(
+            pano,
+            mapx.reshape(rows, self.width),
+            mapy.astype(np.float32).reshape(rows, self.width),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_WRAP,
+        )
+        use = (tt[:rows] >= FAR_M * 0.99) | (tt[:rows] > tc.reshape(rows, self.width))
+        top = img[:rows]
+        np.copyto(top, bg, where=use)
+
+    def _blend_mask(self, img, value, bbox):
+        x0, y0, x1, y1 = bbox
+        x0, y0 = max(0, x0), max(0, y0)
+        x1, y1 = min(self.width, x1), min(self.height, y1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        m = self._mask[y0:y1, x0:x1]
+        sub = img[y0:y1, x0:x1]
+        sub += m * (value - sub)
+        m[:] = 0.0
+
+    def _draw_poles(self, img, pose):
+        world = self.world
+        poles = world.poles
+        hd = math.radians(pose.heading_deg)
+        fwd = np.array([-math.sin(hd), math.cos(hd)])
+        rel = poles - [pose.x_m, pose.y_m]
+        ahead = rel @ fwd
+        side = np.abs(rel @ [fwd[1], -fwd[0]])
+        # in front and inside the field of view (with a margin)
+        sel = np.nonzero((ahead > 3.0) & (ahead < 450.0) & (side < 0.45 * ahead + 3.0))[0]
+        if sel.size == 0:
+            return
+        height = world.site.pole_height_m
+        sel = sel[np.argsort(-ahead[sel])]
+        n_up = 5
+        zs = np.linspace(0.0, height, n_up)
+        pts = []
+        for i in sel:
+            xp, yp = poles[i]
+            arm_dir = 1.0 if xp < world.mat_left_x_m else -1.0
+            pts.extend((xp, yp, z) for z in zs)
+            pts.append((xp + arm_dir * 2.5, yp, height + 0.3))
+        raw_all, depth_all = project_world(
+            self.camera, pose, self.height_m, self.tilt_deg, np.array(pts)
+        )
+        k = n_up + 1
+        value = world.look.poles
+        for j in range(len(sel)):
+            raw = raw_all[j * k : (j + 1) * k]
+            if not np.all(np.isfinite(raw)) or not self._visible(raw):
+                continue
+            width_px = 0.3 * self.camera.fx / float(depth_all[j * k])
+            thick = max(1, int(round(width_px)))
+            alpha = min(1.0, width_px) if thick == 1 else 1.0
+            poly = np.round(raw[:n_up] * 16).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(self._mask, [poly], False, alpha, thick, cv2.LINE_AA, shift=4)
+            arm = np.round(raw[n_up - 1 :] * 16).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(self._mask, [arm], False, alpha, thick, cv2.LINE_AA, shift=4)
+            self._blend_mask(img, value, self._bbox(raw, thick + 2))
+
+    def _visible(self, raw):
+        return (
+            raw[:, 0].max() >= -5
+            and raw[:, 0].min() < self.width + 5
+            and raw[:, 1].max() >= -5
+            and raw[:, 1].min() < self.height + 5
+        )
+
+    def _bbox(self, raw, margin):
+        x0 = int(math.floor(np.nanmin(raw[:, 0]))) - margin
+        x1 = int(math.ceil(np.nanmax(raw[:, 0]))) + margin + 1
+        y0 = int(math.floor(np.nanmin(raw[:, 1]))) - margin
+        y1 = int(math.ceil(np.nanmax(raw[:, 1]))) + margin + 1
+        return x0, y0, x1, y1
+
+    def _draw_boxes(self, img, pose, boxes):
+        hd = math.radians(pose.heading_deg)
+        fwd = np.array([-math.sin(hd), math.cos(hd)])
+
+        def dist(b):
+            return (np.array([(b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2]) - [pose.x_m, pose.y_m]) @ fwd
+
+        for b in sorted(boxes, key=dist, reverse=True):
+            corners = np.array(
+                [[x, y, z] for x in (b.x0, b.x1) for y in (b.y0, b.y1) for z in (b.z0, b.z1)]
+            )
+            raw, depth = project_world(self.camera, pose, self.height_m, self.tilt_deg, corners)
+            if np.any(depth < 0.5) or not np.all(np.isfinite(raw)) or not self._visible(raw):
+                continue
+            hull = cv2.convexHull(np.round(raw * 16).astype(np.int32))
+            cv2.fillConvexPoly(self._mask, hull, 1.0, cv2.LINE_AA, shift=4)
+            self._blend_mask(img, b.value, self._bbox(raw, 2))
+
+    def sensor(self, radiance: np.ndarray, t_s: float, rng: np.random.Generator) -> np.ndarray:
+        """Optics blur, automatic-gain drift, noise and quantisation -> grey uint8."""
+        img = radiance
+        if self.blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (3, 3), self.blur_sigma_px)
+        p = self._agc
+        gain = (
+            1.0
+            + 0.05 * math.sin(2 * math.pi * t_s / 41.0 + p[0])
+            + 0.02 * math.sin(2 * math.pi * t_s / 11.3 + p[1])
+        )
+        offset = 5.0 * math.sin(2 * math.pi * t_s / 67.0 + p[2])
+        cv2.randn(self._noise, 0.0, float(self.world.look.noise))
+        img = (img - 128.0) * gain + (128.0 + offset) + self._fpn + self._noise
+        return np.clip(img, 0, 255).astype(np.uint8)
+
+    def render(
+        self,
+        pose: Pose,
+        t_s: float,
+        rng: np.random.Generator,
+        boxes: tuple[Box, ...] = (),
+        mat_end_y: float = 1e9,
+    ) -> np.ndarray:
+        return self.sensor(self.render_radiance(pose, t_s, boxes, mat_end_y), t_s, rng)

@@ -1,0 +1,504 @@
+"""Named synthetic scenes mirroring the dissertation's four sites, and writing them to disk.
+
+A scenario = a camera (calibration), a world (site + day/night look), a rolling pattern (the
+true trajectory), options (vibration, moving objects, seed, a shorter duration) and the
+rendering of each frame. `write_scenario` puts everything a user of RollerPath would have on
+disk, plus the truth: video.avi, calibration.yaml, setup.json (the rectangle picks on the mat
+edges and the suggested region rows, exactly what a user enters in the homography form),
+truth.csv and the true pass map.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..camera import CameraModel, save_camera
+from ..errors import RollerPathError
+from ..fileio import WriteError, atomic_path, atomic_write_text
+from ..metrics import Trajectory, save_trajectory
+from . import textures as tx
+from .render import Box, Pose, Renderer, project_world
+from .trajectory import RollingPattern, rolling_trajectory
+
+# Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
+RENDERER_VERSION = 1
+
+
+class SimulationError(RollerPathError):
+    """A synthetic scene cannot be made or written (bad option, disk problem)."""
+
+
+class SimulationCancelled(SimulationError):
+    """Writing a scene was stopped on request; nothing was left behind."""
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    name: str
+    description: str
+    site: str = "freeway"  # freeway | county
+    concrete: bool = True  # old lanes of concrete slabs (freeway)
+    lighting: str = "day"  # day | night
+    lane_width_m: float = 3.66
+    roller_width_m: float = 2.0
+    pass_length_m: float = 63.0
+    passes: int = 10
+    strips: int = 2
+    passes_per_strip: int = 2
+    coverage_length_m: float | None = None
+    speed_kmh: tuple[float, float] = (3.2, 5.8)
+    required_passes: int = 4
+    camera_height_m: float = 2.8
+    hfov_deg: float = 36.0
+    vfov_deg: float = 27.0
+    horizon_fraction: float = 1.0 / 3.0  # horizon row / image height
+    fps: float = 15.0
+    distortion: tuple[float, ...] = (-0.12, 0.02, 0.0, 0.0, 0.0)
+    joint_skew: float = 0.0
+    d2_m: float = 12.0  # rectangle for the homography picks: distance ahead ...
+    d3_m: float = 10.0  # ... and length
+    world_seed: int = 0
+
+
+SCENARIOS: dict[str, ScenarioSpec] = {
+    s.name: s
+    for s in (
+        ScenarioSpec(
+            "freeway-day-a",
+            "Freeway by day, concrete lanes beside the mat: 63 m passes, 631.5 m in all",
+            pass_length_m=63.0,
+            passes=10,
+            coverage_length_m=631.5,
+            world_seed=11,
+        ),
+        ScenarioSpec(
+            "freeway-day-b",
+            "Freeway by day, old asphalt lanes beside the mat: 88 m passes, 968 m in all",
+            concrete=False,
+            pass_length_m=88.0,
+            passes=11,
+            coverage_length_m=968.0,
+            world_seed=22,
+        ),
+        ScenarioSpec(
+            "county-day",
+            "County road by day, trees and houses close by: 140 m passes, 699 m in all",
+            site="county",
+            concrete=False,
+            lane_width_m=3.3,
+            pass_length_m=140.0,
+            passes=5,
+            coverage_length_m=699.0,
+            world_seed=33,
+        ),
+        ScenarioSpec(
+            "freeway-night",
+            "Freeway at night (thermally flat background, mat edges matter): 198 m passes, "
+            "1779 m in all",
+            lighting="night",
+            pass_length_m=198.0,
+            passes=9,
+            coverage_length_m=1779.0,
+            world_seed=44,
+        ),
+        ScenarioSpec(
+            "demo-night",
+            "Short night scene for the built-in demo: four 15 m passes on two strips",
+            lighting="night",
+            pass_length_m=15.0,
+            passes=4,
+            coverage_length_m=None,
+            speed_kmh=(4.0, 5.0),
+            world_seed=55,
+        ),
+    )
+}
+
+
+def scenario_names() -> list[str]:
+    return list(SCENARIOS)
+
+
+def _camera(spec: ScenarioSpec, width: int, height: int) -> CameraModel:
+    cam = CameraModel.nominal(
+        width, height, spec.hfov_deg, spec.vfov_deg, camera_name="simulated 320x240 LWIR"
+    )
+    return CameraModel(
+        width,
+        height,
+        cam.camera_matrix,
+        np.asarray(spec.distortion, dtype=np.float64).reshape(1, -1),
+        avg_reprojection_error=0.0,
+        camera_name=f"simulated LWIR camera ({spec.name})",
+        extra={"simulated": 1},
+    )
+
+
+def _jitter(n: int, rms_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """Per-frame angle jitter: an AR(1) process (correlated over a few frames), given RMS."""
+    if rms_deg <= 0 or n == 0:
+        return np.zeros(n)
+    a = 0.55
+    e = rng.standard_normal(n) * math.sqrt(1 - a * a)
+    out = np.empty(n)
+    out[0] = rng.standard_normal()
+    for i in range(1, n):
+        out[i] = a * out[i - 1] + e[i]
+    out *= rms_deg / max(float(np.sqrt(np.mean(out**2))), 1e-9)
+    return out
+
+
+class Scenario:
+    """One synthetic scene: camera, truth, setup and frames (rendered on demand)."""
+
+    def __init__(
+        self,
+        spec: ScenarioSpec,
+        vibration_deg: float = 0.0,
+        moving_objects: bool = False,
+        seed: int = 0,
+        seconds: float | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        if not (vibration_deg >= 0 and vibration_deg <= 5):
+            raise SimulationError(
+                f"Vibration must be between 0 and 5 degrees RMS (got {vibration_deg})."
+            )
+        if seconds is not None and not (seconds > 0):
+            raise SimulationError(f"--seconds must be positive (got {seconds}).")
+        if not (64 <= width <= 4096 and 48 <= height <= 4096):
+            raise SimulationError(f"Image size {width}x{height} is not supported.")
+        self.spec = spec
+        self.name = spec.name
+        self.vibration_deg = float(vibration_deg)
+        self.moving_objects = bool(moving_objects)
+        self.seed = int(seed)
+        self.fps = float(spec.fps)
+        self.camera = _camera(spec, width, height)
+        # tilt so that the horizon sits at horizon_fraction of the height (undistorted image)
+        horizon_v = spec.horizon_fraction * height
+        self.tilt_deg = math.degrees(math.atan((self.camera.cy - horizon_v) / self.camera.fy))
+        self.height_m = float(spec.camera_height_m)
+
+        pattern = RollingPattern(
+            lane_width_m=spec.lane_width_m,
+            roller_width_m=spec.roller_width_m,
+            pass_length_m=spec.pass_length_m,
+            passes=spec.passes,
+            strips=spec.strips,
+            passes_per_strip=spec.passes_per_strip,
+            speed_kmh=spec.speed_kmh,
+            coverage_length_m=spec.coverage_length_m,
+        )
+        self.pattern = pattern
+        self.d1_m = pattern.d1_m
+        truth = rolling_trajectory(pattern, self.fps, seed=self.seed)
+        if seconds is not None:
+            n = max(2, min(len(truth), int(math.floor(seconds * self.fps)) + 1))
+            truth = truth.slice(0, n)
+        rng = np.random.default_rng([self.seed, 555])
+        n = len(truth)
+        truth.extra["pitch_jitter_deg"] = _jitter(n, self.vibration_deg, rng)
+        truth.extra["roll_jitter_deg"] = _jitter(n, self.vibration_deg, rng)
+        # frame 0 is the reference (the user's picks): no jitter there
+        truth.extra["pitch_jitter_deg"][0] = 0.0
+        truth.extra["roll_jitter_deg"][0] = 0.0
+        self.truth: Trajectory = truth
+        self.frame_count = n
+
+        site = (
+            tx.county_site(spec.lane_width_m)
+            if spec.site == "county"
+            else tx.freeway_site(spec.lane_width_m, spec.concrete, spec.joint_skew)
+        )
+        look = tx.NIGHT if spec.lighting == "night" else tx.DAY
+        full_len = spec.pass_length_m + 2.0
+        y_range = (-45.0, full_len + 120.0)
+        self.world = tx.build_world(
+            site,
+            look,
+            spec.lane_width_m,
+            -self.d1_m,
+            y_range,
+            self.height_m,
+            seed=spec.world_seed * 1000 + self.seed,
+        )
+        self.renderer = Renderer(
+            self.camera, self.world, self.height_m, self.tilt_deg, seed=self.seed
+        )
+        self._paver_y0 = spec.pass_length_m + 45.0
+        self._paver_speed = 0.06  # m/s, a typical paving speed (3.6 m/min)
+        self.setup = self._make_setup()
+
+    # ------------------------------------------------------------------ truth helpers
+    def pose(self, i: int) -> Pose:
+        tr = self.truth
+        return Pose(
+            float(tr.x_m[i]),
+            float(tr.y_m[i]),
+            float(tr.heading_deg[i]),
+            float(tr.extra["pitch_jitter_deg"][i]),
+            float(tr.extra["roll_jitter_deg"][i]),
+        )
+
+    def project(self, i: int, points_xyz: np.ndarray) -> np.ndarray:
+        """World points -> raw pixels of frame i (NaN behind the camera)."""
+        raw, depth = project_world(
+            self.camera, self.pose(i), self.height_m, self.tilt_deg, points_xyz
+        )
+        raw[depth <= 0] = np.nan
+        return raw
+
+    def mat_edges_x(self) -> tuple[float, float]:
+        return -self.d1_m, self.spec.lane_width_m - self.d1_m
+
+    def mat_end_y(self, t_s: float) -> float:
+        if not self.moving_objects:
+            return 1e9
+        return self._paver_y0 + self._paver_speed * t_s
+
+    def boxes(self, t_s: float) -> tuple[Box, ...]:
+        if not self.moving_objects:
+            return ()
+        look = self.world.look
+        night = look is tx.NIGHT
+        xl, xr = self.mat_edges_x()
+        yb = self.mat_end_y(t_s)
+        xc = 0.5 * (xl + xr)
+        mat = look.surfaces["mat"][0]
+        paver = (
+            Box(xl - 0.1, xr + 0.1, yb, yb + 2.0, 0.0, 0.7, min(250.0, mat + 35)),  # screed
+            Box(xc - 1.4, xc + 1.4, yb + 2.0, yb + 7.5, 0.3, 3.0, 150.0 if night else 165.0),
+            Box(xc - 1.6, xc + 1.6, yb + 7.5, yb + 10.0, 0.4, 1.9, 128.0 if night else 145.0),
+            Box(xc - 1.2, xc + 1.2, yb + 3.0, yb + 5.5, 3.0, 3.15, 90.0 if night else 120.0),
+        )
+        # a worker walking up and down the right shoulder at 1.1 m/s
+        y_lo, y_hi = 15.0, self.spec.pass_length_m + 30.0
+        span = y_hi - y_lo
+        ph = (1.1 * t_s + 10.0) % (2 * span)
+        yw = y_lo + (ph if ph < span else 2 * span - ph)
+        xw = xr + 1.3
+        body = 140.0 if night else 150.0
+        worker = (
+            Box(xw - 0.22, xw + 0.22, yw - 0.15, yw + 0.15, 0.0, 1.5, body),
+            Box(xw - 0.11, xw + 0.11, yw - 0.11, yw + 0.11, 1.5, 1.76, body + 20.0),
+        )
+        return paver + worker
+
+    # ------------------------------------------------------------------ frames
+    def render_frame(self, i: int) -> np.ndarray:
+        """Frame i (grey uint8 H x W); deterministic for the scenario's seed."""
+        if not 0 <= i < self.frame_count:
+            raise IndexError(i)
+        t = float(self.truth.time_s[i])
+        cv2.setRNGSeed(int((self.seed * 1_000_003 + i * 7919 + 17) % (2**31 - 1)))
+        return self.renderer.render(
+            self.pose(i), t, None, boxes=self.boxes(t), mat_end_y=self.mat_end_y(t)
+        )
+
+    def iter_frames(self) -> Iterator[np.ndarray]:
+        for i in range(self.frame_count):
+            yield self.render_frame(i)
+
+    # ------------------------------------------------------------------ setup.json
+    def _make_setup(self) -> dict:
+        spec = self.spec
+        w = spec.lane_width_m
+        d1, d2, d3 = self.d1_m, spec.d2_m, spec.d3_m
+        ground = np.array(
+            [[-d1, d2, 0.0], [w - d1, d2, 0.0], [w - d1, d2 + d3, 0.0], [-d1, d2 + d3, 0.0]]
+        )
+        nominal = Pose(0.0, 0.0, 0.0)
+        picks, _ = project_world(self.camera, nominal, self.height_m, self.tilt_deg, ground)
+        iw, ih = self.camera.image_width, self.camera.image_height
+        if (
+            not np.all(np.isfinite(picks))
+            or np.any(picks < 0)
+            or np.any(picks[:, 0] >= iw)
+            or np.any(picks[:, 1] >= ih)
+        ):
+            raise SimulationError(
+                "The homography rectangle falls outside the image; use a smaller lane width or "
+                "change d2/d3."
+            )
+        horizon_und = self.camera.cy - self.camera.fy * math.tan(math.radians(self.tilt_deg))
+        horizon_raw = float(
+            self.camera.distort_points(np.array([[self.camera.cx, horizon_und]]))[0, 1]
+        )
+        sky_row = int(round(horizon_raw - 0.06 * ih))
+        ground_row = int(round(horizon_raw + 0.125 * ih))
+        return {
+            "scenario": spec.name,
+            "description": spec.description,
+            "image_width": iw,
+            "image_height": ih,
+            "fps": self.fps,
+            "points_px": [[round(float(u), 3), round(float(v), 3)] for u, v in picks],
+            "points_order": "near-left, near-right, far-right, far-left (raw pixels)",
+            "lane_width_m": w,
+            "d1_m": round(d1, 6),
+            "d2_m": d2,
+            "d3_m": d3,
+            "camera_height_m": self.height_m,
+            "tilt_deg": round(self.tilt_deg, 6),
+            "horizon_row": round(horizon_raw, 3),
+            "sky_row": sky_row,
+            "ground_row": ground_row,
+            "roller_width_m": spec.roller_width_m,
+            "required_passes": spec.required_passes,
+            "cell_size_m": 0.1,
+            "reference_offset_m": 0.0,
+            "pass_length_m": spec.pass_length_m,
+            "coverage_length_m": round(self.truth.path_length_m(), 3),
+            "nominal_coverage_length_m": spec.coverage_length_m,
+            "passes": spec.passes,
+            "frame_count": self.frame_count,
+            "duration_s": round(float(self.truth.time_s[-1]), 4),
+            "lighting": spec.lighting,
+            "site": spec.site,
+            "vibration_deg": self.vibration_deg,
+            "moving_objects": self.moving_objects,
+            "seed": self.seed,
+            "renderer_version": RENDERER_VERSION,
+        }
+
+    def passmap_config(self):
+        from ..passmap import PassMapConfig
+
+        s = self.setup
+        return PassMapConfig(
+            cell_size_m=s["cell_size_m"],
+            roller_width_m=s["roller_width_m"],
+            required_passes=s["required_passes"],
+            reference_offset_m=s["reference_offset_m"],
+        )
+
+
+def make_scenario(
+    name: str,
+    vibration_deg: float = 0.0,
+    moving_objects: bool = False,
+    seed: int = 0,
+    seconds: float | None = None,
+    width: int = 320,
+    height: int = 240,
+    **overrides,
+) -> Scenario:
+    """A named scenario; keyword overrides change ScenarioSpec fields (pass_length_m, passes,
+    lane_width_m, roller_width_m, strips, ...)."""
+    spec = SCENARIOS.get(name)
+    if spec is None:
+        raise SimulationError(f"Unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}.")
+    if overrides:
+        fields = {f.name for f in dataclasses.fields(ScenarioSpec)}
+        bad = sorted(set(overrides) - fields)
+        if bad:
+            raise SimulationError(f"Unknown scenario option(s): {', '.join(bad)}.")
+        clean = {k: v for k, v in overrides.items() if v is not None}
+        if "pass_length_m" in clean or "passes" in clean:
+            clean.setdefault("coverage_length_m", None)
+        spec = dataclasses.replace(spec, **clean)
+        _check_spec(spec)
+    return Scenario(spec, vibration_deg, moving_objects, seed, seconds, width, height)
+
+
+def _check_spec(spec: ScenarioSpec) -> None:
+    problems = []
+    if not (1.0 <= spec.lane_width_m <= 8.0):
+        problems.append("lane width must be 1-8 m")
+    if not (0.5 <= spec.roller_width_m <= min(4.0, spec.lane_width_m + 0.2)):
+        problems.append("roller width must be 0.5-4 m and not wider than the lane")
+    if not (3.0 <= spec.pass_length_m <= 1000.0):
+        problems.append("pass length must be 3-1000 m")
+    if not (1 <= spec.passes <= 200):
+        problems.append("passes must be 1-200")
+    if not (1 <= spec.strips <= 6):
+        problems.append("strips must be 1-6")
+    if problems:
+        raise SimulationError("Invalid scenario options: " + "; ".join(problems) + ".")
+
+
+# --------------------------------------------------------------------- writing
+def _open_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
+    fourcc = cv2.VideoWriter.fourcc(*"MJPG")
+    writer = cv2.VideoWriter(str(path), fourcc, fps, size, isColor=False)
+    if not writer.isOpened():
+        raise WriteError(f"OpenCV cannot write an MJPG video at {path}.")
+    try:
+        writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
+    except cv2.error:
+        pass
+    return writer
+
+
+def write_scenario(
+    scenario: Scenario,
+    out_dir: str | os.PathLike,
+    progress: Callable[[float, str], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    stats: dict | None = None,
+) -> Path:
+    """Render and write a scenario folder; returns the folder.
+
+    Files: video.avi (MJPG, grey), truth.csv, calibration.yaml, setup.json, truth_passmap.csv
+    and truth_passmap.png. Every file is written under a temporary name and renamed when done;
+    a stop request (should_stop() true) raises SimulationCancelled and leaves no video behind.
+    `stats` (optional dict) receives render_s, encode_s, frames.
+    """
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SimulationError(f"Cannot create the folder {out}: {exc.strerror or exc}") from exc
+    n = scenario.frame_count
+    size = (scenario.camera.image_width, scenario.camera.image_height)
+    render_s = 0.0
+    encode_s = 0.0
+    report_every = max(1, n // 100)
+    with atomic_path(out / "video.avi") as tmp:
+        writer = _open_writer(tmp, scenario.fps, size)
+        try:
+            for i in range(n):
+                if should_stop is not None and should_stop():
+                    raise SimulationCancelled(f"Writing the scene {scenario.name} was stopped.")
+                t0 = time.perf_counter()
+                frame = scenario.render_frame(i)
+                t1 = time.perf_counter()
+                writer.write(frame)
+                t2 = time.perf_counter()
+                render_s += t1 - t0
+                encode_s += t2 - t1
+                if progress is not None and (i % report_every == 0 or i == n - 1):
+                    progress((i + 1) / n, f"rendering frame {i + 1} of {n}")
+        finally:
+            writer.release()
+    save_trajectory(scenario.truth, out / "truth.csv")
+    save_camera(scenario.camera, out / "calibration.yaml")
+    atomic_write_text(out / "setup.json", json.dumps(scenario.setup, indent=2) + "\n")
+    try:
+        from ..passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
+    except ImportError:  # the pass map module is not there yet: the rest is still useful
+        passmap_from_trajectory = None
+    if passmap_from_trajectory is not None:
+        tr = scenario.truth
+        grid = passmap_from_trajectory(
+            tr.x_m, tr.y_m, tr.heading_deg, scenario.passmap_config()
+        ).grid()
+        save_passmap_csv(grid, out / "truth_passmap.csv")
+        save_passmap_png(grid, out / "truth_passmap.png", scenario.spec.required_passes)
+    if progress is not None:
+        progress(1.0, f"wrote {n} frames to {out}")
+    if stats is not None:
+        stats.update({"render_s": render_s, "encode_s": encode_s, "frames": n})
+    return out
