@@ -182,6 +182,25 @@ def test_top_down_view_is_metric(camera):
     assert np.hypot(*(b - a)) == pytest.approx(20.0) and np.hypot(*(c - a)) == pytest.approx(20.0)
 
 
+@pytest.mark.parametrize(
+    "lane, words",
+    [
+        (LANE, None),
+        ((3.6, 1.2, 7.0, 10.0), "Check d1 and d2"),
+        ((3.6, 1.2, 9.0, 12.5), "Check W and d3"),
+    ],
+)
+def test_warnings_for_distances_that_do_not_fit(camera, lane, words):
+    from app.core.ground import plane_warnings
+
+    plane = ground_from_picks(camera, picks_for(camera), *lane)
+    warnings = plane_warnings(plane)
+    if words is None:
+        assert warnings == []
+    else:
+        assert any(words in w for w in warnings), warnings
+
+
 # ------------------------------------------------------------------ bad input
 def _good(camera):
     return picks_for(camera)

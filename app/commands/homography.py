@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         ground_from_height_tilt,
         ground_from_picks,
         ground_points,
+        plane_warnings,
         save_ground,
     )
     from ..core.paths import default_calibration_file
@@ -170,6 +171,9 @@ def run(args: argparse.Namespace) -> int:
         result["tilt_deg"] = plane.inputs["tilt_deg"]
         result["distance_m"] = plane.inputs["distance_m"]
 
+    result["warnings"] = plane_warnings(plane)
+    for warning in result["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:

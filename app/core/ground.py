@@ -387,7 +387,9 @@ def _implied_pose(camera: CameraModel, homography: np.ndarray) -> dict[str, floa
         r3 = np.cross(r1, r2)
         rot = np.column_stack([r1, r2, r3])
         centre = -rot.T @ t
-    axis = rot[2]  # optical axis in ground coordinates
+    # the nearest true rotation: a noisy 4-point fit is only roughly orthonormal
+    u_, _, vt_ = np.linalg.svd(rot)
+    axis = (u_ @ vt_)[2]  # optical axis in ground coordinates
     tilt = math.degrees(math.asin(max(-1.0, min(1.0, -axis[2] / np.linalg.norm(axis)))))
     pan = math.degrees(math.atan2(axis[0], axis[1]))
     return {
@@ -416,6 +418,37 @@ def _store_raw_horizon(plane: GroundPlane, camera: CameraModel) -> None:
     if inside.any():
         rows = raw[inside, 1]
         plane.inputs["horizon_raw_rows"] = np.array([[rows.min(), rows.max()]])
+
+
+def plane_warnings(plane: GroundPlane) -> list[str]:
+    """Advice when a picks-made plane disagrees with the calibration (not errors: the plane is
+    usable, but a distance or the calibration is probably wrong)."""
+    inp = plane.inputs
+    out: list[str] = []
+    if inp.get("mode") != "picks" or "consistency" not in inp:
+        return out
+    ratio = float(inp["consistency"])
+    if abs(ratio - 1.0) > 0.1:
+        out.append(
+            f"The picked rectangle does not look like a {inp.get('lane_width_m', 0):g} m x "
+            f"{inp.get('d3_m', 0):g} m rectangle to this camera (shape off by "
+            f"{abs(ratio - 1) * 100:.0f} %). Check W and d3, the picks, and that the calibration "
+            "is this camera's."
+        )
+    fx, fy = float(inp.get("implied_foot_x_m", 0.0)), float(inp.get("implied_foot_y_m", 0.0))
+    if math.hypot(fx, fy) > 0.5:
+        out.append(
+            f"The picks put the camera {fx:+.2f} m sideways and {fy:+.2f} m forward of where d1 "
+            "and d2 say. Check d1 and d2: both are measured from the point on the road under "
+            "the camera."
+        )
+    height = inp.get("implied_height_m")
+    if isinstance(height, float) and not 0.5 <= height <= 8.0:
+        out.append(
+            f"The picks imply a camera {height:.2f} m above the road, which is unusual for a "
+            "roller. Check the distances and the picks."
+        )
+    return out
 
 
 # ============================================================================ builders

@@ -51,6 +51,7 @@ from ..core.ground import (
     ground_from_picks,
     ground_points,
     load_ground,
+    plane_warnings,
     save_ground,
     top_down_view,
 )
@@ -638,6 +639,8 @@ class HomographyForm(QWidget):
                     f"road, tilted {inp['implied_tilt_deg']:.1f}° down, panned "
                     f"{inp.get('implied_pan_deg', 0.0):.1f}° (check these against the roller)."
                 )
+            for warning in plane_warnings(plane):
+                lines.append(f"<span style='color:#b05a00'>⚠ {warning}</span>")
         elif inp.get("mode") == "geometric":
             lines.append(
                 f"Camera {self._length(inp['height_m'])} high, tilt {inp['tilt_deg']:.2f}°."
