@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
@@ -224,6 +225,17 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
     form.show()
     form.start()
     qtbot.waitUntil(lambda: form.frames_done >= 10, timeout=60_000)
+    # dragging the region lines moves the running tracker's regions
+    form.video.sky_line.setValue(70)
+    form.video.ground_line.setValue(150)
+    form.video._line_moved()
+    qtbot.waitUntil(
+        lambda: (
+            form.last_result is not None
+            and (form.last_result.sky_row, form.last_result.ground_row) == (70, 150)
+        ),
+        timeout=30_000,
+    )
     worker = form.worker
     form.close()
     assert form.worker is None or not worker.isRunning()
@@ -267,3 +279,67 @@ def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
     assert isinstance(cfg, PassMapConfig)
     assert form.map.cells.image is not None
     assert form.map.cells.image.shape[:2] == final.grid.counts.shape
+
+
+def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):
+    from app.core.passmap import load_passmap_csv
+    from app.gui.job_setup import FolderRecorder
+
+    @dataclasses.dataclass
+    class R:
+        index: int
+        time_s: float
+        x_m: float
+        y_m: float
+        heading_deg: float
+        n_features: int = 50
+        confidence: float = 1.0
+
+    rec = FolderRecorder(tmp_path / "job", metadata={"required_passes": 4})
+    pm = passmap_from_trajectory([0.05, 0.05], [0.05, 2.05], [0.0, 0.0])
+    rec.on_event("start", "demo")
+    for i in range(3):
+        rec.on_frame(R(i, i / 15, 0.0, 0.1 * i, 0.0))
+    rec.on_passmap(1, pm.grid(), pm.statistics())
+    rec.close("stopped")
+    lines = (tmp_path / "job" / "trajectory.csv").read_text().splitlines()
+    assert lines[0].startswith("frame,time_s,x_m,y_m,heading_deg")
+    assert len(lines) == 4 and lines[3].startswith("2,0.1333,0.0000,0.2000,0.000")
+    back = load_passmap_csv(tmp_path / "job" / "passmap_zone1.csv")
+    assert np.array_equal(back.counts, pm.grid().counts)
+    assert (tmp_path / "job" / "passmap_zone1.png").is_file()
+    assert '"status": "stopped"' in (tmp_path / "job" / "job.json").read_text()
+
+
+def test_a_video_without_a_ground_plane_is_refused_with_directions(tmp_path):
+    from app.core.errors import RollerPathError
+    from app.gui.job_setup import SourceChoice, resolve_setup
+
+    video = tmp_path / "clip.avi"
+    video.write_bytes(b"not really a video")
+    with pytest.raises(RollerPathError, match="Ground Plane"):
+        resolve_setup(SourceChoice("video", str(video)), Settings())
+    with pytest.raises(RollerPathError, match="Choose a video file"):
+        SourceChoice("video", "").spec()
+
+
+def test_frames_that_do_not_fit_the_calibration_fail_with_a_message(qtbot, ctx):
+    from app.gui.tracking_form import create
+
+    tex = _texture(3)
+    camera = CameraModel.nominal(640, 480, 36.0, 27.0)  # the frames are 320x240
+    setup = JobSetup(camera, ground_from_height_tilt(camera, 2.5, 20.0))
+
+    def source():
+        return CameraSource(
+            0, capture_factory=lambda i, a: ScriptedCapture(tex, 0, 10**6, "unplug")
+        )
+
+    form = create(ctx, source_factory=source, setup=setup, realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.start()
+    qtbot.waitUntil(lambda: not form.running, timeout=60_000)
+    assert form.state == "failed"
+    assert "320x240" in form.banner.text() and "640x480" in form.banner.text()
+    assert form.buttons["start"].isEnabled() and not form.buttons["stop"].isEnabled()

@@ -156,14 +156,73 @@ class RunRequest:
 
 
 class RunControl:
-    """Shared between the GUI and the worker: a stop flag and the preparation message."""
+    """Shared between the GUI and the worker: stop flag, preparation message, region rows."""
 
     def __init__(self) -> None:
         self.stop = threading.Event()
         self.progress_text = ""
+        self._lock = threading.Lock()
+        self._rows: tuple[int, int] | None = None
 
     def should_stop(self) -> bool:
         return self.stop.is_set()
+
+    def request_rows(self, sky_row: int, ground_row: int) -> None:
+        with self._lock:
+            self._rows = (int(sky_row), int(ground_row))
+
+    def take_rows(self) -> tuple[int, int] | None:
+        with self._lock:
+            rows, self._rows = self._rows, None
+        return rows
+
+
+def apply_regions(tracker: Any, sky_row: int, ground_row: int) -> None:
+    """Move the sky / ground rows of a running tracker (worker thread, between frames)."""
+    setter = getattr(tracker, "set_regions", None)
+    if setter is not None:
+        setter(sky_row, ground_row)
+        return
+    h = int(tracker.height)
+    sky = int(np.clip(sky_row, 0, h))
+    ground = int(np.clip(ground_row, sky, h))
+    tracker.sky_row, tracker.ground_row = sky, ground
+    features = tracker.features
+    features.sky_row, features.ground_row = sky, ground
+    features.set_preset(features.preset)  # rebuilds the detection cells for the new regions
+
+
+class _LiveTracker:
+    """The engine's tracker, plus region rows dragged in the view applied between frames."""
+
+    def __init__(self, inner: Any, control: RunControl) -> None:
+        self.inner = inner
+        self.control = control
+
+    def process(self, image: np.ndarray, time_s: float | None = None) -> Any:
+        rows = self.control.take_rows()
+        if rows is not None:
+            apply_regions(self.inner, *rows)
+        return self.inner.process(image, time_s)
+
+    def set_preset(self, name_or_preset: Any) -> None:
+        self.inner.set_preset(name_or_preset)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def _tracker_factory(request: RunRequest, control: RunControl) -> Callable[..., Any]:
+    def make(camera: Any, ground: Any, config: Any) -> _LiveTracker:
+        if request.tracker_factory is not None:
+            inner = request.tracker_factory(camera, ground, config)
+        else:
+            from ..core.tracker import Tracker
+
+            inner = Tracker(camera, ground, config)
+        return _LiveTracker(inner, control)
+
+    return make
 
 
 def _progress_callback(control: RunControl) -> Callable[..., None]:
@@ -229,7 +288,7 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
             pm_config,
             recorder=recorder,
             realtime=request.realtime,
-            tracker_factory=request.tracker_factory,
+            tracker_factory=_tracker_factory(request, control),
         )
     except BaseException:
         source.close()
@@ -699,13 +758,8 @@ class TrackingForm(QWidget):
 
     def _rows_dragged(self, sky: int, ground: int) -> None:
         self._rows_from_user = (sky, ground)
-        job = self.job
-        if job is not None:
-            setter = getattr(job, "set_regions", None)
-            if setter is not None:
-                setter(sky, ground)
-            else:
-                self._flash(f"Region rows {sky} / {ground} apply from the next Start.")
+        if self.control is not None and self.running:
+            self.control.request_rows(sky, ground)
 
     def _source_kind_changed(self, index: int) -> None:
         kind = self.source_kind.itemData(index)
@@ -1056,9 +1110,6 @@ class TrackingForm(QWidget):
             f"background: {bg}; color: {fg}; padding: 5px 8px; border-radius: 4px;"
         )
         self.banner.setText(text)
-
-    def _flash(self, text: str) -> None:
-        self.where.setText(text)
 
     def _update_buttons(self) -> None:
         running = self.running
