@@ -100,9 +100,7 @@ def _board_texture(
         s = pattern.spacing_mm
         bx = np.floor(((xx + 0.5) / px_per_mm + x0) / s).astype(int)
         by = np.floor(((yy + 0.5) / px_per_mm + y0) / s).astype(int)
-        inside = (
-            (bx >= -1) & (bx <= pattern.cols - 1) & (by >= -1) & (by <= pattern.rows - 1)
-        )
+        inside = (bx >= -1) & (bx <= pattern.cols - 1) & (by >= -1) & (by <= pattern.rows - 1)
         hot = ((bx + by) % 2 == 0) & inside
         tex = np.where(hot, scene.board_level + (scene.dot_level - scene.board_level) * ramp, tex)
     else:
@@ -127,7 +125,11 @@ def _board_texture(
         tex = cv2.GaussianBlur(tex, (0, 0), blur_px)
     # texture pixel (i, j) centre -> board mm
     tex_to_mm = np.array(
-        [[1.0 / px_per_mm, 0.0, x0 + 0.5 / px_per_mm], [0.0, 1.0 / px_per_mm, y0 + 0.5 / px_per_mm], [0, 0, 1]]
+        [
+            [1.0 / px_per_mm, 0.0, x0 + 0.5 / px_per_mm],
+            [0.0, 1.0 / px_per_mm, y0 + 0.5 / px_per_mm],
+            [0, 0, 1],
+        ]
     )
     return tex, tex_to_mm
 
@@ -248,8 +250,12 @@ def render_views(
             borderValue=-1.0,
         )
         mask = cv2.warpPerspective(
-            np.ones_like(tex), hom, (w * scale, h * scale), flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+            np.ones_like(tex),
+            hom,
+            (w * scale, h * scale),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
         )
         raw2 = cv2.remap(ideal, mapx, mapy, cv2.INTER_LINEAR, borderValue=-1.0)
         m2 = cv2.remap(mask, mapx, mapy, cv2.INTER_LINEAR, borderValue=0.0)
@@ -261,7 +267,9 @@ def render_views(
         img = img * vignette + rng.normal(0.0, scene.noise_sigma, img.shape).astype(np.float32)
         images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
         names.append(f"synthetic_{i:02d}.png")
-        pts, _ = cv2.projectPoints(obj, rvec, tvec, scene.camera_matrix, scene.distortion_coefficients)
+        pts, _ = cv2.projectPoints(
+            obj, rvec, tvec, scene.camera_matrix, scene.distortion_coefficients
+        )
         truths.append(pts.reshape(-1, 2))
     return SyntheticViews(
         images=images,

@@ -222,7 +222,13 @@ def _merge(blobs: list[Blob]) -> list[Blob]:
         areas = np.array([b.area for b in g])
         mid = int(np.argsort(areas)[len(areas) // 2])
         merged.append(
-            Blob(np.median(cs, axis=0), float(np.median(areas)), g[mid].axes, g[mid].angle_deg, len(g))
+            Blob(
+                np.median(cs, axis=0),
+                float(np.median(areas)),
+                g[mid].axes,
+                g[mid].angle_deg,
+                len(g),
+            )
         )
     return merged
 
@@ -247,9 +253,7 @@ def _disc_detector():
     return _DISC_DETECTOR
 
 
-def order_grid(
-    blobs: list[Blob], shape: tuple[int, int], pattern: PatternSpec
-) -> list[int] | None:
+def order_grid(blobs: list[Blob], shape: tuple[int, int], pattern: PatternSpec) -> list[int] | None:
     """Indices of the blobs in OpenCV's grid order, or None when no full grid is found.
 
     The candidates are drawn as equal discs on a clean canvas whose scale puts neighbouring
@@ -276,8 +280,18 @@ def order_grid(
         if r < 2.5:
             continue
         x, y = c * scale + 20
-        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), int(round(r * 16)), 0, -1, cv2.LINE_AA, 4)
-    flags = cv2.CALIB_CB_SYMMETRIC_GRID if pattern.kind == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
+        cv2.circle(
+            canvas,
+            (int(round(x * 16)), int(round(y * 16))),
+            int(round(r * 16)),
+            0,
+            -1,
+            cv2.LINE_AA,
+            4,
+        )
+    flags = (
+        cv2.CALIB_CB_SYMMETRIC_GRID if pattern.kind == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
+    )
     detector = _disc_detector()
     ok, centres = cv2.findCirclesGrid(canvas, pattern.size, flags=flags, blobDetector=detector)
     if not ok:
@@ -324,7 +338,7 @@ def ellipse_centre(
     if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
         return None
     win = grey_dark[y0:y1, x0:x1].astype(np.float32)
-    yy, xx = np.mgrid[0:win.shape[0], 0:win.shape[1]].astype(np.float32)
+    yy, xx = np.mgrid[0 : win.shape[0], 0 : win.shape[1]].astype(np.float32)
     gx, gy = guess[0] - x0, guess[1] - y0
     rr = np.hypot(xx - gx, yy - gy)
     ring = rr > min(radius_px * 1.35, half - 1.0)

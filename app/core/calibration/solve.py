@@ -229,7 +229,8 @@ class CalibrationResult:
             "rms_px": float(self.rms_px),
             "per_view_rms_px": [float(e) for e in self.per_view_rms_px],
             "per_view": [
-                {"name": n, "rms_px": float(e)} for n, e in zip(self.view_names, self.per_view_rms_px)
+                {"name": n, "rms_px": float(e)}
+                for n, e in zip(self.view_names, self.per_view_rms_px)
             ],
             "camera_matrix": self.camera_matrix.tolist(),
             "distortion_coefficients": self.distortion_coefficients.ravel().tolist(),
@@ -329,7 +330,13 @@ def _solve(
             "The calibration did not converge. Use more views, at different angles."
         )
     return _Solution(
-        float(rms), k, dist.reshape(1, -1), list(rvecs), list(tvecs), std_in.ravel(), per_view.ravel()
+        float(rms),
+        k,
+        dist.reshape(1, -1),
+        list(rvecs),
+        list(tvecs),
+        std_in.ravel(),
+        per_view.ravel(),
     )
 
 
@@ -341,7 +348,9 @@ def coverage(
     cw, ch = max(1, w // step), max(1, h // step)
     heat = np.zeros((ch, cw), np.float32)
     for pts in points:
-        hull = cv2.convexHull((np.asarray(pts, np.float32).reshape(-1, 2) / step).astype(np.float32))
+        hull = cv2.convexHull(
+            (np.asarray(pts, np.float32).reshape(-1, 2) / step).astype(np.float32)
+        )
         mask = np.zeros((ch, cw), np.uint8)
         cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
         heat += mask
@@ -360,6 +369,8 @@ def calibrate_detections(
     should_stop: Callable[[], bool] | None = None,
 ) -> CalibrationResult:
     """Calibrate from detections; with ellipse correction (and the views) refine iteratively."""
+    if isinstance(exclude, str):
+        exclude = [exclude]
     excluded = set(exclude)
     used = [d for d in detections if d.found and d.name not in excluded]
     found_names = [d.name for d in detections if d.found]
