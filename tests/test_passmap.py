@@ -282,3 +282,22 @@ def test_compare_grids_aligns_by_position():
     assert compare_grids(_grid(np.zeros((0, 0))), _grid(np.zeros((0, 0)))) == (100.0, 100.0)
     with pytest.raises(PassMapError, match="cell sizes"):
         compare_grids(truth, PassGrid(truth.counts, 0.0, 0.0, 0.2))
+
+
+def test_pose_jitter_within_the_dead_band_adds_no_pass():
+    rng = np.random.default_rng(3)
+    # creeping forward 3 cm a frame with +-2 cm noise (some frames step back), then standing
+    # still with the same noise for 200 frames
+    ys = np.r_[0.05 + 0.03 * np.arange(168), np.full(200, 0.05 + 0.03 * 167)]
+    ys = ys + rng.uniform(-0.02, 0.02, ys.size)
+    xs = 0.05 + rng.uniform(-0.02, 0.02, ys.size)
+    hs = rng.uniform(-0.3, 0.3, ys.size)
+    pm = passmap_from_trajectory(xs, ys, hs, CFG)  # default dead band 5 cm
+    counts = pm.grid().counts
+    assert set(np.unique(counts[counts > 0])) == {1}
+    assert pm.count_at(0.0, 2.5) == 1 and pm.count_at(0.0, 4.5) == 1
+    # the bare definition (no dead band) counts every back-and-forth of the noise
+    raw = passmap_from_trajectory(xs, ys, hs, PassMapConfig(jitter_m=0.0))
+    assert raw.grid().counts.max() >= 3
+    with pytest.raises(PassMapError, match="dead band"):
+        PassMap(PassMapConfig(jitter_m=-0.1))

@@ -17,6 +17,15 @@ step that sweeps a cell twice (a sharp pivot, split into sub-steps) still counts
 on the width (cell centres exactly on a drum edge) are half-open too, so two strips that just
 touch do not both count their shared edge line.
 
+Dead band (`jitter_m`, default 5 cm, half a cell). A tracked pose is noisy: a roller standing
+or creeping forward shows steps back and forth of a few centimetres, and by the bare definition
+each of them would sweep a thin band again (the map turns into stripes of extra passes). So the
+line only sweeps once its ends have moved `jitter_m` along-track from where the last sweep
+ended; a sideways move of the line along itself is followed without sweeping (it sweeps nothing).
+Smooth motion gives the same counts as without the band, except that at a reversal the last
+`jitter_m` before the turn-around point may miss its second pass. `jitter_m=0` is the bare
+definition.
+
 Extent is unbounded: counts live in 128 x 128-cell tiles in a dict keyed by tile index, and cell
 (ix, iy) has its centre at (ix * cell_size_m, iy * cell_size_m). Each step touches only the cells
 inside the bounding box of the two reference lines, vectorised with numpy: a few tens of
@@ -78,6 +87,10 @@ class PassMapConfig:
     required_passes: int = 4
     reference_offset_m: float = 0.0  # reference line's distance ahead (+) of the camera foot
     over_margin: int = 2  # counts > required + margin are "over-rolled"
+    # dead band (m): the drum line must move this far along-track from where the last sweep
+    # ended before it sweeps again, so pose jitter of a standing or creeping roller adds no
+    # passes; 0 = sweep every frame step
+    jitter_m: float = 0.05
 
     def validate(self) -> None:
         problems = []
@@ -95,6 +108,8 @@ class PassMapConfig:
             problems.append(
                 f"over-rolling margin must be a whole number >= 0 (got {self.over_margin})"
             )
+        if not (math.isfinite(self.jitter_m) and 0 <= self.jitter_m <= 1.0):
+            problems.append(f"dead band must be between 0 and 1 m (got {self.jitter_m})")
         if not math.isfinite(self.reference_offset_m):
             problems.append("reference offset must be a finite number of metres")
         if problems:
@@ -197,7 +212,8 @@ class PassMap:
         config.validate()
         self.config = config
         self._tiles: dict[tuple[int, int], np.ndarray] = {}
-        self._last: _Pose | None = None
+        self._last: _Pose | None = None  # the pose the last sweep ended at
+        self._prev: _Pose | None = None  # the previous frame's pose
         self._cached: PassGrid | None = None
         self.steps = 0  # frame steps processed (for diagnostics)
         self.skipped_steps = 0  # non-finite poses or impossible jumps
@@ -207,11 +223,13 @@ class PassMap:
         """Start a new rolling zone: forget all counts and the previous pose."""
         self._tiles.clear()
         self._last = None
+        self._prev = None
         self._cached = None
 
     def break_chain(self) -> None:
         """Forget the previous pose (e.g. after a tracking reset) without clearing counts."""
         self._last = None
+        self._prev = None
 
     def update(self, x_m: float, y_m: float, heading_deg: float) -> None:
         x, y, h = float(x_m), float(y_m), float(heading_deg)
@@ -219,23 +237,49 @@ class PassMap:
             # a lost pose must not paint a line from nowhere: skip it and restart the chain
             self.skipped_steps += 1
             self._last = None
+            self._prev = None
             return
         fx, fy = _forward(h)
         off = self.config.reference_offset_m
         pose = _Pose(x + off * fx, y + off * fy, h)
+        prev, self._prev = self._prev, pose
         last = self._last
-        self._last = pose
-        if last is None:
+        if last is None or prev is None:
+            self._last = pose
             return
-        if math.hypot(pose.rx - last.rx, pose.ry - last.ry) > MAX_STEP_M:
+        if math.hypot(pose.rx - prev.rx, pose.ry - prev.ry) > MAX_STEP_M:
             self.skipped_steps += 1
+            self._last = pose  # restart the chain after the jump
             log.warning(
                 "pass map: skipped a %.1f m jump in one frame",
-                math.dist((pose.rx, pose.ry), (last.rx, last.ry)),
+                math.dist((pose.rx, pose.ry), (prev.rx, prev.ry)),
             )
             return
+        if self._along_track_motion(last, pose) < self.config.jitter_m:
+            # within the dead band (jitter of a standing or creeping roller): no sweep, but a
+            # sideways move of the line along itself is followed (it sweeps nothing)
+            fx, fy = _forward(last.heading_deg)
+            side = (pose.rx - last.rx) * fy - (pose.ry - last.ry) * fx
+            self._last = _Pose(last.rx + side * fy, last.ry - side * fx, last.heading_deg)
+            return
         self.steps += 1
+        self._last = pose
         self._sweep(last, pose)
+
+    def _along_track_motion(self, a: _Pose, b: _Pose) -> float:
+        """How far the drum line's ends moved along a's heading from a to b (the larger)."""
+        if self.config.jitter_m <= 0:
+            return math.inf
+        half = self.config.roller_width_m / 2
+        fax, fay = _forward(a.heading_deg)
+        fbx, fby = _forward(b.heading_deg)
+        worst = 0.0
+        for side in (-1.0, 1.0):
+            # end point = ref + side * half * right, right = (fy, -fx)
+            ax, ay = a.rx + side * half * fay, a.ry - side * half * fax
+            bx, by = b.rx + side * half * fby, b.ry - side * half * fbx
+            worst = max(worst, abs((bx - ax) * fax + (by - ay) * fay))
+        return worst
 
     def update_many(self, xs, ys, headings) -> None:
         xs = np.asarray(xs, dtype=float).ravel()
