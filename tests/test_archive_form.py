@@ -1,0 +1,141 @@
+"""The archive form: job list (search, sort), open and replay a job, exports, rename, delete."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pyqtgraph as pg
+import pytest
+
+from app.core.archive import Archive
+from app.gui.archive_form import ArchiveForm, make_demo_archive
+from app.gui.context import AppContext
+
+
+@pytest.fixture(scope="module")
+def demo_db(tmp_path_factory):
+    return make_demo_archive(tmp_path_factory.mktemp("demo"))
+
+
+@pytest.fixture
+def form(qtbot, demo_db, tmp_path):
+    pg.setConfigOptions(imageAxisOrder="row-major")
+    db = tmp_path / "jobs.sqlite"
+    db.write_bytes(demo_db.read_bytes())  # each test edits its own copy
+    opened = []
+    ctx = AppContext()
+    ctx.open_form = lambda name, **kw: opened.append((name, kw))
+    widget = ArchiveForm(ctx, archive_path=db)
+    widget.opened = opened
+    qtbot.addWidget(widget)
+    widget.show()
+    yield widget
+    widget.close()
+
+
+def open_job(qtbot, form, name):
+    with qtbot.waitSignal(form.job_loaded, timeout=20000):
+        assert form.select_job(name)
+    assert form.data.job.name == name
+    return form.data
+
+
+def test_list_search_and_sort(form):
+    assert form.proxy.rowCount() == 3
+    form.search.setText("ramp")
+    assert form.job_names() == ["Freeway ramp C (power cut)"]
+    form.search.setText("COMPLETE")  # any column, any case
+    assert sorted(form.job_names()) == ["County road 17, base course", "I-90 EB night, lift 2"]
+    form.search.clear()
+    form.table.sortByColumn(3, pg.QtCore.Qt.SortOrder.AscendingOrder)  # frames, numerically
+    frames = [form.archive.get_job(n).frames for n in form.job_names()]
+    assert frames == sorted(frames) and len(frames) == 3
+
+
+def test_open_replay_and_statistics(qtbot, form):
+    data = open_job(qtbot, form, "I-90 EB night, lift 2")
+    s = data.samples
+    assert form.slider.maximum() == len(s) - 1
+    assert form.map_view._grid is not None and form.map_view._grid.counts.max() >= 4
+    form.slider.setValue(100)
+    assert form.map_view._pose == pytest.approx((s.x_m[100], s.y_m[100], s.heading_deg[100]))
+    assert "frame 100" in form.replay_label.text()
+    assert form.cursors[0].value() == pytest.approx(s.time_s[100])
+    x, y = form.curves["speed"].getData()
+    np.testing.assert_allclose(y, s.speed_m_s * 3.6)
+    bars = [i for i in form.histogram.getPlotItem().items if isinstance(i, pg.BarGraphItem)]
+    assert len(bars) == 1
+    stats = data.zone_stats()
+    heights = bars[0].opts["height"]
+    assert heights[3] == pytest.approx(stats.histogram[4] * data.config.cell_size_m**2)
+    assert f"{stats.pct_at:.1f} %" in form.details.text()
+
+
+def test_replay_plays_forward(qtbot, form):
+    open_job(qtbot, form, "I-90 EB night, lift 2")
+    form.slider.setValue(0)
+    form.speed_box.setCurrentIndex(3)  # x64
+    form.play_button.setChecked(True)
+    qtbot.waitUntil(lambda: form.slider.value() > 50, timeout=10000)
+    form.play_button.setChecked(False)
+    assert not form.timer.isActive()
+
+
+def test_interrupted_job_is_viewable(qtbot, form):
+    data = open_job(qtbot, form, "Freeway ramp C (power cut)")
+    assert data.job.status == "interrupted"
+    assert form.map_view._grid is not None and form.map_view._grid.counts.max() >= 1
+
+
+def test_exports_from_the_form(qtbot, form, tmp_path):
+    open_job(qtbot, form, "County road 17, base course")
+    form.georef_check.setChecked(True)
+    form.easting.setValue(500000.0)
+    form.northing.setValue(4000000.0)
+    form.bearing.setValue(90.0)
+    with qtbot.waitSignal(form.export_done, timeout=30000):
+        form.export("csv", tmp_path / "cells")  # the suffix is added
+    with open(tmp_path / "cells.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and float(rows[0]["CellE_m"]) == pytest.approx(500000 + float(rows[0]["CellY_m"]))
+    with qtbot.waitSignal(form.export_done, timeout=30000):
+        form.export("pdf", tmp_path / "report.pdf")
+    assert (tmp_path / "report.pdf").read_bytes().startswith(b"%PDF")
+    assert form.last_export == tmp_path / "report.pdf"
+    assert all(b.isEnabled() for b in form.export_buttons.values())
+
+
+def test_rename_delete_and_track_again(qtbot, form):
+    open_job(qtbot, form, "I-90 EB night, lift 2")
+    assert not form.rename_job("I-90 EB night, lift 2", "County road 17, base course")
+    assert "already has that name" in form.status.text()
+    assert form.rename_job("I-90 EB night, lift 2", "I-90 night 2")
+    assert "I-90 night 2" in form.job_names()
+    assert form.selected_name() == "I-90 night 2"
+
+    form._confirm = lambda title, text: False
+    form._ask_delete()
+    assert "I-90 night 2" in form.job_names()
+    open_job(qtbot, form, "I-90 night 2")
+    settings = form.track_with_settings()
+    assert form.opened and form.opened[0][0] == "tracking"
+    assert settings["required_passes"] == 4 and form.ctx.settings.required_passes == 4
+    assert settings["preset"] == "high" and form.ctx.settings.preset == "high"
+
+    form._confirm = lambda title, text: "cannot be undone" in text
+    form._ask_delete()
+    assert "I-90 night 2" not in form.job_names()
+    with Archive.open(form.archive.path) as again:
+        assert again.find_job("I-90 night 2") is None
+
+
+def test_refused_archive_is_explained(qtbot, tmp_path):
+    bad = tmp_path / "notes.sqlite"
+    bad.write_text("not a database")
+    widget = ArchiveForm(AppContext(), archive_path=bad)
+    qtbot.addWidget(widget)
+    assert widget.archive is None
+    assert "not an SQLite database" in widget.status.text()
+    assert widget.proxy.rowCount() == 0
+    widget.close()
