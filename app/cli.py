@@ -53,7 +53,9 @@ def build_parser(found: dict[str, object] | None = None) -> argparse.ArgumentPar
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in found.items():
-        p = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP))
+        p = sub.add_parser(
+            name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP)
+        )
         module.add_arguments(p)
     return parser
 

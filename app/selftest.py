@@ -38,7 +38,9 @@ def _check_calibration() -> str:
     cam = load_camera(default_calibration_file())
     hfov, vfov = cam.fov_deg()
     if cam.image_size != (320, 240) or abs(hfov - 36) > 0.5 or abs(vfov - 27) > 0.5:
-        raise RuntimeError(f"unexpected default calibration {cam.image_size}, {hfov:.1f}x{vfov:.1f} deg")
+        raise RuntimeError(
+            f"unexpected default calibration {cam.image_size}, {hfov:.1f}x{vfov:.1f} deg"
+        )
     return f"default calibration {cam.camera_name}: {cam.image_width}x{cam.image_height}, fx {cam.fx:.1f}"
 
 

@@ -27,9 +27,7 @@ def no_leftover_threads():
     before = {t.ident for t in threading.enumerate()}
     yield
     leftover = [
-        t
-        for t in threading.enumerate()
-        if t.ident not in before and t.is_alive() and not t.daemon
+        t for t in threading.enumerate() if t.ident not in before and t.is_alive() and not t.daemon
     ]
     for t in leftover:
         t.join(timeout=5)

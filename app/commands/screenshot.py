@@ -6,7 +6,9 @@ import argparse
 import os
 
 NAME = "screenshot"
-HELP = "render a form offscreen to a PNG (startup, help, calibration, homography, tracking, archive)"
+HELP = (
+    "render a form offscreen to a PNG (startup, help, calibration, homography, tracking, archive)"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -65,9 +65,7 @@ class CameraModel:
         """A distortion-free model from the image size and the fields of view."""
         fx = (image_width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         fy = (image_height / 2.0) / math.tan(math.radians(vfov_deg) / 2.0)
-        k = np.array(
-            [[fx, 0.0, image_width / 2.0], [0.0, fy, image_height / 2.0], [0.0, 0.0, 1.0]]
-        )
+        k = np.array([[fx, 0.0, image_width / 2.0], [0.0, fy, image_height / 2.0], [0.0, 0.0, 1.0]])
         return cls(image_width, image_height, k, np.zeros((1, 5)), camera_name=camera_name)
 
     # ----------------------------------------------------------------- properties

@@ -14,7 +14,9 @@ log = logging.getLogger(__name__)
 
 
 def show_error(parent: QWidget | None, title: str, message: str) -> None:
-    box = QMessageBox(QMessageBox.Icon.Warning, title, message, QMessageBox.StandardButton.Ok, parent)
+    box = QMessageBox(
+        QMessageBox.Icon.Warning, title, message, QMessageBox.StandardButton.Ok, parent
+    )
     box.setTextInteractionFlags(box.textInteractionFlags())
     box.exec() if not _offscreen() else box.show()
 
