@@ -201,6 +201,49 @@ def test_warnings_for_distances_that_do_not_fit(camera, lane, words):
         assert any(words in w for w in warnings), warnings
 
 
+# ------------------------------------------------------------------ simulated scenes
+def _scenario(name):
+    sim = pytest.importorskip("app.core.simulate")
+    if not hasattr(sim, "make_scenario"):
+        pytest.skip("the simulator is not complete yet")
+    return sim.make_scenario(name, seconds=1)
+
+
+@pytest.mark.parametrize("name", ["freeway-day-a", "county-day"])
+def test_simulated_scene(name):
+    from app.core.simulate.render import Pose, project_world
+
+    scene = _scenario(name)
+    setup, camera = scene.setup, scene.camera
+    lane = (setup["lane_width_m"], setup["d1_m"], setup["d2_m"], setup["d3_m"])
+    plane = ground_from_picks(camera, setup["points_px"], *lane)
+    # the picks land on their ground points within 1 cm, the horizon within 1 px
+    mapped = plane.to_ground(camera.undistort_points(setup["points_px"]))
+    assert np.hypot(*(mapped - ground_points(*lane)).T).max() < 0.01
+    assert abs(plane.horizon_row - setup["horizon_row"]) < 1.0
+    # other road points, projected by the simulator's own camera, come back within 1 cm
+    road = np.array([[x, y] for x in (-1.0, 0.0, 1.5) for y in (9.0, 10.0, 14.0, 20.0)])
+    raw, _ = project_world(
+        camera,
+        Pose(0.0, 0.0, 0.0),
+        setup["camera_height_m"],
+        setup["tilt_deg"],
+        np.column_stack([road, np.zeros(len(road))]),
+    )
+    est = plane.to_ground(camera.undistort_points(raw))
+    assert np.hypot(*(est - road).T).max() < 0.01
+    # the geometric mode from the scene's known height and tilt agrees with the picks
+    geo = ground_from_height_tilt(camera, setup["camera_height_m"], setup["tilt_deg"])
+    assert abs(geo.horizon_row - setup["horizon_row"]) < 1.0
+    rows = np.arange(plane.ground_row, camera.image_height, 4)
+    grid = np.array([[u, v] for v in rows for u in range(0, camera.image_width, 16)], float)
+    assert np.hypot(*(plane.to_ground(grid) - geo.to_ground(grid)).T).max() < 0.01
+    at_10m = plane.to_image(np.array([[0.0, 10.0], [1.5, 10.0]]))
+    assert np.hypot(*(plane.to_ground(at_10m) - geo.to_ground(at_10m)).T).max() < 0.01
+    # the suggested regions: sky above the horizon, ground below, inside the image
+    assert 8 <= plane.sky_row < setup["horizon_row"] < plane.ground_row < camera.image_height
+
+
 # ------------------------------------------------------------------ bad input
 def _good(camera):
     return picks_for(camera)

@@ -178,6 +178,9 @@ def test_imperial_units_store_metres(qtbot, scene):
     assert w.lane_width.suffix() == " ft"
     w.lane_width.setValue(12.0)
     assert w.lane_width.metres() == pytest.approx(12 * 0.3048)
+    # metres set from a file or a scene stay exact although feet are shown rounded
+    w.d1.set_metres(0.9)
+    assert w.d1.text().endswith("ft") and w.d1.metres() == 0.9
 
 
 def test_top_down_preview_has_parallel_edges(form, scene):
@@ -240,3 +243,29 @@ def test_video_start_and_grab(form, qtbot, tmp_path, scene):
     form.start_or_stop()
     qtbot.waitUntil(lambda: form.worker is None, timeout=5000)
     assert "does not exist" in form.last_error
+
+
+def test_simulated_scene_preview_edges_parallel(form):
+    """The screenshot's scene: the simulator's mat edges come out straight, parallel and W
+    apart in the top-down view (found as the strongest brightness step near each edge)."""
+    sim = pytest.importorskip("app.core.simulate")
+    if not hasattr(sim, "make_scenario"):
+        pytest.skip("the simulator is not complete yet")
+    form.load_demo_scene()
+    assert form.compute() is not None
+    view, inp = form.top_down.view, form.plane.inputs
+    assert inp["mode"] == "picks"
+    step = np.abs(np.diff(view.image.astype(float), axis=1))
+    edges_m = []
+    for y in (10.0, 13.0, 16.0, 19.0, 22.0):
+        row = int(round((view.y_max_m - y) * view.px_per_m))
+        found = []
+        for x in (-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]):
+            c = view.to_view(np.array([[x, y]]))[0, 0]
+            lo, hi = int(c - 0.5 * view.px_per_m), int(c + 0.5 * view.px_per_m)
+            found.append((lo + np.argmax(step[row, lo:hi]) + 0.5) / view.px_per_m + view.x_min_m)
+        edges_m.append(found)
+    edges_m = np.array(edges_m)
+    truth = np.array([-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]])
+    assert np.abs(edges_m - truth).max() < 0.06  # two view pixels
+    assert np.ptp(edges_m[:, 0]) < 0.06 and np.ptp(edges_m[:, 1]) < 0.06

@@ -84,13 +84,21 @@ class LengthSpin(QDoubleSpinBox):
         self.setSingleStep(0.1 if not imperial else 0.5)
         self.setSuffix(" ft" if imperial else " m")
         self.setKeyboardTracking(False)
+        self._exact_m: float | None = None
+        self._shown_for_exact = 0.0
         self.set_metres(value_m)
 
     def metres(self) -> float:
+        # a value set in metres and shown rounded (e.g. in feet) keeps its exact metres until
+        # the user changes the shown number
+        if self._exact_m is not None and self.value() == self._shown_for_exact:
+            return self._exact_m
         return self.value() / FEET_PER_METRE if self.imperial else self.value()
 
     def set_metres(self, value_m: float) -> None:
         self.setValue(value_m * FEET_PER_METRE if self.imperial else value_m)
+        self._exact_m = float(value_m)
+        self._shown_for_exact = self.value()
 
 
 # ============================================================================ source reading
@@ -637,7 +645,7 @@ class HomographyForm(QWidget):
                 lines.append(
                     f"The picks imply a camera {self._length(inp['implied_height_m'])} above the "
                     f"road, tilted {inp['implied_tilt_deg']:.1f}° down, panned "
-                    f"{inp.get('implied_pan_deg', 0.0):.1f}° (check these against the roller)."
+                    f"{round(inp.get('implied_pan_deg', 0.0), 1) + 0.0:.1f}° (check these against the roller)."
                 )
             for warning in plane_warnings(plane):
                 lines.append(f"<span style='color:#b05a00'>⚠ {warning}</span>")
@@ -760,7 +768,9 @@ class HomographyForm(QWidget):
     def load_demo_scene(self) -> None:
         """A simulated frame with its true picks (for the screenshot and for trying the form)."""
         frame, camera, setup = demo_frame()
-        self.set_camera(camera, "simulated camera")
+        label = f"simulated camera ({setup.get('scenario', 'scene')})"
+        self.set_camera(camera, label)
+        self.calibration_edit.setText(label)
         self.source_kind.setCurrentIndex(2)
         self.source_path.setText(str(setup.get("scenario", "simulated scene")))
         self.set_frame(frame)
