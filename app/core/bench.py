@@ -76,7 +76,7 @@ def _simulate():
 def simulator_version() -> str:
     """The simulator's declared version plus a hash of its source files."""
     sim = _simulate()
-    declared = str(getattr(sim, "SIMULATOR_VERSION", getattr(sim, "__version__", "")))
+    declared = str(getattr(sim, "RENDERER_VERSION", getattr(sim, "__version__", "")))
     digest = hashlib.sha256()
     folder = Path(sim.__file__).parent
     for path in sorted(folder.rglob("*.py")):

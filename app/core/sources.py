@@ -666,11 +666,15 @@ def open_source(spec: str | int | Path, backend: str = "auto", **kw: Any) -> Fra
     text = str(spec)
     path = Path(text).expanduser()
     if path.is_dir():
-        if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir() if p.is_file()):
-            return ImageSequenceSource.from_folder(path, fps)
-        videos = sorted(p for p in path.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
+        # A folder with one video (a simulator folder: video.avi beside its truth_passmap.png)
+        # means that video; otherwise its images are the frames.
+        videos = sorted(
+            p for p in path.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES
+        )
         if len(videos) == 1:
             return VideoFileSource(videos[0], fps=fps)
+        if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir() if p.is_file()):
+            return ImageSequenceSource.from_folder(path, fps)
         if len(videos) > 1:
             raise SourceError(
                 f"The folder {path} holds several videos ({', '.join(v.name for v in videos)}); "
