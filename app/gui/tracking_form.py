@@ -19,13 +19,10 @@ Every run is recorded: into the archive when `app.core.archive` is there, else i
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
-import threading
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -48,6 +45,7 @@ from PySide6.QtWidgets import (
     QSpinBox,
     QSplitter,
     QStackedWidget,
+    QStyle,
     QVBoxLayout,
     QWidget,
 )
@@ -57,14 +55,14 @@ from ..core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
 from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
 from .context import AppContext
 from .errors import show_exception
-from .job_setup import JobSetup, SourceChoice, limit_frames, make_recorder, resolve_setup
+from .job_setup import JobSetup, SourceChoice
 from .map_view import FT_PER_M, MapView
+from .tracking_run import JobReady, RunControl, RunRequest, UpdateBatch, run_tracking
 from .video_view import VideoView
 from .worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
-BATCH_INTERVAL_S = 1 / 60
 FT2_PER_M2 = FT_PER_M**2
 # dissertation table 4, used when the engine's presets cannot be imported
 _FALLBACK_PRESETS = {
@@ -124,217 +122,6 @@ def engine_presets() -> dict[str, dict]:
         return {name: {f: getattr(p, f) for f, *_ in PARAMS} for name, p in PRESETS.items()}
     except ImportError:
         return {k: dict(v) for k, v in _FALLBACK_PRESETS.items()}
-
-
-# ---------------------------------------------------------------------- messages from the worker
-@dataclass(frozen=True)
-class JobReady:
-    job: Any  # the JobRun (its request methods are thread-safe)
-    recorded_in: str
-    setup: JobSetup
-    passmap_config: PassMapConfig
-
-
-@dataclass(frozen=True)
-class UpdateBatch:
-    updates: tuple  # JobUpdate, oldest first; only the newest result keeps its image
-
-
-@dataclass
-class RunRequest:
-    choice: SourceChoice
-    settings: Any
-    passmap_config: PassMapConfig
-    preset: str
-    overrides: dict
-    rows: tuple[int, int] | None
-    realtime: bool
-    record: bool
-    source_factory: Callable[[], Any] | None = None  # tests: a ready FrameSource ...
-    setup: JobSetup | None = None  # ... with its camera and ground plane
-    tracker_factory: Callable[..., Any] | None = None
-
-
-class RunControl:
-    """Shared between the GUI and the worker: stop flag, preparation message, region rows."""
-
-    def __init__(self) -> None:
-        self.stop = threading.Event()
-        self.progress_text = ""
-        self._lock = threading.Lock()
-        self._rows: tuple[int, int] | None = None
-
-    def should_stop(self) -> bool:
-        return self.stop.is_set()
-
-    def request_rows(self, sky_row: int, ground_row: int) -> None:
-        with self._lock:
-            self._rows = (int(sky_row), int(ground_row))
-
-    def take_rows(self) -> tuple[int, int] | None:
-        with self._lock:
-            rows, self._rows = self._rows, None
-        return rows
-
-
-def apply_regions(tracker: Any, sky_row: int, ground_row: int) -> None:
-    """Move the sky / ground rows of a running tracker (worker thread, between frames)."""
-    setter = getattr(tracker, "set_regions", None)
-    if setter is not None:
-        setter(sky_row, ground_row)
-        return
-    h = int(tracker.height)
-    sky = int(np.clip(sky_row, 0, h))
-    ground = int(np.clip(ground_row, sky, h))
-    tracker.sky_row, tracker.ground_row = sky, ground
-    features = tracker.features
-    features.sky_row, features.ground_row = sky, ground
-    features.set_preset(features.preset)  # rebuilds the detection cells for the new regions
-
-
-class _LiveTracker:
-    """The engine's tracker, plus region rows dragged in the view applied between frames."""
-
-    def __init__(self, inner: Any, control: RunControl) -> None:
-        self.inner = inner
-        self.control = control
-
-    def process(self, image: np.ndarray, time_s: float | None = None) -> Any:
-        rows = self.control.take_rows()
-        if rows is not None:
-            apply_regions(self.inner, *rows)
-        return self.inner.process(image, time_s)
-
-    def set_preset(self, name_or_preset: Any) -> None:
-        self.inner.set_preset(name_or_preset)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
-
-
-def _tracker_factory(request: RunRequest, control: RunControl) -> Callable[..., Any]:
-    def make(camera: Any, ground: Any, config: Any) -> _LiveTracker:
-        if request.tracker_factory is not None:
-            inner = request.tracker_factory(camera, ground, config)
-        else:
-            from ..core.tracker import Tracker
-
-            inner = Tracker(camera, ground, config)
-        return _LiveTracker(inner, control)
-
-    return make
-
-
-def _progress_callback(control: RunControl) -> Callable[..., None]:
-    def progress(*args: Any, **_kw: Any) -> None:
-        if len(args) >= 2 and all(isinstance(a, (int, float)) for a in args[:2]) and args[1]:
-            control.progress_text = f"Preparing the demo scene… {100 * args[0] / args[1]:.0f} %"
-        elif args and isinstance(args[0], float) and args[0] <= 1.0:
-            control.progress_text = f"Preparing the demo scene… {100 * args[0]:.0f} %"
-        elif args:
-            control.progress_text = f"Preparing the demo scene… {args[-1]}"
-
-    return progress
-
-
-def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
-    """Worker thread: set the run up, then yield batches of its updates."""
-    from ..core.session import JobRun
-    from ..core.sources import open_source
-    from ..core.tracker import TrackerConfig
-
-    control.progress_text = "Opening the source…"
-    if request.source_factory is not None:
-        setup = request.setup
-        source = request.source_factory()
-    else:
-        setup = resolve_setup(request.choice, request.settings, _progress_callback(control))
-        control.progress_text = "Opening the source…"
-        source = open_source(request.choice.spec(), backend=request.settings.camera_backend)
-    source = limit_frames(source, request.choice.max_frames)
-    pm_config = request.passmap_config
-    if setup.setup.get("reference_offset_m") is not None and request.choice.kind == "demo":
-        pm_config = dataclasses.replace(
-            pm_config, reference_offset_m=float(setup.setup["reference_offset_m"])
-        )
-    sky, ground_row = request.rows if request.rows else (None, None)
-    tracker_config = TrackerConfig(
-        preset=request.preset, sky_row=sky, ground_row=ground_row, overrides=dict(request.overrides)
-    )
-    recorder, where = None, "not recorded"
-    try:
-        if request.record:
-            meta = dict(
-                source=source.description,
-                roller_width_m=pm_config.roller_width_m,
-                required_passes=pm_config.required_passes,
-                cell_size_m=pm_config.cell_size_m,
-                reference_offset_m=pm_config.reference_offset_m,
-                preset=request.preset,
-            )
-            if setup.calibration_file:
-                meta["calibration"] = setup.calibration_file
-            if setup.homography_file:
-                meta["homography"] = setup.homography_file
-            if "lane_width_m" in setup.setup:
-                meta["lane_width_m"] = setup.setup["lane_width_m"]
-            name = f"{source.description or 'job'} {time.strftime('%Y-%m-%d %H:%M:%S')}"
-            recorder, where = make_recorder(request.settings, name, **meta)
-        job = JobRun(
-            source,
-            setup.camera,
-            setup.ground,
-            tracker_config,
-            pm_config,
-            recorder=recorder,
-            realtime=request.realtime,
-            tracker_factory=_tracker_factory(request, control),
-        )
-    except BaseException:
-        source.close()
-        if recorder is not None:
-            recorder.close("failed")
-        raise
-    started = False
-    try:
-        yield JobReady(job, where, setup, pm_config)
-        started = True
-        batch: list = []
-        last = time.monotonic()
-        for update in job.updates(control.should_stop):
-            batch.append(update)
-            now = time.monotonic()
-            if (
-                update.event is not None
-                or update.grid is not None
-                or update.result is None
-                or update.final
-                or now - last >= BATCH_INTERVAL_S
-            ):
-                yield UpdateBatch(_strip_images(batch))
-                batch = []
-                last = now
-        if batch:
-            yield UpdateBatch(_strip_images(batch))
-    finally:
-        if not started:  # stopped before the run began: close what it would have closed
-            source.close()
-            if recorder is not None:
-                recorder.close("stopped")
-
-
-def _strip_images(batch: list) -> tuple:
-    """Keep the camera image only on the newest result (the only one shown)."""
-    out = list(batch)
-    seen = False
-    for i in range(len(out) - 1, -1, -1):
-        r = out[i].result
-        if r is None or getattr(r, "frame", None) is None:
-            continue
-        if seen:
-            out[i] = dataclasses.replace(out[i], result=dataclasses.replace(r, frame=None))
-        seen = True
-    return tuple(out)
 
 
 # ---------------------------------------------------------------------- units
@@ -444,13 +231,20 @@ class TrackingForm(QWidget):
         self.source_kind.currentIndexChanged.connect(self._source_kind_changed)
         top.addWidget(self.source_stack, 1)
         self.buttons: dict[str, QPushButton] = {}
+        sp = QStyle.StandardPixmap
+        self._icons = {
+            "start": self.style().standardIcon(sp.SP_MediaPlay),
+            "pause": self.style().standardIcon(sp.SP_MediaPause),
+            "stop": self.style().standardIcon(sp.SP_MediaStop),
+            "new_zone": self.style().standardIcon(sp.SP_FileDialogNewFolder),
+        }
         for name, text, slot in (
-            ("start", "▶ Start", self.start),
-            ("pause", "⏸ Pause", self.toggle_pause),
-            ("stop", "■ Stop", self.stop),
+            ("start", "Start", self.start),
+            ("pause", "Pause", self.toggle_pause),
+            ("stop", "Stop", self.stop),
             ("new_zone", "New zone", self.new_zone),
         ):
-            b = QPushButton(text)
+            b = QPushButton(self._icons[name], text)
             b.setObjectName(name)
             b.setMinimumWidth(92)
             b.clicked.connect(slot)
@@ -482,6 +276,7 @@ class TrackingForm(QWidget):
         ml = QVBoxLayout(middle)
         ml.setContentsMargins(0, 0, 0, 0)
         self.map = MapView()
+        self.map.set_units(self.units)
         ml.addWidget(self.map, 1)
         ml.addWidget(self._build_coverage())
         split.addWidget(middle)
@@ -512,7 +307,7 @@ class TrackingForm(QWidget):
         self.readouts: dict[str, QLabel] = {}
         items = (
             ("fps", "Frame rate"),
-            ("features", "Features"),
+            ("features", "Features · green sky / ground"),
             ("distance", "Distance"),
             ("speed", "Speed"),
             ("heading", "Heading"),
@@ -1065,9 +860,7 @@ class TrackingForm(QWidget):
             for k in ("features", "distance", "speed", "heading", "confidence"):
                 ro[k].setText("—")
             return
-        ro["features"].setText(
-            f"{r.n_features} ({r.n_green_sky} sky, {r.n_green_ground} ground green)"
-        )
+        ro["features"].setText(f"{r.n_features} · {r.n_green_sky} / {r.n_green_ground}")
         ro["distance"].setText(fmt_distance(r.distance_m, u))
         ro["speed"].setText(fmt_speed(r.speed_m_s, u))
         ro["heading"].setText(f"{r.heading_deg:+.1f}°")
@@ -1118,7 +911,8 @@ class TrackingForm(QWidget):
         self.buttons["stop"].setEnabled(running)
         self.buttons["pause"].setEnabled(active)
         self.buttons["new_zone"].setEnabled(active)
-        self.buttons["pause"].setText("▶ Resume" if self.paused else "⏸ Pause")
+        self.buttons["pause"].setText("Resume" if self.paused else "Pause")
+        self.buttons["pause"].setIcon(self._icons["start" if self.paused else "pause"])
         for w in (
             self.source_kind,
             self.source_stack,
@@ -1149,22 +943,18 @@ def create(ctx: AppContext, **kwargs: Any) -> TrackingForm:
     return TrackingForm(ctx, **kwargs)
 
 
-def prepare_for_screenshot(
-    widget: TrackingForm, seconds: float = 5.0, limit_s: float = 120.0
-) -> None:
-    """Run the demo for a few seconds of tracking (bounded), so the form shows a live job."""
+def prepare_for_screenshot(widget: TrackingForm, frames: int = 540, limit_s: float = 120.0) -> None:
+    """Run the demo (as fast as it tracks) until `frames` frames in, bounded in time.
+
+    The first run may render the demo scene; the wait is bounded by `limit_s` either way. The
+    run keeps going while the picture is taken (the screenshot closes the form, which stops it).
+    """
     app = QApplication.instance()
+    widget.realtime.setChecked(False)
     widget.start()
     t0 = time.monotonic()
-    tracking_since: float | None = None
-    while time.monotonic() - t0 < limit_s:
+    while time.monotonic() - t0 < limit_s and widget.running and widget.frames_done < frames:
         app.processEvents()
-        if not widget.running:
-            break
-        if widget.frames_done > 0 and tracking_since is None:
-            tracking_since = time.monotonic()
-        if tracking_since is not None and time.monotonic() - tracking_since >= seconds:
-            break
-        time.sleep(0.01)
+        time.sleep(0.005)
     widget._redraw(force=True)
     app.processEvents()
