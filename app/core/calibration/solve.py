@@ -149,14 +149,14 @@ class CalibrationResult:
             )
         if self.recommend_recalibration:
             out.append(
-                f"Recalibrate: the RMS error {rms:.2f} px is above {RECALIBRATE_RMS_PX:.1f} px. "
+                f"Recalibrate: the RMS error {rms:.3f} px is above {RECALIBRATE_RMS_PX:.1f} px. "
                 "Take a new set of views (sharp, evenly heated pattern, held still)."
             )
         elif rms < GOOD_RMS_PX:
-            out.append(f"Good: the RMS error {rms:.2f} px is below {GOOD_RMS_PX:.1f} px.")
+            out.append(f"Good: the RMS error {rms:.3f} px is below {GOOD_RMS_PX:.1f} px.")
         else:
             out.append(
-                f"Acceptable: the RMS error {rms:.2f} px is below {RECALIBRATE_RMS_PX:.1f} px "
+                f"Acceptable: the RMS error {rms:.3f} px is below {RECALIBRATE_RMS_PX:.1f} px "
                 f"({GOOD_RMS_PX:.1f} px or less is good)."
             )
         if self.coverage_pct < 50.0:
