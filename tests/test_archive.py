@@ -164,7 +164,6 @@ DRIVER = textwrap.dedent(
     from app.core.archive import Archive
     db, name, fps = sys.argv[1], sys.argv[2], float(sys.argv[3])
     rec = Archive.open(db).start_job(name, site="kill test")
-    t0 = time.monotonic()
     i = 0
     while True:
         rec.on_frame(types.SimpleNamespace(index=i, time_s=i / fps, x_m=0.0, y_m=0.1 * i,
@@ -172,7 +171,7 @@ DRIVER = textwrap.dedent(
             low_confidence=False, status="ok"))
         i += 1
         print(f"sent {i} committed {rec.committed_frames}", flush=True)
-        time.sleep(max(0.0, t0 + i / fps - time.monotonic()))
+        time.sleep(1.0 / fps)  # no catch-up bursts after a stall: at most fps frames a second
     """
 )
 
@@ -222,6 +221,7 @@ def test_sigkill_mid_run_loses_at_most_the_last_second(tmp_path):
         assert job.frames == kept
         # and what was lost is at most the last second
         assert sent - kept <= fps, f"sent {sent}, kept {kept}"
+        print(f"driver killed: sent {sent}, kept {kept}, reported committed {committed}")
         assert [e.kind for e in archive.load_events(job)][-1] == "interrupted"
         # still viewable: the pass map is rebuilt from the kept trajectory
         grids = archive.job_grids(job)
@@ -405,3 +405,64 @@ def test_read_only_folder_and_file_are_refused(tmp_path):
         _make_writable(locked)
     with Archive.open(db) as archive:  # nothing was harmed
         assert [j.name for j in archive.list_jobs()] == ["kept"]
+
+
+@pytest.mark.skipif(os.name == "nt", reason="SIGKILL is POSIX")
+def test_sigkill_of_the_track_command(tmp_path):
+    """The real pipeline: `python -m app track <sim clip> --archive DB --job NAME --realtime`."""
+    simulate = pytest.importorskip("app.core.simulate")
+    pytest.importorskip("app.core.tracker")
+    if not hasattr(simulate, "make_scenario"):
+        pytest.skip("simulator not ready")
+    clip = simulate.write_scenario(
+        simulate.make_scenario("demo-night", seconds=8), tmp_path / "clip"
+    )
+    db = tmp_path / "jobs.sqlite"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "app",
+            "track",
+            str(clip / "video.avi"),
+            "--out",
+            str(tmp_path / "o"),
+        ]
+        + ["--archive", str(db), "--job", "night run", "--realtime"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen = 0
+    try:
+        deadline = time.monotonic() + 90
+        while seen < 30 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+            if db.exists():
+                try:
+                    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1)
+                    seen = conn.execute("SELECT count(*) FROM samples").fetchone()[0]
+                    conn.close()
+                except sqlite3.Error:
+                    pass  # the file is being created
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        kill_wall = time.time()
+        _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == -signal.SIGKILL, err  # killed mid-run, not finished
+    assert seen >= 30, err
+
+    with Archive.open(db) as archive:
+        assert archive.integrity_check() == "ok"
+        job = archive.get_job("night run")
+        assert job.status == "interrupted"
+        samples = archive.load_samples(job)
+        kept = len(samples)
+        assert kept >= seen
+        np.testing.assert_array_equal(samples.frame, np.arange(kept))
+        kinds = [e.kind for e in archive.load_events(job)]
+        assert kinds[0] == "start" and kinds[-1] == "interrupted"
+        print(
+            f"track killed: {kept} frames kept, last commit {kill_wall - job.heartbeat_at:.2f} s before the kill"
+        )
