@@ -124,6 +124,7 @@ def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
     form.start()
     qtbot.waitUntil(lambda: form.state == "lost", timeout=60_000)
     assert "Camera lost" in form.banner.text() and "Reconnecting" in form.banner.text()
+    frames_before_loss = form.frames_done
     qtbot.waitUntil(lambda: any(k == "reconnected" for k, _ in form.events), timeout=60_000)
     _wait_finished(qtbot, form)
 
@@ -132,7 +133,8 @@ def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
     states = [s for s, _ in form.state_history]
     assert states.index("lost") < len(states) - 1
     assert any("Camera back" in text for _s, text in form.state_history)
-    assert form.frames_done >= 40  # frames of both connections were tracked
+    # frames of both connections were tracked (a live camera may drop stale frames)
+    assert 0 < frames_before_loss < form.frames_done <= 50
     assert len(form.trajectory()) == form.frames_done
     assert form.state == "finished"
 
