@@ -1070,7 +1070,7 @@ def prepare_for_screenshot(widget: CalibrationForm) -> None:
     widget.add_views(views)
     widget.calibrate_now()
     widget.thumbs.setCurrentRow(min(2, len(views) - 1))
-    deadline = time.monotonic() + 2.0
+    deadline = time.monotonic() + 0.5
     while time.monotonic() < deadline:
         QApplication.processEvents()
         time.sleep(0.02)

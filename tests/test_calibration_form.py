@@ -1,0 +1,127 @@
+"""The calibration form: load images, calibrate in the worker, remove a view, save and load."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pyqtgraph as pg
+import pytest
+from PySide6.QtCore import Qt
+
+from app.core.calibration import PatternSpec
+from app.core.camera import load_camera
+from app.core.targets import TargetScene, render_views
+from app.gui import calibration_form
+from app.gui.context import AppContext
+
+pg.setConfigOptions(imageAxisOrder="row-major")
+
+
+@pytest.fixture(scope="module")
+def image_files(tmp_path_factory):
+    """Six heated-circle views plus one without the pattern, as PNG files."""
+    folder = tmp_path_factory.mktemp("views")
+    synth = render_views(PatternSpec("circles", 7, 6, 30.0), 6, TargetScene(seed=4), seed=4)
+    paths = []
+    for name, img in zip(synth.names, synth.images):
+        cv2.imwrite(str(folder / name), img)
+        paths.append(folder / name)
+    empty = folder / "empty.png"
+    cv2.imwrite(str(empty), np.full((480, 640), 45, np.uint8))
+    paths.insert(2, empty)
+    return paths
+
+
+@pytest.fixture
+def form(qtbot):
+    opened = []
+    ctx = AppContext(open_form=lambda name, **kw: opened.append(name))
+    widget = calibration_form.create(ctx)
+    qtbot.addWidget(widget)
+    widget.opened = opened
+    yield widget
+    widget.shutdown()
+
+
+def _wait_idle(qtbot, form, timeout=60000):
+    qtbot.waitUntil(lambda: form.calib_worker is None, timeout=timeout)
+
+
+def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp_path):
+    form.set_pattern("circles", 7, 6, 30.0)
+    form.add_image_files(image_files)
+    assert form.thumbs.count() == 7
+    assert form.calibrate_button.isEnabled()
+
+    qtbot.mouseClick(form.calibrate_button, Qt.MouseButton.LeftButton)
+    assert form.calib_worker is not None  # the GUI thread is not blocked: the worker runs
+    _wait_idle(qtbot, form)
+    result = form.result
+    assert result is not None
+    assert result.views_used == 6 and result.skipped_views == ["empty.png"]
+    # all seven views are listed; the skipped one says so
+    assert form.table.rowCount() == 7
+    texts = [form.table.item(r, 1).text() for r in range(7)]
+    assert texts.count("no pattern") == 1
+    assert "RMS" in form.summary.text() and "px" in form.summary.text()
+    assert "Use at least 10 views" in form.summary.text()
+    assert form.coverage_label.pixmap() is not None and not form.coverage_label.pixmap().isNull()
+    # the thumbnails got the detected pattern drawn: a found view is coloured, not grey
+    icon = form.thumbs.item(0).icon().pixmap(64, 48).toImage()
+    colours = {icon.pixelColor(x, y).name() for x in range(0, 64, 4) for y in range(0, 48, 4)}
+    assert any(c[1:3] != c[3:5] or c[3:5] != c[5:7] for c in colours)
+
+    # one click on "Remove" drops the view and recalibrates
+    first = form.table.item(0, 0).text()
+    form._table_clicked(0, 2)
+    _wait_idle(qtbot, form)
+    assert form.result.views_used == 5
+    assert first not in form.result.view_names
+    assert form.table.rowCount() == 6
+    assert form.thumbs.count() == 6
+
+    # display the undistorted view
+    form.undistort.setChecked(True)
+    assert "calibrated" in form.view_title.text()
+
+    out = form.save_to(tmp_path / "cam.yaml")
+    assert out is not None and form.ctx.settings.last_calibration == str(out)
+    cam = load_camera(out)
+    assert cam.extra["views_used"] == 5
+    assert np.allclose(cam.camera_matrix, form.result.camera_matrix)
+
+    form.clear_views()
+    assert form.result is None and form.table.rowCount() == 0
+    assert form.load_from(out) is not None
+    assert "Loaded cam.yaml" in form.summary.text()
+    form.ground_button.click()
+    assert form.opened == ["homography"]
+
+
+def test_too_few_views_and_mixed_sizes_do_not_crash(qtbot, form, image_files, tmp_path, monkeypatch):
+    shown = []
+    monkeypatch.setattr(calibration_form, "show_error", lambda _p, title, msg: shown.append(msg))
+    monkeypatch.setattr(
+        calibration_form, "show_exception", lambda _p, title, exc: shown.append(str(exc))
+    )
+    form.set_pattern("circles", 7, 6, 30.0)
+    form.add_image_files([image_files[0], image_files[2], image_files[1]])  # two views + empty
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((240, 320), np.uint8))
+    form.add_image_files([small])
+    assert form.thumbs.count() == 3
+    assert any("small.png is 320x240" in m for m in shown)
+    bad = tmp_path / "bad.png"
+    bad.write_text("nope")
+    form.add_image_files([bad])
+    assert any("bad.png" in m for m in shown)
+    form.calibrate_now()
+    assert form.result is None
+    assert any("at least 3" in m for m in shown)
+
+
+def test_screenshot_state(qtbot, form):
+    calibration_form.prepare_for_screenshot(form)
+    assert form.result is not None
+    assert form.result.views_used >= 10
+    assert form.table.rowCount() == form.result.views_total
