@@ -18,7 +18,7 @@ on the video file (decoding included, one core) and print one table: per-pass di
 Then a speed section (high preset at 320x240 and 1280x720) and, with --memory, a two-hour
 memory check (108,000 frames; takes several minutes).
 
---quick runs a short subset (two scenarios, 25 s each, base and vibration, auto and high).
+--quick runs a short subset (two scenarios, 30 s each, base and vibration, auto and high).
 """
 
 

@@ -53,7 +53,7 @@ PRESET_NAMES = ("auto", "low", "medium", "high")
 QUICK_SCENARIOS = ("freeway-day-a", "freeway-night")
 QUICK_VARIANTS = ("base", "vibration")
 QUICK_PRESETS = ("auto", "high")
-QUICK_SECONDS = 25.0
+QUICK_SECONDS = 30.0
 
 Progress = Callable[[str], None]
 
@@ -187,6 +187,7 @@ def track_source(
     passmap_config: PassMapConfig,
     should_stop: Callable[[], bool] | None = None,
     on_update: Callable[[Any], None] | None = None,
+    collect: bool = True,
 ) -> tuple[dict[str, np.ndarray], JobRun, float]:
     """Run a source through JobRun; the estimated trajectory arrays, the run, the wall time."""
     from .tracker import TrackerConfig
@@ -199,7 +200,7 @@ def track_source(
     started = time.perf_counter()
     for update in job.updates(should_stop):
         r = update.result
-        if r is not None:
+        if r is not None and collect:
             cols["frame"].append(r.index)
             cols["time_s"].append(r.time_s)
             cols["x_m"].append(r.x_m)
@@ -429,7 +430,10 @@ def run_memory(
 
     start_mb = rss_mb()
     with single_threaded():
-        _est, job, wall = track_source(source, camera, ground, preset, pm_config, on_update=watch)
+        # collect=False: the bench itself keeps nothing per frame, so growth is the pipeline's
+        _est, job, wall = track_source(
+            source, camera, ground, preset, pm_config, on_update=watch, collect=False
+        )
     by_frame = dict(samples)
     first = by_frame.get(1000, start_mb)
     middle = by_frame.get(total_frames // 2, float("nan"))
