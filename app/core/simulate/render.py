@@ -81,11 +81,27 @@ def project_world(
     z = np.where(depth > 1e-6, depth, np.nan)
     und = np.stack([cam[:, 0] / z, cam[:, 1] / z], axis=1)
     und = und * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-    ok = np.isfinite(und).all(axis=1)
-    raw = np.full_like(und, np.nan)
-    if np.any(ok):
-        raw[ok] = camera.distort_points(und[ok])
-    return raw, depth
+    return _distort(camera, und), depth
+
+
+def _distort(camera: CameraModel, und: np.ndarray) -> np.ndarray:
+    """Undistorted -> raw pixels (the radial-tangential model, NaN stays NaN)."""
+    dist = camera.distortion_coefficients.ravel()
+    if dist.size > 5:
+        ok = np.isfinite(und).all(axis=1)
+        raw = np.full_like(und, np.nan)
+        if np.any(ok):
+            raw[ok] = camera.distort_points(und[ok])
+        return raw
+    k = np.zeros(5)
+    k[: dist.size] = dist
+    x = (und[:, 0] - camera.cx) / camera.fx
+    y = (und[:, 1] - camera.cy) / camera.fy
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k[0] + r2 * (k[1] + r2 * k[4]))
+    xd = x * radial + 2 * k[2] * x * y + k[3] * (r2 + 2 * x * x)
+    yd = y * radial + k[2] * (r2 + 2 * y * y) + 2 * k[3] * x * y
+    return np.stack([xd * camera.fx + camera.cx, yd * camera.fy + camera.cy], axis=1)
 
 
 def ground_homography(pose: Pose, height_m: float, tilt_deg: float, camera: CameraModel):
@@ -95,6 +111,19 @@ def ground_homography(pose: Pose, height_m: float, tilt_deg: float, camera: Came
     a = np.array([[-height_m, 0.0, pose.x_m], [0.0, -height_m, pose.y_m], [0.0, 0.0, 1.0]])
     hom = a @ np.array([m[0], m[1], m[2]])
     return hom / hom[2, 2]
+
+
+def _flat(key) -> tuple:
+    out = []
+    for v in key:
+        out.extend(v if isinstance(v, tuple) else (v,))
+    return tuple(out)
+
+
+def _within_one(key, top) -> bool:
+    if key is None or top is None:
+        return key is None and top is None
+    return all(t - 1 <= v <= t for v, t in zip(_flat(key), _flat(top)))
 
 
 @dataclass
@@ -179,7 +208,7 @@ class Renderer:
         world = self.world
 
         def lev(f, s, top):
-            return int(np.clip(math.floor(math.log2(max(f, s) / s) + 0.35), 0, top))
+            return int(np.clip(math.floor(math.log2(max(f, s) / s) + 0.6), 0, top))
 
         ang = math.radians(tx.GRAIN_B_ANGLE_DEG)
         keys = []
@@ -202,13 +231,15 @@ class Renderer:
         while r < self.height:
             k = keys[r]
             r1 = r + 1
-            while r1 < self.height and keys[r1] == k:
+            # one band while every level stays within one step of its top (farthest) row's;
+            # the band uses its bottom row's (sharper) levels: near texture matters most
+            while r1 < self.height and _within_one(keys[r1], k):
                 r1 += 1
+            k = keys[r1 - 1]
             if k is not None:
                 lp, lmx, lmy, la, lb = k
                 ga = world.level("grain_a", *la)
                 gb = world.level("grain_b", *lb)
-                # grain averaged out over the footprint: not worth sampling
                 ga_t = (tx.GRAIN_A_RES_M * 2 ** la[0], tx.GRAIN_A_RES_M * 2 ** la[1], ga)
                 gb_t = (tx.GRAIN_B_RES_M * 2 ** lb[0], tx.GRAIN_B_RES_M * 2 ** lb[1], gb)
                 self.bands.append(
@@ -219,6 +250,7 @@ class Renderer:
                         world.level("profile", lp),
                         (tx.MACRO_RES_M * 2**lmx, tx.MACRO_RES_M * 2**lmy),
                         world.level("macro", lmx, lmy),
+                        # grain averaged out over the footprint is not worth sampling
                         ga_t if ga.std() > 0.05 else None,
                         gb_t if gb.std() > 0.05 else None,
                         float(max(0.05, fy[r])),
@@ -370,6 +402,7 @@ class Renderer:
         if sel.size == 0:
             return
         height = world.site.pole_height_m
+        arm_m = world.site.pole_arm_m
         sel = sel[np.argsort(-ahead[sel])]
         n_up = 5
         zs = np.linspace(0.0, height, n_up)
@@ -378,7 +411,7 @@ class Renderer:
             xp, yp = poles[i]
             arm_dir = 1.0 if xp < world.mat_left_x_m else -1.0
             pts.extend((xp, yp, z) for z in zs)
-            pts.append((xp + arm_dir * 2.5, yp, height + 0.3))
+            pts.append((xp + arm_dir * arm_m, yp, height + (0.3 if arm_m else 0.0)))
         raw_all, depth_all = project_world(
             self.camera, pose, self.height_m, self.tilt_deg, np.array(pts)
         )
@@ -388,7 +421,7 @@ class Renderer:
             raw = raw_all[j * k : (j + 1) * k]
             if not np.all(np.isfinite(raw)) or not self._visible(raw):
                 continue
-            width_px = 0.3 * self.camera.fx / float(depth_all[j * k])
+            width_px = 0.28 * self.camera.fx / float(depth_all[j * k])
             thick = max(1, int(round(width_px)))
             alpha = min(1.0, width_px) if thick == 1 else 1.0
             poly = np.round(raw[:n_up] * 16).astype(np.int32).reshape(-1, 1, 2)

@@ -57,6 +57,7 @@ class ScenarioSpec:
     passes_per_strip: int = 2
     coverage_length_m: float | None = None
     speed_kmh: tuple[float, float] = (3.2, 5.8)
+    pause_s: tuple[float, float] = (1.0, 3.0)
     required_passes: int = 4
     camera_height_m: float = 2.8
     hfov_deg: float = 36.0
@@ -113,12 +114,13 @@ SCENARIOS: dict[str, ScenarioSpec] = {
         ),
         ScenarioSpec(
             "demo-night",
-            "Short night scene for the built-in demo: four 15 m passes on two strips",
+            "Short night scene for the built-in demo: four 12 m passes on two strips",
             lighting="night",
-            pass_length_m=15.0,
+            pass_length_m=12.0,
             passes=4,
             coverage_length_m=None,
-            speed_kmh=(4.0, 5.0),
+            speed_kmh=(5.0, 5.8),
+            pause_s=(1.0, 1.5),
             world_seed=55,
         ),
     )
@@ -199,6 +201,7 @@ class Scenario:
             strips=spec.strips,
             passes_per_strip=spec.passes_per_strip,
             speed_kmh=spec.speed_kmh,
+            pause_s=spec.pause_s,
             coverage_length_m=spec.coverage_length_m,
         )
         self.pattern = pattern

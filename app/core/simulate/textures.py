@@ -58,7 +58,7 @@ class Look:
 DAY = Look(
     surfaces={
         "mat": (198.0, 3.0),
-        "concrete": (120.0, 9.0),
+        "concrete": (120.0, 6.0),
         "asphalt": (108.0, 11.0),
         "shoulder": (114.0, 11.0),
         "gravel": (100.0, 16.0),
@@ -67,7 +67,7 @@ DAY = Look(
         "barrier": (128.0, 6.0),
     },
     paint=18.0,
-    joint=-24.0,
+    joint=-40.0,
     crack=-16.0,
     patch=14.0,
     stain=-12.0,
@@ -75,7 +75,7 @@ DAY = Look(
     mat_cold_spot=-9.0,
     sky_zenith=34.0,
     sky_horizon=70.0,
-    clouds=5.0,
+    clouds=2.5,
     trees=(94.0, 11.0),
     buildings=(108.0, 12.0),
     towers=96.0,
@@ -139,6 +139,7 @@ class Site:
     pole_spacing_m: float
     pole_x_m: tuple  # lateral positions of pole rows (relative to the mat's left edge)
     pole_height_m: float
+    pole_arm_m: float = 0.0
 
 
 def freeway_site(lane_width_m: float, concrete: bool, skew: float = 0.0) -> Site:
@@ -170,8 +171,9 @@ def freeway_site(lane_width_m: float, concrete: bool, skew: float = 0.0) -> Site
         buildings=4,
         towers=3,
         pole_spacing_m=55.0,
-        pole_x_m=(-12.0, w + 6.0),
+        pole_x_m=(-11.8,),
         pole_height_m=11.0,
+        pole_arm_m=2.5,
     )
 
 
@@ -202,6 +204,7 @@ def county_site(lane_width_m: float) -> Site:
         pole_spacing_m=42.0,
         pole_x_m=(-6.5,),
         pole_height_m=9.0,
+        pole_arm_m=0.0,
     )
 
 
@@ -486,25 +489,40 @@ def _build_panorama(site: Site, look: Look, camera_height: float, far_m: float, 
         clouds = smooth_noise((rows, width), rng, 60.0)
         pano += (np.clip(clouds, 0, None) * look.clouds * (z[:, None] > 8.0)).astype(np.float32)
 
-    # skyline: trees, with gaps (fields) and the road corridor ahead and behind kept open
-    tree_prof = fractal_1d(width, rng, octaves=9, base=12)
+    # skyline: tree crowns in groups (woods, hedgerows) with gaps (fields); the road corridor
+    # ahead and behind stays open, the trees getting lower towards it (perspective)
     cover = fractal_1d(width, rng, octaves=4, base=20)
     threshold = np.quantile(cover, 1.0 - site.tree_cover)
+    px_per_m = width / (2 * np.pi * r)
+    tree_h = np.zeros(width)
     lo, hi = site.tree_height_m
-    tree_h = np.where(cover > threshold, lo + (hi - lo) * (0.5 + 0.5 * tree_prof), 0.0)
-    # feather into the gaps so the tree line has rounded ends
-    tree_h = np.convolve(
-        np.concatenate([tree_h[-20:], tree_h, tree_h[:20]]), np.ones(9) / 9, "same"
-    )[20:-20]
-    # fine crown detail
-    tree_h += np.where(tree_h > 1.0, 0.8 * rng.standard_normal(width), 0.0)
-    corridor = math.atan2(14.0, r)
+    c = 0.0
+    while c < width:
+        ci = int(c) % width
+        crown_m = rng.uniform(3.0, 9.0)
+        if cover[ci] > threshold:
+            h_m = rng.uniform(lo, hi)
+            half = crown_m * px_per_m / 2
+            cols_ = np.arange(int(c - half), int(c + half) + 1)
+            u = (cols_ - c) / max(half, 1e-6)
+            shape = h_m * (0.55 + 0.45 * np.sqrt(np.clip(1 - u * u, 0, 1)))
+            idx = cols_ % width
+            tree_h[idx] = np.maximum(tree_h[idx], shape)
+        c += crown_m * px_per_m * rng.uniform(0.45, 0.9)
+    # ragged crown outlines
+    tree_h = np.where(tree_h > 0, tree_h + 0.35 * rng.standard_normal(width), 0.0)
+    corridor = math.atan2(12.0, r)
     for centre in (math.pi / 2, -math.pi / 2):
         d = np.abs((az - centre + np.pi) % (2 * np.pi) - np.pi)
-        tree_h = np.where(d < corridor, 0.0, tree_h)
-    foliage = smooth_noise((rows, width), rng, 2.5) * look.trees[1]
+        taper = np.clip((d - corridor) / (3 * corridor), 0.0, 1.0)
+        tree_h = tree_h * taper
+    foliage = smooth_noise((rows, width), rng, 6.0) * look.trees[1] + smooth_noise(
+        (rows, width), rng, 1.5
+    ) * (look.trees[1] * 0.4)
+    # crowns are warmer at the sunlit top in the day; trunks/shade darker near the ground
+    shade = np.clip(z / max(hi, 1.0), 0, 1)[:, None] * (look.trees[1] * 0.6)
     trees = (z[:, None] < tree_h[None, :]) & (z[:, None] > -1.0)
-    pano = np.where(trees, look.trees[0] + foliage, pano).astype(np.float32)
+    pano = np.where(trees, look.trees[0] + foliage + shade, pano).astype(np.float32)
 
     # buildings: boxes with some window / roof structure
     for _ in range(site.buildings):

@@ -30,7 +30,7 @@ class RollingPattern:
     passes_per_strip: int = 2  # passes (forward + back = 2) on a strip before steering over
     edge_overhang_m: float = 0.1  # the drum overhangs the unsupported mat edge a little
     speed_kmh: tuple[float, float] = (3.2, 5.8)
-    accel_m_s2: float = 0.3
+    accel_m_s2: float = 0.5
     pause_s: tuple[float, float] = (1.0, 3.0)
     start_still_s: float = 1.0
     end_still_s: float = 1.0

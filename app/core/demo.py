@@ -1,0 +1,95 @@
+"""The built-in demo job: a short synthetic night scene, rendered once and cached.
+
+The scene (`demo-night`: a roller doing four short passes on two strips at night, where the
+mat edges carry the heading) is written to `user_data_dir()/demo/<key>`, the key naming the
+scene and the renderer version, so a new renderer renders it afresh. Rendering goes to a
+temporary folder that is renamed into place when complete: an interrupted first run leaves
+no half-written demo behind, and two programs starting at once cannot corrupt it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from . import paths
+from .errors import RollerPathError
+
+DEMO_SCENARIO = "demo-night"
+DEMO_SEED = 0
+_REQUIRED = ("video.avi", "truth.csv", "calibration.yaml", "setup.json")
+
+
+class DemoError(RollerPathError):
+    """The demo scene could not be rendered or stored."""
+
+
+def demo_key() -> str:
+    from .simulate import RENDERER_VERSION
+
+    return f"{DEMO_SCENARIO}-seed{DEMO_SEED}-r{RENDERER_VERSION}"
+
+
+def demo_folder() -> Path:
+    """Where the demo scene is (or will be) cached."""
+    return paths.user_data_dir() / "demo" / demo_key()
+
+
+def _complete(folder: Path) -> bool:
+    return folder.is_dir() and all((folder / name).is_file() for name in _REQUIRED)
+
+
+def demo_job(
+    progress: Callable[[float, str], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> Path:
+    """The folder of the demo scene, rendering it first if it is not cached yet.
+
+    progress(fraction 0..1, message) is called while rendering (not at all when cached).
+    """
+    folder = demo_folder()
+    if _complete(folder):
+        return folder
+    from .simulate import SimulationError, make_scenario, write_scenario
+
+    parent = folder.parent
+    tmp = parent / f".{folder.name}.tmp-{os.getpid()}-{int(time.time() * 1000) % 100000}"
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        if progress is not None:
+            progress(0.0, "preparing the demo scene")
+        scenario = make_scenario(DEMO_SCENARIO, seed=DEMO_SEED)
+        write_scenario(
+            scenario,
+            tmp,
+            progress=(lambda f, m: progress(0.02 + 0.97 * f, m)) if progress else None,
+            should_stop=should_stop,
+        )
+        if _complete(folder):  # another process finished first: keep theirs
+            return folder
+        if folder.exists():  # an incomplete leftover
+            shutil.rmtree(folder, ignore_errors=True)
+        os.replace(tmp, folder)
+    except SimulationError:
+        raise
+    except OSError as exc:
+        if _complete(folder):
+            return folder
+        raise DemoError(
+            f"Could not store the demo scene in {parent}: {exc.strerror or exc}. Check that the "
+            "folder is writable and the disk has space (about 2 MB)."
+        ) from exc
+    finally:
+        if tmp.exists():
+            with contextlib.suppress(OSError):
+                shutil.rmtree(tmp, ignore_errors=True)
+    if progress is not None:
+        progress(1.0, "demo scene ready")
+    return folder
+
+
+__all__ = ["DEMO_SCENARIO", "DemoError", "demo_folder", "demo_job", "demo_key"]

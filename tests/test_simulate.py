@@ -1,0 +1,280 @@
+"""The synthetic scenes: the rendered image agrees with the truth, files round-trip."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from app import cli
+from app.core.camera import load_camera
+from app.core.metrics import load_trajectory, split_passes
+from app.core.simulate import (
+    SCENARIOS,
+    Pose,
+    SimulationCancelled,
+    SimulationError,
+    make_scenario,
+    write_scenario,
+)
+
+
+@pytest.fixture(scope="module")
+def demo():
+    # 20 s of the demo scene: standing, accelerating, the first pass
+    return make_scenario("demo-night", seconds=20.0)
+
+
+def _edge_column(row: np.ndarray, u_guess: float, rising: bool, half: int = 10) -> float:
+    """Sub-pixel column where a row profile crosses half-way between its two levels."""
+    a = max(0, int(u_guess) - half)
+    b = min(len(row), int(u_guess) + half + 1)
+    seg = row[a:b].astype(np.float64)
+    lo, hi = np.percentile(seg, 10), np.percentile(seg, 90)
+    mid = 0.5 * (lo + hi)
+    s = seg if rising else seg[::-1]
+    above = np.nonzero(s >= mid)[0]
+    i = int(above[0])
+    assert i > 0, "no edge crossing in the window"
+    frac = (mid - s[i - 1]) / (s[i] - s[i - 1])
+    pos = i - 1 + frac
+    return a + (pos if rising else (len(seg) - 1 - pos))
+
+
+def _mat_edges_in_frame(scenario, i: int, pose: Pose | None = None, rows=(150, 175, 200, 225)):
+    """(truth-predicted, found) columns of both mat edges on a few image rows of frame i."""
+    frame = scenario.renderer.render_radiance(
+        scenario.pose(i), float(scenario.truth.time_s[i])
+    )  # noiseless radiance: the edge position is what is tested
+    pose = pose or scenario.pose(i)
+    xl, xr = scenario.mat_edges_x()
+    out = []
+    for x_edge, rising in ((xl, True), (xr, False)):
+        ys = np.linspace(pose.y_m + 8.0, pose.y_m + 60.0, 400)
+        pts = np.stack([np.full_like(ys, x_edge), ys, np.zeros_like(ys)], axis=1)
+        from app.core.simulate import project_world
+
+        raw, _ = project_world(scenario.camera, pose, scenario.height_m, scenario.tilt_deg, pts)
+        for r in rows:
+            # the truth's edge position on this row, interpolated along the projected edge
+            order = np.argsort(raw[:, 1])
+            u = float(np.interp(r, raw[order, 1], raw[order, 0]))
+            if not 12 <= u < scenario.camera.image_width - 12:
+                continue  # the edge is out of view on this row
+            found = _edge_column(frame[r], u, rising)
+            out.append((u, found))
+    return np.array(out)
+
+
+def test_mat_edges_appear_where_the_truth_projects_them(demo):
+    # frame in motion on the first pass, and the first frame
+    moving = int(np.argmax(demo.truth.y_m > 5.0))
+    for i in (0, moving):
+        pairs = _mat_edges_in_frame(demo, i)
+        err = np.abs(pairs[:, 0] - pairs[:, 1])
+        assert err.max() < 0.6, (i, pairs)
+
+
+def test_steering_frame_with_heading_and_vibration():
+    sc = make_scenario("demo-night", seconds=40.0, vibration_deg=0.5)
+    # the steer to strip 2 happens on pass 3: the frame with the largest |heading|
+    i = int(np.argmax(np.abs(sc.truth.heading_deg)))
+    assert abs(sc.truth.heading_deg[i]) > 3.0
+    assert abs(sc.truth.extra["pitch_jitter_deg"][i]) > 0.0
+    pairs = _mat_edges_in_frame(sc, i)
+    assert len(pairs) >= 3
+    assert np.abs(pairs[:, 0] - pairs[:, 1]).max() < 0.6
+    # a pose 10 cm off to the side or 0.3 degrees off in heading is visibly wrong
+    p = sc.pose(i)
+    off = Pose(p.x_m + 0.10, p.y_m, p.heading_deg, p.pitch_jitter_deg, p.roll_jitter_deg)
+    wrong = _mat_edges_in_frame(sc, i, pose=off)
+    assert np.abs(wrong[:, 0] - wrong[:, 1]).max() > 1.5
+
+
+def test_mat_end_row_matches_projection(demo):
+    # the transverse end of the mat (where the paver is) fixes the longitudinal position
+    pose = demo.pose(0)
+    y_end = 24.0
+    img = demo.renderer.render_radiance(pose, 0.0, mat_end_y=y_end)
+    xl, xr = demo.mat_edges_x()
+    pt = np.array([[0.5 * (xl + xr), y_end, 0.0]])
+    from app.core.simulate import project_world
+
+    raw, _ = project_world(demo.camera, pose, demo.height_m, demo.tilt_deg, pt)
+    u, v = raw[0]
+    col = img[:, int(round(u))].astype(np.float64)
+    found = _edge_column(col, v, rising=True, half=12)
+    assert abs(found - v) < 0.8
+
+
+def test_setup_picks_give_the_true_homography(demo):
+    ground = pytest.importorskip("app.core.ground")
+    s = demo.setup
+    plane = ground.ground_from_picks(
+        demo.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
+    )
+    # ground points seen in frame 0 map back through the user's homography
+    pts = np.array([[-2.0, 15.0, 0.0], [1.0, 30.0, 0.0], [3.0, 50.0, 0.0], [0.0, 10.0, 0.0]])
+    raw = demo.project(0, pts)
+    back = plane.to_ground(demo.camera.undistort_points(raw))
+    np.testing.assert_allclose(back, pts[:, :2], atol=0.01 * 50)
+    assert np.abs(back - pts[:, :2])[:, 0].max() < 0.02
+    assert s["sky_row"] < s["horizon_row"] < s["ground_row"]
+    assert abs(s["horizon_row"] - demo.camera.image_height / 3) < 2
+
+
+def test_scenarios_match_the_dissertation_sites():
+    expected = {
+        "freeway-day-a": (63.0, 631.5),
+        "freeway-day-b": (88.0, 968.0),
+        "county-day": (140.0, 699.0),
+        "freeway-night": (198.0, 1779.0),
+    }
+    for name, (pass_len, coverage) in expected.items():
+        spec = SCENARIOS[name]
+        assert spec.pass_length_m == pass_len
+        assert spec.coverage_length_m == coverage
+    sc = make_scenario("freeway-day-a")
+    tr = sc.truth
+    assert tr.path_length_m() == pytest.approx(631.5, abs=0.05)
+    passes = split_passes(tr)
+    assert len(passes) == 10
+    speed = tr.extra["speed_m_s"] * 3.6
+    assert speed.max() <= 6.0 + 1e-6
+    moving = speed[speed > 0.5]
+    assert np.median(moving) > 3.0
+    # the roller stays on the lane (two strips) and faces forward within a steering angle
+    assert -0.2 < tr.x_m.min() and tr.x_m.max() < sc.spec.lane_width_m - sc.d1_m
+    assert np.abs(tr.heading_deg).max() < 20.0
+    acc = np.diff(tr.extra["speed_m_s"]) * sc.fps
+    assert np.abs(acc).max() < 0.6
+
+
+def test_frames_are_deterministic_and_seed_dependent(demo):
+    a = demo.render_frame(3)
+    b = demo.render_frame(3)
+    assert a.dtype == np.uint8 and a.shape == (240, 320)
+    np.testing.assert_array_equal(a, b)
+    other = make_scenario("demo-night", seconds=1.0, seed=5)
+    assert np.mean(np.abs(other.render_frame(0).astype(int) - a.astype(int))) > 0.5
+    frames = list(make_scenario("demo-night", seconds=0.2).iter_frames())
+    assert len(frames) == 4
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(SimulationError, match="Unknown scenario"):
+        make_scenario("moon-base")
+    with pytest.raises(SimulationError, match="Vibration"):
+        make_scenario("demo-night", vibration_deg=-1)
+    with pytest.raises(SimulationError, match="pass length"):
+        make_scenario("demo-night", pass_length_m=0.5)
+
+
+def test_write_and_read_back(tmp_path, demo):
+    sc = make_scenario("demo-night", seconds=2.0, moving_objects=True)
+    out = write_scenario(sc, tmp_path / "scene")
+    cap = cv2.VideoCapture(str(out / "video.avi"))
+    assert cap.isOpened()
+    n = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        assert frame.shape[:2] == (240, 320)
+        if n == 0:
+            grey = frame[..., 0] if frame.ndim == 3 else frame
+            diff = np.abs(grey.astype(int) - sc.render_frame(0).astype(int))
+            assert diff.mean() < 2.0  # MJPG at high quality
+        n += 1
+    cap.release()
+    assert n == sc.frame_count == 31
+    truth = load_trajectory(out / "truth.csv")
+    np.testing.assert_allclose(truth.y_m, sc.truth.y_m, atol=1e-6)
+    assert list(truth.frame) == list(range(31))
+    cam = load_camera(out / "calibration.yaml")
+    np.testing.assert_allclose(cam.camera_matrix, sc.camera.camera_matrix)
+    np.testing.assert_allclose(cam.distortion_coefficients, sc.camera.distortion_coefficients)
+    setup = json.loads((out / "setup.json").read_text())
+    for key in (
+        "scenario image_width image_height fps points_px lane_width_m d1_m d2_m d3_m "
+        "camera_height_m tilt_deg horizon_row sky_row ground_row roller_width_m "
+        "required_passes cell_size_m reference_offset_m pass_length_m coverage_length_m"
+    ).split():
+        assert key in setup, key
+    assert len(setup["points_px"]) == 4
+    assert (out / "truth_passmap.csv").is_file() and (out / "truth_passmap.png").is_file()
+
+
+def test_stop_request_leaves_no_video(tmp_path):
+    sc = make_scenario("demo-night", seconds=2.0)
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return len(calls) > 5
+
+    with pytest.raises(SimulationCancelled):
+        write_scenario(sc, tmp_path / "s", should_stop=stop)
+    assert not any(p.suffix == ".avi" for p in (tmp_path / "s").iterdir())
+
+
+def test_cli_simulate_and_evaluate(tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = cli.main(["simulate", "demo-night", "--out", str(out), "--seconds", "2", "--seed", "3"])
+    assert rc == 0
+    cap = cv2.VideoCapture(str(out / "video.avi"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 31
+    assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 320
+    assert int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == 240
+    cap.release()
+    capsys.readouterr()
+    rc = cli.main(["evaluate", str(out / "truth.csv"), "--truth", str(out), "--json"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["ate_m"] == 0.0 and result["passmap_exact_pct"] == 100.0
+    rc = cli.main(["simulate", "nowhere", "--out", str(out)])
+    assert rc == 2
+    assert "Unknown scenario" in capsys.readouterr().err
+
+
+def test_cli_benchmark(capsys):
+    rc = cli.main(["simulate", "demo-night", "--benchmark", "--frames", "10", "--json"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["frames"] == 10 and result["render_fps"] > 0
+
+
+def test_demo_job_is_cached(tmp_path, monkeypatch):
+    import app.core.simulate as sim
+    from app.core import demo as demo_mod
+
+    # a one-second demo keeps the test quick
+
+    orig = sim.make_scenario
+    monkeypatch.setattr(sim, "make_scenario", lambda name, **kw: orig(name, seconds=1.0, **kw))
+    seen = []
+    folder = demo_mod.demo_job(lambda f, m: seen.append(f))
+    assert (folder / "video.avi").is_file() and seen and seen[-1] == 1.0
+    assert folder.parent.name == "demo" and "r" in folder.name
+    assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]
+    seen.clear()
+    again = demo_mod.demo_job(lambda f, m: seen.append(f))
+    assert again == folder and not seen  # cached: nothing rendered
+
+
+def test_far_field_does_not_alias(demo):
+    # the mean brightness of the far ground must not flicker as the roller moves a few cm
+    r = demo.renderer
+    rows = slice(r.first_ground_row + 3, r.first_ground_row + 15)
+    means = []
+    for k in range(8):
+        img = r.render_radiance(Pose(0.0, 5.0 + 0.037 * k, 0.0))
+        means.append(img[rows, 100:220].mean())
+    assert np.std(means) < 0.5
+    # while the near field shows texture (the cold pavement beside the mat)
+    img = r.render_radiance(Pose(0.0, 5.0, 0.0))
+    assert img[200:240, 0:40].std() > 1.0
+    assert math.isfinite(float(img.mean()))
