@@ -360,3 +360,23 @@ def test_camera_lost_longer_than_stall_timeout_reports_lost_not_stalled():
         assert "stalled" not in kinds and "frame" not in kinds[:-1]
     finally:
         src.close()
+
+
+def test_demo_opens_the_cached_demo_video(tmp_path, monkeypatch):
+    demo = pytest.importorskip("app.core.demo")
+    write_video(tmp_path / "video.avi", n=6)
+    calls = []
+
+    def fake_demo_job(progress=None):
+        calls.append(progress)
+        return tmp_path
+
+    monkeypatch.setattr(demo, "demo_job", fake_demo_job)
+    with open_source("demo") as src:
+        assert src.description == "demo" and src.frame_count == 6
+        assert len(list(src.frames())) == 6
+    (tmp_path / "video.avi").unlink()
+    with pytest.raises(SourceError, match="no video.avi"):
+        open_source("demo")
+    with pytest.raises(SourceError, match="only apply to a camera"):
+        open_source(str(tmp_path), stall_timeout_s=1.0)

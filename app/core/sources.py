@@ -626,13 +626,13 @@ class CameraSource(FrameSource):
 
 
 # ===================================================================== opening by spec
-def demo_video() -> Path:
+def demo_video(progress: Callable[[float, str], None] | None = None) -> Path:
     """The built-in demo scene's video file (rendered and cached on first use)."""
     try:
         from .demo import demo_job
     except ImportError as exc:
         raise SourceError("The built-in demo scene is not available in this build.") from exc
-    folder = Path(demo_job())
+    folder = Path(demo_job(progress) if progress is not None else demo_job())
     video = folder / "video.avi"
     if not video.is_file():
         raise SourceError(f"The demo scene in {folder} has no video.avi; delete that folder.")
@@ -649,18 +649,20 @@ def open_source(spec: str | int | Path, backend: str = "auto", **kw: Any) -> Fra
     spec: a video file; a folder of images (or a simulator folder holding one video); a glob
     pattern of images; a camera index (int or digits, e.g. "0"); or "demo".
     backend: camera capture backend (auto, dshow, msmf, v4l2, any).
-    kw: fps (folders, or to override a video's), and for cameras capture_factory,
-    stall_timeout_s, reconnect_delays_s, give_up_after_s.
+    kw: fps (folders, or to override a video's); progress (the demo, while it renders on
+    first use); for cameras capture_factory, stall_timeout_s, reconnect_delays_s,
+    give_up_after_s.
     """
     fps = kw.pop("fps", None)
     if isinstance(spec, bool):
         raise SourceError(f"Not a frame source: {spec!r}.")
     if isinstance(spec, int) or (isinstance(spec, str) and spec.strip().isdigit()):
         return CameraSource(int(spec), backend=backend, fps=fps, **kw)
+    progress = kw.pop("progress", None)  # demo: progress(fraction, message) while rendering
     if kw:
         raise SourceError(f"Options {', '.join(sorted(kw))} only apply to a camera source.")
     if isinstance(spec, str) and spec.strip().lower() == "demo":
-        source = VideoFileSource(demo_video(), fps=fps)
+        source = VideoFileSource(demo_video(progress), fps=fps)
         source.description = "demo"
         return source
     text = str(spec)
