@@ -1055,25 +1055,24 @@ def synthetic_pattern(
     the ground truth for demos and tests when no simulated scene is at hand."""
     xs, ys, ts = [], [], []
     step = speed_m_s / fps
-    n_leg = int(round(pass_length_m / step))
-    t = 0.0
-    x = 0.0
+    n_leg = max(2, int(round(pass_length_m / step)))
+    t, x, y = 0.0, 0.0, 0.0
     for lane in range(lanes):
-        for p in range(passes_per_lane):
-            forward = p % 2 == 0
+        for _p in range(passes_per_lane):
+            end = pass_length_m if y < pass_length_m / 2 else 0.0  # drive to the other end
+            start = y
             for k in range(n_leg):
-                frac = k / n_leg
-                y = pass_length_m * (frac if forward else 1 - frac)
+                y = start + (end - start) * k / (n_leg - 1)
                 xs.append(x)
                 ys.append(y)
                 ts.append(t)
                 t += 1 / fps
         if lane < lanes - 1:
-            # shift sideways at the start line: a short diagonal
+            # shift sideways where the last pass ended: a short diagonal
             for _k in range(int(fps * 2)):
                 x += lane_shift_m / (fps * 2)
                 xs.append(x)
-                ys.append(0.0)
+                ys.append(y)
                 ts.append(t)
                 t += 1 / fps
     x_arr, y_arr = np.array(xs), np.array(ys)

@@ -365,6 +365,9 @@ class ArchiveForm(QWidget):
     def _area(self, m2: float) -> str:
         return f"{m2 * FT_PER_M**2:,.0f} ft²" if self.units == "imperial" else f"{m2:,.1f} m²"
 
+    def _cell(self, m: float) -> str:
+        return f"{m * 39.37007874:.1f} in" if self.units == "imperial" else f"{m * 100:g} cm"
+
     def _speed(self, m_s: np.ndarray | float) -> Any:
         return np.asarray(m_s) * (2.2369362921 if self.units == "imperial" else 3.6)
 
@@ -573,7 +576,7 @@ class ArchiveForm(QWidget):
             ("Distance", self._dist(job.distance_m)),
             (
                 "Roller / cell",
-                f"{self._dist(cfg.roller_width_m)} wide, {cfg.cell_size_m * 100:g} cm cells",
+                f"{self._dist(cfg.roller_width_m)} wide, {self._cell(cfg.cell_size_m)} cells",
             ),
             ("Required passes", f"{cfg.required_passes} (preset {job.preset or '–'})"),
             (
@@ -770,7 +773,7 @@ class ArchiveForm(QWidget):
                 self.ctx.open_form("tracking")
         self._say(
             f"Tracking settings taken from “{job.name}”: roller {self._dist(s.roller_width_m)}, "
-            f"{s.required_passes} passes, {s.cell_size_m * 100:g} cm cells, preset {s.preset}."
+            f"{s.required_passes} passes, {self._cell(s.cell_size_m)} cells, preset {s.preset}."
         )
         return settings
 
@@ -838,6 +841,13 @@ class ArchiveForm(QWidget):
         self.last_export = Path(path)
         self._say(f"Wrote {path} ({Path(path).stat().st_size / 1024:,.0f} kB).")
         self.export_done.emit(Path(path))
+
+    def changeEvent(self, event) -> None:  # noqa: N802 (Qt name)
+        # coming back to the window: a job may have been recorded or finished meanwhile
+        if event.type() == event.Type.ActivationChange and self.isActiveWindow():
+            if self.archive is not None and not self._workers:
+                self.refresh()
+        super().changeEvent(event)
 
     # ------------------------------------------------------------------ closing
     def wait_for_workers(self, timeout_s: float = 20.0) -> bool:

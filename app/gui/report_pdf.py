@@ -178,8 +178,8 @@ def paint_report(
     painter.drawLine(QPointF(x0, PAGE_H - 44), QPointF(x0 + width, PAGE_H - 44))
     painter.setFont(_font(8))
     coords = (
-        f"grid coordinates from E {georef.easting_m:g} m, N {georef.northing_m:g} m, "
-        f"bearing {georef.bearing_deg:g}°"
+        f"grid coordinates from E {georef.easting_m:.2f} m, N {georef.northing_m:.2f} m, "
+        f"bearing {georef.bearing_deg:.2f}°"
         if georef
         else "local coordinates: x right, y forward of the first frame (metres)"
     )
