@@ -244,6 +244,40 @@ def test_simulated_scene(name):
     assert 8 <= plane.sky_row < setup["horizon_row"] < plane.ground_row < camera.image_height
 
 
+def test_snap_picks_to_simulated_mat_edges():
+    from app.core.ground import snap_picks_to_edges
+
+    scene = _scenario("freeway-day-a")
+    setup, camera = scene.setup, scene.camera
+    frame = next(iter(scene.iter_frames()))
+    true = np.asarray(setup["points_px"], dtype=float)
+    und_true = camera.undistort_points(true)
+
+    def off_edge(raw):
+        """Perpendicular distance (undistorted px) of each pick from its true edge line."""
+        und = camera.undistort_points(raw)
+        out = []
+        for i, (a, b) in enumerate([(0, 3), (1, 2), (1, 2), (0, 3)]):
+            p, q = und_true[a], und_true[b]
+            d = (q - p) / np.hypot(*(q - p))
+            out.append(abs((und[i] - p) @ np.array([-d[1], d[0]])))
+        return np.array(out)
+
+    rng = np.random.default_rng(5)
+    shifted = true + rng.choice([-1.5, 1.5], size=(4, 1)) * np.array([[1.0, 0.0]])
+    assert off_edge(shifted).min() > 1.0
+    snapped = snap_picks_to_edges(camera, frame, shifted)
+    assert off_edge(snapped).max() < 0.3
+    # along the edges the picks stay where they were put (within a pixel)
+    assert np.abs(snapped[:, 1] - shifted[:, 1]).max() < 1.0
+    # a featureless frame: a clear refusal
+    with pytest.raises(GroundPlaneError, match="No clear mat edge"):
+        snap_picks_to_edges(camera, np.full_like(frame, 90), true)
+    noise = np.random.default_rng(0).integers(60, 120, frame.shape).astype(np.uint8)
+    with pytest.raises(GroundPlaneError, match="by hand"):
+        snap_picks_to_edges(camera, noise, true)
+
+
 # ------------------------------------------------------------------ bad input
 def _good(camera):
     return picks_for(camera)

@@ -269,3 +269,26 @@ def test_simulated_scene_preview_edges_parallel(form):
     truth = np.array([-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]])
     assert np.abs(edges_m - truth).max() < 0.06  # two view pixels
     assert np.ptp(edges_m[:, 0]) < 0.06 and np.ptp(edges_m[:, 1]) < 0.06
+
+
+def test_snap_to_edges_button(form):
+    sim = pytest.importorskip("app.core.simulate")
+    if not hasattr(sim, "make_scenario"):
+        pytest.skip("the simulator is not complete yet")
+    form.load_demo_scene()
+    true = form.picks().copy()
+    form.set_picks(true + np.array([[1.5, 0.0], [-1.5, 0.0], [1.5, 0.0], [-1.5, 0.0]]))
+    assert form.snap_button.isEnabled()
+    assert form.snap_to_edges()
+    cam = form.camera
+    und_true, und = cam.undistort_points(true), cam.undistort_points(form.picks())
+    for i, (a, b) in enumerate([(0, 3), (1, 2), (1, 2), (0, 3)]):
+        d = und_true[b] - und_true[a]
+        normal = np.array([-d[1], d[0]]) / np.hypot(*d)
+        assert abs((und[i] - und_true[a]) @ normal) < 0.3  # back on its mat edge
+    assert "Snapped" in form.status.text()
+    # a blank frame: a message, the picks stay
+    form.set_frame(np.full((240, 320), 80, np.uint8))
+    kept = form.picks().copy()
+    assert not form.snap_to_edges()
+    assert "edge" in form.last_error and np.allclose(form.picks(), kept)

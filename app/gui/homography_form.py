@@ -12,7 +12,9 @@ All geometry is in `app.core.ground`; this module only collects input and draws.
 
 from __future__ import annotations
 
+import copy
 import datetime as _dt
+import functools
 import logging
 import math
 import time
@@ -53,6 +55,7 @@ from ..core.ground import (
     load_ground,
     plane_warnings,
     save_ground,
+    snap_picks_to_edges,
     top_down_view,
 )
 from ..core.paths import calibration_dir, default_calibration_file
@@ -204,8 +207,15 @@ class HomographyForm(QWidget):
         self.undo_button.clicked.connect(self.canvas.undo_pick)
         self.clear_button = QPushButton("Clear Picks")
         self.clear_button.clicked.connect(self.canvas.clear_picks)
+        self.snap_button = QPushButton("Snap to Edges")
+        self.snap_button.setToolTip(
+            "Move the picks sideways onto the mat edges (sub-pixel), keeping their places "
+            "along the edges"
+        )
+        self.snap_button.clicked.connect(lambda: self.snap_to_edges())
         buttons.addWidget(self.undo_button)
         buttons.addWidget(self.clear_button)
+        buttons.addWidget(self.snap_button)
         buttons.addStretch(1)
         info.addLayout(buttons)
         info.addStretch(1)
@@ -557,6 +567,27 @@ class HomographyForm(QWidget):
         self.undo_button.setEnabled(bool(self.canvas.picks))
         self.clear_button.setEnabled(bool(self.canvas.picks))
         self.save_button.setEnabled(self.plane is not None)
+        self.snap_button.setEnabled(has_frame and len(self.canvas.picks) == 4)
+
+    def snap_to_edges(self) -> bool:
+        if self.frame is None or self.camera is None or len(self.canvas.picks) < 4:
+            self._fail("Snap to Edges", "Load a frame and place all four picks first.")
+            return False
+        before = self.canvas.picks_array()
+        try:
+            after = snap_picks_to_edges(self.camera, self.frame, before)
+        except RollerPathError as exc:
+            self._fail("Snap to Edges", str(exc))
+            return False
+        self.canvas.set_picks(after)
+        self._picks_edited()
+        moved = np.hypot(*(after - before).T)
+        self._ok(
+            "Snapped the picks onto the mat edges (moved "
+            + ", ".join(f"{n} {m:.1f}" for n, m in zip(PICK_LABELS, moved))
+            + " px)."
+        )
+        return True
 
     # ------------------------------------------------------------------ compute
     def compute(self, modal: bool = True) -> GroundPlane | None:
@@ -793,8 +824,14 @@ def demo_frame() -> tuple[np.ndarray, CameraModel, dict]:
     """The first frame of a simulated scene, its camera and setup (picks, distances).
 
     Uses the simulator when it is part of the build; otherwise draws a simple road with the
-    ground-plane model itself, so the form can always be tried.
+    ground-plane model itself, so the form can always be tried. Rendered once per process.
     """
+    frame, camera, setup = _demo_frame_cached()
+    return frame.copy(), camera, copy.deepcopy(setup)
+
+
+@functools.lru_cache(maxsize=1)
+def _demo_frame_cached() -> tuple[np.ndarray, CameraModel, dict]:
     try:
         from ..core.simulate import make_scenario  # type: ignore[import-not-found]
 
@@ -868,7 +905,7 @@ def prepare_for_screenshot(widget: QWidget) -> None:
     picks = form.canvas.display_picks()
     if len(picks) > 2:
         form.canvas.focus = (float(picks[2][0]), float(picks[2][1]))
-    deadline = time.monotonic() + 1.0
+    deadline = time.monotonic() + 0.3
     while time.monotonic() < deadline:
         QApplication.processEvents()
         time.sleep(0.02)
