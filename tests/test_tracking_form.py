@@ -17,6 +17,7 @@ pytest.importorskip("app.core.session", reason="app/core/session.py (JobRun) is 
 
 import cv2  # noqa: E402
 import pyqtgraph as pg  # noqa: E402
+from PySide6.QtCore import Qt  # noqa: E402
 
 from app.core.camera import CameraModel  # noqa: E402
 from app.core.ground import ground_from_height_tilt  # noqa: E402
@@ -238,6 +239,23 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
         ),
         timeout=30_000,
     )
+    # pause, resume and a new rolling zone
+    qtbot.mouseClick(form.buttons["pause"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: form.state == "paused", timeout=30_000)
+    assert form.buttons["pause"].text() == "Resume"
+    paused_at = form.frames_done
+    qtbot.wait(300)
+    assert form.frames_done <= paused_at + 1  # at most the frame in flight
+    qtbot.mouseClick(form.buttons["pause"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(
+        lambda: form.state == "running" and form.frames_done > paused_at + 3, timeout=30_000
+    )
+    zone1_frames = len(form.trajectory(1))
+    qtbot.mouseClick(form.buttons["new_zone"], Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: form.zone == 2 and len(form.trajectory(2)) >= 5, timeout=30_000)
+    assert len(form.trajectory(1)) >= zone1_frames
+    form._redraw(force=True)
+    assert form.readouts["zone"].text() == "2"
     worker = form.worker
     form.close()
     assert form.worker is None or not worker.isRunning()

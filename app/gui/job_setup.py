@@ -79,7 +79,10 @@ def setup_from_scene(folder: Path) -> JobSetup:
 
 
 def resolve_setup(
-    choice: SourceChoice, settings: Settings, progress: Callable | None = None
+    choice: SourceChoice,
+    settings: Settings,
+    progress: Callable | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> JobSetup:
     """Camera model and ground plane for the chosen source (may render the demo: slow once)."""
     if choice.kind == "demo":
@@ -89,7 +92,12 @@ def resolve_setup(
             raise SourceError(
                 "The built-in demo scene is not available in this build (app.core.demo is missing)."
             ) from exc
-        return setup_from_scene(Path(demo_job(progress=progress)))
+        import inspect
+
+        kwargs: dict[str, Any] = {"progress": progress}
+        if should_stop is not None and "should_stop" in inspect.signature(demo_job).parameters:
+            kwargs["should_stop"] = should_stop
+        return setup_from_scene(Path(demo_job(**kwargs)))
     if choice.kind in ("video", "folder"):
         folder = _scene_folder(Path(choice.spec()).expanduser())
         if folder is not None:

@@ -147,7 +147,9 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
         setup = request.setup
         source = request.source_factory()
     else:
-        setup = resolve_setup(request.choice, request.settings, _progress_callback(control))
+        setup = resolve_setup(
+            request.choice, request.settings, _progress_callback(control), control.should_stop
+        )
         control.progress_text = "Opening the source…"
         source = open_source(request.choice.spec(), backend=request.settings.camera_backend)
     source = limit_frames(source, request.choice.max_frames)
