@@ -55,6 +55,25 @@ def test_video_round_trip_frames_times_and_grey(tmp_path):
         assert abs(float(f.image.mean()) - (10 + 8 * i)) < 3
 
 
+def test_mjpg_packets_decode_like_the_ordinary_path(tmp_path):
+    path = tmp_path / "noise.avi"
+    rng = np.random.default_rng(3)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (80, 60), False)
+    for _ in range(6):
+        writer.write(cv2.GaussianBlur(rng.integers(0, 255, (60, 80), dtype=np.uint8), (5, 5), 1))
+    writer.release()
+    fast = VideoFileSource(path)
+    slow = VideoFileSource(path, backend="any")
+    assert fast.packets and not slow.packets
+    a, b = list(fast.frames()), list(slow.frames())
+    fast.close()
+    slow.close()
+    assert len(a) == len(b) == 6
+    for fa, fb in zip(a, b):
+        assert fa.index == fb.index and fa.time_s == pytest.approx(fb.time_s)
+        assert cv2.norm(fa.image, fb.image, cv2.NORM_INF) <= 2
+
+
 def test_video_fps_override_sets_timestamps(tmp_path):
     path = write_video(tmp_path / "clip.avi", n=5, fps=15.0)
     with open_source(str(path), fps=30.0) as src:

@@ -135,6 +135,12 @@ def scenario_folder(
     (tmp / ".complete").write_text(json.dumps(options | {"scenario": name}) + "\n")
     shutil.rmtree(folder, ignore_errors=True)
     os.replace(tmp, folder)
+    # renders of the same case by an older simulator are stale: remove them (and their
+    # upscaled copies) so the cache does not grow with every simulator change
+    prefix = f"{name}-{variant}-{width}x{height}-{tag}-"
+    for old in cache_root().glob(prefix + "*"):
+        if old.is_dir() and not old.name.startswith(folder.name) and ".tmp-" not in old.name:
+            shutil.rmtree(old, ignore_errors=True)
     if progress:
         progress(f"  rendered in {time.perf_counter() - started:.0f} s")
     return folder

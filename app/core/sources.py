@@ -193,6 +193,7 @@ class VideoFileSource(FrameSource):
                 f"{IMAGE_FORMATS_HELP}."
             )
         self._cap = cap
+        self.packets = False  # True: JPEG packets decoded straight to grey (MJPG files)
         ok, first = cap.read()
         if not ok or first is None:
             cap.release()
@@ -217,6 +218,36 @@ class VideoFileSource(FrameSource):
         grey = to_grey_u8(first)
         self.size = (grey.shape[1], grey.shape[0])
         self._pending = grey
+        if backend == "auto" and _fourcc(cap) == "MJPG":
+            self._try_packets(grey)
+
+    def _try_packets(self, first_grey: np.ndarray) -> None:
+        """Switch an MJPG file to reading raw JPEG packets and decoding them to grey.
+
+        FFmpeg would decode to YUV, OpenCV convert that to BGR and we back to grey; decoding
+        the JPEG straight to one channel takes about half the time, which matters when the
+        whole pipeline runs at hundreds of frames per second. The first frame must decode to
+        the same image (within rounding), otherwise the ordinary path stays.
+        """
+        try:
+            raw = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_FORMAT, -1])
+        except cv2.error:
+            return
+        if not raw.isOpened():
+            return
+        ok, packet = raw.read()
+        image = _decode_packet(packet) if ok else None
+        if (
+            image is None
+            or image.shape != first_grey.shape
+            or cv2.norm(image, first_grey, cv2.NORM_INF) > 3
+        ):
+            raw.release()
+            return
+        self._cap.release()
+        self._cap = raw
+        self.packets = True
+        self._pending_ms = float(raw.get(cv2.CAP_PROP_POS_MSEC))
 
     def _time_for(self, index: int, pos_ms: float) -> float:
         t_index = index / self.fps
@@ -235,10 +266,18 @@ class VideoFileSource(FrameSource):
             self._pending = None
         else:
             ok, raw = self._cap.read()
-            if not ok or raw is None:
+            if not ok or raw is None or (self.packets and raw.size == 0):
                 return self._end()
             pos_ms = float(self._cap.get(cv2.CAP_PROP_POS_MSEC))
-            image = to_grey_u8(raw)
+            if self.packets:
+                image = _decode_packet(raw)
+                if image is None:
+                    raise SourceError(
+                        f"Frame {self._index} of the video file {self.path} is damaged (its "
+                        "JPEG data does not decode)."
+                    )
+            else:
+                image = to_grey_u8(raw)
             if (image.shape[1], image.shape[0]) != self.size:
                 raise SourceError(
                     f"The video file {self.path} changes its frame size at frame {self._index} "
@@ -265,6 +304,24 @@ class VideoFileSource(FrameSource):
 
     def _close(self) -> None:
         self._cap.release()
+
+
+def _fourcc(cap: Any) -> str:
+    code = int(cap.get(cv2.CAP_PROP_FOURCC) or 0)
+    try:
+        return code.to_bytes(4, "little").decode("ascii").upper()
+    except (UnicodeDecodeError, OverflowError):
+        return ""
+
+
+def _decode_packet(packet: np.ndarray | None) -> np.ndarray | None:
+    if packet is None or packet.size < 4:
+        return None
+    try:
+        image = cv2.imdecode(packet.reshape(-1), cv2.IMREAD_GRAYSCALE)
+    except cv2.error:
+        return None
+    return image if image is not None and image.size else None
 
 
 # ===================================================================== image folders
