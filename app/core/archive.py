@@ -436,6 +436,9 @@ def _connect(path: Path) -> sqlite3.Connection:
     conn = sqlite3.connect(str(path), timeout=10.0, isolation_level=None, check_same_thread=False)
     conn.execute("PRAGMA foreign_keys = ON")
     conn.execute("PRAGMA busy_timeout = 10000")
+    # FULL: every commit reaches the disk, so a power cut in the cab (not only a killed
+    # process) loses at most the last commit interval; in WAL mode that is one fsync a commit
+    conn.execute("PRAGMA synchronous = FULL")
     return conn
 
 
@@ -565,7 +568,6 @@ class Archive:
             mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
             if str(mode).lower() != "wal":
                 log.warning("archive %s: WAL mode not available (journal mode %s)", path, mode)
-            conn.execute("PRAGMA synchronous = NORMAL")
             if version < SCHEMA_VERSION:
                 self._migrate(version)
             self._mark_interrupted()

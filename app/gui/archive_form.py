@@ -325,7 +325,8 @@ class ArchiveForm(QWidget):
         self.timer.timeout.connect(self._tick)
         self._set_job_actions(False)
         self.resize(1400, 860)
-        self.set_archive(archive_path or ctx.settings.archive_file())
+        if archive_path or not ctx.screenshot_mode:  # a screenshot shows a demo archive instead
+            self.set_archive(archive_path or ctx.settings.archive_file())
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
