@@ -292,3 +292,41 @@ def test_snap_to_edges_button(form):
     kept = form.picks().copy()
     assert not form.snap_to_edges()
     assert "edge" in form.last_error and np.allclose(form.picks(), kept)
+
+
+def test_result_follows_edits_and_never_goes_stale(form, scene):
+    frame, camera, setup = _load_scene(form, scene)
+    form.set_picks(setup["points_px"])
+    first = form.compute()
+    # a new lane width recomputes at once
+    form.lane_width.set_metres(4.0)
+    assert form.plane is not None and form.plane.inputs["lane_width_m"] == pytest.approx(4.0)
+    assert not np.allclose(form.plane.homography, first.homography)
+    # a handle dragged into a bad place: an error in the status, nothing stale left to save
+    bad = np.asarray(setup["points_px"])[[0, 1, 3, 2]]
+    form.set_picks(bad)
+    assert form.plane is None and not form.save_button.isEnabled()
+    assert "cross" in form.last_error
+    assert np.allclose(form.picks(), bad)
+    form.set_picks(setup["points_px"])
+    assert form.plane is not None and form.last_error is None
+
+
+def test_undistort_view_keeps_raw_picks(form):
+    sim = pytest.importorskip("app.core.simulate")
+    if not hasattr(sim, "make_scenario"):
+        pytest.skip("the simulator is not complete yet")
+    form.load_demo_scene()
+    raw = form.picks().copy()
+    assert form.camera.has_distortion
+    shown_raw = form.canvas.display_picks().copy()
+    form.undistort_box.setChecked(True)
+    shown_und = form.canvas.display_picks()
+    assert np.allclose(form.picks(), raw)  # stored picks stay raw pixels
+    assert np.allclose(shown_und, form.camera.undistort_points(raw))
+    assert np.abs(shown_und - shown_raw).max() > 0.1
+    # a click in the undistorted view is stored as the raw pixel it shows
+    form.canvas.set_picks(raw[:3])
+    u, v = form.camera.undistort_points(raw[3:])[0]
+    form.canvas.add_pick_display(u, v)
+    assert np.abs(form.picks()[3] - raw[3]).max() < 0.05

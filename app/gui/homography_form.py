@@ -143,6 +143,8 @@ class HomographyForm(QWidget):
         self.saved_path: Path | None = None
         self.worker: GeneratorWorker | None = None
         self.interactive_errors = not ctx.screenshot_mode
+        self._computed_once = False
+        self._loading = False  # set while filling the inputs from a file or a scene
         self._build()
         calib = ctx.settings.last_calibration or str(default_calibration_file())
         self.calibration_edit.setText(calib)
@@ -318,6 +320,11 @@ class HomographyForm(QWidget):
         files.addWidget(self.save_button)
         files.addWidget(self.load_button)
         right.addLayout(files)
+        for spin in (self.lane_width, self.d1, self.d2, self.d3, self.height, self.distance):
+            spin.valueChanged.connect(self._inputs_changed)
+        self.tilt.valueChanged.connect(self._inputs_changed)
+        self.use_tilt.toggled.connect(self._inputs_changed)
+        self.tabs.currentChanged.connect(self._inputs_changed)
         self._source_kind_changed()
         self._picks_changed()
 
@@ -367,6 +374,8 @@ class HomographyForm(QWidget):
         )
         self._check_sizes()
         self._refresh_display()
+        if self.camera is not None and hasattr(self, "tabs"):
+            self._inputs_changed()
 
     def _check_sizes(self) -> bool:
         if self.camera is None or self.frame is None:
@@ -557,9 +566,17 @@ class HomographyForm(QWidget):
 
     def _picks_edited(self) -> None:
         self._picks_changed()
-        # once computed, keep the result in step with the handles (errors only in the status)
-        if self.plane is not None and self.tabs.currentIndex() == 0 and len(self.canvas.picks) == 4:
-            self.compute(modal=False)
+        self._inputs_changed()
+
+    def _inputs_changed(self, *_args) -> None:
+        """After the first Compute, keep the result in step with the handles and the numbers
+        (errors then go to the status line only), so what is saved is what is shown."""
+        if not self._computed_once or self._loading:
+            return
+        if self.tabs.currentIndex() == 0 and len(self.canvas.picks) < 4:
+            self.set_plane(None)
+            return
+        self.compute(modal=False)
 
     def _update_buttons(self) -> None:
         has_frame = self.frame is not None
@@ -633,9 +650,11 @@ class HomographyForm(QWidget):
                         calibration_file=self.camera_label,
                     )
         except RollerPathError as exc:
-            # the picks stay as they are, for the user to correct
+            # the picks stay as they are, for the user to correct; no stale result to save
+            self.set_plane(None)
             self._fail("Compute", str(exc), modal=modal)
             return None
+        self._computed_once = True
         self.set_plane(plane)
         self._ok("Computed. Check the top-down view, then Save.")
         return plane
@@ -751,6 +770,30 @@ class HomographyForm(QWidget):
         except RollerPathError as exc:
             self._fail("Load", str(exc))
             return None
+        self._loading = True
+        try:
+            self._fill_from_plane(path, plane)
+        finally:
+            self._loading = False
+        self._computed_once = plane.inputs.get("mode") in ("picks", "geometric")
+        self.set_plane(plane)
+        self._picks_changed()
+        self.ctx.settings.last_homography = str(path)
+        msg = f"Loaded {path.name}: {plane.describe()}."
+        if self.camera is not None and self.camera.image_size != (
+            plane.image_width,
+            plane.image_height,
+        ):
+            self._fail(
+                "Load",
+                f"{msg} But it was set up on {plane.image_width}x{plane.image_height} images and "
+                f"the calibration is for {self.camera.image_width}x{self.camera.image_height}.",
+            )
+        else:
+            self._ok(msg)
+        return plane
+
+    def _fill_from_plane(self, path: Path, plane: GroundPlane) -> None:
         inp = plane.inputs
         calib_name = str(inp.get("calibration_file") or "")
         for folder in (path.parent, calibration_dir(), default_calibration_file().parent):
@@ -778,26 +821,18 @@ class HomographyForm(QWidget):
             if isinstance(inp.get("tilt_deg"), float | int):
                 self.tilt.setValue(float(inp["tilt_deg"]))
                 self.use_tilt.setChecked(True)
-        self.set_plane(plane)
-        self._picks_changed()
-        self.ctx.settings.last_homography = str(path)
-        msg = f"Loaded {path.name}: {plane.describe()}."
-        if self.camera is not None and self.camera.image_size != (
-            plane.image_width,
-            plane.image_height,
-        ):
-            self._fail(
-                "Load",
-                f"{msg} But it was set up on {plane.image_width}x{plane.image_height} images and "
-                f"the calibration is for {self.camera.image_width}x{self.camera.image_height}.",
-            )
-        else:
-            self._ok(msg)
-        return plane
 
     # ------------------------------------------------------------------ demo scene
     def load_demo_scene(self) -> None:
         """A simulated frame with its true picks (for the screenshot and for trying the form)."""
+        self._loading = True
+        try:
+            self._fill_demo_scene()
+        finally:
+            self._loading = False
+        self._inputs_changed()
+
+    def _fill_demo_scene(self) -> None:
         frame, camera, setup = demo_frame()
         label = f"simulated camera ({setup.get('scenario', 'scene')})"
         self.set_camera(camera, label)
