@@ -169,7 +169,7 @@ class ArchiveForm(QWidget):
         header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
         header.setSectionResizeMode(0, QHeaderView.ResizeMode.Interactive)
         header.setStretchLastSection(True)
-        header.resizeSection(0, 200)
+        header.resizeSection(0, 165)
         self.table.setWordWrap(False)
         self.table.setTextElideMode(Qt.TextElideMode.ElideRight)
         self.table.selectionModel().selectionChanged.connect(self._selection_changed)
@@ -285,7 +285,7 @@ class ArchiveForm(QWidget):
         splitter.setStretchFactor(0, 3)
         splitter.setStretchFactor(1, 4)
         splitter.setStretchFactor(2, 3)
-        splitter.setSizes([560, 520, 320])
+        splitter.setSizes([610, 470, 300])
 
         # ---- bottom: exports
         export_box = QGroupBox("Export the selected job")
