@@ -450,3 +450,31 @@ def test_cli_geometric_and_errors(camera, tmp_path, capsys):
     assert code == 2
     assert "--points" in capsys.readouterr().err
     assert not bad_out.exists()
+
+
+def test_cli_frame_and_snap(tmp_path, capsys):
+    scene = _scenario("freeway-day-a")
+    setup, camera = scene.setup, scene.camera
+    calib = save_camera(camera, tmp_path / "cam.yaml")
+    frame_path = tmp_path / "frame.png"
+    cv2.imwrite(str(frame_path), next(iter(scene.iter_frames())))
+    true = np.asarray(setup["points_px"])
+    off = true + np.array([[1.5, 0], [-1.5, 0], [-1.5, 0], [1.5, 0]])
+    points = " ".join(f"{u:.3f},{v:.3f}" for u, v in off)
+    lane = [str(setup[k]) for k in ("lane_width_m", "d1_m", "d2_m", "d3_m")]
+    base = ["homography", "--calibration", str(calib), "--points", points,
+            "--lane-width", lane[0], "--d1", lane[1], "--d2", lane[2], "--d3", lane[3]]  # fmt: skip
+    out = tmp_path / "h.yaml"
+    assert _run_cli([*base, "--frame", str(frame_path), "--snap", "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "snapped" in captured.err
+    data = json.loads(captured.out)
+    assert np.abs(np.array(data["points_px"]) - true).max() < 1.0
+    # --snap without a frame, and a frame of another size: refused, nothing written
+    bad = tmp_path / "bad.yaml"
+    assert _run_cli([*base, "--snap", "--out", str(bad)]) == 2
+    assert "--frame" in capsys.readouterr().err
+    cv2.imwrite(str(tmp_path / "big.png"), np.zeros((480, 640), np.uint8))
+    assert _run_cli([*base, "--frame", str(tmp_path / "big.png"), "--out", str(bad)]) == 2
+    assert "640x480" in capsys.readouterr().err
+    assert not bad.exists()

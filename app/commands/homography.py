@@ -45,6 +45,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--image-size", help="size WxH of the frames the points were picked on (checked)"
     )
+    parser.add_argument(
+        "--frame", help="the image the points were picked on (its size is checked; see --snap)"
+    )
+    parser.add_argument(
+        "--snap",
+        action="store_true",
+        help="move the points sideways onto the mat edges found in --frame (sub-pixel)",
+    )
     parser.add_argument("--out", required=True, help="homography YAML file to write")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -82,6 +90,29 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
     return int(m.group(1)), int(m.group(2))
 
 
+def _read_frame(path_text: str) -> np.ndarray:
+    import cv2
+
+    from ..core.ground import GroundPlaneError
+    from ..core.sources import to_grey_u8
+
+    path = Path(path_text)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED) if path.is_file() else None
+    if image is None:
+        raise GroundPlaneError(f"--frame {path} is missing or not an image file.")
+    return to_grey_u8(image)
+
+
+def _check_frame_fits(camera, size: tuple[int, int]) -> None:
+    from ..core.errors import CameraError
+    from ..core.ground import GroundPlaneError
+
+    try:
+        camera.check_image_size(size[0], size[1], what="The frames")
+    except CameraError as exc:
+        raise GroundPlaneError(str(exc)) from exc
+
+
 def run(args: argparse.Namespace) -> int:
     from ..core.camera import load_camera
     from ..core.ground import (
@@ -91,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         ground_points,
         plane_warnings,
         save_ground,
+        snap_picks_to_edges,
     )
     from ..core.paths import default_calibration_file
 
@@ -118,6 +150,22 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise GroundPlaneError(f"With --points also give {', '.join(missing)} (metres).")
         points = parse_points(args.points)
+        if args.frame:
+            frame = _read_frame(args.frame)
+            size = (frame.shape[1], frame.shape[0])
+            if args.snap:
+                _check_frame_fits(camera, size)
+                snapped = snap_picks_to_edges(camera, frame, points)
+                moved = np.hypot(*(snapped - points).T)
+                print(
+                    "snapped the points onto the mat edges (moved "
+                    + ", ".join(f"{m:.2f}" for m in moved)
+                    + " px)",
+                    file=sys.stderr,
+                )
+                points = snapped
+        elif args.snap:
+            raise GroundPlaneError("--snap needs --frame IMAGE (the frame the points are on).")
         plane = ground_from_picks(
             camera,
             points,
