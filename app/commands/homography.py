@@ -14,7 +14,7 @@ import numpy as np
 NAME = "homography"
 HELP = "set up the ground plane (homography file) from four picks or from camera height + tilt"
 DESCRIPTION = (
-    "Compute the ground-plane homography (undistorted pixel -> ground metres) and save it.\n"
+    "Compute the ground-plane homography (undistorted pixel -> ground metres) and save it. "
     "Either four raw image points as clicked, in the order near-left, near-right, far-right, "
     "far-left, on the two mat edges, with the lane width W and the distances d1 (camera to the "
     "left edge, sideways), d2 (camera foot point to the rectangle's near side) and d3 (the "
@@ -24,7 +24,6 @@ DESCRIPTION = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument(
         "--calibration",
         default=None,
