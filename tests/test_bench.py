@@ -7,7 +7,14 @@ import json
 import cv2
 import numpy as np
 
-from app.core.bench import CaseResult, PingPongSource, _scaled_inputs, format_table, rss_mb
+from app.core.bench import (
+    CaseResult,
+    PingPongSource,
+    _scaled_inputs,
+    format_table,
+    meets_target,
+    rss_mb,
+)
 from app.core.camera import CameraModel, load_camera, save_camera
 from app.core.joboutput import ground_from_setup, load_setup
 
@@ -59,26 +66,39 @@ def test_scaled_inputs_keep_the_ground_geometry(tmp_path):
 
 
 def test_table_has_a_row_per_case_and_names_failures():
+    metrics = {
+        "pass_length_error_pct_mean": 0.5,
+        "pass_length_error_pct_max": 0.9,
+        "cumulative_error_pct": 0.7,
+        "max_lateral_error_m": 0.12,
+        "passmap_exact_pct": 93.0,
+        "passmap_within1_pct": 99.5,
+    }
     good = CaseResult(
-        "county-day",
-        "base",
-        "high",
-        frames=100,
-        frames_per_second=512.0,
-        metrics={
-            "pass_length_error_pct_mean": 0.5,
-            "pass_length_error_pct_max": 0.9,
-            "cumulative_error_pct": 0.7,
-            "max_lateral_error_m": 0.12,
-            "passmap_exact_pct": 93.0,
-            "passmap_within1_pct": 99.5,
-        },
+        "county-day", "base", "high", frames=100, frames_per_second=512.0, metrics=metrics
     )
     bad = CaseResult("freeway-night", "moving", "low", error="tracker lost")
     table = format_table([good, bad]).splitlines()
     assert len(table) == 4
-    assert "| county-day | base | high | 0.50 | 0.90 | 0.70 | 0.120 | 93.0 | 99.5 | 512 |" in table
+    row = "| county-day | base | high | 0.50 | 0.90 | 0.70 | 0.120 | 93.0 | 99.5 | 512 | yes |"
+    assert row in table
     assert "failed: tracker lost" in table[3]
+
+
+def test_target_verdicts():
+    metrics = {
+        "pass_length_error_pct_mean": 1.2,
+        "pass_length_error_pct_max": 1.8,
+        "cumulative_error_pct": 2.0,
+        "max_lateral_error_m": 0.3,
+        "passmap_exact_pct": 85.0,
+        "passmap_within1_pct": 99.0,
+    }
+    assert meets_target(CaseResult("county-day", "base", "auto", metrics=metrics)) is False
+    # the same figures are within twice the margin for a vibration or moving-object variant
+    assert meets_target(CaseResult("county-day", "vibration", "high", metrics=metrics)) is True
+    assert meets_target(CaseResult("county-day", "base", "low", metrics=metrics)) is None
+    assert meets_target(CaseResult("county-day", "base", "auto", error="x")) is False
 
 
 def test_rss_is_measured():

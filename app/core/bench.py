@@ -167,6 +167,7 @@ class CaseResult:
             "frames_per_second": round(self.frames_per_second, 1),
             "low_confidence_frames": self.low_confidence_frames,
             "error": self.error,
+            "meets_target": meets_target(self),
             **{k: v for k, v in self.metrics.items() if k != "per_pass"},
         }
 
@@ -467,25 +468,51 @@ def _f(value: Any, digits: int = 2) -> str:
 
 TABLE_HEADER = (
     "| scenario | variant | preset | per-pass err mean % | max % | cumulative % | "
-    "max lateral m | map exact % | within-1 % | frames/s |"
+    "max lateral m | map exact % | within-1 % | frames/s | target |"
 )
 
 
+# Issue 6's figures for auto and high on the base scenarios; variants may be twice as bad
+# (the pass-map agreement may lose twice the margin to 100 %).
+TARGETS = {"pass_max_pct": 1.0, "cumulative_pct": 1.5, "lateral_m": 0.25, "exact_pct": 90.0}
+
+
+def meets_target(case: CaseResult) -> bool | None:
+    """True/False for auto and high (None for the other presets, which need only not fail)."""
+    if case.preset not in ("auto", "high"):
+        return None
+    if case.error:
+        return False
+    m = case.metrics
+    k = 1.0 if case.variant == "base" else 2.0
+    try:
+        return bool(
+            m["pass_length_error_pct_max"] <= k * TARGETS["pass_max_pct"]
+            and m["cumulative_error_pct"] <= k * TARGETS["cumulative_pct"]
+            and m["max_lateral_error_m"] <= k * TARGETS["lateral_m"]
+            and m["passmap_exact_pct"] >= 100.0 - k * (100.0 - TARGETS["exact_pct"])
+        )
+    except (KeyError, TypeError):  # a metric is missing or None (e.g. no complete pass)
+        return False
+
+
 def format_table(cases: Iterable[CaseResult]) -> str:
-    lines = [TABLE_HEADER, "|" + "---|" * 10]
+    lines = [TABLE_HEADER, "|" + "---|" * 11]
     for c in cases:
         m = c.metrics
         if c.error:
             lines.append(
-                f"| {c.scenario} | {c.variant} | {c.preset} | failed: {c.error[:60]} | | | | | | |"
+                f"| {c.scenario} | {c.variant} | {c.preset} | failed: {c.error[:60]} "
+                "| | | | | | | no |"
             )
             continue
+        verdict = {True: "yes", False: "no", None: ""}[meets_target(c)]
         lines.append(
             f"| {c.scenario} | {c.variant} | {c.preset} "
             f"| {_f(m.get('pass_length_error_pct_mean'))} | {_f(m.get('pass_length_error_pct_max'))} "
             f"| {_f(m.get('cumulative_error_pct'))} | {_f(m.get('max_lateral_error_m'), 3)} "
             f"| {_f(m.get('passmap_exact_pct'), 1)} | {_f(m.get('passmap_within1_pct'), 1)} "
-            f"| {c.frames_per_second:.0f} |"
+            f"| {c.frames_per_second:.0f} | {verdict} |"
         )
     return "\n".join(lines)
 
