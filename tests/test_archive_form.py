@@ -9,6 +9,7 @@ import pyqtgraph as pg
 import pytest
 
 from app.core.archive import Archive
+from app.core.passmap import passmap_from_trajectory
 from app.gui.archive_form import ArchiveForm, make_demo_archive
 from app.gui.context import AppContext
 
@@ -62,6 +63,21 @@ def test_open_replay_and_statistics(qtbot, form):
     assert form.map_view._pose == pytest.approx((s.x_m[100], s.y_m[100], s.heading_deg[100]))
     assert "frame 100" in form.replay_label.text()
     assert form.cursors[0].value() == pytest.approx(s.time_s[100])
+    # the map shows the passes made up to the replay time ...
+    qtbot.waitUntil(lambda: not form._map_timer.isActive(), timeout=5000)
+    so_far = passmap_from_trajectory(s.x_m[:101], s.y_m[:101], s.heading_deg[:101], data.config)
+    np.testing.assert_array_equal(form.map_view._grid.counts, so_far.grid().counts)
+    form.slider.setValue(150)  # forward: updated at once
+    so_far = passmap_from_trajectory(s.x_m[:151], s.y_m[:151], s.heading_deg[:151], data.config)
+    np.testing.assert_array_equal(form.map_view._grid.counts, so_far.grid().counts)
+    # ... and at the end the zone's stored map
+    form.slider.setValue(form.slider.maximum())
+    np.testing.assert_array_equal(form.map_view._grid.counts, data.grids[1].counts)
+    form.progressive.setChecked(False)
+    form.slider.setValue(100)
+    qtbot.waitUntil(lambda: not form._map_timer.isActive(), timeout=5000)
+    np.testing.assert_array_equal(form.map_view._grid.counts, data.grids[1].counts)
+    form.slider.setValue(100)
     x, y = form.curves["speed"].getData()
     np.testing.assert_allclose(y, s.speed_m_s * 3.6)
     bars = [i for i in form.histogram.getPlotItem().items if isinstance(i, pg.BarGraphItem)]

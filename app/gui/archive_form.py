@@ -51,7 +51,7 @@ from PySide6.QtWidgets import (
 from ..core import paths
 from ..core.archive import Archive, JobInfo
 from ..core.errors import RollerPathError
-from ..core.passmap import pass_colour
+from ..core.passmap import PassMap, pass_colour
 from ..core.report import FORMAT_SUFFIX, Georef, JobData, export_job, load_job_data
 from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11)
 from .context import AppContext
@@ -234,6 +234,14 @@ class ArchiveForm(QWidget):
         self.speed_box.setCurrentIndex(1)
         self.speed_box.setToolTip("Replay speed")
         replay.addWidget(self.speed_box)
+        self.progressive = QCheckBox("Passes so far")
+        self.progressive.setObjectName("progressive")
+        self.progressive.setChecked(True)
+        self.progressive.setToolTip(
+            "Show the pass map as it was at the replay time (off: the final map of the zone)"
+        )
+        self.progressive.toggled.connect(lambda _on: self._schedule_map(self.slider.value()))
+        replay.addWidget(self.progressive)
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.slider.setObjectName("replay")
         self.slider.setEnabled(False)
@@ -320,6 +328,13 @@ class ArchiveForm(QWidget):
         self.status.setWordWrap(True)
         outer.addWidget(self.status)
 
+        self._replay_pm: PassMap | None = None  # pass map rebuilt up to the replay time
+        self._replay_upto = -1
+        self._replay_zone: int | None = None
+        self._map_target = 0
+        self._map_timer = QTimer(self)
+        self._map_timer.setSingleShot(True)
+        self._map_timer.timeout.connect(self._update_replay_map)
         self.timer = QTimer(self)
         self.timer.setInterval(66)
         self.timer.timeout.connect(self._tick)
@@ -516,6 +531,7 @@ class ArchiveForm(QWidget):
         self.map_view.set_targets(cfg.required_passes, cfg.over_margin)
         self.map_view.set_roller(cfg.roller_width_m, cfg.reference_offset_m)
         self._shown_zone = None
+        self._replay_pm, self._replay_zone, self._replay_upto = None, None, -1
         self._set_job_actions(True)
         # plots over time
         t = s.time_s
@@ -637,6 +653,7 @@ class ArchiveForm(QWidget):
             self.map_view.set_pose(x, y, h)
         first = getattr(self, "_zone_first", 0)
         self.travelled.setData(x=s.x_m[first : i + 1], y=s.y_m[first : i + 1])
+        self._schedule_map(i)
         t = float(s.time_s[i])
         for cursor in self.cursors:
             cursor.setValue(t)
@@ -647,6 +664,53 @@ class ArchiveForm(QWidget):
             f"zone {int(s.zone[i])} · {speed:.1f} {speed_unit} · heading {round(h, 1) + 0.0:.1f}° · "
             f"{int(s.n_features[i])} features · confidence {s.confidence[i]:.2f}"
         )
+
+    def _schedule_map(self, index: int) -> None:
+        """Bring the map to the replay time: at once when going forward (a few new poses),
+        after a short pause when going back (the zone's pass map is rebuilt from its start)."""
+        self._map_target = int(index)
+        data = self.data
+        if data is None or len(data.samples) == 0:
+            return
+        forward = (
+            self._replay_pm is not None
+            and self._replay_zone == int(data.samples.zone[index])
+            and index >= self._replay_upto
+            and index - self._replay_upto < 3000
+        )
+        if forward or not self.progressive.isChecked() or self._at_zone_end(index):
+            self._map_timer.stop()
+            self._update_replay_map()
+        else:
+            self._map_timer.start(120)
+
+    def _at_zone_end(self, index: int) -> bool:
+        z = self.data.samples.zone
+        return index == len(z) - 1 or z[index + 1] != z[index]
+
+    def _update_replay_map(self) -> None:
+        data = self.data
+        if data is None or len(data.samples) == 0:
+            return
+        s = data.samples
+        i = int(np.clip(self._map_target, 0, len(s) - 1))
+        zone = int(s.zone[i])
+        if not self.progressive.isChecked() or self._at_zone_end(i):
+            self._replay_pm = None  # the final map of the zone, as stored
+            self._replay_zone, self._replay_upto = None, -1
+            self.map_view.set_grid(data.grids.get(zone))
+            return
+        if self._replay_pm is None or self._replay_zone != zone or i < self._replay_upto:
+            self._replay_pm = PassMap(data.config)
+            self._replay_zone = zone
+            self._replay_upto = int(np.argmax(s.zone == zone)) - 1
+        a = self._replay_upto + 1
+        if i >= a:
+            self._replay_pm.update_many(
+                s.x_m[a : i + 1], s.y_m[a : i + 1], s.heading_deg[a : i + 1]
+            )
+            self._replay_upto = i
+        self.map_view.set_grid(self._replay_pm.grid())
 
     def _play_toggled(self, on: bool) -> None:
         if on and self.data is not None and len(self.data.samples) > 1:
@@ -679,6 +743,7 @@ class ArchiveForm(QWidget):
 
     def _stop_replay(self) -> None:
         self.timer.stop()
+        self._map_timer.stop()
         if self.play_button.isChecked():
             self.play_button.setChecked(False)
 
@@ -840,6 +905,7 @@ class ArchiveForm(QWidget):
 
     def _exported(self, path: Path) -> None:
         self.last_export = Path(path)
+        self._set_job_actions(self.data is not None)
         self._say(f"Wrote {path} ({Path(path).stat().st_size / 1024:,.0f} kB).")
         self.export_done.emit(Path(path))
 
@@ -985,6 +1051,8 @@ def prepare_for_screenshot(widget: ArchiveForm) -> None:
         time.sleep(0.01)
     if widget.data is not None:
         widget.slider.setValue(int(widget.slider.maximum() * 0.7))
+        widget._map_timer.stop()
+        widget._update_replay_map()  # no waiting for the debounce
         widget.map_view.fit()
     for _ in range(10):
         QApplication.processEvents()
