@@ -163,3 +163,42 @@ def test_track_records_into_archive(demo_clip, tmp_path, capsys):
         assert len(arc.load_samples(job)) == 20
         kinds = [e.kind for e in arc.load_events(job)]
     assert kinds[0] == "start" and "stop" in kinds
+
+
+def test_image_folder_tracks_like_the_video(demo_clip, tmp_path, capsys):
+    """The same frames as PNG files give the same trajectory as the video they came from."""
+    from app.core.metrics import load_trajectory
+    from app.core.sources import open_source
+
+    frames_dir = tmp_path / "frames"
+    frames_dir.mkdir()
+    with open_source(demo_clip / "video.avi") as src:
+        for frame in src.frames():
+            if frame.index >= 30:
+                break
+            cv2.imwrite(str(frames_dir / f"f{frame.index}.png"), frame.image)
+    video_out, folder_out = tmp_path / "v", tmp_path / "f"
+    assert main(["track", str(demo_clip), "--out", str(video_out), "--max-frames", "30"]) == 0
+    hom = video_out / "homography.yaml"
+    cal = demo_clip / "calibration.yaml"
+    rc = main(
+        [
+            "track",
+            str(frames_dir),
+            "--calibration",
+            str(cal),
+            "--homography",
+            str(hom),
+            "--fps",
+            "15",
+            "--out",
+            str(folder_out),
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    a = load_trajectory(video_out / "trajectory.csv")
+    b = load_trajectory(folder_out / "trajectory.csv")
+    assert len(a) == len(b) == 30
+    assert np.allclose(a.time_s, b.time_s, atol=1e-3)
+    assert np.allclose(a.x_m, b.x_m, atol=1e-4) and np.allclose(a.y_m, b.y_m, atol=1e-4)
+    assert np.allclose(a.heading_deg, b.heading_deg, atol=1e-3)
