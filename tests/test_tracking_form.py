@@ -256,10 +256,9 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
     assert len(form.trajectory(1)) >= zone1_frames
     form._redraw(force=True)
     assert form.readouts["zone"].text() == "2"
-    worker = form.worker
-    form.close()
-    assert form.worker is None or not worker.isRunning()
-    assert worker.isFinished()
+    assert form.running
+    form.close()  # waits for the worker: when close() returns, the run is over
+    assert not form.running and form.worker is None
     archive = Archive.open(ctx.settings.archive_file())
     try:
         (job,) = archive.list_jobs()

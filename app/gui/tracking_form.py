@@ -683,7 +683,9 @@ class TrackingForm(QWidget):
         if not ok:
             log.warning("tracking worker did not stop within %d ms", timeout_ms)
             _ORPHANS.append(worker)  # keep the QThread alive until it ends by itself
-        QApplication.processEvents()
+        QApplication.processEvents()  # deliver what the worker sent before it ended
+        if ok and self.worker is worker:
+            self._on_done()
         return ok
 
     # ------------------------------------------------------------------ messages (GUI thread)
@@ -793,6 +795,8 @@ class TrackingForm(QWidget):
 
     def _on_done(self) -> None:
         worker = self.worker
+        if worker is None:
+            return
         self.worker = None
         self.job = None
         self._redraw(force=True)
