@@ -71,6 +71,13 @@ def run(args: argparse.Namespace) -> int:
         presets = args.presets or list(bench.PRESET_NAMES)
         seconds = args.seconds
         speed_seconds = 20.0
+    from ..core.simulate import SCENARIOS
+
+    unknown = [name for name in scenarios if name not in SCENARIOS]
+    if unknown:
+        raise RollerPathError(
+            f"Unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}."
+        )
     if seconds is not None and seconds <= 0:
         raise RollerPathError("--seconds must be positive.")
     if args.memory_frames < 2000:

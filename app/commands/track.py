@@ -43,18 +43,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="R",
-        help="last sky row + 1 (default: the homography's suggestion)",
+        help="sky = the rows above R (default: the homography's suggestion)",
     )
     parser.add_argument(
         "--ground-row",
         type=int,
         default=None,
         metavar="R",
-        help="first ground row (default: the homography's suggestion)",
+        help="ground = row R and below (default: the homography's suggestion)",
     )
-    parser.add_argument("--roller-width", type=float, default=None, metavar="M")
-    parser.add_argument("--required-passes", type=int, default=None, metavar="N")
-    parser.add_argument("--cell-size", type=float, default=None, metavar="M")
+    parser.add_argument(
+        "--roller-width",
+        type=float,
+        default=None,
+        metavar="M",
+        help="roller width (default: setup.json or the settings)",
+    )
+    parser.add_argument(
+        "--required-passes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="target pass count (default: setup.json or the settings)",
+    )
+    parser.add_argument(
+        "--cell-size",
+        type=float,
+        default=None,
+        metavar="M",
+        help="pass-map cell size (default: setup.json or the settings)",
+    )
     parser.add_argument(
         "--reference-offset",
         type=float,
