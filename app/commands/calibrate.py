@@ -223,6 +223,26 @@ def _benchmark(args: argparse.Namespace) -> int:
         "views": len(views),
         "render_s": round(time.perf_counter() - t0, 2),
     }
+    # the floor: OpenCV's own circle-grid detector with default settings, on the inverted
+    # images (it looks for dark dots; heated dots are bright)
+    import cv2
+
+    found = [
+        cv2.findCirclesGrid(255 - img, pattern.size, flags=cv2.CALIB_CB_SYMMETRIC_GRID)
+        for img in synth.images
+    ]
+    ok_points = [c.reshape(-1, 2) for ok, c in found if ok]
+    floor: dict = {"views_found": len(ok_points)}
+    if len(ok_points) >= 3:
+        obj = [pattern.object_points()] * len(ok_points)
+        size = (scene.image_width, scene.image_height)
+        rms, k, *_ = cv2.calibrateCamera(obj, ok_points, size, None, None)
+        est = {"fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}
+        floor["rms_px"] = float(rms)
+        floor["error_pct"] = {
+            key: 100.0 * (float(est[key]) - truth[key]) / truth[key] for key in truth
+        }
+    report["opencv_default_inverted"] = floor
     for label, ellipse in (("plain", False), ("ellipse_correction", True)):
         t = time.perf_counter()
         res = calibrate_views(views, pattern, CalibrationOptions(ellipse_correction=ellipse))
@@ -246,11 +266,21 @@ def _benchmark(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
     else:
+        floor = report["opencv_default_inverted"]
+        line = f"{'OpenCV default':>18}: {floor['views_found']} of {len(views)} views"
+        if "rms_px" in floor:
+            e = floor["error_pct"]
+            line += (
+                f", RMS {floor['rms_px']:.3f} px, fx {e['fx']:+.3f} % fy {e['fy']:+.3f} % "
+                f"cx {e['cx']:+.3f} % cy {e['cy']:+.3f} %"
+            )
+        print(line)
         for label in ("plain", "ellipse_correction"):
             r = report[label]
             e = r["error_pct"]
             print(
-                f"{label:>18}: RMS {r['rms_px']:.3f} px, point error {r['point_error_vs_truth_px']:.3f} px, "
-                f"fx {e['fx']:+.3f} % fy {e['fy']:+.3f} % cx {e['cx']:+.3f} % cy {e['cy']:+.3f} %"
+                f"{label:>18}: {r['views_used']} of {len(views)} views, RMS {r['rms_px']:.3f} px, "
+                f"point error {r['point_error_vs_truth_px']:.3f} px, fx {e['fx']:+.3f} % "
+                f"fy {e['fy']:+.3f} % cx {e['cx']:+.3f} % cy {e['cy']:+.3f} %"
             )
     return 0

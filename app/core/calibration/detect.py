@@ -112,7 +112,7 @@ def _area_limits(shape: tuple[int, int], pattern: PatternSpec) -> tuple[float, f
     # the whole grid fits the image, so one cell is at most image area / cells; a dot is at
     # most about a full circle inscribed in its (nearest-neighbour) cell
     max_area = 0.8 * (w * h) / cells
-    min_area = 6.0
+    min_area = 12.0  # a dot of 4 px diameter; smaller ones cannot be measured anyway
     return min_area, max_area
 
 
@@ -121,12 +121,11 @@ def find_blobs(grey: np.ndarray, pattern: PatternSpec, dark: bool = True) -> lis
     img = grey if dark else 255 - grey
     h, w = img.shape
     min_area, max_area = _area_limits((h, w), pattern)
-    smooth = cv2.GaussianBlur(img, (0, 0), 0.8)
-    # noise level from the median absolute Laplacian, sets the smallest threshold offset
-    lap = cv2.Laplacian(smooth.astype(np.float32), cv2.CV_32F)
-    noise = 1.4826 * float(np.median(np.abs(lap - np.median(lap)))) / 2.8
+    raw = img.astype(np.float32)
+    # sensor noise from the median absolute Laplacian; it sets the smallest threshold offset
+    lap = cv2.Laplacian(raw, cv2.CV_32F)
+    noise = 1.4826 * float(np.median(np.abs(lap - np.median(lap)))) / np.sqrt(20.0)
     spread = float(np.percentile(img, 98) - np.percentile(img, 2))
-    offsets = sorted({max(2.0, 2.5 * noise), max(3.0, 0.06 * spread), max(4.0, 0.14 * spread)})
     # window sizes: a doubling series from small dots (11 px) up to a few of the largest
     # possible grid cells, so that some window fits whatever size the dots have
     cell = np.sqrt(max_area / 0.8)
@@ -135,13 +134,23 @@ def find_blobs(grey: np.ndarray, pattern: PatternSpec, dark: bool = True) -> lis
     while b <= max(cell * 2.4, 11.0):
         blocks.append(int(b) | 1)
         b *= 2.0
+    # light smoothing keeps small sharp dots; noisy images also get a stronger one, whose
+    # residual noise is about noise / (2 sqrt(pi) sigma)
+    sigmas = [0.8] + ([2.0] if noise > 1.5 else [])
     found: list[Blob] = []
-    for block in blocks:
-        for off in offsets:
-            binary = cv2.adaptiveThreshold(
-                smooth, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, off
-            )
-            found.extend(_blobs_in(binary, min_area, max_area, (w, h)))
+    for sigma in sigmas:
+        smooth = cv2.GaussianBlur(raw, (0, 0), sigma)
+        residual = noise / (2.0 * np.sqrt(np.pi) * sigma)
+        offsets = sorted(
+            {max(1.5, 3.0 * residual), max(2.0, 0.06 * spread), max(3.0, 0.14 * spread)}
+        )
+        for block in blocks:
+            if sigma > 1.0 and block < 21:
+                continue
+            local_mean = cv2.boxFilter(smooth, -1, (block, block), borderType=cv2.BORDER_REPLICATE)
+            for off in offsets:
+                binary = ((smooth < local_mean - off) * 255).astype(np.uint8)
+                found.extend(_blobs_in(binary, min_area, max_area, (w, h)))
     return _merge(found)
 
 

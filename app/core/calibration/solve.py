@@ -369,6 +369,26 @@ def calibrate_detections(
     should_stop: Callable[[], bool] | None = None,
 ) -> CalibrationResult:
     """Calibrate from detections; with ellipse correction (and the views) refine iteratively."""
+    gen = calibration_steps(detections, pattern, options, image_size, exclude, views, should_stop)
+    while True:
+        try:
+            msg = next(gen)
+        except StopIteration as stop:
+            return stop.value
+        if progress:
+            progress(msg)
+
+
+def calibration_steps(
+    detections: Sequence[Detection],
+    pattern: PatternSpec,
+    options: CalibrationOptions,
+    image_size: tuple[int, int],
+    exclude: Sequence[str] = (),
+    views: Sequence[View] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> Iterator[CalibrationProgress]:
+    """`calibrate_detections` as a generator: yields one message per refinement round."""
     if isinstance(exclude, str):
         exclude = [exclude]
     excluded = set(exclude)
@@ -418,15 +438,12 @@ def calibrate_detections(
             except CalibrationError:
                 break
             history.append(new_sol.rms)
-            if progress:
-                progress(
-                    CalibrationProgress(
-                        "refine",
-                        round_no,
-                        options.max_refine_iterations,
-                        f"refinement {round_no}: RMS {new_sol.rms:.3f} px",
-                    )
-                )
+            yield CalibrationProgress(
+                "refine",
+                round_no,
+                options.max_refine_iterations,
+                f"ellipse correction round {round_no}: RMS {new_sol.rms:.3f} px",
+            )
             if new_sol.rms >= sol.rms * 0.995:
                 if new_sol.rms < sol.rms:
                     sol, points = new_sol, new_points
@@ -486,11 +503,9 @@ def calibration_job(
         if should_stop and should_stop():
             return None
     yield CalibrationProgress("calibrate", 0, 1, "calibrating...")
-    pending: list[CalibrationProgress] = []
-    result = calibrate_detections(
-        detections, pattern, options, size, exclude, views, pending.append, should_stop
+    result = yield from calibration_steps(
+        detections, pattern, options, size, exclude, views, should_stop
     )
-    yield from pending
     return result
 
 
