@@ -354,6 +354,9 @@ class TrackingForm(QWidget):
         self.histogram.hideButtons()
         self.bars = pg.BarGraphItem(x=[], height=[], width=0.8)
         self.histogram.addItem(self.bars)
+        self.histogram.getAxis("bottom").setTickSpacing(major=5, minor=1)
+        self.histogram.setXRange(0.4, 7.6, padding=0)
+        self.histogram.setYRange(0, 100, padding=0)
         lay.addWidget(self.histogram, 1)
         return box
 
