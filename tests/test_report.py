@@ -309,3 +309,24 @@ def test_empty_job_exports_explain(tmp_path):
         export_trajectory_csv(data, tmp_path / "t.csv")
     assert not (tmp_path / "c.csv").exists()
     assert cv2.imread(str(export_png(data, tmp_path / "m.png"))) is not None  # "nothing rolled"
+
+
+def test_last_pass_fills_cells_the_sweep_missed(archived):
+    import dataclasses
+
+    from app.core.passmap import PassGrid
+    from app.core.report import last_pass_fields
+
+    _, data = archived
+    grid = data.grids[1]
+    counts = np.pad(grid.counts, ((0, 0), (0, 6)))  # six columns to the right ...
+    counts[5, -1] = 2  # ... and one rolled cell there that no recorded pose swept
+    wider = PassGrid(counts, grid.x0_m, grid.y0_m, grid.cell_size_m)
+    t_img, v_img = last_pass_fields(dataclasses.replace(data, grids={1: wider}), 1)
+    stamped = np.isfinite(t_img)
+    stamped[5, -1] = False
+    rr, cc = np.nonzero(stamped)
+    nearest = np.argmin((rr - 5) ** 2 + (cc - (counts.shape[1] - 1)) ** 2)
+    assert t_img[5, -1] == t_img[rr[nearest], cc[nearest]]
+    assert np.isfinite(v_img[5, -1])
+    assert np.isfinite(t_img[:, :-6][grid.counts > 0]).all()

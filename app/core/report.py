@@ -470,14 +470,21 @@ def last_pass_fields(data: JobData, zone: int) -> tuple[np.ndarray, np.ndarray]:
         speed = float(vs[i]) if np.isfinite(vs[i]) else 0.0
         cv2.fillPoly(v_img, [poly], speed, lineType=cv2.LINE_8, shift=shift)
     rolled = grid.counts > 0
-    missing = rolled & ~np.isfinite(t_img)
     known = np.isfinite(t_img)
+    missing = rolled & ~known
     if missing.any() and known.any():
+        # nearest stamped cell: the distance transform labels every pixel with its nearest
+        # zero (= stamped) pixel, numbered in raster order
+        _dist, labels = cv2.distanceTransformWithLabels(
+            np.where(known, 0, 1).astype(np.uint8),
+            cv2.DIST_L2,
+            5,
+            labelType=cv2.DIST_LABEL_PIXEL,
+        )
         kr, kc = np.nonzero(known)
-        for r, cc in zip(*np.nonzero(missing)):
-            j = int(np.argmin((kr - r) ** 2 + (kc - cc) ** 2))
-            t_img[r, cc] = t_img[kr[j], kc[j]]
-            v_img[r, cc] = v_img[kr[j], kc[j]]
+        pick = labels[missing] - 1
+        t_img[missing] = t_img[kr[pick], kc[pick]]
+        v_img[missing] = v_img[kr[pick], kc[pick]]
     return t_img.astype(np.float64), v_img.astype(np.float64)
 
 

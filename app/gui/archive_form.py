@@ -853,9 +853,10 @@ class ArchiveForm(QWidget):
             return False
         target = getattr(module, "TrackingForm", None) or module.create
         try:
-            return "job_settings" in inspect.signature(target).parameters
+            params = inspect.signature(target).parameters.values()
         except (TypeError, ValueError):
             return False
+        return any(p.name == "job_settings" or p.kind is p.VAR_KEYWORD for p in params)
 
     # ------------------------------------------------------------------ exports
     def georef(self) -> Georef | None:
