@@ -68,6 +68,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="compass bearing of the first forward direction, degrees clockwise from north",
     )
     p.add_argument("--epsg", type=int, default=None, help="EPSG code of the grid (GeoJSON crs)")
+    p.add_argument(
+        "--cells",
+        choices=("polygons", "points", "none"),
+        default="polygons",
+        help="GeoJSON: rolled cells as squares, centre points, or left out",
+    )
+    p.add_argument("--machine", default=None, help="cell CSV Machine column (default: roller)")
+    p.add_argument("--design", default=None, help="cell CSV DesignName column (default: site)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = sub.add_parser("rename", help="give a job a new (unique) name")
@@ -206,7 +214,7 @@ def _show(archive, args) -> int:
 
 
 def _export(archive, args) -> int:
-    from ..core.report import export_job, load_job_data
+    from ..core.report import export_cells_csv, export_geojson, export_job, load_job_data
 
     georef = _georef(args)
     data = load_job_data(archive, args.name)
@@ -216,6 +224,10 @@ def _export(archive, args) -> int:
         from ..gui.report_pdf import write_pdf_report
 
         path = write_pdf_report(data, out, zone=args.zone, georef=georef)
+    elif args.format == "geojson":
+        path = export_geojson(data, out, georef, cells=args.cells)
+    elif args.format == "csv":
+        path = export_cells_csv(data, out, georef, machine=args.machine, design=args.design)
     else:
         path = export_job(data, args.format, out, georef=georef, zone=args.zone)
     if args.json:
