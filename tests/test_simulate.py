@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 
@@ -15,6 +16,7 @@ from app.core.metrics import load_trajectory, split_passes
 from app.core.simulate import (
     SCENARIOS,
     Pose,
+    Renderer,
     SimulationCancelled,
     SimulationError,
     make_scenario,
@@ -44,11 +46,21 @@ def _edge_column(row: np.ndarray, u_guess: float, rising: bool, half: int = 10) 
     return a + (pos if rising else (len(seg) - 1 - pos))
 
 
+def _plain_renderer(scenario) -> Renderer:
+    """The scene's renderer without the edge raggedness and the 2-D detail (cracks, the mat's
+    cooler edge zone...), so that the mat edges lie exactly on their nominal lines."""
+    world = copy.copy(scenario.world)
+    world.ragged = np.zeros_like(world.ragged)
+    world.macro = np.zeros_like(world.macro)
+    world._levels = {}
+    return Renderer(scenario.camera, world, scenario.height_m, scenario.tilt_deg)
+
+
 def _mat_edges_in_frame(scenario, i: int, pose: Pose | None = None, rows=(150, 175, 200, 225)):
     """(truth-predicted, found) columns of both mat edges on a few image rows of frame i."""
-    frame = scenario.renderer.render_radiance(
-        scenario.pose(i), float(scenario.truth.time_s[i])
-    )  # noiseless radiance: the edge position is what is tested
+    renderer = _plain_renderer(scenario)
+    # noiseless radiance: the edge position is what is tested
+    frame = renderer.render_radiance(scenario.pose(i), float(scenario.truth.time_s[i]))
     pose = pose or scenario.pose(i)
     xl, xr = scenario.mat_edges_x()
     out = []
@@ -98,7 +110,7 @@ def test_mat_end_row_matches_projection(demo):
     # the transverse end of the mat (where the paver is) fixes the longitudinal position
     pose = demo.pose(0)
     y_end = 24.0
-    img = demo.renderer.render_radiance(pose, 0.0, mat_end_y=y_end)
+    img = _plain_renderer(demo).render_radiance(pose, 0.0, mat_end_y=y_end)
     xl, xr = demo.mat_edges_x()
     pt = np.array([[0.5 * (xl + xr), y_end, 0.0]])
     from app.core.simulate import project_world
@@ -263,6 +275,37 @@ def test_demo_job_is_cached(tmp_path, monkeypatch):
     seen.clear()
     again = demo_mod.demo_job(lambda f, m: seen.append(f))
     assert again == folder and not seen  # cached: nothing rendered
+
+
+def test_edges_are_ragged_but_world_fixed(demo):
+    # with the raggedness on, the edge wanders by about a centimetre; the same world point
+    # seen from two poses 0.5 m apart renders at the same place (texture is world-fixed)
+    a = demo.renderer.render_radiance(Pose(0.0, 5.0, 0.0))
+    b = demo.renderer.render_radiance(Pose(0.0, 5.5, 0.0))
+    gx, gy, _, _ = demo.renderer.ground_xy(Pose(0.0, 5.5, 0.0))
+    pts = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+    from app.core.simulate import project_world
+
+    raw, _ = project_world(demo.camera, Pose(0.0, 5.0, 0.0), demo.height_m, demo.tilt_deg, pts)
+    warped = cv2.remap(
+        a,
+        raw[:, 0].reshape(gx.shape).astype(np.float32),
+        raw[:, 1].reshape(gx.shape).astype(np.float32),
+        cv2.INTER_LINEAR,
+    )
+    near = slice(170, 235)
+    resid = np.abs(warped[near, 20:300] - b[near, 20:300])
+    assert np.median(resid) < 1.0
+    # and a pose error of 5 cm along the road shows up clearly
+    raw2, _ = project_world(demo.camera, Pose(0.0, 5.05, 0.0), demo.height_m, demo.tilt_deg, pts)
+    warped2 = cv2.remap(
+        a,
+        raw2[:, 0].reshape(gx.shape).astype(np.float32),
+        raw2[:, 1].reshape(gx.shape).astype(np.float32),
+        cv2.INTER_LINEAR,
+    )
+    resid2 = np.abs(warped2[near, 20:300] - b[near, 20:300])
+    assert resid2.mean() > 1.3 * resid.mean()
 
 
 def test_far_field_does_not_alias(demo):

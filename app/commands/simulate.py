@@ -110,9 +110,11 @@ def run(args: argparse.Namespace) -> int:
             n = min(scenario.frame_count, max(2, args.frames))
             scenario.render_frame(0)  # warm the texture caches
             t1 = time.perf_counter()
+            c1 = time.process_time()
             for i in range(n):
                 scenario.render_frame(i)
             dt = time.perf_counter() - t1
+            cpu = time.process_time() - c1
         finally:
             cv2.setNumThreads(threads)
         result = {
@@ -120,8 +122,11 @@ def run(args: argparse.Namespace) -> int:
             "frames": n,
             "width": scenario.camera.image_width,
             "height": scenario.camera.image_height,
-            "render_fps": round(n / dt, 1),
-            "ms_per_frame": round(1000 * dt / n, 3),
+            # frames per second of CPU time on one core (what the renderer costs), and per
+            # second of wall time (lower on a busy machine)
+            "render_fps": round(n / max(cpu, 1e-9), 1),
+            "ms_per_frame": round(1000 * cpu / n, 3),
+            "wall_fps": round(n / dt, 1),
             "setup_s": round(setup_s, 3),
             "threads": 1,
         }
@@ -130,8 +135,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(
                 f"{scenario.name}: {result['render_fps']} frames/s on one core "
-                f"({result['ms_per_frame']} ms per {result['width']}x{result['height']} frame, "
-                f"{n} frames; scene set up in {result['setup_s']} s)"
+                f"({result['ms_per_frame']} ms CPU per {result['width']}x{result['height']} "
+                f"frame, {n} frames; {result['wall_fps']} frames/s wall clock; scene set up in "
+                f"{result['setup_s']} s)"
             )
         return 0
 

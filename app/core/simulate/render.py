@@ -137,6 +137,8 @@ class _Band:
     grain_a: tuple[float, float, np.ndarray] | None
     grain_b: tuple[float, float, np.ndarray] | None
     end_blur_m: float
+    ragged_res: float
+    ragged_img: np.ndarray
 
 
 class Renderer:
@@ -220,12 +222,13 @@ class Renderer:
             fxr = min(fxr, 50.0)
             fyr = min(fyr, 400.0)
             lp = lev(fxr, tx.PROFILE_RES_M, 12)
+            lr = lev(fyr, tx.RAGGED_RES_M, 14)
             lmx, lmy = lev(fxr, tx.MACRO_RES_M, 8), lev(fyr, tx.MACRO_RES_M, 11)
             la = (lev(fxr, tx.GRAIN_A_RES_M, 9), lev(fyr, tx.GRAIN_A_RES_M, 9))
             fu = math.hypot(fxr * math.cos(ang), fyr * math.sin(ang))
             fv = math.hypot(fxr * math.sin(ang), fyr * math.cos(ang))
             lb = (lev(fu, tx.GRAIN_B_RES_M, 9), lev(fv, tx.GRAIN_B_RES_M, 9))
-            keys.append((lp, lmx, lmy, la, lb))
+            keys.append((lp, lmx, lmy, la, lb, lr))
         self.bands: list[_Band] = []
         r = 0
         while r < self.height:
@@ -237,7 +240,7 @@ class Renderer:
                 r1 += 1
             k = keys[r1 - 1]
             if k is not None:
-                lp, lmx, lmy, la, lb = k
+                lp, lmx, lmy, la, lb, lr = k
                 ga = world.level("grain_a", *la)
                 gb = world.level("grain_b", *lb)
                 ga_t = (tx.GRAIN_A_RES_M * 2 ** la[0], tx.GRAIN_A_RES_M * 2 ** la[1], ga)
@@ -254,6 +257,8 @@ class Renderer:
                         ga_t if ga.std() > 0.05 else None,
                         gb_t if gb.std() > 0.05 else None,
                         float(max(0.05, fy[r])),
+                        tx.RAGGED_RES_M * 2**lr,
+                        world.level("ragged", lr),
                     )
                 )
             r = r1
@@ -280,6 +285,8 @@ class Renderer:
         mat_b, mat_a = look.surfaces["mat"]
         mil_b, mil_a = look.surfaces["milled"]
         px0 = tx.PROFILE_X0_M
+        ry0 = world.y_range_m[0]
+        x_mid = world.mat_left_x_m + 0.5 * world.lane_width_m
         mx0, my0 = world.x_range_m[0], world.y_range_m[0]
         ca = math.cos(math.radians(tx.GRAIN_B_ANGLE_DEG))
         sa = math.sin(math.radians(tx.GRAIN_B_ANGLE_DEG))
@@ -287,9 +294,18 @@ class Renderer:
             X = gx[b.r0 : b.r1]
             Y = gy[b.r0 : b.r1]
             zeros = self._zeros[b.r0 : b.r1]
+            # ragged edges and lines: a small lateral offset along y, left / right of the mat
+            rag = cv2.remap(
+                b.ragged_img,
+                (Y - ry0) * (1.0 / b.ragged_res) - 0.5,
+                zeros,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REFLECT_101,
+            )
+            xr = X - np.where(X < x_mid, rag[..., 0], rag[..., 1])
             prof = cv2.remap(
                 b.prof_img,
-                (X - px0) * (1.0 / b.prof_res) - 0.5,
+                (xr - px0) * (1.0 / b.prof_res) - 0.5,
                 zeros,
                 cv2.INTER_LINEAR,
                 borderMode=cv2.BORDER_REPLICATE,
@@ -362,11 +378,13 @@ class Renderer:
         tc = (-bb + np.sqrt(np.maximum(bb * bb - 4.0 * a * cc, 0.0))) / (2.0 * a)
         qx = px + tc * dx
         qy = py + tc * dy
-        z = self.height_m + tc * dz
+        eps = np.arctan(tc * dz * (1.0 / r))  # elevation seen from the cylinder's axis
         pano = world.panorama
         wp = pano.shape[1]
         mapx = (np.arctan2(qy, qx) * (wp / (2 * np.pi))).astype(np.float32)
-        mapy = np.clip((world.pano_z_top_m - z) / world.pano_res_m - 0.5, 0, pano.shape[0] - 1)
+        mapy = np.clip(
+            (world.pano_eps_top_rad - eps) * (1.0 / world.pano_res_rad) - 0.5, 0, pano.shape[0] - 1
+        )
         bg = cv2.remap(
             pano,
             mapx.reshape(rows, self.width),

@@ -28,6 +28,7 @@ GRAIN_A_RES_M = 0.02
 GRAIN_B_RES_M = 0.029
 GRAIN_B_ANGLE_DEG = 31.0
 GRAIN_SIZE = 512
+RAGGED_RES_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,7 @@ class Look:
     stain: float
     mat_mottle: float  # thermal non-uniformity of the mat
     mat_cold_spot: float
+    mat_edge_cooling: float
     sky_zenith: float
     sky_horizon: float
     clouds: float
@@ -73,6 +75,7 @@ DAY = Look(
     stain=-12.0,
     mat_mottle=3.5,
     mat_cold_spot=-9.0,
+    mat_edge_cooling=-10.0,
     sky_zenith=34.0,
     sky_horizon=70.0,
     clouds=2.5,
@@ -104,6 +107,7 @@ NIGHT = Look(
     stain=-4.0,
     mat_mottle=3.0,
     mat_cold_spot=-8.0,
+    mat_edge_cooling=-12.0,
     sky_zenith=44.0,
     sky_horizon=52.0,
     clouds=0.0,
@@ -277,10 +281,13 @@ class World:
     grain_a: np.ndarray
     grain_b: np.ndarray
     panorama: np.ndarray
-    pano_z_top_m: float
-    pano_res_m: float
+    pano_eps_top_rad: float  # elevation of the panorama's top edge (from the cylinder axis)
+    pano_res_rad: float
     cylinder_centre: tuple[float, float]
     poles: np.ndarray  # (N, 2) world x, y of pole bases
+    # lateral raggedness of the edges and lines along y: (1, n, 2) metres, left / right of the
+    # mat's centre line, sampled every RAGGED_RES_M from y_range_m[0]
+    ragged: np.ndarray = None
     _levels: dict = field(default_factory=dict, repr=False)
 
     def level(self, layer: str, lx: int, ly: int = 0) -> np.ndarray:
@@ -292,8 +299,10 @@ class World:
                 "macro": self.macro,
                 "grain_a": self.grain_a,
                 "grain_b": self.grain_b,
+                "ragged": self.ragged,
             }[layer]
-            img = np.ascontiguousarray(downsample(base, lx, ly if layer != "profile" else 0))
+            one_d = layer in ("profile", "ragged")
+            img = np.ascontiguousarray(downsample(base, lx, 0 if one_d else ly))
             self._levels[key] = img
         return img
 
@@ -323,10 +332,6 @@ def _build_profile(site: Site, look: Look, mat_left: float, lane_width: float, r
                 c = mat_left + x0 + off
                 wheel += np.exp(-(((xs - c) / 0.35) ** 2))
     base += (-4.0 if look is DAY else -1.5) * wheel.astype(np.float32)
-    for xl in site.solid_lines:
-        c = mat_left + xl
-        sel = np.abs(xs - c) < 0.075
-        base[sel] += look.paint
     # a real mat edge is a rounded taper a few centimetres wide; the old lane's cut edge sharper
     k = np.exp(-0.5 * (np.arange(-8, 9) * PROFILE_RES_M / 0.02) ** 2)
     k /= k.sum()
@@ -436,6 +441,15 @@ def _build_macro(site: Site, look: Look, mat_left: float, lane_width: float, y0,
                 -1,
             )
             y += 12.19
+    # continuous paint lines, worn: their brightness varies along the line, with small gaps
+    for xl in site.solid_lines:
+        xa = mat_left + xl
+        c0, c1 = int(round(col(xa - 0.075))), int(round(col(xa + 0.075)))
+        if c1 <= c0 or c0 < 0 or c1 > cols:
+            continue
+        wear = smooth_noise((rows, 1), rng, 6.0)[:, 0]
+        level = look.paint * np.clip(0.75 + 0.35 * wear, 0.0, 1.2)
+        pav[:, c0:c1] += level[:, None].astype(np.float32)
     # rumble strip: grooves every 0.3 m
     if site.rumble_x:
         xa, xb = mat_left + site.rumble_x[0], mat_left + site.rumble_x[1]
@@ -466,19 +480,31 @@ def _build_macro(site: Site, look: Look, mat_left: float, lane_width: float, y0,
         )
         y += rng.uniform(35, 70)
     matd = cv2.GaussianBlur(matd, (0, 0), 3.0)
+    # the tapered edge of the mat is thinner and cools faster, unevenly along the edge
+    xcol = x0 + (np.arange(cols) + 0.5) * res
+    dist_edge = np.minimum(np.abs(xcol - ma), np.abs(xcol - mb))
+    zone = np.exp(-dist_edge / 0.12).astype(np.float32)[None, :]
+    edge_noise = smooth_noise((rows, cols), rng, 1.5) * 0.6 + smooth_noise((rows, cols), rng, 5.0)
+    matd += zone * (look.mat_edge_cooling * (1.0 + 0.5 * edge_noise))
     pav = cv2.GaussianBlur(pav, (0, 0), 0.6)
     return np.ascontiguousarray(np.dstack([pav, matd]), dtype=np.float32)
 
 
-def _build_panorama(site: Site, look: Look, camera_height: float, far_m: float, rng):
+def _build_panorama(site: Site, look: Look, camera_height: float, rng):
     """Panorama on a cylinder: columns = azimuth (0 at +x, CCW), rows = height z (top first)."""
     width = 8192
     r = site.cylinder_radius_m
-    z_top = camera_height + far_m * math.tan(math.radians(16.0))
-    res = max(0.05, r * (2 * math.pi / width) * 0.6)
-    z_bot = -2.0
-    rows = int(math.ceil((z_top - z_bot) / res))
-    z = z_top - (np.arange(rows) + 0.5) * res  # z of each row
+    # rows are elevations seen from the cylinder's axis at camera height: uniform in angle
+    eps_top = math.radians(15.0)
+    eps_bot = -math.atan2(camera_height + 2.0, r)
+    res = 2 * math.pi / width * 0.8
+    rows = int(math.ceil((eps_top - eps_bot) / res))
+    eps = eps_top - (np.arange(rows) + 0.5) * res
+    z = camera_height + r * np.tan(eps)  # z of each row on the cylinder
+
+    def row_of(z_m: float) -> int:
+        return int((eps_top - math.atan2(z_m - camera_height, r)) / res)
+
     az = np.arange(width) * 2 * np.pi / width
     # sky: colder upwards (longer, colder atmospheric path); elevation from the cylinder centre
     elev = np.degrees(np.arctan2(z - camera_height, r))
@@ -537,14 +563,14 @@ def _build_panorama(site: Site, look: Look, camera_height: float, far_m: float, 
             continue
         w_px = int(rng.uniform(12.0, 45.0) / (2 * np.pi * r) * width)
         h_m = rng.uniform(5.0, 18.0)
-        r0 = int((z_top - h_m) / res)
-        r1 = int((z_top - 0.0) / res)
+        r0 = row_of(h_m)
+        r1 = row_of(0.0)
         level = look.buildings[0] + rng.normal(0, look.buildings[1])
         c0 = int(c)
         pano[r0:r1, c0 : c0 + w_px] = level
         # windows: a grid of slightly warmer spots; a darker roof line
         for zz in np.arange(2.0, h_m - 1.0, 3.2):
-            rr = int((z_top - zz) / res)
+            rr = row_of(zz)
             for cc in range(c0 + 2, c0 + w_px - 2, 5):
                 pano[rr - 2 : rr, cc : cc + 2] += look.buildings[1] * 0.6
         pano[r0 : r0 + 2, c0 : c0 + w_px] -= look.buildings[1]
@@ -552,8 +578,8 @@ def _build_panorama(site: Site, look: Look, camera_height: float, far_m: float, 
     for _ in range(site.towers):
         c = int(rng.uniform(0, width))
         h_m = rng.uniform(20.0, 35.0)
-        r0 = int((z_top - h_m) / res)
-        r1 = int((z_top - 0.0) / res)
+        r0 = row_of(h_m)
+        r1 = row_of(0.0)
         pano[r0:r1, c : c + 2] = look.towers
         pano[r0 + 3 : r0 + 5, c - 6 : c + 8] = look.towers
     # the ground seen beyond the cylinder radius: distant field
@@ -564,7 +590,7 @@ def _build_panorama(site: Site, look: Look, camera_height: float, far_m: float, 
     haze = np.exp(-np.abs(z - 0.0) / 2.5)[:, None]
     pano = pano * (1 - 0.3 * haze) + look.sky_horizon * 0.3 * haze
     pano = cv2.GaussianBlur(pano.astype(np.float32), (0, 0), 0.7)
-    return np.ascontiguousarray(pano, dtype=np.float32), z_top, res
+    return np.ascontiguousarray(pano, dtype=np.float32), eps_top, res
 
 
 def build_world(
@@ -586,8 +612,14 @@ def build_world(
     grain_a = (grain_a + 0.35 * np.sign(grain_a) * grain_a**2).astype(np.float32)
     grain_a /= grain_a.std()
     y_mid = 0.5 * (y_range_m[0] + y_range_m[1])
-    far = site.cylinder_radius_m + 0.5 * (y_range_m[1] - y_range_m[0])
-    pano, z_top, res = _build_panorama(site, look, camera_height_m, far, rng)
+    pano, eps_top, res = _build_panorama(site, look, camera_height_m, rng)
+    n_rag = int((y_range_m[1] - y_range_m[0]) / RAGGED_RES_M) + 1
+    ragged = np.zeros((1, n_rag, 2), np.float32)
+    for ch in range(2):
+        fine = smooth_noise((n_rag, 1), rng, 4.0)[:, 0] * 0.006  # 4 cm grain, 6 mm RMS
+        mid = smooth_noise((n_rag, 1), rng, 40.0)[:, 0] * 0.008  # 40 cm, 8 mm
+        slow = smooth_noise((n_rag, 1), rng, 1500.0)[:, 0] * 0.01  # 15 m straightness, 1 cm
+        ragged[0, :, ch] = fine + mid + slow
     poles = []
     if site.pole_spacing_m > 0:
         for xp in site.pole_x_m:
@@ -606,8 +638,9 @@ def build_world(
         grain_a=grain_a,
         grain_b=grain_b,
         panorama=pano,
-        pano_z_top_m=z_top,
-        pano_res_m=res,
+        pano_eps_top_rad=eps_top,
+        pano_res_rad=res,
         cylinder_centre=(mat_left_x_m + lane_width_m / 2, y_mid),
         poles=np.array(poles, dtype=np.float64).reshape(-1, 2),
+        ragged=np.ascontiguousarray(ragged),
     )
