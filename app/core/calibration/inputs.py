@@ -90,12 +90,27 @@ def _natural_key(path: Path) -> tuple:
     return tuple(int(p) if p.isdigit() else p.lower() for p in parts)
 
 
-def _has_pattern(
+def _pattern_points(
     image: np.ndarray, pattern: PatternSpec | None, options: CalibrationOptions
-) -> bool:
+) -> np.ndarray | None:
+    """The pattern's points, an empty array when no pattern is asked for, None when not found."""
     if pattern is None:
+        return np.zeros((0, 2), np.float32)
+    found = find_pattern(preprocess(image, options), pattern)
+    return None if found is None else found.points
+
+
+def _new_pose(points: np.ndarray, kept: list[np.ndarray], size: tuple[int, int]) -> bool:
+    """True unless the pattern sits where it was in an already kept frame (a still board)."""
+    if not len(points):
         return True
-    return find_pattern(preprocess(image, options), pattern) is not None
+    diag = float(np.hypot(*size))
+    for other in kept:
+        if other.shape == points.shape:
+            moved = np.median(np.linalg.norm(other - points, axis=1))
+            if moved < 0.02 * diag:
+                return False
+    return True
 
 
 def video_views(
@@ -107,7 +122,8 @@ def video_views(
     progress: Callable[[str], None] | None = None,
 ) -> list[View]:
     """Frames of a video: every `every`-th frame (0: spread ~3 x max_views samples over the video),
-    keeping those with the pattern, then at most `max_views` of them spread over the video."""
+    keeping those with the pattern in a new place (a board held still gives one view), then at
+    most `max_views` of them spread over the video."""
     options = options or CalibrationOptions()
     path = Path(path)
     cap = cv2.VideoCapture(str(path))
@@ -117,6 +133,7 @@ def video_views(
         total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         step = every if every > 0 else max(1, total // max(3 * max_views, 1)) if total > 0 else 10
         found: list[View] = []
+        kept_points: list[np.ndarray] = []
         index = 0
         while True:
             ok = cap.grab()
@@ -126,8 +143,11 @@ def video_views(
                 ok, frame = cap.retrieve()
                 if ok and frame is not None:
                     grey = to_grey(frame)
-                    if _has_pattern(grey, pattern, options):
+                    pts = _pattern_points(grey, pattern, options)
+                    size = (grey.shape[1], grey.shape[0])
+                    if pts is not None and _new_pose(pts, kept_points, size):
                         found.append(View(f"{path.name} frame {index}", grey))
+                        kept_points.append(pts)
                     if progress:
                         progress(f"{path.name}: frame {index}, {len(found)} with the pattern")
             index += 1
@@ -161,6 +181,7 @@ def camera_views(
             "program, or try another camera backend in the settings."
         )
     views: list[View] = []
+    kept_points: list[np.ndarray] = []
     start = last = time.monotonic()
     try:
         while len(views) < count and time.monotonic() - start < timeout_s:
@@ -176,7 +197,10 @@ def camera_views(
             if last_frame_time - last < interval_s and views:
                 continue
             grey = to_grey(frame)
-            if _has_pattern(grey, pattern, options):
+            pts = _pattern_points(grey, pattern, options)
+            size = (grey.shape[1], grey.shape[0])
+            if pts is not None and _new_pose(pts, kept_points, size):
+                kept_points.append(pts)
                 views.append(View(f"camera {index} grab {len(views) + 1}", grey))
                 last = last_frame_time
                 if progress:
