@@ -362,3 +362,52 @@ def test_frames_that_do_not_fit_the_calibration_fail_with_a_message(qtbot, ctx):
     assert form.state == "failed"
     assert "320x240" in form.banner.text() and "640x480" in form.banner.text()
     assert form.buttons["start"].isEnabled() and not form.buttons["stop"].isEnabled()
+
+
+def test_map_view_draws_cells_north_up_and_follows_the_roller(qtbot):
+    from app.core.passmap import PassGrid, pass_colour
+    from app.gui.map_view import MapView, legend_entries
+
+    view = MapView()
+    qtbot.addWidget(view)
+    view.resize(500, 500)
+    view.show()
+    grid = PassGrid(np.array([[1, 0, 0], [0, 0, 4]], np.int32), -0.1, 0.3, 0.1)
+    view.set_grid(grid)
+    img = view.cells.image
+    assert img.shape == (2, 3, 3)
+    # ImageItem row 0 sits at the smallest y of the plot (the plot's y axis points up)
+    assert tuple(img[0, 0]) == pass_colour(1, 4) and tuple(img[1, 2]) == pass_colour(4, 4)
+    rect = view.cells.mapRectToParent(view.cells.boundingRect())
+    assert (rect.left(), rect.top()) == pytest.approx((-0.15, 0.25))
+    assert (rect.width(), rect.height()) == pytest.approx((0.3, 0.2))
+    view.set_pose(100.0, 200.0, 30.0)
+    (x0, x1), (y0, y1) = view.plot.getViewBox().viewRange()
+    assert (x0 + x1) / 2 == pytest.approx(100.0, abs=0.5) and (y0 + y1) / 2 == pytest.approx(
+        200.0, abs=0.5
+    )
+    view.fit()  # fitting the whole map ends follow mode
+    assert not view.follow.isChecked()
+    labels = [text for _c, text in legend_entries(4, 2)]
+    assert labels == ["not rolled", "1", "2", "3", "4–6 target", "> 6 over-rolled"]
+    view.set_units("imperial")
+    assert "ft" in view.plot.getAxis("left").labelText
+
+
+def test_video_view_shows_features_by_maturity_and_keeps_the_sky_above_the_ground(qtbot):
+    from app.gui.video_view import VideoView
+
+    view = VideoView()
+    qtbot.addWidget(view)
+    view.show()
+    view.set_frame(np.full((H, W), 90, np.uint8))
+    pts = np.array([[10, 20], [30, 40], [50, 60], [70, 80]], np.float32)
+    view.set_features(pts, np.array([0, 2, 2, 1], np.uint8))
+    assert [len(item.data) for item in view.features] == [1, 1, 2]  # red, yellow, green
+    view.set_rows(60, 110)
+    assert view.rows() == (60, 110)
+    got = []
+    view.rowsChanged.connect(lambda s, g: got.append((s, g)))
+    view.sky_line.setValue(150)  # dragged below the ground line: the two swap
+    view._line_moved()
+    assert got == [(110, 150)] and view.rows() == (110, 150)
