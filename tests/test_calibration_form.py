@@ -98,7 +98,9 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
     assert form.opened == ["homography"]
 
 
-def test_too_few_views_and_mixed_sizes_do_not_crash(qtbot, form, image_files, tmp_path, monkeypatch):
+def test_too_few_views_and_mixed_sizes_do_not_crash(
+    qtbot, form, image_files, tmp_path, monkeypatch
+):
     shown = []
     monkeypatch.setattr(calibration_form, "show_error", lambda _p, title, msg: shown.append(msg))
     monkeypatch.setattr(
@@ -125,3 +127,46 @@ def test_screenshot_state(qtbot, form):
     assert form.result is not None
     assert form.result.views_used >= 10
     assert form.table.rowCount() == form.result.views_total
+
+
+def test_bad_view_is_highlighted(qtbot, form):
+    from app.core.calibration import CalibrationOptions, Detection, calibrate_detections
+
+    synth = render_views(PatternSpec("circles", 7, 6, 30.0), 8, TargetScene(seed=6), seed=6)
+    rng = np.random.default_rng(0)
+    dets = [
+        Detection(n, True, (p + rng.normal(0, 0.05, p.shape)).astype(np.float32))
+        for n, p in zip(synth.names, synth.true_points)
+    ]
+    dets[3].points = (dets[3].points + rng.normal(0, 1.5, dets[3].points.shape)).astype(np.float32)
+    result = calibrate_detections(
+        dets, PatternSpec("circles", 7, 6, 30.0), CalibrationOptions(), (640, 480)
+    )
+    assert result.bad_views() == [synth.names[3]]
+    form._show_result(result)
+    colours = [form.table.item(r, 0).background().color() for r in range(form.table.rowCount())]
+    assert colours[3] == calibration_form.BAD_ROW
+    assert all(c != calibration_form.BAD_ROW for i, c in enumerate(colours) if i != 3)
+    assert "fit much worse" in form.summary.text()
+
+
+def test_video_live_view_and_grab(qtbot, form, image_files, tmp_path):
+    path = tmp_path / "board.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480), False)
+    if not writer.isOpened():
+        pytest.skip("no MJPG writer in this OpenCV build")
+    for p in image_files[:3]:
+        for _ in range(5):
+            writer.write(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE))
+    writer.release()
+    form.set_pattern("circles", 7, 6, 30.0)
+    form.open_video(path)
+    qtbot.waitUntil(lambda: form.live_frame is not None, timeout=10000)
+    assert form.grab_button.isEnabled()
+    form.grab_frame()
+    assert len(form.views) == 1 and form.views[0].name.startswith("board.avi frame")
+    qtbot.waitUntil(lambda: form.live_worker is None, timeout=15000)  # the video ends
+    form._pick_video_frames()
+    _wait_idle(qtbot, form)
+    # frames with the pattern, one per board position (the empty view has none)
+    assert len(form.views) == 1 + 2
