@@ -32,6 +32,7 @@ from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see th
 
 FT_PER_M = 3.280839895
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
+MAX_DISPLAY_CELLS = 600_000  # beyond this the picture is reduced (keeps a redraw ~ms)
 
 
 def legend_entries(
@@ -181,8 +182,15 @@ class MapView(QWidget):
             self.cells.clear()
             return
         lut = colour_table(self.required_passes, self.over_margin)
-        rgb = lut[np.clip(grid.counts, 0, len(lut) - 1)]  # row 0 = smallest y = bottom here
+        counts = grid.counts
+        step = int(math.ceil(math.sqrt(counts.size / MAX_DISPLAY_CELLS)))
+        if step > 1:  # a huge zone: show every step-th cell (a view, no copy)
+            counts = counts[::step, ::step]
+        rgb = lut[np.clip(counts, 0, len(lut) - 1)]  # row 0 = smallest y = bottom here
         x0, y0, x1, y1 = grid.extent_m()
+        if step > 1:  # each shown cell stands for a step x step block
+            x1 = x0 + counts.shape[1] * step * grid.cell_size_m
+            y1 = y0 + counts.shape[0] * step * grid.cell_size_m
         self.cells.setImage(rgb, autoLevels=False, levels=(0, 255))
         self.cells.setRect(x0, y0, x1 - x0, y1 - y0)
 

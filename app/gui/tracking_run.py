@@ -159,9 +159,9 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
             pm_config, reference_offset_m=float(setup.setup["reference_offset_m"])
         )
     sky, ground_row = request.rows if request.rows else (None, None)
-    tracker_config = TrackerConfig(
-        preset=request.preset, sky_row=sky, ground_row=ground_row, overrides=dict(request.overrides)
-    )
+    # Tuned parameters go in as a whole Preset (below), not as config overrides: the tracker
+    # re-applies config overrides on every preset change, which would undo later edits.
+    tracker_config = TrackerConfig(preset=request.preset, sky_row=sky, ground_row=ground_row)
     recorder, where = None, "not recorded"
     try:
         if request.record:
@@ -191,6 +191,11 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
             realtime=request.realtime,
             tracker_factory=_tracker_factory(request, control),
         )
+        if request.overrides:
+            from ..core.features import PRESETS
+
+            # applied before the first frame (requests are taken between frames)
+            job.set_preset(PRESETS[request.preset].with_overrides(dict(request.overrides)))
     except BaseException:
         source.close()
         if recorder is not None:
