@@ -411,3 +411,36 @@ def test_video_view_shows_features_by_maturity_and_keeps_the_sky_above_the_groun
     view.sky_line.setValue(150)  # dragged below the ground line: the two swap
     view._line_moved()
     assert got == [(110, 150)] and view.rows() == (110, 150)
+
+
+def test_tuned_preset_parameters_reach_the_tracker_before_and_during_the_run(qtbot, ctx):
+    from app.gui.tracking_form import create
+
+    tex = _texture(4)
+    thaw = threading.Event()
+
+    def source():
+        return CameraSource(
+            0, capture_factory=lambda i, a: ScriptedCapture(tex, 0, 10**6, "freeze", thaw)
+        )
+
+    form = create(ctx, source_factory=source, setup=_setup(), realtime=False, record=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.preset.setCurrentIndex(form.preset.findData("medium"))
+    assert form.params["block_size"].isEnabled() and form.params["block_size"].value() == 10
+    form.params["block_size"].setValue(7)
+    assert form.overrides() == {"block_size": 7}
+    form.start()
+    qtbot.waitUntil(lambda: form.job is not None and form.frames_done >= 3, timeout=60_000)
+    assert form.job.tracker.preset.block_size == 7
+    form.params["max_corners"].setValue(150)  # mid-run edit, sent after a short pause
+    qtbot.waitUntil(lambda: form.job.tracker.preset.max_corners == 150, timeout=30_000)
+    assert form.job.tracker.preset.block_size == 7  # the earlier edit is kept
+    form.preset.setCurrentIndex(form.preset.findData("auto"))
+    assert not form.params["block_size"].isEnabled()
+    qtbot.waitUntil(
+        lambda: form.last_result is not None and form.last_result.preset == "auto", timeout=30_000
+    )
+    assert form.recorded_in == "not recorded"
+    form.close()

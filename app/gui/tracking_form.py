@@ -176,6 +176,7 @@ class TrackingForm(QWidget):
         self.timing = {"message": [0, 0.0, 0.0], "redraw": [0, 0.0, 0.0]}
 
         self._build(realtime)
+        self.pm_config = self.passmap_config()
         self._timer = QTimer(self)
         rate = 60.0
         screen = QGuiApplication.primaryScreen()
