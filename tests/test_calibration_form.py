@@ -163,6 +163,8 @@ def test_video_live_view_and_grab(qtbot, form, image_files, tmp_path):
     form.open_video(path)
     qtbot.waitUntil(lambda: form.live_frame is not None, timeout=10000)
     assert form.grab_button.isEnabled()
+    # the live view searches for the pattern and says whether it sees it
+    qtbot.waitUntil(lambda: "pattern seen" in form.view_title.text(), timeout=10000)
     form.grab_frame()
     assert len(form.views) == 1 and form.views[0].name.startswith("board.avi frame")
     qtbot.waitUntil(lambda: form.live_worker is None, timeout=15000)  # the video ends

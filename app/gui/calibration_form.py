@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -58,6 +59,7 @@ from ..core.calibration import (
     View,
     calibrate_detections,
     calibration_job,
+    find_pattern,
     load_views,
     preprocess,
     read_image,
@@ -118,8 +120,26 @@ def draw_detection(
     return bgr
 
 
-def live_frames(source: int | str, backend: str = "auto", should_stop=None, fps: float = 20.0):
-    """Frames (grey uint8) from a camera index or a video file, throttled to `fps`."""
+@dataclass(frozen=True)
+class LiveFrame:
+    index: int
+    image: np.ndarray  # grey uint8, as captured
+    points: np.ndarray | None  # the pattern found in this frame (searched a few times a second)
+    searched: bool
+
+
+def live_frames(
+    source: int | str,
+    backend: str = "auto",
+    search=None,
+    fps: float = 20.0,
+    search_interval_s: float = 0.4,
+):
+    """LiveFrames from a camera index or a video file, throttled to `fps`.
+
+    `search()` returns the (pattern, options) to look for, or None; the search runs here, in
+    the worker thread, a few times a second so the live view shows whether the pattern is seen.
+    """
     from ..core.calibration.inputs import _BACKENDS
 
     if isinstance(source, int):
@@ -133,22 +153,30 @@ def live_frames(source: int | str, backend: str = "auto", should_stop=None, fps:
     video_fps = cap.get(cv2.CAP_PROP_FPS) or fps
     period = 1.0 / max(1.0, min(fps, video_fps if not isinstance(source, int) else fps))
     index = 0
+    last_search = -1e9
     try:
-        while not (should_stop and should_stop()):
+        while True:
             t0 = time.monotonic()
             ok, frame = cap.read()
             if not ok or frame is None:
                 if isinstance(source, int):
                     raise CalibrationError(f"{what} stopped sending frames.")
                 return index
-            yield index, to_grey(frame)
+            grey = to_grey(frame)
+            points, searched = None, False
+            wanted = search() if search else None
+            if wanted is not None and t0 - last_search >= search_interval_s:
+                pattern, options = wanted
+                found = find_pattern(preprocess(grey, options), pattern)
+                points = None if found is None else found.points
+                searched, last_search = True, time.monotonic()
+            yield LiveFrame(index, grey, points, searched)
             index += 1
             wait = period - (time.monotonic() - t0)
             if wait > 0:
                 time.sleep(wait)
     finally:
         cap.release()
-    return index
 
 
 class CalibrationForm(QWidget):
@@ -168,7 +196,18 @@ class CalibrationForm(QWidget):
         self.video_path: Path | None = None
         self.current_view: int = -1
         self._detect_pattern = None
+        self._live_search: tuple[PatternSpec, CalibrationOptions] | None = None
+        self._live_points: np.ndarray | None = None
+        self._live_points_index = -(10**9)
         self._build()
+        self._update_live_search()
+        for w in (self.cols, self.rows):
+            w.valueChanged.connect(self._update_live_search)
+        self.spacing.valueChanged.connect(self._update_live_search)
+        self.pattern_type.currentIndexChanged.connect(self._update_live_search)
+        for box in (self.equalize, self.invert):
+            box.toggled.connect(self._update_live_search)
+        self.equalize_level.valueChanged.connect(self._update_live_search)
         self._update_buttons()
         self.resize(1320, 860)
 
@@ -601,6 +640,13 @@ class CalibrationForm(QWidget):
             self._refresh_thumb(i)
 
     # ================================================================= live camera / video
+    def _update_live_search(self, *_args) -> None:
+        """What the live view looks for; read by the worker thread (an immutable pair)."""
+        try:
+            self._live_search = (self.pattern(), self.options())
+        except RollerPathError:
+            pass
+
     def _toggle_camera(self, on: bool) -> None:
         if on:
             self._start_live(int(self.camera_index.value()), f"camera {self.camera_index.value()}")
@@ -626,7 +672,10 @@ class CalibrationForm(QWidget):
     def _start_live(self, source: int | str, name: str) -> None:
         self._stop_live()
         self.live_name = name
-        worker = GeneratorWorker(live_frames, source, self.ctx.settings.camera_backend)
+        self._update_live_search()
+        worker = GeneratorWorker(
+            live_frames, source, self.ctx.settings.camera_backend, lambda: self._live_search
+        )
         # the worker stops between frames and closes the generator, which releases the capture
         worker.yielded.connect(self._on_live_frame)
         worker.errored.connect(lambda exc: show_exception(self, "Live view", exc))
@@ -635,10 +684,13 @@ class CalibrationForm(QWidget):
         self.status.setText(f"Live view: {name}. Grab Frame adds the frame shown.")
         worker.start()
 
-    def _on_live_frame(self, item) -> None:
-        index, grey = item
+    def _on_live_frame(self, item: LiveFrame) -> None:
+        grey, index = item.image, item.index
         self.live_frame = grey
         self.live_index = index
+        if item.searched:
+            self._live_points = item.points
+            self._live_points_index = index
         shown = preprocess(grey, self.options())
         camera = self._display_camera()
         if (
@@ -647,8 +699,19 @@ class CalibrationForm(QWidget):
             and camera.image_size == (grey.shape[1], grey.shape[0])
         ):
             shown = camera.undistort_image(shown)
-        self.image_item.setImage(shown, autoLevels=False, levels=(0, 255))
-        self.view_title.setText(f"Live: {self.live_name} frame {index}")
+            undistorted = camera
+        else:
+            undistorted = None
+        # the last search result, while it is recent (the board may have moved since)
+        pts = self._live_points if index - self._live_points_index <= 12 else None
+        seen = pts is not None
+        if seen and undistorted is not None:
+            pts = undistorted.undistort_points(pts).astype(np.float32)
+        det = Detection("live", True, pts) if seen else None
+        rgb = cv2.cvtColor(draw_detection(shown, self._live_search[0], det), cv2.COLOR_BGR2RGB)
+        self.image_item.setImage(rgb, autoLevels=False, levels=(0, 255))
+        state = "pattern seen" if seen else "pattern not seen"
+        self.view_title.setText(f"Live: {self.live_name} frame {index} — {state}")
         if not self.grab_button.isEnabled():
             self._update_buttons()
 
