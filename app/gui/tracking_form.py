@@ -51,6 +51,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..core.errors import RollerPathError
+from ..core.features import PRESETS
 from ..core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
 from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
 from .context import AppContext
@@ -64,36 +65,6 @@ from .worker import GeneratorWorker
 log = logging.getLogger(__name__)
 
 FT2_PER_M2 = FT_PER_M**2
-# dissertation table 4, used when the engine's presets cannot be imported
-_FALLBACK_PRESETS = {
-    "low": dict(
-        max_corners=50,
-        block_size=20,
-        quality_level=0.1,
-        min_distance=10,
-        hough_max_lines=10,
-        hough_max_gap=40,
-        hough_min_length=5,
-    ),
-    "medium": dict(
-        max_corners=100,
-        block_size=10,
-        quality_level=0.01,
-        min_distance=5,
-        hough_max_lines=20,
-        hough_max_gap=40,
-        hough_min_length=10,
-    ),
-    "high": dict(
-        max_corners=200,
-        block_size=5,
-        quality_level=0.001,
-        min_distance=1,
-        hough_max_lines=40,
-        hough_max_gap=40,
-        hough_min_length=15,
-    ),
-}
 PARAMS = (  # field, label, kind, min, max, step/decimals, unit
     ("block_size", "Harris block size", int, 2, 31, 1, "px"),
     ("quality_level", "Quality level", float, 0.0001, 0.5, 4, ""),
@@ -116,12 +87,13 @@ BANNER_STYLES = {
 
 
 def engine_presets() -> dict[str, dict]:
-    try:
-        from ..core.features import PRESETS
+    """The editable parameters of the engine's presets (dissertation table 4); `auto` shows
+    the parameters the tracker starts from before it adapts them."""
+    from ..core.tracker import preset_for
 
-        return {name: {f: getattr(p, f) for f, *_ in PARAMS} for name, p in PRESETS.items()}
-    except ImportError:
-        return {k: dict(v) for k, v in _FALLBACK_PRESETS.items()}
+    presets = dict(PRESETS)
+    presets["auto"] = preset_for("auto")[1]
+    return {name: {f: getattr(p, f) for f, *_ in PARAMS} for name, p in presets.items()}
 
 
 # ---------------------------------------------------------------------- units
@@ -433,7 +405,7 @@ class TrackingForm(QWidget):
                 w = QDoubleSpinBox()
                 w.setRange(lo, hi)
                 w.setDecimals(int(step))
-                w.setSingleStep(10 ** -int(step) if step > 1 else 1.0)
+                w.setSingleStep(10 ** (1 - int(step)) if step > 1 else 1.0)
             if unit:
                 w.setSuffix(f" {unit}")
             w.setObjectName(f"param_{field}")
@@ -500,7 +472,7 @@ class TrackingForm(QWidget):
 
     def _preset_chosen(self, *_a) -> None:
         name = self.preset.currentData()
-        base = self._presets.get(name) or self._presets.get("medium") or {}
+        base = self._presets.get(name) or {}
         for field, w in self.params.items():
             w.blockSignals(True)
             if field in base:
@@ -508,7 +480,7 @@ class TrackingForm(QWidget):
             w.setEnabled(name != "auto")
             w.blockSignals(False)
         self.preset_note.setText(
-            "The tracker adapts the parameters to the scene."
+            "The tracker starts from these and adapts them to the scene."
             if name == "auto"
             else f"Table 4 values of the {name} preset; edit to tune."
         )
@@ -548,10 +520,8 @@ class TrackingForm(QWidget):
         preset: Any = name
         if overrides:
             try:
-                from ..core.features import PRESETS
-
                 preset = PRESETS[name].with_overrides(overrides)
-            except (ImportError, KeyError, RollerPathError) as exc:
+            except (KeyError, RollerPathError) as exc:
                 log.warning("cannot apply tuned preset: %s", exc)
         self.job.set_preset(preset)
 
