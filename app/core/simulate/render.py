@@ -126,6 +126,15 @@ def _within_one(key, top) -> bool:
     return all(t - 1 <= v <= t for v, t in zip(_flat(key), _flat(top)))
 
 
+def _remap_periodic(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Sample a periodic tile; coordinates are first moved near the tile so that OpenCV's
+    fast in-range path serves most pixels (its border path is several times slower)."""
+    h, w = tex.shape[:2]
+    u -= math.floor(float(u.min()) / w) * w
+    v -= math.floor(float(v.min()) / h) * h
+    return cv2.remap(tex, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+
+
 @dataclass
 class _Band:
     r0: int
@@ -320,21 +329,11 @@ class Renderer:
             grain = None
             if b.grain_a is not None:
                 sx, sy, tex = b.grain_a
-                grain = cv2.remap(
-                    tex,
-                    X * (1.0 / sx),
-                    Y * (1.0 / sy),
-                    cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_WRAP,
-                )
+                grain = _remap_periodic(tex, X * (1.0 / sx), Y * (1.0 / sy))
             if b.grain_b is not None:
                 sx, sy, tex = b.grain_b
-                g2 = cv2.remap(
-                    tex,
-                    (X * ca + Y * sa) * (1.0 / sx),
-                    (Y * ca - X * sa) * (1.0 / sy),
-                    cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_WRAP,
+                g2 = _remap_periodic(
+                    tex, (X * ca + Y * sa) * (1.0 / sx), (Y * ca - X * sa) * (1.0 / sy)
                 )
                 grain = g2 if grain is None else grain + g2
             base = prof[..., 0]
@@ -381,7 +380,9 @@ class Renderer:
         eps = np.arctan(tc * dz * (1.0 / r))  # elevation seen from the cylinder's axis
         pano = world.panorama
         wp = pano.shape[1]
-        mapx = (np.arctan2(qy, qx) * (wp / (2 * np.pi))).astype(np.float32)
+        # column 0 is azimuth -pi (the panorama is symmetric about the road: the corridor
+        # ahead and behind sit at columns 3/4 and 1/4 either way); all columns stay in range
+        mapx = ((np.arctan2(qy, qx) + np.pi) * (wp / (2 * np.pi))).astype(np.float32)
         mapy = np.clip(
             (world.pano_eps_top_rad - eps) * (1.0 / world.pano_res_rad) - 0.5, 0, pano.shape[0] - 1
         )

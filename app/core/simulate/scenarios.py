@@ -31,7 +31,7 @@ from .render import Box, Pose, Renderer, project_world
 from .trajectory import RollingPattern, rolling_trajectory
 
 # Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
-RENDERER_VERSION = 2
+RENDERER_VERSION = 3
 
 
 class SimulationError(RollerPathError):
@@ -293,9 +293,13 @@ class Scenario:
         yw = y_lo + (ph if ph < span else 2 * span - ph)
         xw = xr + 1.3
         body = 140.0 if night else 150.0
+        # legs swing with the stride (1.4 steps per second)
+        swing = 0.18 * math.sin(2 * math.pi * 0.7 * t_s)
         worker = (
-            Box(xw - 0.22, xw + 0.22, yw - 0.15, yw + 0.15, 0.0, 1.5, body),
-            Box(xw - 0.11, xw + 0.11, yw - 0.11, yw + 0.11, 1.5, 1.76, body + 20.0),
+            Box(xw - 0.17, xw - 0.03, yw - 0.07 + swing, yw + 0.07 + swing, 0.0, 0.85, body),
+            Box(xw + 0.03, xw + 0.17, yw - 0.07 - swing, yw + 0.07 - swing, 0.0, 0.85, body),
+            Box(xw - 0.21, xw + 0.21, yw - 0.13, yw + 0.13, 0.85, 1.5, body + 8.0),
+            Box(xw - 0.1, xw + 0.1, yw - 0.1, yw + 0.1, 1.52, 1.76, body + 22.0),
         )
         return paver + worker
 

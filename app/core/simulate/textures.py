@@ -302,7 +302,10 @@ class World:
                 "ragged": self.ragged,
             }[layer]
             one_d = layer in ("profile", "ragged")
-            img = np.ascontiguousarray(downsample(base, lx, 0 if one_d else ly))
+            img = downsample(base, lx, 0 if one_d else ly)
+            if one_d:  # two equal rows: bilinear sampling at row 0 then stays inside the table
+                img = np.concatenate([img, img], axis=0)
+            img = np.ascontiguousarray(img)
             self._levels[key] = img
         return img
 
@@ -561,19 +564,32 @@ def _build_panorama(site: Site, look: Look, camera_height: float, rng):
             < corridor * 2
         ):
             continue
-        w_px = int(rng.uniform(12.0, 45.0) / (2 * np.pi * r) * width)
-        h_m = rng.uniform(5.0, 18.0)
-        r0 = row_of(h_m)
-        r1 = row_of(0.0)
-        level = look.buildings[0] + rng.normal(0, look.buildings[1])
-        c0 = int(c)
-        pano[r0:r1, c0 : c0 + w_px] = level
-        # windows: a grid of slightly warmer spots; a darker roof line
-        for zz in np.arange(2.0, h_m - 1.0, 3.2):
+        house = site.name == "county"
+        w_m = rng.uniform(9.0, 18.0) if house else rng.uniform(20.0, 45.0)
+        h_m = rng.uniform(3.0, 6.0) if house else rng.uniform(6.0, 12.0)
+        w_px = max(4, int(w_m / (2 * np.pi * r) * width))
+        c0 = int(c) % max(1, width - w_px - 1)
+        level = look.buildings[0] + rng.normal(0, look.buildings[1] * 0.5)
+        r_ground = row_of(0.0)
+        # walls: slightly uneven (materials, shade), darker at the base
+        wall = level + smooth_noise((r_ground - row_of(h_m), w_px), rng, 3.0) * (
+            look.buildings[1] * 0.3
+        )
+        pano[row_of(h_m) : r_ground, c0 : c0 + w_px] = wall
+        if house:  # a pitched roof, warmer (sun on the shingles) or cooler at night
+            ridge = h_m + rng.uniform(1.5, 3.0)
+            roof_level = level + look.buildings[1] * 0.8
+            for k in range(w_px):
+                frac = 1.0 - abs(2.0 * k / max(1, w_px - 1) - 1.0)
+                top = row_of(h_m + (ridge - h_m) * frac)
+                pano[top : row_of(h_m), c0 + k] = roof_level
+        else:  # a flat roof with a darker parapet line
+            pano[row_of(h_m) : row_of(h_m) + 2, c0 : c0 + w_px] -= look.buildings[1]
+        # windows: a grid of slightly warmer spots
+        for zz in np.arange(1.2, h_m - 0.8, 3.0):
             rr = row_of(zz)
-            for cc in range(c0 + 2, c0 + w_px - 2, 5):
-                pano[rr - 2 : rr, cc : cc + 2] += look.buildings[1] * 0.6
-        pano[r0 : r0 + 2, c0 : c0 + w_px] -= look.buildings[1]
+            for cc in range(c0 + 2, c0 + w_px - 2, 6):
+                pano[rr - 2 : rr, cc : cc + 3] += look.buildings[1] * 0.7
     # distant towers / transmission pylons
     for _ in range(site.towers):
         c = int(rng.uniform(0, width))
