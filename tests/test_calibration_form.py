@@ -172,3 +172,14 @@ def test_video_live_view_and_grab(qtbot, form, image_files, tmp_path):
     _wait_idle(qtbot, form)
     # frames with the pattern, one per board position (the empty view has none)
     assert len(form.views) == 1 + 2
+
+
+def test_removing_views_below_three_clears_the_result(qtbot, form, image_files):
+    form.set_pattern("circles", 7, 6, 30.0)
+    form.add_image_files([image_files[0], image_files[1], image_files[3]])
+    form.calibrate_now()
+    assert form.result is not None and form.result.views_used == 3
+    form._table_clicked(0, 2)
+    assert form.calib_worker is None and form.result is None
+    assert form.table.rowCount() == 0 and "Fewer than 3" in form.status.text()
+    assert not form.save_button.isEnabled()

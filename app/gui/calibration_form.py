@@ -859,6 +859,15 @@ class CalibrationForm(QWidget):
         if self.result is None:
             return
         dets = [self.detections[v.name] for v in self.views if v.name in self.detections]
+        if sum(d.found for d in dets) < 3:
+            self.result = None
+            self._show_result(None)
+            self.status.setText(
+                f"Removed {name}. Fewer than 3 views with the pattern are left: add views and "
+                "calibrate again."
+            )
+            self.show_view(self.current_view)
+            return
         pattern, options = self.result.pattern, self.result.options
         size = (self.result.image_width, self.result.image_height)
         worker = GeneratorWorker(
