@@ -231,11 +231,13 @@ def periodic_noise(size: int, rng: np.random.Generator, lo_m: float, hi_m: float
 def smooth_noise(shape: tuple[int, int], rng: np.random.Generator, scale_px: float):
     """Unit-RMS smooth noise of the given correlation length (pixels), by upsampling."""
     h, w = shape
-    sh = max(2, int(h / scale_px) + 3)
-    sw = max(2, int(w / scale_px) + 3)
+    # a dimension of 1 (a profile along one axis) is not stretched
+    sh = 1 if h == 1 else max(2, int(h / scale_px) + 3)
+    sw = 1 if w == 1 else max(2, int(w / scale_px) + 3)
     small = rng.standard_normal((sh, sw)).astype(np.float32)
-    big = cv2.resize(small, (int(sw * scale_px), int(sh * scale_px)), interpolation=cv2.INTER_CUBIC)
-    big = big[:h, :w]
+    size = (1 if w == 1 else int(sw * scale_px), 1 if h == 1 else int(sh * scale_px))
+    big = cv2.resize(small, size, interpolation=cv2.INTER_CUBIC)
+    big = big.reshape(size[1], size[0])[:h, :w]
     big -= big.mean()
     return big / (big.std() + 1e-6)
 
