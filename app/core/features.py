@@ -56,6 +56,9 @@ class Preset:
     grid_rows_ground: int = 3  # bucketing cells down the ground region
     grid_rows_sky: int = 1
     gap_radius_px: float = 6.0  # no new corner closer than this to a live one
+    vibration_threshold_deg: float = 0.03  # frame-to-frame pitch RMS that switches on de-jitter
+    fpn_filter: bool = True  # learn and remove the sensor's fixed-pattern noise (ground rows)
+    min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought
     canny_low: float = 30.0
     canny_high: float = 90.0
     hough_threshold: int = 15
@@ -91,6 +94,7 @@ class TrackStep:
     cur_px: np.ndarray  # (N,2) float32 raw px in this frame
     age: np.ndarray  # (N,) int32 tracked frames (after this step)
     region: np.ndarray  # (N,) uint8
+    lk_error: np.ndarray | None = None  # (N,) mean absolute patch difference of the track
 
 
 def maturity_of(age: np.ndarray) -> np.ndarray:
@@ -183,8 +187,8 @@ class FeatureTracker:
         if self._prev_pyr is not None and len(self.pts):
             p0 = self.pts.reshape(-1, 1, 2)
             win = (self.lk_window, self.lk_window)
-            crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
-            p1, st1, _ = cv2.calcOpticalFlowPyrLK(
+            crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+            p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
                 self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=self.lk_levels, criteria=crit
             )
             # Backward check started at the original position: cheap (no coarse levels) and
@@ -202,13 +206,19 @@ class FeatureTracker:
             p1 = p1.reshape(-1, 2)
             fb = np.abs(p0b.reshape(-1, 2) - self.pts).max(axis=1)
             ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < p.fb_threshold_px)
+            # A window that sticks out of the image sees the border (static): drop the feature.
             u, v = p1[:, 0], p1[:, 1]
-            ok &= (u >= 1) & (u <= self.width - 2) & (v >= 1) & (v <= self.height - 2)
+            m = self.lk_window // 2 + 1
+            ok &= (u >= m) & (u <= self.width - 1 - m) & (v >= m) & (v <= self.height - 1 - m)
             in_sky = v < self.sky_row
             in_ground = v >= self.ground_row
             ok &= np.where(self.region == REGION_SKY, in_sky, in_ground)
             step = TrackStep(
-                self.pts[ok], p1[ok].astype(np.float32), self.age[ok] + 1, self.region[ok]
+                self.pts[ok],
+                p1[ok].astype(np.float32),
+                self.age[ok] + 1,
+                self.region[ok],
+                err1.ravel()[ok].astype(np.float32),
             )
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
         self._prev_pyr = pyr
@@ -236,7 +246,7 @@ class FeatureTracker:
                 todo.append((cell, int(np.ceil(want - have))))
         if not todo:
             return
-        mask = self._gap_mask()
+        mask = cv2.bitwise_and(self._gap_mask(), self._texture_mask(grey))
         new_pts, new_region = [], []
         sky_found = 0
         sky_tried = False
@@ -285,9 +295,27 @@ class FeatureTracker:
         iv = np.clip(self.pts[:, 1].astype(np.int32), 0, self.height - 1)
         return np.bincount(self._cell_lut[iv, iu], minlength=n + 1)[:n]
 
+    def _texture_mask(self, grey: np.ndarray) -> np.ndarray:
+        """255 where the image has real local contrast (not sensor noise or a flat sky).
+
+        goodFeaturesToTrack's quality level is relative to the strongest corner of the cell,
+        so in a thermally uniform night sky it happily returns corners of noise and of the
+        sensor's fixed pattern; the latter do not move and would vote for "no rotation"."""
+        small = cv2.pyrDown(grey).astype(np.float32)
+        m = cv2.boxFilter(small, -1, (5, 5))
+        m2 = cv2.boxFilter(small * small, -1, (5, 5))
+        thr = float(self.preset.min_contrast) ** 2
+        ok = ((m2 - m * m) > thr).astype(np.uint8) * 255
+        return cv2.resize(ok, (self.width, self.height), interpolation=cv2.INTER_NEAREST)
+
     def _gap_mask(self) -> np.ndarray:
         """255 where a new corner may go: away from live features."""
         mask = np.full((self.height, self.width), 255, np.uint8)
+        m = self.lk_window // 2 + 2
+        mask[:m] = 0
+        mask[-m:] = 0
+        mask[:, :m] = 0
+        mask[:, -m:] = 0
         if len(self.pts):
             iu = np.clip(self.pts[:, 0].round().astype(int), 0, self.width - 1)
             iv = np.clip(self.pts[:, 1].round().astype(int), 0, self.height - 1)

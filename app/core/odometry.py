@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+WEIGHT_POWER = 2.0
+
 
 def rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
@@ -68,7 +70,7 @@ def ground_motion(
     nan = float("nan")
     if n < min_pairs:
         return GroundMotion(nan, nan, np.zeros(2), np.zeros(n, bool), 0, nan)
-    w = 1.0 / np.maximum(px_scale_m, 1e-4) ** 2
+    w = 1.0 / np.maximum(px_scale_m, 1e-4) ** WEIGHT_POWER
     r0 = rot(prior_dheading)
     shifts = p_prev - p_cur @ r0.T
     t = np.median(shifts, axis=0)
@@ -103,7 +105,7 @@ def shift_for_rotation(
     """Camera displacement d for a given rotation: weighted mean of p_prev - R(a) p_cur."""
     if not np.any(inliers):
         return np.zeros(2)
-    w = 1.0 / np.maximum(px_scale_m[inliers], 1e-4) ** 2
+    w = 1.0 / np.maximum(px_scale_m[inliers], 1e-4) ** WEIGHT_POWER
     s = p_prev[inliers] - p_cur[inliers] @ rot(a).T
     return (w[:, None] * s).sum(0) / w.sum()
 
@@ -128,3 +130,45 @@ class PoseIntegrator:
         """Absolute corrections (from the mat edges)."""
         self.heading += dheading
         self.x += dx
+
+
+def ground_jitter(
+    az0: np.ndarray, el0: np.ndarray, az1: np.ndarray, el1: np.ndarray
+) -> tuple[float, float, float]:
+    """Pitch and roll change of the camera between two frames from ground features alone.
+
+    A ground point seen at depression angle b (= -elevation) moves, when the camera advances by
+    dy, by dy cos(az) sin^2(b) / h in depression; a pitch change of the camera moves every
+    point by the same angle, a roll change by an angle growing with the azimuth. So the
+    elevation changes fit  d_el = dpitch + k cos(az) sin^2(el) - droll az  (linear least
+    squares, trimmed): the three terms have different shapes across the image, and the
+    intercept is the pitch change even while the roller drives. Returns (dpitch, droll,
+    sigma_dpitch) in radians (NaN when the points do not span enough rows)."""
+    nan = float("nan")
+    n = len(az0)
+    if n < 10:
+        return nan, nan, nan
+    el = 0.5 * (el0 + el1)
+    az = 0.5 * (az0 + az1)
+    g = np.cos(az) * np.sin(el) ** 2
+    if np.ptp(g) < 1e-3:
+        return nan, nan, nan
+    a = np.column_stack([np.ones(n), g, -az])
+    d = el1 - el0
+    keep = np.ones(n, bool)
+    coef = np.zeros(3)
+    for _ in range(3):
+        coef, *_ = np.linalg.lstsq(a[keep], d[keep], rcond=None)
+        res = d - a @ coef
+        s = 1.4826 * float(np.median(np.abs(res[keep]))) + 1e-6
+        keep = np.abs(res) < 3.0 * s
+        if np.count_nonzero(keep) < 8:
+            return nan, nan, nan
+    res = d[keep] - a[keep] @ coef
+    try:
+        cov = np.linalg.inv(a[keep].T @ a[keep]) * float(np.mean(res**2))
+        sigma = float(np.sqrt(max(cov[0, 0], 0.0)))
+    except np.linalg.LinAlgError:
+        return nan, nan, nan
+    roll = float(coef[2]) if np.ptp(az[keep]) > 0.1 else nan
+    return float(coef[0]), roll, sigma

@@ -47,13 +47,15 @@ from .heading import (
     sky_rotation,
     weighted_median,
 )
-from .odometry import PoseIntegrator, ground_motion, shift_for_rotation
+from .odometry import PoseIntegrator, ground_jitter, ground_motion, shift_for_rotation
+from .vo_fpn import FixedPatternFilter
 
 DEFAULT_FPS = 15.0
 MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
 MAX_TURN_DEG_S = 45.0
 STANDSTILL_PX = 0.06  # median image flow below this = standing still
 STANDSTILL_M = 0.002
+STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
 
 
 class TrackerError(RollerPathError):
@@ -160,6 +162,11 @@ class Tracker:
         self._last_speed = 0.0
         self._bad_run = 0
         self._frames_without_fix = 0
+        self._moving_frames = 0
+        self._jitter_ms = 0.0
+        self._pitch_acc = 0.0
+        self._roll_acc = 0.0
+        self.fpn = FixedPatternFilter(w, h, max(0, gr - 8))
 
     # ------------------------------------------------------------------ presets
     @property
@@ -197,7 +204,10 @@ class Tracker:
                 self.features.reset()
             return self._result(index, time_s, grey, t_start, (0.0, 0.0, 0.0), 0.0, status, 0.0)
 
-        step = self.features.step(grey)
+        lk_img = self.fpn.apply(grey) if self._preset.fpn_filter else grey
+        if self._preset.fpn_filter and self._moving_frames >= 2:
+            self.fpn.update(grey)
+        step = self.features.step(lk_img)
         self._auto_adapt()
         green = step.age >= GREEN_AGE
         sky = green & (step.region == REGION_SKY)
@@ -208,8 +218,8 @@ class Tracker:
         if np.count_nonzero(gnd) < 8:
             gnd = step.region == REGION_GROUND
             warming = True
-        if np.count_nonzero(sky) < 4:
-            sky = step.region == REGION_SKY
+        if np.count_nonzero(sky) < 6:
+            sky = (step.region == REGION_SKY) & (step.age >= 3)
         geo = self.geometry
         pool_vals: list[np.ndarray] = []
         pool_w: list[np.ndarray] = []
@@ -217,7 +227,7 @@ class Tracker:
         # --- sky: rotation and jitter
         n_sky = int(np.count_nonzero(sky))
         rot_sky = None
-        if n_sky >= 4:
+        if n_sky >= 6:
             s0 = geo.undistort(step.prev_px[sky])
             s1 = geo.undistort(step.cur_px[sky])
             az0, el0 = geo.azimuth_elevation(s0)
@@ -226,16 +236,17 @@ class Tracker:
             if math.isfinite(rot_sky.dheading_rad):
                 pool_vals.append(rot_sky.per_feature_rad)
                 pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
-        self._update_jitter(rot_sky)
-
         # --- ground: rigid motion
         n_gnd = int(np.count_nonzero(gnd))
         motion = None
         g0 = g1 = scale = None
         flow_px = 0.0
+        u0 = u1 = None
         if n_gnd >= 3:
             u0 = geo.undistort(step.prev_px[gnd])
             u1 = geo.undistort(step.cur_px[gnd])
+        self._update_jitter(rot_sky, u0, u1)
+        if n_gnd >= 3:
             h0 = geo.jitter_homography(self._prev_pitch, self._prev_roll)
             h1 = geo.jitter_homography(self._pitch, self._roll)
             g0 = geo.to_ground(u0, h0)
@@ -348,6 +359,9 @@ class Tracker:
             confidence = min(1.0, confidence + 0.2)
         if status in ("ok", "standstill", "warming up"):
             self._bad_run = 0
+        # enough image motion at the ground rows to learn the sensor's fixed pattern
+        moved = math.hypot(*shift) > 0.25 * STANDSTILL_M_S_LEARN * dt
+        self._moving_frames = self._moving_frames + 1 if moved else 0
         motion_w = (
             self.pose.x - x_before,
             self.pose.y - y_before,
@@ -396,18 +410,37 @@ class Tracker:
             return "frozen"
         return "ok"
 
-    def _update_jitter(self, rot_sky) -> None:
+    def _update_jitter(self, rot_sky, u0, u1) -> None:
+        """Track the camera's pitch / roll jitter relative to the set-up.
+
+        Each frame gives the change since the last one (distant features: their common
+        elevation change; without a sky: the ground features' fit of `ground_jitter`). The sum
+        leaks back to zero because the mount's vibration is about its rest position (the set-up
+        the homography was made in), which also keeps measurement noise from building up.
+        Compensation is only switched on when the frame-to-frame changes are clearly larger than
+        the measurement's own noise: driving towards distant features also lifts them a little,
+        and on a steady camera that bias would be all the "correction" did."""
         self._prev_pitch, self._prev_roll = self._pitch, self._roll
-        if rot_sky is None or not math.isfinite(rot_sky.dpitch_rad):
-            self._pitch *= 0.9
-            self._roll *= 0.9
-            return
-        leak = 0.97
-        self._pitch = leak * (self._pitch - rot_sky.dpitch_rad)
-        if math.isfinite(rot_sky.droll_rad):
-            self._roll = leak * (self._roll - rot_sky.droll_rad)
-        else:
+        dpitch = droll = float("nan")
+        leak = 0.9
+        if rot_sky is not None and rot_sky.n >= 6 and math.isfinite(rot_sky.dpitch_rad):
+            dpitch, droll = rot_sky.dpitch_rad, rot_sky.droll_rad
+        elif u0 is not None and len(u0) >= 10:
+            az0, el0 = self.geometry.azimuth_elevation(u0)
+            az1, el1 = self.geometry.azimuth_elevation(u1)
+            dpitch, droll, _ = ground_jitter(az0, el0, az1, el1)
+        if not math.isfinite(dpitch):
+            self._pitch *= leak
             self._roll *= leak
+            return
+        self._jitter_ms = 0.97 * self._jitter_ms + 0.03 * dpitch * dpitch
+        self._pitch_acc = leak * (self._pitch_acc + dpitch)
+        self._roll_acc = (
+            leak * (self._roll_acc + droll) if math.isfinite(droll) else leak * self._roll_acc
+        )
+        active = math.sqrt(self._jitter_ms) > math.radians(self._preset.vibration_threshold_deg)
+        self._pitch = self._pitch_acc if active else 0.0
+        self._roll = self._roll_acc if active else 0.0
 
     def _auto_adapt(self) -> None:
         """`auto`: lower the Harris quality level while the ground gives too few corners."""

@@ -1,0 +1,47 @@
+"""Fixed-pattern noise of an uncooled infrared sensor, learnt while driving and removed.
+
+Microbolometer cameras add a pattern that is fixed to the sensor: per-pixel offsets and column
+stripes. It does not move with the scene, so Lucas-Kanade on weakly textured road (the hot mat
+is thermally smooth) is pulled towards zero motion: on the simulator it made distances 4-10 %
+short. While the roller moves, the road texture slides through the image and averages out in a
+running mean of each frame's high-pass (frame minus its blur), leaving the fixed pattern. The
+mean is clipped per frame (a mat edge that stays in place while driving straight must not be
+learnt as "pattern") and only the ground rows are corrected; the sky's distant features hardly
+move, so there the scene itself would be learnt.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+class FixedPatternFilter:
+    def __init__(self, width: int, height: int, first_row: int, clip: float = 4.0):
+        self.row0 = int(np.clip(first_row, 0, height))
+        self.shape = (height - self.row0, width)
+        self.clip = float(clip)
+        self.estimate = np.zeros(self.shape, np.float32)
+        self.frames = 0
+        self.min_alpha = 0.004
+
+    def apply(self, grey: np.ndarray) -> np.ndarray:
+        """The frame with the learnt pattern removed from the ground rows (uint8)."""
+        if self.frames < 30 or self.shape[0] <= 0:
+            return grey
+        out = grey.copy()
+        sub = out[self.row0 :].astype(np.float32)
+        sub -= self.estimate
+        out[self.row0 :] = np.clip(sub + 0.5, 0, 255).astype(np.uint8)
+        return out
+
+    def update(self, grey: np.ndarray) -> None:
+        """Learn from a frame in which the road moved (call only while driving)."""
+        if self.shape[0] <= 0:
+            return
+        sub = grey[self.row0 :].astype(np.float32)
+        hp = sub - cv2.GaussianBlur(sub, (0, 0), 2.0)
+        np.clip(hp, -self.clip, self.clip, out=hp)
+        self.frames += 1
+        alpha = max(1.0 / self.frames, self.min_alpha)
+        self.estimate += alpha * (hp - self.estimate)
