@@ -243,6 +243,7 @@ class TrackingForm(QWidget):
         self.video.rowsChanged.connect(self._rows_dragged)
         ll.addWidget(self.video, 1)
         ll.addWidget(self._build_readouts())
+        ll.addWidget(self._build_coverage())
         split.addWidget(left)
 
         middle = QWidget()
@@ -251,7 +252,6 @@ class TrackingForm(QWidget):
         self.map = MapView()
         self.map.set_units(self.units)
         ml.addWidget(self.map, 1)
-        ml.addWidget(self._build_coverage())
         split.addWidget(middle)
 
         split.addWidget(self._build_settings(realtime))
