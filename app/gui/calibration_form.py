@@ -167,8 +167,13 @@ def live_frames(
             wanted = search() if search else None
             if wanted is not None and t0 - last_search >= search_interval_s:
                 pattern, options = wanted
-                found = find_pattern(preprocess(grey, options), pattern)
-                points = None if found is None else found.points
+                # a quick look is enough for the live view: search big frames at 640 px
+                scale = min(1.0, 640.0 / max(grey.shape))
+                small = grey
+                if scale < 1.0:
+                    small = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+                found = find_pattern(preprocess(small, options), pattern)
+                points = None if found is None else (found.points + 0.5) / scale - 0.5
                 searched, last_search = True, time.monotonic()
             yield LiveFrame(index, grey, points, searched)
             index += 1

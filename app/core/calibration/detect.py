@@ -442,23 +442,36 @@ class PatternFound:
     ellipse_points: np.ndarray | None = None  # circle grids with ellipse=True: ellipse centres
 
 
+MAX_SEARCH_SIDE_PX = 1280  # larger views are searched at this size, measured at full size
+
+
 def find_circle_grid(
     grey: np.ndarray, pattern: PatternSpec, ellipse: bool, prefer_dark: bool = True
 ) -> PatternFound | None:
+    scale = min(1.0, MAX_SEARCH_SIDE_PX / float(max(grey.shape)))
+    work = grey
+    if scale < 1.0:
+        work = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     for dark in (prefer_dark, not prefer_dark):
-        blobs = find_blobs(grey, pattern, dark=dark)
-        idx = order_grid(blobs, grey.shape, pattern)
+        blobs = find_blobs(work, pattern, dark=dark)
+        idx = order_grid(blobs, work.shape, pattern)
         if idx is None:
             continue
         chosen = [blobs[i] for i in idx]
-        pts = np.array([b.centre for b in chosen], dtype=np.float64)
-        radii = np.array([b.axes[0] / 2.0 for b in chosen])
+        pts = (np.array([b.centre for b in chosen], dtype=np.float64) + 0.5) / scale - 0.5
+        radii = np.array([b.axes[0] / 2.0 for b in chosen]) / scale
+        img = grey if dark else 255 - grey
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        np.fill_diagonal(d, np.inf)
+        limits = 0.5 * d.min(axis=1) + radii * 0.3
+        if scale < 1.0:
+            # centroids measured again at full resolution
+            for i, (p, r, lim) in enumerate(zip(pts.copy(), radii, limits)):
+                c = weighted_centre(img, p, r, lim)
+                if c is not None:
+                    pts[i] = c
         refined = None
         if ellipse:
-            img = grey if dark else 255 - grey
-            d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-            np.fill_diagonal(d, np.inf)
-            limits = 0.5 * d.min(axis=1) + radii * 0.3
             refined = pts.copy()
             for i, (p, r, lim) in enumerate(zip(pts, radii, limits)):
                 c = ellipse_centre(img, p, r, lim)
