@@ -323,10 +323,12 @@ class PassMap:
         # right = forward rotated clockwise by 90 deg: (fy, -fx)
         ends_x = (ax + half * fay, ax - half * fay, bx + half * fby, bx - half * fby)
         ends_y = (ay - half * fax, ay + half * fax, by - half * fbx, by + half * fbx)
-        ix0 = math.ceil(min(ends_x) / c - 1e-9)
-        ix1 = math.floor(max(ends_x) / c + 1e-9)
-        iy0 = math.ceil(min(ends_y) / c - 1e-9)
-        iy1 = math.floor(max(ends_y) / c + 1e-9)
+        # one cell of margin: with a heading change the drum ends move on arcs that bulge a
+        # little outside the box of the four end points
+        ix0 = math.ceil(min(ends_x) / c) - 1
+        ix1 = math.floor(max(ends_x) / c) + 1
+        iy0 = math.ceil(min(ends_y) / c) - 1
+        iy1 = math.floor(max(ends_y) / c) + 1
         empty = (np.empty(0, np.int64), np.empty(0, np.int64))
         if ix1 < ix0 or iy1 < iy0:
             return empty

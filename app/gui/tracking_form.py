@@ -532,6 +532,7 @@ class TrackingForm(QWidget):
 
     def _source_kind_changed(self, index: int) -> None:
         kind = self.source_kind.itemData(index)
+        self._rows_from_user = None  # another camera: its own region rows
         self.source_stack.setCurrentIndex({"demo": 0, "camera": 1}.get(kind, 2))
         self.path_edit.setPlaceholderText(
             "a folder of images" if kind == "folder" else "a video file"
