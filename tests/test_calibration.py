@@ -41,8 +41,12 @@ def heated():
 @pytest.fixture(scope="module")
 def heated_results(heated):
     views = [View(n, img) for n, img in zip(heated.names, heated.images)]
-    plain = calibrate_views(views, CIRCLES, CalibrationOptions())
     corrected = calibrate_views(views, CIRCLES, CalibrationOptions(ellipse_correction=True))
+    # without the correction: the same detections' plain blob centroids
+    plain_dets = [
+        Detection(d.name, d.found, d.plain_points, d.plain_points) for d in corrected.detections
+    ]
+    plain = calibrate_detections(plain_dets, CIRCLES, CalibrationOptions(), (640, 480))
     return plain, corrected
 
 
