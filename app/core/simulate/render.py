@@ -471,11 +471,20 @@ class Renderer:
         def dist(b):
             return (np.array([(b.x0 + b.x1) / 2, (b.y0 + b.y1) / 2]) - [pose.x_m, pose.y_m]) @ fwd
 
-        for b in sorted(boxes, key=dist, reverse=True):
-            corners = np.array(
-                [[x, y, z] for x in (b.x0, b.x1) for y in (b.y0, b.y1) for z in (b.z0, b.z1)]
-            )
-            raw, depth = project_world(self.camera, pose, self.height_m, self.tilt_deg, corners)
+        order = sorted(boxes, key=dist, reverse=True)  # far first: near ones cover them
+        corners = np.array(
+            [
+                [x, y, z]
+                for b in order
+                for x in (b.x0, b.x1)
+                for y in (b.y0, b.y1)
+                for z in (b.z0, b.z1)
+            ]
+        )
+        raw_all, depth_all = project_world(self.camera, pose, self.height_m, self.tilt_deg, corners)
+        for k, b in enumerate(order):
+            raw = raw_all[8 * k : 8 * k + 8]
+            depth = depth_all[8 * k : 8 * k + 8]
             if np.any(depth < 0.5) or not np.all(np.isfinite(raw)) or not self._visible(raw):
                 continue
             hull = cv2.convexHull(np.round(raw * 16).astype(np.int32))
