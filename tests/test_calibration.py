@@ -333,3 +333,19 @@ def test_cli_json(tmp_path, heated, capsys):
     assert code == 2
     assert "at least 3" in capsys.readouterr().err
     assert not os.path.exists(tmp_path / "x.yaml")
+
+
+def test_preprocess_equalize_and_invert(heated):
+    img = (heated.images[0] // 3 + 60).astype(np.uint8)  # dim, low contrast
+    plain = preprocess(img, CalibrationOptions())
+    eq = preprocess(img, CalibrationOptions(equalize=True, equalize_level=4.0))
+    strong = preprocess(img, CalibrationOptions(equalize=True, equalize_level=12.0))
+    assert np.array_equal(plain, img)
+    assert np.ptp(eq) > np.ptp(img) and strong.std() > eq.std()
+    assert np.array_equal(preprocess(img, CalibrationOptions(invert=True)), 255 - img)
+    assert find_pattern(eq, CIRCLES) is not None
+    # colour and 16-bit inputs become grey uint8
+    colour = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    assert preprocess(colour, CalibrationOptions()).shape == img.shape
+    deep = preprocess(img.astype(np.uint16) * 200, CalibrationOptions())
+    assert deep.dtype == np.uint8 and np.ptp(deep) > 200

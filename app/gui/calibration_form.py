@@ -619,6 +619,11 @@ class CalibrationForm(QWidget):
                     det.name, True, camera.undistort_points(det.points).astype(np.float32)
                 )
             title = f"{v.name} — calibrated (undistorted)"
+        elif camera is not None and self.undistort.isChecked():
+            title = (
+                f"{v.name} — shown uncorrected: the calibration is for "
+                f"{camera.image_width}x{camera.image_height} px"
+            )
         else:
             title = v.name
         if det is not None and not det.found:
@@ -635,7 +640,11 @@ class CalibrationForm(QWidget):
 
     def _display_camera(self) -> CameraModel | None:
         if self.result is not None:
-            return self.result.to_camera_model()
+            # one model per result, so its undistortion maps are computed once
+            if getattr(self, "_camera_for", None) is not self.result:
+                self._camera_for = self.result
+                self._camera_cache = self.result.to_camera_model()
+            return self._camera_cache
         return self.loaded_camera
 
     def _refresh_display(self, *_args) -> None:
