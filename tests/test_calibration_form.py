@@ -183,3 +183,16 @@ def test_removing_views_below_three_clears_the_result(qtbot, form, image_files):
     assert form.calib_worker is None and form.result is None
     assert form.table.rowCount() == 0 and "Fewer than 3" in form.status.text()
     assert not form.save_button.isEnabled()
+
+
+def test_missing_camera_is_reported_not_crashed(qtbot, form, monkeypatch):
+    shown = []
+    monkeypatch.setattr(
+        calibration_form, "show_exception", lambda _p, title, exc: shown.append(str(exc))
+    )
+    form.camera_index.setValue(15)
+    form.start_button.setChecked(True)
+    qtbot.waitUntil(lambda: form.live_worker is None, timeout=15000)
+    assert any("Could not open camera 15" in m for m in shown)
+    assert not form.start_button.isChecked()
+    assert not form.grab_button.isEnabled()
