@@ -184,6 +184,13 @@ class Renderer:
         self._zeros = np.zeros((h, w), np.float32)
         self._mask = np.zeros((h, w), np.float32)
         self._agc = rng.uniform(0, 2 * np.pi, 3)
+        # AGC reference: the statistics of the nominal first view (set by the first frame
+        # rendered through set_agc_reference or sensor)
+        self._agc_ref: tuple[float, float] | None = None
+        # slight radial fall-off of the optics (a few per cent at the corners)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
+        self._vignette = (1.0 - 0.025 * r2).astype(np.float32)
         self._setup_bands()
 
     # ------------------------------------------------------------------ geometry
@@ -281,6 +288,14 @@ class Renderer:
         far_rows = np.nonzero(t[:, c] > 0.3 * world.site.cylinder_radius_m)[0]
         last = int(far_rows.max()) + 1 if far_rows.size else 0
         self.sky_rows = min(self.height, last + int(0.06 * self.height))
+
+    def set_agc_reference(self, pose: Pose) -> None:
+        """Fix the AGC's reference statistics from the view at `pose` (frame 0's)."""
+        img = self.render_radiance(pose)
+        if self.blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (3, 3), self.blur_sigma_px)
+        sub = (img * self._vignette)[::8, ::8]
+        self._agc_ref = (float(sub.mean()), float(sub.std()) + 1e-3)
 
     # ------------------------------------------------------------------ rendering
     def render_radiance(
@@ -492,19 +507,31 @@ class Renderer:
             self._blend_mask(img, b.value, self._bbox(raw, 2))
 
     def sensor(self, radiance: np.ndarray, t_s: float, rng: np.random.Generator) -> np.ndarray:
-        """Optics blur, automatic-gain drift, noise and quantisation -> grey uint8."""
+        """Optics (blur, vignetting), automatic gain, noise and quantisation -> grey uint8.
+
+        The automatic gain control responds partly to the scene (a hot paver coming into view,
+        more or less hot mat in the picture) and drifts slowly on its own, as a microbolometer
+        camera's AGC and shutter-less drift do.
+        """
         img = radiance
         if self.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (3, 3), self.blur_sigma_px)
+        img = img * self._vignette
+        sub = img[::8, ::8]
+        mean, std = float(sub.mean()), float(sub.std()) + 1e-3
+        if self._agc_ref is None:
+            self._agc_ref = (mean, std)
+        ref_mean, ref_std = self._agc_ref
         p = self._agc
-        gain = (
+        gain = (ref_std / std) ** 0.3 * (
             1.0
             + 0.05 * math.sin(2 * math.pi * t_s / 41.0 + p[0])
             + 0.02 * math.sin(2 * math.pi * t_s / 11.3 + p[1])
         )
+        centre = mean + 0.3 * (ref_mean - mean)
         offset = 5.0 * math.sin(2 * math.pi * t_s / 67.0 + p[2])
         cv2.randn(self._noise, 0.0, float(self.world.look.noise))
-        img = (img - 128.0) * gain + (128.0 + offset) + self._fpn + self._noise
+        img = (img - centre) * gain + (centre + offset) + self._fpn + self._noise
         return np.clip(img, 0, 255).astype(np.uint8)
 
     def render(

@@ -31,7 +31,7 @@ from .render import Box, Pose, Renderer, project_world
 from .trajectory import RollingPattern, rolling_trajectory
 
 # Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
-RENDERER_VERSION = 3
+RENDERER_VERSION = 4
 
 
 class SimulationError(RollerPathError):
@@ -240,6 +240,9 @@ class Scenario:
         self.renderer = Renderer(
             self.camera, self.world, self.height_m, self.tilt_deg, seed=self.seed
         )
+        # the camera's automatic gain settles on the first view (deterministic frames in any
+        # order: the reference does not depend on which frame is rendered first)
+        self.renderer.set_agc_reference(Pose(0.0, 0.0, 0.0))
         self._paver_y0 = spec.pass_length_m + 45.0
         self._paver_speed = 0.06  # m/s, a typical paving speed (3.6 m/min)
         self.setup = self._make_setup()
