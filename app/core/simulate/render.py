@@ -151,7 +151,10 @@ class _Band:
 
 
 class Renderer:
-    """Renders frames of one world through one camera."""
+    """Renders frames of one world through one camera.
+
+    Not thread-safe (it reuses its buffers): give each thread its own Scenario/Renderer.
+    """
 
     def __init__(
         self,
@@ -506,12 +509,13 @@ class Renderer:
             cv2.fillConvexPoly(self._mask, hull, 1.0, cv2.LINE_AA, shift=4)
             self._blend_mask(img, b.value, self._bbox(raw, 2))
 
-    def sensor(self, radiance: np.ndarray, t_s: float, rng: np.random.Generator) -> np.ndarray:
+    def sensor(self, radiance: np.ndarray, t_s: float) -> np.ndarray:
         """Optics (blur, vignetting), automatic gain, noise and quantisation -> grey uint8.
 
         The automatic gain control responds partly to the scene (a hot paver coming into view,
         more or less hot mat in the picture) and drifts slowly on its own, as a microbolometer
-        camera's AGC and shutter-less drift do.
+        camera's AGC and shutter-less drift do. The temporal noise comes from OpenCV's random
+        generator: seed it (cv2.setRNGSeed) for repeatable frames, as Scenario.render_frame does.
         """
         img = radiance
         if self.blur_sigma_px > 0:
@@ -538,8 +542,8 @@ class Renderer:
         self,
         pose: Pose,
         t_s: float,
-        rng: np.random.Generator,
         boxes: tuple[Box, ...] = (),
         mat_end_y: float = 1e9,
     ) -> np.ndarray:
-        return self.sensor(self.render_radiance(pose, t_s, boxes, mat_end_y), t_s, rng)
+        """One grey uint8 frame (seed OpenCV's generator first for a repeatable noise)."""
+        return self.sensor(self.render_radiance(pose, t_s, boxes, mat_end_y), t_s)

@@ -314,7 +314,7 @@ class Scenario:
         t = float(self.truth.time_s[i])
         cv2.setRNGSeed(int((self.seed * 1_000_003 + i * 7919 + 17) % (2**31 - 1)))
         return self.renderer.render(
-            self.pose(i), t, None, boxes=self.boxes(t), mat_end_y=self.mat_end_y(t)
+            self.pose(i), t, boxes=self.boxes(t), mat_end_y=self.mat_end_y(t)
         )
 
     def iter_frames(self) -> Iterator[np.ndarray]:
