@@ -65,6 +65,9 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
     assert texts.count("no pattern") == 1
     assert "RMS" in form.summary.text() and "px" in form.summary.text()
     assert "Use at least 10 views" in form.summary.text()
+    # circle grids get the ellipse correction by default, and the panel says what it did
+    assert form.ellipse.isChecked() and result.options.ellipse_correction
+    assert "Ellipse correction: RMS" in form.summary.text()
     assert form.coverage_label.pixmap() is not None and not form.coverage_label.pixmap().isNull()
     # the thumbnails got the detected pattern drawn: a found view is coloured, not grey
     icon = form.thumbs.item(0).icon().pixmap(64, 48).toImage()

@@ -488,6 +488,15 @@ class CalibrationForm(QWidget):
         self.cols_label.setText("Corners per row" if board else "Circles per row")
         self.rows_label.setText("Rows of corners" if board else "Rows of circles")
         self.spacing_label.setText("Square size" if board else "Circle spacing")
+        if kind == "acircles":
+            self.spacing.setToolTip(
+                "OpenCV's convention: circles of one row are 2 x this apart, and the rows are "
+                "offset by this distance"
+            )
+        else:
+            self.spacing.setToolTip("Distance between neighbouring corners / circle centres")
+        if not board and not self.ellipse.isEnabled():
+            self.ellipse.setChecked(True)  # the better choice for heated circle grids
         self.ellipse.setEnabled(not board)
 
     def _update_buttons(self) -> None:
