@@ -11,7 +11,7 @@ from PySide6.QtCore import Qt
 from app.core.calibration import PatternSpec
 from app.core.camera import load_camera
 from app.core.targets import TargetScene, render_views
-from app.gui import calibration_form
+from app.gui import calibration_form, calibration_results
 from app.gui.context import AppContext
 
 pg.setConfigOptions(imageAxisOrder="row-major")
@@ -60,27 +60,30 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
     assert result is not None
     assert result.views_used == 6 and result.skipped_views == ["empty.png"]
     # all seven views are listed; the skipped one says so
-    assert form.table.rowCount() == 7
-    texts = [form.table.item(r, 1).text() for r in range(7)]
+    assert form.results.table.rowCount() == 7
+    texts = [form.results.table.item(r, 1).text() for r in range(7)]
     assert texts.count("no pattern") == 1
-    assert "RMS" in form.summary.text() and "px" in form.summary.text()
-    assert "Use at least 10 views" in form.summary.text()
+    assert "RMS" in form.results.summary.text() and "px" in form.results.summary.text()
+    assert "Use at least 10 views" in form.results.summary.text()
     # circle grids get the ellipse correction by default, and the panel says what it did
     assert form.ellipse.isChecked() and result.options.ellipse_correction
-    assert "Ellipse correction: RMS" in form.summary.text()
-    assert form.coverage_label.pixmap() is not None and not form.coverage_label.pixmap().isNull()
+    assert "Ellipse correction: RMS" in form.results.summary.text()
+    assert (
+        form.results.coverage_label.pixmap() is not None
+        and not form.results.coverage_label.pixmap().isNull()
+    )
     # the thumbnails got the detected pattern drawn: a found view is coloured, not grey
     icon = form.thumbs.item(0).icon().pixmap(64, 48).toImage()
     colours = {icon.pixelColor(x, y).name() for x in range(0, 64, 4) for y in range(0, 48, 4)}
     assert any(c[1:3] != c[3:5] or c[3:5] != c[5:7] for c in colours)
 
     # one click on "Remove" drops the view and recalibrates
-    first = form.table.item(0, 0).text()
-    form._table_clicked(0, 2)
+    first = form.results.table.item(0, 0).text()
+    form.results.cell_clicked(0, 2)
     _wait_idle(qtbot, form)
     assert form.result.views_used == 5
     assert first not in form.result.view_names
-    assert form.table.rowCount() == 6
+    assert form.results.table.rowCount() == 6
     assert form.thumbs.count() == 6
 
     # display the undistorted view
@@ -94,9 +97,9 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
     assert np.allclose(cam.camera_matrix, form.result.camera_matrix)
 
     form.clear_views()
-    assert form.result is None and form.table.rowCount() == 0
+    assert form.result is None and form.results.table.rowCount() == 0
     assert form.load_from(out) is not None
-    assert "Loaded cam.yaml" in form.summary.text()
+    assert "Loaded cam.yaml" in form.results.summary.text()
     form.ground_button.click()
     assert form.opened == ["homography"]
 
@@ -129,7 +132,7 @@ def test_screenshot_state(qtbot, form):
     calibration_form.prepare_for_screenshot(form)
     assert form.result is not None
     assert form.result.views_used >= 10
-    assert form.table.rowCount() == form.result.views_total
+    assert form.results.table.rowCount() == form.result.views_total
 
 
 def test_bad_view_is_highlighted(qtbot, form):
@@ -147,10 +150,13 @@ def test_bad_view_is_highlighted(qtbot, form):
     )
     assert result.bad_views() == [synth.names[3]]
     form._show_result(result)
-    colours = [form.table.item(r, 0).background().color() for r in range(form.table.rowCount())]
-    assert colours[3] == calibration_form.BAD_ROW
-    assert all(c != calibration_form.BAD_ROW for i, c in enumerate(colours) if i != 3)
-    assert "fit much worse" in form.summary.text()
+    colours = [
+        form.results.table.item(r, 0).background().color()
+        for r in range(form.results.table.rowCount())
+    ]
+    assert colours[3] == calibration_results.BAD_ROW
+    assert all(c != calibration_results.BAD_ROW for i, c in enumerate(colours) if i != 3)
+    assert "fit much worse" in form.results.summary.text()
 
 
 def test_video_live_view_and_grab(qtbot, form, image_files, tmp_path):
@@ -182,9 +188,9 @@ def test_removing_views_below_three_clears_the_result(qtbot, form, image_files):
     form.add_image_files([image_files[0], image_files[1], image_files[3]])
     form.calibrate_now()
     assert form.result is not None and form.result.views_used == 3
-    form._table_clicked(0, 2)
+    form.results.cell_clicked(0, 2)
     assert form.calib_worker is None and form.result is None
-    assert form.table.rowCount() == 0 and "Fewer than 3" in form.status.text()
+    assert form.results.table.rowCount() == 0 and "Fewer than 3" in form.status.text()
     assert not form.save_button.isEnabled()
 
 

@@ -20,9 +20,8 @@ import cv2
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QSize, Qt
-from PySide6.QtGui import QColor, QIcon, QImage, QPixmap
+from PySide6.QtGui import QColor, QIcon
 from PySide6.QtWidgets import (
-    QAbstractItemView,
     QApplication,
     QCheckBox,
     QComboBox,
@@ -31,7 +30,6 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
-    QHeaderView,
     QLabel,
     QLineEdit,
     QListWidget,
@@ -41,8 +39,6 @@ from PySide6.QtWidgets import (
     QScrollArea,
     QSpinBox,
     QSplitter,
-    QTableWidget,
-    QTableWidgetItem,
     QVBoxLayout,
     QWidget,
 )
@@ -71,6 +67,7 @@ from ..core.calibration import (
 from ..core.camera import CameraModel, load_camera
 from ..core.errors import RollerPathError
 from ..core.paths import calibration_dir, install_root
+from .calibration_results import ResultsPanel, qpixmap
 from .context import AppContext
 from .errors import show_error, show_exception
 from .worker import GeneratorWorker
@@ -78,22 +75,6 @@ from .worker import GeneratorWorker
 log = logging.getLogger(__name__)
 
 THUMB_WIDTH = 132
-QUALITY_COLOURS = {"good": "#1e8c3a", "acceptable": "#b07800", "recalibrate": "#c0392b"}
-BAD_ROW = QColor(250, 205, 200)
-
-
-def _rgb(grey_or_bgr: np.ndarray) -> np.ndarray:
-    img = np.asarray(grey_or_bgr)
-    if img.ndim == 2:
-        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def _qpixmap(rgb: np.ndarray) -> QPixmap:
-    rgb = np.ascontiguousarray(rgb)
-    h, w = rgb.shape[:2]
-    qimg = QImage(rgb.data, w, h, 3 * w, QImage.Format.Format_RGB888)
-    return QPixmap.fromImage(qimg.copy())
 
 
 def draw_detection(
@@ -412,43 +393,10 @@ class CalibrationForm(QWidget):
         split.addWidget(centre)
 
         # ---- right: results
-        right = QWidget()
-        rl = QVBoxLayout(right)
-        rl.setContentsMargins(4, 0, 0, 0)
-        self.summary = QLabel("No calibration yet.")
-        self.summary.setObjectName("summary")
-        self.summary.setWordWrap(True)
-        self.summary.setTextFormat(Qt.TextFormat.RichText)
-        self.summary.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
-        self.summary.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
-        rl.addWidget(self.summary)
-        vsplit = QSplitter(Qt.Orientation.Vertical)
-        self.table = QTableWidget(0, 3)
-        self.table.setObjectName("per_view_table")
-        self.table.setHorizontalHeaderLabels(["View", "RMS (px)", ""])
-        self.table.verticalHeader().setVisible(False)
-        self.table.verticalHeader().setDefaultSectionSize(24)
-        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
-        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
-        header = self.table.horizontalHeader()
-        header.setSectionResizeMode(0, QHeaderView.ResizeMode.Stretch)
-        header.setSectionResizeMode(1, QHeaderView.ResizeMode.ResizeToContents)
-        header.setSectionResizeMode(2, QHeaderView.ResizeMode.ResizeToContents)
-        self.table.cellClicked.connect(self._table_clicked)
-        vsplit.addWidget(self.table)
-        cov = QGroupBox("Coverage of the image")
-        cvl = QVBoxLayout(cov)
-        cvl.setContentsMargins(4, 4, 4, 4)
-        self.coverage_label = QLabel("The coverage map appears after a calibration.")
-        self.coverage_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.coverage_label.setMinimumSize(240, 150)
-        self.coverage_text = QLabel("")
-        self.coverage_text.setWordWrap(True)
-        cvl.addWidget(self.coverage_label, 1)
-        cvl.addWidget(self.coverage_text)
-        vsplit.addWidget(cov)
-        vsplit.setSizes([330, 300])
-        rl.addWidget(vsplit, 1)
+        self.results = ResultsPanel()
+        self.results.remove_requested.connect(self.remove_view)
+        self.results.view_requested.connect(self._select_view_by_name)
+        right = self.results
         split.addWidget(right)
         split.setStretchFactor(0, 0)
         split.setStretchFactor(1, 3)
@@ -594,7 +542,7 @@ class CalibrationForm(QWidget):
             pts = None if det.points is None else det.points * scale
             sdet = Detection(det.name, det.found, pts)
         bgr = draw_detection(small, self._detect_pattern or self.pattern(), sdet)
-        return QIcon(_qpixmap(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)))
+        return QIcon(qpixmap(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)))
 
     def _refresh_thumb(self, index: int) -> None:
         if 0 <= index < len(self.views):
@@ -905,124 +853,18 @@ class CalibrationForm(QWidget):
         self._update_buttons()
         worker.start()
 
-    def _table_clicked(self, row: int, column: int) -> None:
-        item = self.table.item(row, 0)
-        if item is None:
-            return
-        name = item.text()
-        if column == 2:
-            self.remove_view(name)
-            return
+    def _select_view_by_name(self, name: str) -> None:
         index = next((i for i, v in enumerate(self.views) if v.name == name), -1)
         if index >= 0:
             self.thumbs.setCurrentRow(index)
 
     # ================================================================= results
     def _show_result(self, result: CalibrationResult | None) -> None:
-        self.table.setRowCount(0)
-        if result is None:
-            self.summary.setText("No calibration yet.")
-            self.coverage_label.clear()
-            self.coverage_label.setText("The coverage map appears after a calibration.")
-            self.coverage_text.setText("")
-            self._update_buttons()
-            return
-        colour = QUALITY_COLOURS[result.quality]
-        verdict = {"good": "Good", "acceptable": "Acceptable", "recalibrate": "Recalibrate"}[
-            result.quality
-        ]
-        s = result.std_intrinsics
-        d = result.distortion_coefficients.ravel()
-        lines = [
-            f"<span style='font-size:15pt; font-weight:600; color:{colour}'>RMS {result.rms_px:.3f} px — {verdict}</span>",
-        ]
-        if result.rms_before_correction_px is not None:
-            lines.append(
-                f"Ellipse correction: RMS {result.rms_before_correction_px:.3f} px before, "
-                f"{result.rms_px:.3f} px after ({len(result.refine_rms_history_px) - 1} refinement rounds)"
-            )
-        lines += [
-            f"Views used: <b>{result.views_used}</b> of {result.views_total}"
-            + (
-                f" ({len(result.skipped_views)} without the pattern skipped)"
-                if result.skipped_views
-                else ""
-            ),
-            f"Image: {result.image_width} x {result.image_height} px; {result.pattern.describe()}",
-            "<table cellspacing='0' cellpadding='1'>"
-            f"<tr><td>fx</td><td align='right'>{result.fx:.2f} px</td><td>± {s.get('fx', 0):.2f} px</td></tr>"
-            f"<tr><td>fy</td><td align='right'>{result.fy:.2f} px</td><td>± {s.get('fy', 0):.2f} px</td></tr>"
-            f"<tr><td>cx</td><td align='right'>{result.cx:.2f} px</td><td>± {s.get('cx', 0):.2f} px</td></tr>"
-            f"<tr><td>cy</td><td align='right'>{result.cy:.2f} px</td><td>± {s.get('cy', 0):.2f} px</td></tr>"
-            "</table>",
-            "Distortion k1 k2 p1 p2 k3: " + ", ".join(f"{v:.4f}" for v in d[:5]),
-            "Field of view: {:.1f}° x {:.1f}°".format(*result.to_camera_model().fov_deg()),
-        ]
-        advice = "".join(f"<li>{a}</li>" for a in result.advice())
-        lines.append(f"<ul style='margin-left:-20px'>{advice}</ul>")
-        self.summary.setText("<br>".join(lines))
-        bad = set(result.bad_views())
-        limit = result.bad_view_threshold_px()
-        names = list(result.view_names) + result.skipped_views
-        self.table.setRowCount(len(names))
-        for row, name in enumerate(names):
-            name_item = QTableWidgetItem(name)
-            if name in result.view_names:
-                err = float(result.per_view_rms_px[result.view_names.index(name)])
-                err_item = QTableWidgetItem(f"{err:.3f}")
-                err_item.setTextAlignment(
-                    Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter
-                )
-                tip = f"{name}: RMS {err:.3f} px" + (
-                    f" (above {limit:.2f} px: a bad view)" if name in bad else ""
-                )
-            else:
-                err_item = QTableWidgetItem("no pattern")
-                tip = f"{name}: the pattern was not found; the view was skipped"
-            remove = QTableWidgetItem("✕ Remove")
-            remove.setForeground(QColor("#c0392b"))
-            remove.setToolTip(f"Remove {name} and recalibrate")
-            for it in (name_item, err_item, remove):
-                it.setToolTip(tip if it is not remove else remove.toolTip())
-                if name in bad or name not in result.view_names:
-                    it.setBackground(BAD_ROW)
-            self.table.setItem(row, 0, name_item)
-            self.table.setItem(row, 1, err_item)
-            self.table.setItem(row, 2, remove)
-        self._show_coverage(result)
+        base = None
+        if result is not None and self.views:
+            base = preprocess(self.views[0].image, result.options)
+        self.results.show_result(result, base)
         self._update_buttons()
-
-    def _show_coverage(self, result: CalibrationResult) -> None:
-        heat = result.coverage_map
-        if heat is None:
-            return
-        top = max(float(heat.max()), 1.0)
-        norm = (heat / top * 255).astype(np.uint8)
-        colour = cv2.applyColorMap(norm, cv2.COLORMAP_INFERNO)
-        colour[heat == 0] = (60, 60, 60)
-        w, h = result.image_width, result.image_height
-        colour = cv2.resize(colour, (w, h), interpolation=cv2.INTER_NEAREST)
-        if self.views:
-            base = cv2.cvtColor(preprocess(self.views[0].image, result.options), cv2.COLOR_GRAY2BGR)
-            if base.shape[:2] == colour.shape[:2]:
-                colour = cv2.addWeighted(colour, 0.8, base, 0.2, 0)
-        for pts in result.image_points:
-            for x, y in np.asarray(pts).reshape(-1, 2)[:: max(1, result.pattern.point_count // 40)]:
-                cv2.circle(colour, (int(x), int(y)), max(1, w // 320), (255, 255, 255), -1)
-        pix = _qpixmap(cv2.cvtColor(colour, cv2.COLOR_BGR2RGB))
-        self.coverage_label.setPixmap(
-            pix.scaled(
-                self.coverage_label.width(),
-                self.coverage_label.height(),
-                Qt.AspectRatioMode.KeepAspectRatio,
-                Qt.TransformationMode.SmoothTransformation,
-            )
-        )
-        self.coverage_text.setText(
-            f"The pattern covered {result.coverage_pct:.0f} % of the image. Colour: how many views "
-            f"covered each part (dark grey none, bright yellow {int(top)}). Fill the corners and "
-            "edges, where lens distortion is largest."
-        )
 
     # ================================================================= files
     def _default_file_name(self) -> str:
@@ -1078,36 +920,8 @@ class CalibrationForm(QWidget):
             return None
         self.loaded_camera = cam
         self.result = None
-        self.table.setRowCount(0)
         self.camera_name.setText(cam.camera_name)
-        err = cam.avg_reprojection_error
-        extra = cam.extra
-        d = cam.distortion_coefficients.ravel()
-        per_view = (
-            np.ravel(extra.get("per_view_errors"))
-            if extra.get("per_view_errors") is not None
-            else []
-        )
-        fov = cam.fov_deg()
-        lines = [
-            f"<span style='font-size:14pt; font-weight:600'>Loaded {Path(path).name}</span>",
-            f"Camera: {cam.camera_name or '(no name)'}; {cam.image_width} x {cam.image_height} px",
-            f"RMS error: {err:.3f} px"
-            if np.isfinite(err)
-            else "RMS error: not recorded (nominal model)",
-            f"fx {cam.fx:.2f} px, fy {cam.fy:.2f} px, cx {cam.cx:.2f} px, cy {cam.cy:.2f} px",
-            "Distortion: " + ", ".join(f"{v:.4f}" for v in d),
-            f"Field of view: {fov[0]:.1f}° x {fov[1]:.1f}°",
-        ]
-        if extra.get("pattern"):
-            lines.append(f"Pattern: {extra['pattern']}")
-        if extra.get("calibration_date"):
-            lines.append(f"Calibrated: {extra['calibration_date']}")
-        if len(per_view):
-            lines.append(
-                f"{len(per_view)} views, per-view RMS {min(per_view):.3f}–{max(per_view):.3f} px"
-            )
-        self.summary.setText("<br>".join(lines))
+        self.results.show_loaded(cam, Path(path))
         self.status.setText(
             f"Loaded {path}. Display Calibrated Image shows views corrected with it."
         )
@@ -1170,5 +984,4 @@ def prepare_for_screenshot(widget: CalibrationForm) -> None:
         QApplication.processEvents()
         time.sleep(0.02)
     # the coverage pixmap is scaled to the label, which has its size only now
-    if widget.result is not None:
-        widget._show_coverage(widget.result)
+    widget.results.refresh_coverage()
