@@ -89,9 +89,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--backend",
-        default="auto",
+        default=None,
         choices=("auto", "any", "dshow", "msmf", "v4l2"),
-        help="camera capture backend",
+        help="camera capture backend (default: the one in the settings)",
     )
     parser.add_argument(
         "--out",
@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
         options,
         max_views=args.max_views,
         every=args.every,
-        backend=args.backend,
+        backend=args.backend or _settings_backend(),
         progress=None if args.json else _say,
     )
     _say(f"{len(views)} view(s); searching for the {pattern.describe()}")
@@ -181,6 +181,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(result, path)
     return 0
+
+
+def _settings_backend() -> str:
+    from ..core.settings import load_settings_or_defaults
+
+    settings, _warning = load_settings_or_defaults()
+    return settings.camera_backend
 
 
 def _print_summary(result, path: Path) -> None:
