@@ -32,7 +32,8 @@ from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see th
 
 FT_PER_M = 3.280839895
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
-MAX_DISPLAY_CELLS = 600_000  # beyond this the picture is reduced (keeps a redraw ~ms)
+MAX_DISPLAY_CELLS = 600_000
+FOLLOW_SLACK = 0.4  # follow mode re-centres when the roller is this far (of half the view) out  # beyond this the picture is reduced (keeps a redraw ~ms)
 
 
 def legend_entries(
@@ -74,7 +75,13 @@ class MapView(QWidget):
         self.plot = pg.PlotWidget(background="w")
         self.plot.setObjectName("pass_map_plot")
         self.plot.setAspectLocked(True, ratio=1.0)
-        self.plot.showGrid(x=True, y=True, alpha=0.25)
+        # no showGrid: its lines belong to the axes, which then repaint (text and all) on every
+        # change inside the plot; a GridItem draws the same lines for a fraction of the cost
+        grid_lines = pg.GridItem(textPen=None)
+        grid_lines.setPen(pg.mkPen((0, 0, 0, 60)))
+        grid_lines.setTickSpacing(x=[5.0, 1.0], y=[5.0, 1.0])  # metres
+        grid_lines.setZValue(-5)
+        self.plot.addItem(grid_lines)
         self.plot.setMenuEnabled(False)
         self.plot.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         for name in ("left", "bottom"):
@@ -102,7 +109,7 @@ class MapView(QWidget):
         self.follow = QCheckBox("Follow roller")
         self.follow.setObjectName("follow")
         self.follow.setChecked(True)
-        self.follow.toggled.connect(lambda on: on and self._recentre())
+        self.follow.toggled.connect(lambda on: on and self._recentre(force=True))
         controls.addWidget(self.follow)
         controls.addStretch(1)
         for text, tip, slot, name in (
@@ -229,14 +236,20 @@ class MapView(QWidget):
             self._recentre()
 
     # ------------------------------------------------------------------ view
-    def _recentre(self) -> None:
+    def _recentre(self, force: bool = False) -> None:
+        """Centre the view on the roller once it leaves the middle of the view.
+
+        Not on every frame: each move of the view makes the axes regenerate their ticks, the
+        most expensive part of painting the map.
+        """
         if self._pose is None:
             return
         vb = self.plot.getViewBox()
         (x0, x1), (y0, y1) = vb.viewRange()
         cx, cy = self._pose[0], self._pose[1]
         hx, hy = (x1 - x0) / 2, (y1 - y0) / 2
-        if abs(cx - (x0 + hx)) > 0.02 * hx or abs(cy - (y0 + hy)) > 0.02 * hy:
+        limit = 0.02 if force else FOLLOW_SLACK
+        if abs(cx - (x0 + hx)) > limit * hx or abs(cy - (y0 + hy)) > limit * hy:
             vb.setRange(
                 xRange=(cx - hx, cx + hx), yRange=(cy - hy, cy + hy), padding=0, update=False
             )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -65,6 +66,30 @@ from .worker import GeneratorWorker
 log = logging.getLogger(__name__)
 
 FT2_PER_M2 = FT_PER_M**2
+GIL_SWITCH_S = 0.001
+MAP_INTERVAL_S = 1 / 15
+
+
+class PoseTrack:
+    """x, y, heading per frame, in a growing numpy buffer (no list-to-array per redraw)."""
+
+    def __init__(self) -> None:
+        self._buf = np.zeros((1024, 3))
+        self._n = 0
+
+    def append(self, x_m: float, y_m: float, heading_deg: float) -> None:
+        if self._n == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        self._buf[self._n] = (x_m, y_m, heading_deg)
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def array(self) -> np.ndarray:
+        return self._buf[: self._n]
+
+
 PARAMS = (  # field, label, kind, min, max, step/decimals, unit
     ("block_size", "Harris block size", int, 2, 31, 1, "px"),
     ("quality_level", "Quality level", float, 0.0001, 0.5, 4, ""),
@@ -133,6 +158,7 @@ class TrackingForm(QWidget):
         self.setWindowTitle("Start Tracking — RollerPath")
 
         self.worker: GeneratorWorker | None = None
+        self._switch_interval = sys.getswitchinterval()
         self.control: RunControl | None = None
         self.job: Any = None
         self.state = "idle"
@@ -573,7 +599,7 @@ class TrackingForm(QWidget):
 
     def _reset_run_data(self) -> None:
         self.zone = 1
-        self.trajectories: dict[int, list[tuple[float, float, float]]] = {1: []}
+        self.trajectories: dict[int, PoseTrack] = {1: PoseTrack()}
         self.last_result: Any = None
         self.last_frame_result: Any = None
         self.last_stats: PassMapStats | None = None
@@ -585,6 +611,9 @@ class TrackingForm(QWidget):
         self.events: list[tuple[str, str]] = []
         self.paused = False
         self._path_reset = False
+        self._force_next = True
+        self._map_drawn_at = 0.0
+        self._shown_frame: Any = None
 
     def start(self) -> None:
         if self.running:
@@ -622,6 +651,11 @@ class TrackingForm(QWidget):
         self.worker.errored.connect(self._on_error)
         self.worker.done.connect(self._on_done)
         self._set_state("preparing", "Preparing…")
+        # The engine thread runs Python code flat out; with the default 5 ms GIL switch
+        # interval every slot of the GUI thread may wait that long for the GIL, and the view
+        # stutters. 1 ms keeps the GUI responsive at a small cost in throughput.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, GIL_SWITCH_S))
         self.worker.start()
         self._timer.start()
         self._update_buttons()
@@ -698,13 +732,13 @@ class TrackingForm(QWidget):
     def _take(self, u: Any) -> None:
         if u.zone != self.zone:
             self.zone = u.zone
-            self.trajectories.setdefault(u.zone, [])
+            self.trajectories.setdefault(u.zone, PoseTrack())
             self.last_grid = None
             self._grid_dirty = True
             self._path_reset = True
         r = u.result
         if r is not None:
-            self.trajectories[u.zone].append((float(r.x_m), float(r.y_m), float(r.heading_deg)))
+            self.trajectories[u.zone].append(r.x_m, r.y_m, r.heading_deg)
             self.last_result = r
             if getattr(r, "frame", None) is not None:
                 self.last_frame_result = r
@@ -772,6 +806,7 @@ class TrackingForm(QWidget):
         worker = self.worker
         if worker is None:
             return
+        sys.setswitchinterval(self._switch_interval)
         self.worker = None
         self.job = None
         self._redraw(force=True)
@@ -796,6 +831,7 @@ class TrackingForm(QWidget):
         if not (self._dirty or force):
             return
         self._dirty = False
+        self._force_next = self._force_next or force
         t0 = time.perf_counter()
         try:
             self._draw()
@@ -805,17 +841,26 @@ class TrackingForm(QWidget):
     def _draw(self) -> None:
         r = self.last_result
         fr = self.last_frame_result
-        if fr is not None:
+        if fr is not None and fr is not self._shown_frame:
+            self._shown_frame = fr
             self.video.set_frame(fr.frame)
             self.video.set_features(fr.points, fr.maturity)
             self.video.set_edges(fr.edge_lines)
             self.video.set_rows(fr.sky_row, fr.ground_row)
+        # The map and the numbers change slowly: ~15 redraws a second are plenty, and each
+        # repaint of the map (axes, grid) costs several ms of the GUI thread.
+        now = time.monotonic()
+        if not (self._force_next or self._grid_dirty or now - self._map_drawn_at >= MAP_INTERVAL_S):
+            self._dirty = True  # come back for the map on a later tick
+            return
+        self._force_next = False
+        self._map_drawn_at = now
         if self._path_reset:
             self._path_reset = False
             self.map.clear()
-        traj = self.trajectories.get(self.zone) or []
-        if traj:
-            arr = np.asarray(traj)
+        track = self.trajectories.get(self.zone)
+        if track is not None and len(track):
+            arr = track.array()
             self.map.set_path(arr[:, 0], arr[:, 1])
         if r is not None:
             self.map.set_pose(r.x_m, r.y_m, r.heading_deg)
@@ -906,8 +951,8 @@ class TrackingForm(QWidget):
     # ------------------------------------------------------------------ results for callers
     def trajectory(self, zone: int | None = None) -> np.ndarray:
         """(N, 3) x_m, y_m, heading_deg of the frames received for a zone (default: current)."""
-        rows = self.trajectories.get(self.zone if zone is None else zone, [])
-        return np.asarray(rows, dtype=float).reshape(-1, 3)
+        track = self.trajectories.get(self.zone if zone is None else zone)
+        return track.array().copy() if track is not None else np.zeros((0, 3))
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
         self.shutdown()

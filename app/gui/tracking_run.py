@@ -23,6 +23,7 @@ from ..core.passmap import PassMapConfig
 from .job_setup import JobSetup, SourceChoice, limit_frames, make_recorder, resolve_setup
 
 BATCH_INTERVAL_S = 1 / 60
+GUI_BREATH_S = 0.003
 
 
 # ---------------------------------------------------------------------- messages from the worker
@@ -220,6 +221,10 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
                 yield UpdateBatch(_strip_images(batch))
                 batch = []
                 last = now
+                if not request.realtime:
+                    # a replay as fast as the tracker goes would hold the GIL nearly all the
+                    # time and starve the GUI thread: leave it a moment per batch (~60/s)
+                    time.sleep(GUI_BREATH_S)
         if batch:
             yield UpdateBatch(_strip_images(batch))
     finally:
