@@ -137,18 +137,20 @@ def test_screenshot_state(qtbot, form):
 
 def test_bad_view_is_highlighted(qtbot, form):
     from app.core.calibration import CalibrationOptions, Detection, calibrate_detections
+    from app.core.targets import random_poses
 
-    synth = render_views(PatternSpec("circles", 7, 6, 30.0), 8, TargetScene(seed=6), seed=6)
+    pattern, scene = PatternSpec("circles", 7, 6, 30.0), TargetScene(seed=6)
     rng = np.random.default_rng(0)
-    dets = [
-        Detection(n, True, (p + rng.normal(0, 0.05, p.shape)).astype(np.float32))
-        for n, p in zip(synth.names, synth.true_points)
-    ]
-    dets[3].points = (dets[3].points + rng.normal(0, 1.5, dets[3].points.shape)).astype(np.float32)
-    result = calibrate_detections(
-        dets, PatternSpec("circles", 7, 6, 30.0), CalibrationOptions(), (640, 480)
-    )
-    assert result.bad_views() == [synth.names[3]]
+    names, dets = [], []
+    for i, (rvec, tvec) in enumerate(random_poses(pattern, scene, 8, seed=6)):
+        pts, _ = cv2.projectPoints(
+            pattern.object_points(), rvec, tvec, scene.camera_matrix, scene.distortion_coefficients
+        )
+        noisy = pts.reshape(-1, 2) + rng.normal(0, 1.5 if i == 3 else 0.05, (42, 2))
+        names.append(f"view_{i}.png")
+        dets.append(Detection(names[-1], True, noisy.astype(np.float32)))
+    result = calibrate_detections(dets, pattern, CalibrationOptions(), (640, 480))
+    assert result.bad_views() == [names[3]]
     form._show_result(result)
     colours = [
         form.results.table.item(r, 0).background().color()
@@ -161,11 +163,11 @@ def test_bad_view_is_highlighted(qtbot, form):
 
 def test_video_live_view_and_grab(qtbot, form, image_files, tmp_path):
     path = tmp_path / "board.avi"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480), False)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480), False)
     if not writer.isOpened():
         pytest.skip("no MJPG writer in this OpenCV build")
     for p in image_files[:3]:
-        for _ in range(5):
+        for _ in range(3):
             writer.write(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE))
     writer.release()
     form.set_pattern("circles", 7, 6, 30.0)

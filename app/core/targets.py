@@ -13,6 +13,7 @@ into the distorted raw image (each raw pixel looks up its undistorted position) 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -136,15 +137,32 @@ def _board_texture(
 
 def _raw_to_ideal_map(scene: TargetScene, scale: int) -> tuple[np.ndarray, np.ndarray]:
     """For each raw pixel at `scale` times the resolution, its ideal pinhole position."""
-    w, h = scene.image_width * scale, scene.image_height * scale
-    k = scene.camera_matrix.copy()
+    key = (scene.image_width, scene.image_height, scene.fx, scene.fy, scene.cx, scene.cy)
+    return _ideal_map(*key, tuple(scene.distortion), scale)
+
+
+@functools.lru_cache(maxsize=4)
+def _ideal_map(
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    distortion: tuple[float, ...],
+    scale: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    # cached: one camera renders many views (the arrays are only read)
+    w, h = width * scale, height * scale
+    k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
     k[:2, :] *= scale
     k[0, 2] += (scale - 1) / 2.0  # pixel centres: (u + 0.5) * s - 0.5
     k[1, 2] += (scale - 1) / 2.0
     grid = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)), -1)
     pts = grid.reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9)
-    ideal = cv2.undistortPoints(pts, k, scene.distortion_coefficients, None, None, k, crit)
+    dist = np.asarray(distortion, dtype=np.float64).reshape(1, -1)
+    ideal = cv2.undistortPoints(pts, k, dist, None, None, k, crit)
     ideal = ideal.reshape(h, w, 2).astype(np.float32)
     return ideal[..., 0], ideal[..., 1]
 

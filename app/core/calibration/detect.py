@@ -483,10 +483,13 @@ def find_circle_grid(
 
 
 def find_pattern(
-    grey: np.ndarray, pattern: PatternSpec, ellipse: bool = False
+    grey: np.ndarray, pattern: PatternSpec, ellipse: bool = False, prefer_dark: bool = True
 ) -> PatternFound | None:
-    """The pattern's points in a preprocessed grey view, or None when it is not there."""
+    """The pattern's points in a preprocessed grey view, or None when it is not there.
+
+    `prefer_dark`: circle grids, which polarity to try first (the other one follows).
+    """
     if pattern.kind == "chessboard":
         pts = find_chessboard(grey, pattern)
         return None if pts is None else PatternFound(pts)
-    return find_circle_grid(grey, pattern, ellipse)
+    return find_circle_grid(grey, pattern, ellipse, prefer_dark)

@@ -269,10 +269,12 @@ def check_same_size(views: Sequence[View]) -> tuple[int, int]:
     return w0, h0
 
 
-def detect_view(view: View, pattern: PatternSpec, options: CalibrationOptions) -> Detection:
+def detect_view(
+    view: View, pattern: PatternSpec, options: CalibrationOptions, prefer_dark: bool = True
+) -> Detection:
     grey = preprocess(view.image, options)
     correct = pattern.is_circles and options.ellipse_correction
-    found: PatternFound | None = find_pattern(grey, pattern, ellipse=correct)
+    found: PatternFound | None = find_pattern(grey, pattern, correct, prefer_dark)
     if found is None:
         return Detection(
             view.name, False, message=f"no {pattern.describe()} found; the view is skipped"
@@ -481,8 +483,12 @@ def detect_views(
 ) -> Iterator[CalibrationProgress]:
     """Search every view for the pattern; yields one progress message per view."""
     check_same_size(views)
+    dark = True
     for i, view in enumerate(views):
-        det = detect_view(view, pattern, options)
+        # the dots' polarity rarely changes within a set: try last view's first
+        det = detect_view(view, pattern, options, prefer_dark=dark)
+        if det.found:
+            dark = det.dark
         msg = f"{view.name}: {'pattern found' if det.found else det.message}"
         yield CalibrationProgress("detect", i + 1, len(views), msg, det, i)
 
