@@ -77,11 +77,10 @@ class MapView(QWidget):
         self.plot.setAspectLocked(True, ratio=1.0)
         # no showGrid: its lines belong to the axes, which then repaint (text and all) on every
         # change inside the plot; a GridItem draws the same lines for a fraction of the cost
-        grid_lines = pg.GridItem(textPen=None)
-        grid_lines.setPen(pg.mkPen((0, 0, 0, 60)))
-        grid_lines.setTickSpacing(x=[5.0, 1.0], y=[5.0, 1.0])  # metres
-        grid_lines.setZValue(-5)
-        self.plot.addItem(grid_lines)
+        self.grid_lines = pg.GridItem(textPen=None)
+        self.grid_lines.setPen(pg.mkPen((0, 0, 0, 60)))
+        self.grid_lines.setZValue(-5)
+        self.plot.addItem(self.grid_lines)
         self.plot.setMenuEnabled(False)
         self.plot.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         for name in ("left", "bottom"):
@@ -141,6 +140,8 @@ class MapView(QWidget):
         scale, unit = (FT_PER_M, "ft") if units == "imperial" else (1.0, "m")
         self.plot.getAxis("bottom").setScale(scale)
         self.plot.getAxis("left").setScale(scale)
+        major, minor = (25 / FT_PER_M, 5 / FT_PER_M) if units == "imperial" else (5.0, 1.0)
+        self.grid_lines.setTickSpacing(x=[major, minor], y=[major, minor])  # in metres
         self.plot.setLabel("bottom", f"x, across ({unit})")
         self.plot.setLabel("left", f"y, forward ({unit})")
 
