@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import datetime as _dt
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -426,7 +426,9 @@ def calibration_steps(
         by_name = {v.name: v for v in views}
         greys = {}
         for d in used:
-            img = preprocess(by_name[d.name].image, options)
+            # measure on the camera's own intensities: equalization (CLAHE) helps finding
+            # the dots but its tile-wise contrast changes would pull the centroids
+            img = preprocess(by_name[d.name].image, replace(options, equalize=False))
             greys[d.name] = img if d.dark else 255 - img
         for round_no in range(1, max(0, options.max_refine_iterations) + 1):
             if should_stop and should_stop():
