@@ -116,3 +116,16 @@ def test_settings_dialog_saves_and_validates(qtbot, private_home):
     saved = load_settings(settings_file())
     assert (saved.units, saved.required_passes, saved.camera_backend) == ("imperial", 6, "dshow")
     assert ctx.settings == saved
+
+
+def test_qt_binding_keeps_none_alive(qapp):
+    """PySide6 6.12.0 dropped a reference to None on every void call (fatal on Python 3.11)."""
+    import sys
+
+    from PySide6.QtWidgets import QLabel
+
+    label = QLabel()
+    before = sys.getrefcount(None)
+    for _ in range(5000):
+        label.setText("x")
+    assert sys.getrefcount(None) - before > -100

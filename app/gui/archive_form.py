@@ -53,7 +53,6 @@ from ..core.archive import Archive, JobInfo
 from ..core.errors import RollerPathError
 from ..core.passmap import PassMap, pass_colour
 from ..core.report import FORMAT_SUFFIX, Georef, JobData, export_job, load_job_data
-from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11)
 from .context import AppContext
 from .errors import show_error, show_exception
 from .map_view import MapView

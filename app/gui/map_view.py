@@ -28,7 +28,6 @@ from PySide6.QtWidgets import (
 )
 
 from ..core.passmap import PassGrid, colour_table, pass_colour
-from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
 
 FT_PER_M = 3.280839895
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading

@@ -54,7 +54,6 @@ from PySide6.QtWidgets import (
 from ..core.errors import RollerPathError
 from ..core.features import PRESETS
 from ..core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
-from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
 from .context import AppContext
 from .errors import show_exception
 from .job_setup import JobSetup, SourceChoice

@@ -14,7 +14,6 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QSizePolicy
 
-from . import refcount_guard  # noqa: F401  (PySide6 6.12 on Python 3.11: see the module)
 from .style import MATURITY_COLOURS
 
 SKY_COLOUR = (80, 170, 255)
