@@ -321,3 +321,18 @@ def test_far_field_does_not_alias(demo):
     img = r.render_radiance(Pose(0.0, 5.0, 0.0))
     assert img[200:240, 0:40].std() > 1.0
     assert math.isfinite(float(img.mean()))
+
+
+def test_texture_sharpness_changes_smoothly_down_the_image(demo):
+    # the rip-map levels are blended per row: no row where the fine texture of the cold
+    # pavement suddenly turns sharper (a seam a corner detector could lock on to)
+    r = demo.renderer
+    rows = np.arange(130, 236)
+    acc = []
+    for k in range(10):
+        img = r.render_radiance(Pose(0.0, 5.0 + 1.37 * k, 0.0))
+        hp = img - cv2.GaussianBlur(img, (0, 0), 1.5)
+        acc.append(hp[:, 5:100].std(axis=1))
+    s = np.mean(acc, axis=0)
+    ratio = s[rows + 1] / s[rows]
+    assert np.all(ratio < 1.35) and np.all(ratio > 1 / 1.35), ratio

@@ -113,41 +113,182 @@ def ground_homography(pose: Pose, height_m: float, tilt_deg: float, camera: Came
     return hom / hom[2, 2]
 
 
-def _flat(key) -> tuple:
-    out = []
-    for v in key:
-        out.extend(v if isinstance(v, tuple) else (v,))
-    return tuple(out)
+@dataclass
+class _LayerBand:
+    """Rows [r0, r1) of one texture layer, sampled at one rip-map level and blended per row
+    towards the next coarser level along the road (so the blur grows smoothly with distance
+    and no seam shows where the level changes)."""
+
+    r0: int
+    r1: int
+    res_u: float  # texel size across at this level (metres)
+    res_v: float  # texel size along at this level (metres)
+    img0: np.ndarray
+    img1: np.ndarray | None  # next level along; None: averaged out (blend towards zero)
+    weight: np.ndarray | None  # (rows, 1) float32 share of img1; None: no blending
+    period0: tuple[int, int] = (0, 0)  # periodic layers: one period of img0 / img1 (texels)
+    period1: tuple[int, int] = (0, 0)
 
 
-def _within_one(key, top) -> bool:
-    if key is None or top is None:
-        return key is None and top is None
-    return all(t - 1 <= v <= t for v, t in zip(_flat(key), _flat(top)))
-
-
-def _remap_periodic(tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Sample a periodic tile; coordinates are first moved near the tile so that OpenCV's
-    fast in-range path serves most pixels (its border path is several times slower)."""
-    h, w = tex.shape[:2]
-    u -= math.floor(float(u.min()) / w) * w
-    v -= math.floor(float(v.min()) / h) * h
-    return cv2.remap(tex, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+def _layer_bands(
+    world: World,
+    layer: str,
+    res: float,
+    f_across: np.ndarray,
+    f_along: np.ndarray,
+    rows: np.ndarray,
+    max_u: int,
+    max_v: int,
+    blend: bool = True,
+    drop_flat: bool = False,
+    blend_below_m: float = 1e9,
+) -> list[_LayerBand]:
+    """Bands of one layer from the per-row pixel footprint across / along (metres)."""
+    out: list[_LayerBand] = []
+    one_d = layer in ("profile", "ragged")
+    lam_u = np.log2(np.maximum(f_across, res) / res)
+    lam_v = np.log2(np.maximum(f_along, res) / res)
+    lu = np.clip(np.floor(lam_u + 0.5), 0, max_u).astype(int)  # texel ~ footprint across
+    base_v = np.clip(np.floor(lam_v), 0, max_v).astype(int)
+    w_v = np.clip(lam_v - base_v, 0.0, 1.0)
+    if not blend:  # nearest level instead
+        base_v = np.clip(np.floor(lam_v + 0.5), 0, max_v).astype(int)
+    key = lu * 100 + (base_v if not one_d or layer == "ragged" else 0)
+    r = 0
+    n = len(rows)
+    while r < n:
+        if not rows[r]:
+            r += 1
+            continue
+        r1 = r + 1
+        while r1 < n and rows[r1] and key[r1] == key[r]:
+            r1 += 1
+        u, v = int(lu[r]), int(base_v[r]) if not one_d or layer == "ragged" else 0
+        if layer == "ragged":
+            img0 = world.level(layer, v)
+            out.append(_LayerBand(r, r1, res, res * 2**v, img0, None, None))
+        elif layer == "profile":
+            out.append(_LayerBand(r, r1, res * 2**u, res, world.level(layer, u), None, None))
+        else:
+            img0 = world.level(layer, u, v)
+            if drop_flat and img0.std() < 0.05:
+                r = r1
+                continue
+            weight = None
+            img1 = None
+            if blend and res * 2**v < blend_below_m:
+                img1 = world.level(layer, u, v + 1)
+                if drop_flat and img1.std() < 0.05:
+                    img1 = None
+                weight = w_v[r:r1].astype(np.float32)[:, None]
+            p0 = (max(1, tx.GRAIN_SIZE >> u), max(1, tx.GRAIN_SIZE >> v))
+            p1 = (p0[0], max(1, tx.GRAIN_SIZE >> (v + 1)))
+            out.append(_LayerBand(r, r1, res * 2**u, res * 2**v, img0, img1, weight, p0, p1))
+        r = r1
+    return out
 
 
 @dataclass
-class _Band:
+class _GrainBand:
+    """Rows [r0, r1) of the periodic grain, blended bilinearly between rip-map levels across
+    and along the road (per row), so that its sharpness changes smoothly in both directions."""
+
     r0: int
     r1: int
-    prof_res: float
-    prof_img: np.ndarray
-    macro_res: tuple[float, float]
-    macro_img: np.ndarray
-    grain_a: tuple[float, float, np.ndarray] | None
-    grain_b: tuple[float, float, np.ndarray] | None
-    end_blur_m: float
-    ragged_res: float
-    ragged_img: np.ndarray
+    res_u: float  # texel size across / along at the finer levels (metres)
+    res_v: float
+    imgs: dict  # (du, dv) in {0,1}^2 -> (image or None when averaged out, period (u, v))
+    w_u: np.ndarray  # (rows, 1) share of the coarser level across
+    w_v: np.ndarray  # (rows, 1) share of the coarser level along
+
+
+def _grain_bands(world: World, f_across, f_along, rows) -> list[_GrainBand]:
+    res = tx.GRAIN_A_RES_M
+    lam_u = np.log2(np.maximum(f_across, res) / res)
+    lam_v = np.log2(np.maximum(f_along, res) / res)
+    lu = np.clip(np.floor(lam_u), 0, 8).astype(int)
+    lv = np.clip(np.floor(lam_v), 0, 8).astype(int)
+    wu = np.clip(lam_u - lu, 0.0, 1.0)
+    wv = np.clip(lam_v - lv, 0.0, 1.0)
+    out = []
+    r = 0
+    n = len(rows)
+    while r < n:
+        if not rows[r]:
+            r += 1
+            continue
+        r1 = r + 1
+        while r1 < n and rows[r1] and lu[r1] == lu[r] and lv[r1] == lv[r]:
+            r1 += 1
+        u, v = int(lu[r]), int(lv[r])
+        imgs = {}
+        for du in (0, 1):
+            for dv in (0, 1):
+                img = world.level("grain_a", u + du, v + dv)
+                period = (max(1, tx.GRAIN_SIZE >> (u + du)), max(1, tx.GRAIN_SIZE >> (v + dv)))
+                # below ~0.1 (about one count) the grain is lost in the sensor noise
+                imgs[(du, dv)] = (img if img.std() >= 0.12 else None, period)
+        if any(im is not None for im, _ in imgs.values()):
+            out.append(
+                _GrainBand(
+                    r,
+                    r1,
+                    res * 2**u,
+                    res * 2**v,
+                    imgs,
+                    wu[r:r1].astype(np.float32)[:, None],
+                    wv[r:r1].astype(np.float32)[:, None],
+                )
+            )
+        r = r1
+    return out
+
+
+def _sample_grain(b: _GrainBand, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    u0 = x * (1.0 / b.res_u)
+    v0 = y * (1.0 / b.res_v)
+    coarse_u = u0 * 0.5 - 0.25
+    coarse_v = v0 * 0.5 - 0.25
+    parts = {}
+    for (du, dv), (img, period) in b.imgs.items():
+        if img is None:
+            parts[(du, dv)] = None
+            continue
+        parts[(du, dv)] = _remap_periodic(
+            img, (coarse_u if du else u0).copy(), (coarse_v if dv else v0).copy(), period
+        )
+
+    def lerp(a, c, w):
+        if a is None and c is None:
+            return None
+        if a is None:
+            return c * w
+        if c is None:
+            return a * (1.0 - w)
+        return a + w * (c - a)
+
+    fine = lerp(parts[(0, 0)], parts[(1, 0)], b.w_u)
+    coarse = lerp(parts[(0, 1)], parts[(1, 1)], b.w_u)
+    g = lerp(fine, coarse, b.w_v)
+    return g if g is not None else np.zeros_like(u0)
+
+
+def _remap_periodic(tex: np.ndarray, u: np.ndarray, v: np.ndarray, period: tuple[int, int]):
+    """Sample a periodic texture (several periods tiled): coordinates are first shifted by
+    whole periods next to the origin, so that OpenCV's fast in-range path serves nearly all
+    pixels (its border path is several times slower)."""
+    pu, pv = period
+    u -= math.floor(float(u.min()) / pu) * pu
+    v -= math.floor(float(v.min()) / pv) * pv
+    return cv2.remap(tex, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+
+
+def _blend_rows(a: np.ndarray, b: np.ndarray | None, w: np.ndarray) -> np.ndarray:
+    if a.ndim == 3:
+        w = w[..., None]
+    if b is None:
+        return a * (1.0 - w)
+    return a + w * (b - a)
 
 
 class Renderer:
@@ -228,59 +369,22 @@ class Renderer:
         self.first_ground_row = int(np.argmax(ground)) if np.any(ground) else self.height
         world = self.world
 
-        def lev(f, s, top):
-            return int(np.clip(math.floor(math.log2(max(f, s) / s) + 0.6), 0, top))
-
-        ang = math.radians(tx.GRAIN_B_ANGLE_DEG)
-        keys = []
-        for r in range(self.height):
-            if not ground[r]:
-                keys.append(None)
-                continue
-            fxr, fyr = fx[r], fy[r]
-            fxr = min(fxr, 50.0)
-            fyr = min(fyr, 400.0)
-            lp = lev(fxr, tx.PROFILE_RES_M, 12)
-            lr = lev(fyr, tx.RAGGED_RES_M, 14)
-            lmx, lmy = lev(fxr, tx.MACRO_RES_M, 8), lev(fyr, tx.MACRO_RES_M, 11)
-            la = (lev(fxr, tx.GRAIN_A_RES_M, 9), lev(fyr, tx.GRAIN_A_RES_M, 9))
-            fu = math.hypot(fxr * math.cos(ang), fyr * math.sin(ang))
-            fv = math.hypot(fxr * math.sin(ang), fyr * math.cos(ang))
-            lb = (lev(fu, tx.GRAIN_B_RES_M, 9), lev(fv, tx.GRAIN_B_RES_M, 9))
-            keys.append((lp, lmx, lmy, la, lb, lr))
-        self.bands: list[_Band] = []
-        r = 0
-        while r < self.height:
-            k = keys[r]
-            r1 = r + 1
-            # one band while every level stays within one step of its top (farthest) row's;
-            # the band uses its bottom row's (sharper) levels: near texture matters most
-            while r1 < self.height and _within_one(keys[r1], k):
-                r1 += 1
-            k = keys[r1 - 1]
-            if k is not None:
-                lp, lmx, lmy, la, lb, lr = k
-                ga = world.level("grain_a", *la)
-                gb = world.level("grain_b", *lb)
-                ga_t = (tx.GRAIN_A_RES_M * 2 ** la[0], tx.GRAIN_A_RES_M * 2 ** la[1], ga)
-                gb_t = (tx.GRAIN_B_RES_M * 2 ** lb[0], tx.GRAIN_B_RES_M * 2 ** lb[1], gb)
-                self.bands.append(
-                    _Band(
-                        r,
-                        r1,
-                        tx.PROFILE_RES_M * 2**lp,
-                        world.level("profile", lp),
-                        (tx.MACRO_RES_M * 2**lmx, tx.MACRO_RES_M * 2**lmy),
-                        world.level("macro", lmx, lmy),
-                        # grain averaged out over the footprint is not worth sampling
-                        ga_t if ga.std() > 0.05 else None,
-                        gb_t if gb.std() > 0.05 else None,
-                        float(max(0.05, fy[r])),
-                        tx.RAGGED_RES_M * 2**lr,
-                        world.level("ragged", lr),
-                    )
-                )
-            r = r1
+        fx = np.minimum(fx, 50.0)
+        fy = np.minimum(fy, 400.0)
+        # raggedness (about a centimetre) matters only where a pixel is a few centimetres wide
+        near = ground & (fx < 0.04)
+        self.ragged_bands = _layer_bands(
+            world, "ragged", tx.RAGGED_RES_M, fx, fy, near, 0, 14, blend=False
+        )
+        self._rag_row0 = int(np.argmax(near)) if np.any(near) else self.height
+        self.profile_bands = _layer_bands(world, "profile", tx.PROFILE_RES_M, fx, fy, ground, 12, 0)
+        self.macro_bands = _layer_bands(
+            world, "macro", tx.MACRO_RES_M, fx, fy, ground, 8, 7, blend_below_m=1.0
+        )
+        self.grain_a_bands = _grain_bands(world, fx, fy, ground)
+        # the mat's far end (where the paver is): blurred over a pixel's footprint along
+        self._end_blur = np.maximum(0.05, fy).astype(np.float32)[:, None]
+        self.bands = self.macro_bands  # kept for inspection: one layer's bands
         # haze per row, towards the horizon radiance
         look = world.look
         self._haze = (1.0 - np.exp(-np.minimum(dist, FAR_M) / look.haze_m)).astype(np.float32)[
@@ -315,60 +419,57 @@ class Renderer:
         ry0 = world.y_range_m[0]
         x_mid = world.mat_left_x_m + 0.5 * world.lane_width_m
         mx0, my0 = world.x_range_m[0], world.y_range_m[0]
-        ca = math.cos(math.radians(tx.GRAIN_B_ANGLE_DEG))
-        sa = math.sin(math.radians(tx.GRAIN_B_ANGLE_DEG))
-        for b in self.bands:
-            X = gx[b.r0 : b.r1]
-            Y = gy[b.r0 : b.r1]
-            zeros = self._zeros[b.r0 : b.r1]
-            # ragged edges and lines: a small lateral offset along y, left / right of the mat
+        g0 = self.first_ground_row
+        X, Y = gx[g0:], gy[g0:]
+        # ragged edges and lines: a small lateral offset along y, left / right of the mat
+        xr = X.copy()
+        for b in self.ragged_bands:
+            yy = gy[b.r0 : b.r1]
             rag = cv2.remap(
-                b.ragged_img,
-                (Y - ry0) * (1.0 / b.ragged_res) - 0.5,
-                zeros,
+                b.img0,
+                (yy - ry0) * (1.0 / b.res_v) - 0.5,
+                self._zeros[b.r0 : b.r1],
                 cv2.INTER_LINEAR,
                 borderMode=cv2.BORDER_REFLECT_101,
             )
-            xr = X - np.where(X < x_mid, rag[..., 0], rag[..., 1])
-            prof = cv2.remap(
-                b.prof_img,
-                (xr - px0) * (1.0 / b.prof_res) - 0.5,
-                zeros,
+            xs = xr[b.r0 - g0 : b.r1 - g0]
+            xs -= np.where(xs < x_mid, rag[..., 0], rag[..., 1])
+        prof = np.empty(X.shape + (3,), np.float32)
+        for b in self.profile_bands:
+            prof[b.r0 - g0 : b.r1 - g0] = cv2.remap(
+                b.img0,
+                (xr[b.r0 - g0 : b.r1 - g0] - px0) * (1.0 / b.res_u) - 0.5,
+                self._zeros[b.r0 : b.r1],
                 cv2.INTER_LINEAR,
                 borderMode=cv2.BORDER_REPLICATE,
             )
-            mac = cv2.remap(
-                b.macro_img,
-                (X - mx0) * (1.0 / b.macro_res[0]) - 0.5,
-                (Y - my0) * (1.0 / b.macro_res[1]) - 0.5,
-                cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REFLECT_101,
-            )
-            grain = None
-            if b.grain_a is not None:
-                sx, sy, tex = b.grain_a
-                grain = _remap_periodic(tex, X * (1.0 / sx), Y * (1.0 / sy))
-            if b.grain_b is not None:
-                sx, sy, tex = b.grain_b
-                g2 = _remap_periodic(
-                    tex, (X * ca + Y * sa) * (1.0 / sx), (Y * ca - X * sa) * (1.0 / sy)
+        mac = np.empty(X.shape + (2,), np.float32)
+        for b in self.macro_bands:
+            xb, yb = gx[b.r0 : b.r1], gy[b.r0 : b.r1]
+            mu = (xb - mx0) * (1.0 / b.res_u) - 0.5
+            mv = (yb - my0) * (1.0 / b.res_v) - 0.5
+            m = cv2.remap(b.img0, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+            if b.img1 is not None:
+                m1 = cv2.remap(
+                    b.img1, mu, mv * 0.5 - 0.25, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101
                 )
-                grain = g2 if grain is None else grain + g2
-            base = prof[..., 0]
-            amp = prof[..., 1]
-            mat_prof = prof[..., 2]
-            if mat_end_y < 1e8:
-                ends = np.clip((mat_end_y - Y) * (1.0 / b.end_blur_m) + 0.5, 0.0, 1.0)
-                mat = mat_prof * ends
-                gone = mat_prof - mat
-                base = base - gone * (mat_b - mil_b)
-                amp = amp - gone * (mat_a - mil_a)
-            else:
-                mat = mat_prof
-            out = base + mac[..., 0] + mat * (mac[..., 1] - mac[..., 0])
-            if grain is not None:
-                out += amp * grain * 0.7
-            img[b.r0 : b.r1] = out
+                m = _blend_rows(m, m1, b.weight)
+            mac[b.r0 - g0 : b.r1 - g0] = m
+        grain = np.zeros(X.shape, np.float32)
+        for b in self.grain_a_bands:
+            grain[b.r0 - g0 : b.r1 - g0] = _sample_grain(b, gx[b.r0 : b.r1], gy[b.r0 : b.r1])
+        base = prof[..., 0]
+        amp = prof[..., 1]
+        mat_prof = prof[..., 2]
+        if mat_end_y < 1e8:
+            ends = np.clip((mat_end_y - Y) / self._end_blur[g0:] + 0.5, 0.0, 1.0)
+            mat = mat_prof * ends
+            gone = mat_prof - mat
+            base = base - gone * (mat_b - mil_b)
+            amp = amp - gone * (mat_a - mil_a)
+        else:
+            mat = mat_prof
+        img[g0:] = base + mac[..., 0] + mat * (mac[..., 1] - mac[..., 0]) + amp * grain
         img[: self.first_ground_row] = look.sky_horizon
         # atmospheric haze towards the horizon radiance
         img += self._haze * (look.sky_horizon - img)

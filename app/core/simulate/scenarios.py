@@ -31,7 +31,7 @@ from .render import Box, Pose, Renderer, project_world
 from .trajectory import RollingPattern, rolling_trajectory
 
 # Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
-RENDERER_VERSION = 4
+RENDERER_VERSION = 5
 
 
 class SimulationError(RollerPathError):

@@ -6,8 +6,9 @@ Everything is world-fixed and deterministic for a seed. The ground is the sum of
   the mat edges stay sharp near the camera and do not alias far away;
 - a 2-D *macro* texture at 5 cm (joints, cracks, patches, stains, dashed paint, rumble strips
   on the cold pavement; thermal mottling, screed streaks and cold spots on the mat);
-- two periodic *grain* tiles (aggregate texture) at incommensurate scales and angles, so that
-  no repetition shows; their amplitude comes from the profile (the mat is thermally smooth).
+- a periodic *grain* tile (aggregate texture, 2 cm texels, a 20 m period hidden under the
+  non-periodic macro detail); its amplitude comes from the profile (the mat is thermally
+  smooth).
 The background is a panorama on a vertical cylinder (tree lines, buildings, distant towers).
 Pixel values are in display counts (0-255 after the camera's automatic gain).
 """
@@ -25,9 +26,7 @@ PROFILE_X0_M = -80.0
 PROFILE_X1_M = 80.0
 MACRO_RES_M = 0.05
 GRAIN_A_RES_M = 0.02
-GRAIN_B_RES_M = 0.029
-GRAIN_B_ANGLE_DEG = 31.0
-GRAIN_SIZE = 512
+GRAIN_SIZE = 1024  # texels: a 20.5 m period, below the non-periodic macro detail
 RAGGED_RES_M = 0.01
 
 
@@ -281,7 +280,6 @@ class World:
     profile: np.ndarray  # (1, n, 3) base, grain amplitude, mat share
     macro: np.ndarray  # (rows, cols, 2) pavement detail, mat detail
     grain_a: np.ndarray
-    grain_b: np.ndarray
     panorama: np.ndarray
     pano_eps_top_rad: float  # elevation of the panorama's top edge (from the cylinder axis)
     pano_res_rad: float
@@ -300,13 +298,18 @@ class World:
                 "profile": self.profile,
                 "macro": self.macro,
                 "grain_a": self.grain_a,
-                "grain_b": self.grain_b,
                 "ragged": self.ragged,
             }[layer]
             one_d = layer in ("profile", "ragged")
             img = downsample(base, lx, 0 if one_d else ly)
             if one_d:  # two equal rows: bilinear sampling at row 0 then stays inside the table
                 img = np.concatenate([img, img], axis=0)
+            elif layer == "grain_a":
+                # the periodic tile repeated (two periods along, two or three across, to
+                # cover the widest band that still shows grain), so that a band's coordinates,
+                # shifted by whole periods next to the origin, stay inside and OpenCV takes
+                # its fast path
+                img = np.tile(img, (2, 2 if lx < 2 else 3))
             img = np.ascontiguousarray(img)
             self._levels[key] = img
         return img
@@ -624,8 +627,7 @@ def build_world(
     x_range = (mat_left_x_m - 16.0, mat_left_x_m + lane_width_m + 16.0)
     profile = _build_profile(site, look, mat_left_x_m, lane_width_m, rng)
     macro = _build_macro(site, look, mat_left_x_m, lane_width_m, *y_range_m, *x_range, rng)
-    grain_a = periodic_noise(GRAIN_SIZE, rng, 0.03, 0.25, GRAIN_A_RES_M)
-    grain_b = periodic_noise(GRAIN_SIZE, rng, 0.04, 0.4, GRAIN_B_RES_M)
+    grain_a = periodic_noise(GRAIN_SIZE, rng, 0.03, 0.35, GRAIN_A_RES_M)
     # aggregate: a few bright/dark stones make the grain less Gaussian
     grain_a = (grain_a + 0.35 * np.sign(grain_a) * grain_a**2).astype(np.float32)
     grain_a /= grain_a.std()
@@ -654,7 +656,6 @@ def build_world(
         profile=profile,
         macro=macro,
         grain_a=grain_a,
-        grain_b=grain_b,
         panorama=pano,
         pano_eps_top_rad=eps_top,
         pano_res_rad=res,
