@@ -44,7 +44,7 @@ def _check_calibration() -> str:
     return f"default calibration {cam.camera_name}: {cam.image_width}x{cam.image_height}, fx {cam.fx:.1f}"
 
 
-def _check_tracking(seconds: float = 4.0) -> str:
+def _check_tracking(results: list, seconds: float = 8.0) -> str:
     from .core.ground import ground_from_picks
     from .core.simulate import make_scenario
     from .core.tracker import Tracker
@@ -65,6 +65,7 @@ def _check_tracking(seconds: float = 4.0) -> str:
     frames = 0
     for frames, image in enumerate(scenario.iter_frames(), start=1):
         result = tracker.process(image, (frames - 1) / scenario.fps)
+        results.append(result)
     elapsed = time.perf_counter() - started
     truth = scenario.truth
     n = frames
@@ -101,15 +102,27 @@ def _check_video(folder: Path) -> str:
     return "video write/read (MJPG)"
 
 
-def _check_archive(folder: Path) -> str:
-    try:
-        from .core.archive import Archive
-    except ModuleNotFoundError:
-        return "archive module not in this build (skipped)"
-    archive = Archive.open(folder / f"selftest{_suffix()}")
-    jobs = archive.list_jobs()
-    archive.close() if hasattr(archive, "close") else None
-    return f"archive opens (jobs: {len(jobs)})"
+def _check_archive(folder: Path, results: list) -> str:
+    from .core.archive import Archive
+
+    if not results:
+        raise RuntimeError("no tracked frames to record (the tracking check failed)")
+    path = folder / f"selftest{_suffix()}"
+    with Archive.open(path) as archive:
+        recorder = archive.start_job("self-test", source="demo", preset="auto")
+        recorder.on_event("start")
+        for result in results:
+            recorder.on_frame(result)
+        recorder.on_event("stop")
+        recorder.close("complete")
+    with Archive.open(path) as archive:
+        job = archive.get_job("self-test")
+        kept = len(archive.load_samples(job))
+        if archive.integrity_check() != "ok" or job.status != "complete" or kept != len(results):
+            raise RuntimeError(
+                f"archive round trip: status {job.status}, {kept} of {len(results)} frames"
+            )
+    return f"archive records and reads back a job ({kept} frames)"
 
 
 def _suffix() -> str:
@@ -140,12 +153,13 @@ def run_self_test(print_fn: Callable[[str], None] = print) -> int:
     with tempfile.TemporaryDirectory(prefix="rollerpath-selftest-") as tmp:
         folder = Path(tmp)
         os.environ.setdefault("ROLLERPATH_HOME", str(folder / "home"))
+        tracked: list = []
         checks: list[tuple[str, Callable[[], str]]] = [
             ("files", _check_files),
             ("calibration", _check_calibration),
             ("video", lambda: _check_video(folder)),
-            ("tracking", _check_tracking),
-            ("archive", lambda: _check_archive(folder)),
+            ("tracking", lambda: _check_tracking(tracked)),
+            ("archive", lambda: _check_archive(folder, tracked)),
             ("gui", lambda: _check_gui(folder)),
         ]
         for name, check in checks:
