@@ -20,7 +20,8 @@ DESCRIPTION = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ..core.simulate import SCENARIOS
 
-    parser.add_argument("scenario", help="one of: " + ", ".join(SCENARIOS))
+    parser.add_argument("scenario", nargs="?", help="one of: " + ", ".join(SCENARIOS))
+    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
     parser.add_argument("--out", help="output folder (created if needed)")
     parser.add_argument(
         "--vibration",
@@ -65,6 +66,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override the roller drum width (metres)",
     )
     parser.add_argument(
+        "--strips",
+        type=int,
+        default=None,
+        metavar="N",
+        help="override the number of strips the lane is rolled in",
+    )
+    parser.add_argument(
         "--benchmark",
         action="store_true",
         help="only measure rendering speed (frames/s, one core); writes nothing",
@@ -79,13 +87,23 @@ def run(args: argparse.Namespace) -> int:
     import cv2
 
     from ..core.errors import RollerPathError
-    from ..core.simulate import make_scenario, write_scenario
+    from ..core.simulate import SCENARIOS, make_scenario, write_scenario
+
+    if args.list:
+        for name, spec in SCENARIOS.items():
+            print(f"{name:15s} {spec.description}")
+        return 0
+    if not args.scenario:
+        raise RollerPathError(
+            "Name a scenario (" + ", ".join(SCENARIOS) + "), or use --list to see them."
+        )
 
     overrides = {
         "pass_length_m": args.pass_length,
         "passes": args.passes,
         "lane_width_m": args.lane_width,
         "roller_width_m": args.roller_width,
+        "strips": args.strips,
     }
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if not args.benchmark and not args.out:

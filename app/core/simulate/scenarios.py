@@ -325,22 +325,27 @@ class Scenario:
     def _make_setup(self) -> dict:
         spec = self.spec
         w = spec.lane_width_m
-        d1, d2, d3 = self.d1_m, spec.d2_m, spec.d3_m
-        ground = np.array(
-            [[-d1, d2, 0.0], [w - d1, d2, 0.0], [w - d1, d2 + d3, 0.0], [-d1, d2 + d3, 0.0]]
-        )
+        d1, d3 = self.d1_m, spec.d3_m
         nominal = Pose(0.0, 0.0, 0.0)
-        picks, _ = project_world(self.camera, nominal, self.height_m, self.tilt_deg, ground)
         iw, ih = self.camera.image_width, self.camera.image_height
-        if (
-            not np.all(np.isfinite(picks))
-            or np.any(picks < 0)
-            or np.any(picks[:, 0] >= iw)
-            or np.any(picks[:, 1] >= ih)
-        ):
+        margin = 4.0  # pixels: picks a user can see and click
+        # the nearest rectangle whose corners are all in view (a wide lane needs it further)
+        for d2 in (spec.d2_m, spec.d2_m * 1.25, spec.d2_m * 1.5, spec.d2_m * 2.0):
+            ground = np.array(
+                [[-d1, d2, 0.0], [w - d1, d2, 0.0], [w - d1, d2 + d3, 0.0], [-d1, d2 + d3, 0.0]]
+            )
+            picks, _ = project_world(self.camera, nominal, self.height_m, self.tilt_deg, ground)
+            if (
+                np.all(np.isfinite(picks))
+                and np.all(picks >= margin)
+                and np.all(picks[:, 0] < iw - margin)
+                and np.all(picks[:, 1] < ih - margin)
+            ):
+                break
+        else:
             raise SimulationError(
-                "The homography rectangle falls outside the image; use a smaller lane width or "
-                "change d2/d3."
+                f"The mat edges of a {w:g} m lane do not fit in the camera's view for the "
+                "homography picks; use a narrower lane."
             )
         horizon_und = self.camera.cy - self.camera.fy * math.tan(math.radians(self.tilt_deg))
         horizon_raw = float(
