@@ -124,10 +124,8 @@ class _LayerBand:
     res_u: float  # texel size across at this level (metres)
     res_v: float  # texel size along at this level (metres)
     img0: np.ndarray
-    img1: np.ndarray | None  # next level along; None: averaged out (blend towards zero)
-    weight: np.ndarray | None  # (rows, 1) float32 share of img1; None: no blending
-    period0: tuple[int, int] = (0, 0)  # periodic layers: one period of img0 / img1 (texels)
-    period1: tuple[int, int] = (0, 0)
+    img1: np.ndarray | None  # the next coarser level along (None: no blending)
+    weight: np.ndarray | None  # (rows, 1) float32 share of img1
 
 
 def _layer_bands(
@@ -140,10 +138,11 @@ def _layer_bands(
     max_u: int,
     max_v: int,
     blend: bool = True,
-    drop_flat: bool = False,
     blend_below_m: float = 1e9,
 ) -> list[_LayerBand]:
-    """Bands of one layer from the per-row pixel footprint across / along (metres)."""
+    """Bands of the profile, ragged or macro layer from the per-row pixel footprint across /
+    along the road (metres): the level across is the nearest; along, the finer one blended
+    towards the next (up to a texel of `blend_below_m`, the nearest level beyond)."""
     out: list[_LayerBand] = []
     one_d = layer in ("profile", "ragged")
     lam_u = np.log2(np.maximum(f_across, res) / res)
@@ -153,6 +152,7 @@ def _layer_bands(
     w_v = np.clip(lam_v - base_v, 0.0, 1.0)
     if not blend:  # nearest level instead
         base_v = np.clip(np.floor(lam_v + 0.5), 0, max_v).astype(int)
+    w_v = np.where(base_v >= max_v, 0.0, w_v)
     key = lu * 100 + (base_v if not one_d or layer == "ragged" else 0)
     r = 0
     n = len(rows)
@@ -171,19 +171,12 @@ def _layer_bands(
             out.append(_LayerBand(r, r1, res * 2**u, res, world.level(layer, u), None, None))
         else:
             img0 = world.level(layer, u, v)
-            if drop_flat and img0.std() < 0.05:
-                r = r1
-                continue
             weight = None
             img1 = None
             if blend and res * 2**v < blend_below_m:
                 img1 = world.level(layer, u, v + 1)
-                if drop_flat and img1.std() < 0.05:
-                    img1 = None
                 weight = w_v[r:r1].astype(np.float32)[:, None]
-            p0 = (max(1, tx.GRAIN_SIZE >> u), max(1, tx.GRAIN_SIZE >> v))
-            p1 = (p0[0], max(1, tx.GRAIN_SIZE >> (v + 1)))
-            out.append(_LayerBand(r, r1, res * 2**u, res * 2**v, img0, img1, weight, p0, p1))
+            out.append(_LayerBand(r, r1, res * 2**u, res * 2**v, img0, img1, weight))
         r = r1
     return out
 
@@ -384,7 +377,6 @@ class Renderer:
         self.grain_a_bands = _grain_bands(world, fx, fy, ground)
         # the mat's far end (where the paver is): blurred over a pixel's footprint along
         self._end_blur = np.maximum(0.05, fy).astype(np.float32)[:, None]
-        self.bands = self.macro_bands  # kept for inspection: one layer's bands
         # haze per row, towards the horizon radiance
         look = world.look
         self._haze = (1.0 - np.exp(-np.minimum(dist, FAR_M) / look.haze_m)).astype(np.float32)[
