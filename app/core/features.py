@@ -56,7 +56,10 @@ class Preset:
     grid_rows_ground: int = 3  # bucketing cells down the ground region
     grid_rows_sky: int = 1
     gap_radius_px: float = 6.0  # no new corner closer than this to a live one
-    vibration_threshold_deg: float = 0.03  # frame-to-frame pitch RMS that switches on de-jitter
+    vibration_threshold_deg: float = 0.08  # frame-to-frame pitch RMS that switches on de-jitter
+    lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
+    depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
+    slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
     fpn_filter: bool = True  # learn and remove the sensor's fixed-pattern noise (ground rows)
     min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought
     canny_low: float = 30.0
@@ -300,13 +303,20 @@ class FeatureTracker:
 
         goodFeaturesToTrack's quality level is relative to the strongest corner of the cell,
         so in a thermally uniform night sky it happily returns corners of noise and of the
-        sensor's fixed pattern; the latter do not move and would vote for "no rotation"."""
-        small = cv2.pyrDown(grey).astype(np.float32)
-        m = cv2.boxFilter(small, -1, (5, 5))
-        m2 = cv2.boxFilter(small * small, -1, (5, 5))
+        sensor's fixed pattern; the latter do not move and would vote for "no rotation".
+        Each region is measured on its own, so the textured ground cannot lend the sky
+        contrast across the dead zone."""
+        mask = np.zeros((self.height, self.width), np.uint8)
         thr = float(self.preset.min_contrast) ** 2
-        ok = ((m2 - m * m) > thr).astype(np.uint8) * 255
-        return cv2.resize(ok, (self.width, self.height), interpolation=cv2.INTER_NEAREST)
+        for y0, y1 in ((0, self.sky_row), (self.ground_row, self.height)):
+            if y1 - y0 < 8:
+                continue
+            small = cv2.pyrDown(grey[y0:y1]).astype(np.float32)
+            m = cv2.boxFilter(small, -1, (5, 5))
+            m2 = cv2.boxFilter(small * small, -1, (5, 5))
+            ok = ((m2 - m * m) > thr).astype(np.uint8) * 255
+            mask[y0:y1] = cv2.resize(ok, (self.width, y1 - y0), interpolation=cv2.INTER_NEAREST)
+        return mask
 
     def _gap_mask(self) -> np.ndarray:
         """255 where a new corner may go: away from live features."""

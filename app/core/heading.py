@@ -256,7 +256,7 @@ def measure_edges(
 class PoseFilter:
     """Complementary filter of heading and lateral position against absolute edge fixes."""
 
-    def __init__(self, heading_gain: float = 0.05, lateral_gain: float = 0.05):
+    def __init__(self, heading_gain: float = 0.2, lateral_gain: float = 0.2):
         self.heading_gain = heading_gain
         self.lateral_gain = lateral_gain
 
@@ -271,14 +271,123 @@ class PoseFilter:
         xs = np.array([f.camera_x_m for f in fixes])
         h_meas = float((w * hs).sum() / w.sum())
         x_meas = float((w * xs).sum() / w.sum())
-        q = min(1.0, float(w.sum()) / 8.0)
+        q = min(1.0, float(w.sum()) / 4.0)
         dh = self.heading_gain * q * _wrap(h_meas - heading_rad)
         dx = self.lateral_gain * q * (x_meas - x_m) if moving else 0.0
         # never let one frame's correction be large
-        dh = float(np.clip(dh, -math.radians(0.1), math.radians(0.1)))
-        dx = float(np.clip(dx, -0.01, 0.01))
+        dh = float(np.clip(dh, -math.radians(0.2), math.radians(0.2)))
+        dx = float(np.clip(dx, -0.02, 0.02))
         return dh, dx
 
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+# ============================================================================ sub-pixel edges
+@dataclass
+class EdgeTrace:
+    """One mat edge located row by row near where it was predicted."""
+
+    fix: EdgeFix | None
+    line_raw: np.ndarray  # (4,) raw px x1,y1,x2,y2 of the fitted edge (for display), or empty
+
+
+def trace_edge(
+    grey: np.ndarray,
+    geometry: ViewGeometry,
+    ground_h: np.ndarray,
+    edge_x_m: float,
+    heading_rad: float,
+    x_m: float,
+    y_range_m: tuple[float, float],
+    search_m: float = 0.3,
+    samples: int = 28,
+    min_step: float = 6.0,
+) -> EdgeTrace:
+    """Find a mat edge to sub-pixel precision along its predicted image line.
+
+    The hot mat against the cold road is the strongest brightness step across the image rows
+    near the predicted edge. Along ~30 rows it is located by the peak of the horizontal
+    gradient (parabola through the three samples around the peak), the points go to the
+    top-down view, and a robust straight-line fit x = a + b y gives the heading (atan b) and
+    the camera's lateral offset from the edge, as in `measure_edges` but ~10x more precisely
+    than Hough segments' end points."""
+    empty = EdgeTrace(None, np.zeros(0, np.float32))
+    cam = geometry.camera
+    h, w = grey.shape
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    if c < 0.5:
+        return empty
+    ys = np.linspace(y_range_m[0], y_range_m[1], samples)
+    xs = (edge_x_m - x_m + ys * s) / c
+    und = geometry.apply(np.linalg.inv(ground_h), np.column_stack([xs, ys]))
+    ok = np.all(np.isfinite(und), axis=1)
+    if np.count_nonzero(ok) < 8:
+        return empty
+    und, ys = und[ok], ys[ok]
+    raw = cam.distort_points(und) if cam.has_distortion else und
+    dist = np.hypot(np.hypot(xs[ok], ys), geometry.height_m)
+    half = np.clip(np.round(search_m * geometry.fx / dist), 3, 40).astype(int)
+    hw = int(half.max())
+    v = np.round(raw[:, 1]).astype(int)
+    u0 = np.round(raw[:, 0]).astype(int)
+    inside = (v >= 0) & (v < h) & (u0 - hw - 1 >= 0) & (u0 + hw + 1 < w)
+    if np.count_nonzero(inside) < 8:
+        return empty
+    v, u0, half = v[inside], u0[inside], half[inside]
+    offs = np.arange(-hw - 1, hw + 2)
+    prof = grey[v[:, None], u0[:, None] + offs[None, :]].astype(np.float32)
+    grad = np.abs(prof[:, 2:] - prof[:, :-2]) * 0.5  # central difference at offs[1:-1]
+    centre = offs[1:-1]
+    grad[np.abs(centre)[None, :] > half[:, None]] = 0.0
+    k = np.argmax(grad, axis=1)
+    peak = grad[np.arange(len(k)), k]
+    kk = np.clip(k, 1, grad.shape[1] - 2)
+    g0 = grad[np.arange(len(k)), kk - 1]
+    g1 = grad[np.arange(len(k)), kk]
+    g2 = grad[np.arange(len(k)), kk + 1]
+    den = g0 - 2 * g1 + g2
+    frac = np.where(np.abs(den) > 1e-6, 0.5 * (g0 - g2) / np.where(den == 0, 1, den), 0.0)
+    frac = np.clip(frac, -0.5, 0.5)
+    good = (peak >= min_step) & (k > 0) & (k < grad.shape[1] - 1)
+    if np.count_nonzero(good) < 8:
+        return empty
+    pts_raw = np.column_stack([u0[good] + centre[kk[good]] + frac[good], v[good]]).astype(
+        np.float64
+    )
+    g = geometry.to_ground(geometry.undistort(pts_raw), ground_h)
+    fin = np.all(np.isfinite(g), axis=1)
+    g, pts_raw = g[fin], pts_raw[fin]
+    if len(g) < 8:
+        return empty
+    yy, xx = g[:, 1], g[:, 0]
+    wgt = 1.0 / (yy * yy + geometry.height_m**2)  # lateral precision falls with distance
+    keep = np.ones(len(g), bool)
+    a = b = 0.0
+    res = np.zeros(len(g))
+    for _ in range(3):
+        sw = wgt[keep].sum()
+        my = (wgt[keep] * yy[keep]).sum() / sw
+        mx = (wgt[keep] * xx[keep]).sum() / sw
+        syy = (wgt[keep] * (yy[keep] - my) ** 2).sum()
+        if syy <= 0:
+            return empty
+        b = (wgt[keep] * (yy[keep] - my) * (xx[keep] - mx)).sum() / syy
+        a = mx - b * my
+        res = xx - (a + b * yy)
+        sd = 1.4826 * float(np.median(np.abs(res[keep]))) + 0.003
+        keep = np.abs(res) < 3.0 * sd
+        if np.count_nonzero(keep) < 8:
+            return empty
+    span = float(np.ptp(yy[keep]))
+    if span < 2.0:
+        return empty
+    heading = math.atan(b)
+    offset = a * math.cos(heading)
+    rms = float(np.sqrt(np.mean(res[keep] ** 2)))
+    fix = EdgeFix(edge_x_m, heading, edge_x_m - offset, span, int(np.count_nonzero(keep)), rms)
+    kp = pts_raw[keep]
+    i0, i1 = int(np.argmax(kp[:, 1])), int(np.argmin(kp[:, 1]))
+    line = np.array([kp[i0, 0], kp[i0, 1], kp[i1, 0], kp[i1, 1]], np.float32)
+    return EdgeTrace(fix, line)

@@ -172,3 +172,100 @@ def ground_jitter(
         return nan, nan, nan
     roll = float(coef[2]) if np.ptp(az[keep]) > 0.1 else nan
     return float(coef[0]), roll, sigma
+
+
+def ground_rotation_samples(
+    p_prev: np.ndarray,
+    p_cur: np.ndarray,
+    shift_m: np.ndarray,
+    inliers: np.ndarray,
+    px_angle_rad: float,
+    shift_sigma_m: float = 0.003,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-feature rotation measurements from ground features, and their weights.
+
+    The rigid fit weighs points by their along-road precision, which starves the rotation of
+    the distant points that measure it best. Seen from the camera, a static point's azimuth
+    changes by the rotation plus the parallax of the translation, which the fit has already
+    measured: dheading_i = az(p_cur) - az(p_prev - d). Each sample is as good as one pixel
+    of azimuth plus the translation's uncertainty over the point's distance, so they pool
+    with the sky features' azimuth changes on an equal footing."""
+    if not np.any(inliers):
+        return np.zeros(0), np.zeros(0)
+    a = p_prev[inliers] - shift_m
+    b = p_cur[inliers]
+    az_a = np.arctan2(a[:, 0], a[:, 1])
+    az_b = np.arctan2(b[:, 0], b[:, 1])
+    rho2 = (b * b).sum(1)
+    var = px_angle_rad**2 + shift_sigma_m**2 / np.maximum(rho2, 1.0)
+    return az_b - az_a, (px_angle_rad**2) / var
+
+
+@dataclass
+class JointMotion:
+    dheading_rad: float
+    shift_m: np.ndarray
+    sigma_heading_rad: float
+
+
+def solve_motion(
+    p_prev: np.ndarray,
+    p_cur: np.ndarray,
+    sigma_x_m: np.ndarray,
+    sigma_y_m: np.ndarray,
+    start: tuple[float, np.ndarray],
+    sky: tuple[float, float] | None = None,
+    slip_sigma_m: float = 0.003,
+    iterations: int = 3,
+) -> JointMotion:
+    """Rotation and shift from ground points, the sky's rotation and the roller's motion model.
+
+    Seen from the road alone, a small turn and a sideways shift look alike (the points are all
+    ~10 m ahead), so the ground pins the rotation poorly. Two more measurements fix it: the
+    distant features' rotation (`sky`: value and standard error), and the motion model of a
+    roller: it cannot move sideways, so the camera's displacement is along its mean heading
+    over the frame, d ~ s (-sin(dh/2), cos(dh/2)), up to `slip_sigma_m` (an articulated frame
+    lets the cab slip a little while steering). Weighted Gauss-Newton on
+    p_prev = R(dh) p_cur + d with each point's own along- and across-road precision."""
+    a, d = float(start[0]), np.asarray(start[1], np.float64).copy()
+    wx = 1.0 / np.maximum(sigma_x_m, 1e-5) ** 2
+    wy = 1.0 / np.maximum(sigma_y_m, 1e-5) ** 2
+    x, y = p_cur[:, 0], p_cur[:, 1]
+    info = 0.0
+    for _ in range(iterations):
+        c, s = math.cos(a), math.sin(a)
+        rx = p_prev[:, 0] - (c * x - s * y) - d[0]
+        ry = p_prev[:, 1] - (s * x + c * y) - d[1]
+        # d(residual)/d(a, dx, dy)
+        jax = s * x + c * y
+        jay = -(c * x - s * y)
+        n = np.zeros((3, 3))
+        g = np.zeros(3)
+        n[0, 0] = (wx * jax * jax).sum() + (wy * jay * jay).sum()
+        n[0, 1] = n[1, 0] = -(wx * jax).sum()
+        n[0, 2] = n[2, 0] = -(wy * jay).sum()
+        n[1, 1] = wx.sum()
+        n[2, 2] = wy.sum()
+        g[0] = (wx * jax * rx).sum() + (wy * jay * ry).sum()
+        g[1] = -(wx * rx).sum()
+        g[2] = -(wy * ry).sum()
+        if sky is not None and math.isfinite(sky[0]) and sky[1] > 0:
+            w = 1.0 / sky[1] ** 2
+            n[0, 0] += w
+            g[0] += w * (sky[0] - a)
+        if slip_sigma_m > 0:
+            h2c, h2s = math.cos(a / 2), math.sin(a / 2)
+            cval = d[0] * h2c + d[1] * h2s
+            jc = np.array([0.5 * (-d[0] * h2s + d[1] * h2c), h2c, h2s])
+            w = 1.0 / slip_sigma_m**2
+            n += w * np.outer(jc, jc)
+            g -= w * jc * cval
+        try:
+            step = np.linalg.solve(n, g)
+        except np.linalg.LinAlgError:
+            break
+        a += float(step[0])
+        d += step[1:]
+        info = n[0, 0] - n[0, 1:] @ np.linalg.solve(n[1:, 1:], n[1:, 0])
+    sigma = 1.0 / math.sqrt(info) if info > 0 else float("nan")
+    return JointMotion(a, d, sigma)

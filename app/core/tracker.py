@@ -45,16 +45,22 @@ from .heading import (
     edge_band_mask,
     measure_edges,
     sky_rotation,
-    weighted_median,
+    trace_edge,
 )
-from .odometry import PoseIntegrator, ground_jitter, ground_motion, shift_for_rotation
+from .odometry import (
+    PoseIntegrator,
+    ground_jitter,
+    ground_motion,
+    ground_rotation_samples,
+    solve_motion,
+)
 from .vo_fpn import FixedPatternFilter
 
 DEFAULT_FPS = 15.0
 MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
 MAX_TURN_DEG_S = 45.0
-STANDSTILL_PX = 0.06  # median image flow below this = standing still
-STANDSTILL_M = 0.002
+STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
+STANDSTILL_M = 0.004
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
 
 
@@ -162,8 +168,12 @@ class Tracker:
         self._last_speed = 0.0
         self._bad_run = 0
         self._frames_without_fix = 0
+        self._edge_y_range = self._edge_range()
         self._moving_frames = 0
         self._jitter_ms = 0.0
+        self._jitter_gain = 0.0
+        # one LK pixel of azimuth: the precision of one rotation sample (sky or ground)
+        self._px_angle = 0.1 / camera.fx
         self._pitch_acc = 0.0
         self._roll_acc = 0.0
         self.fpn = FixedPatternFilter(w, h, max(0, gr - 8))
@@ -239,6 +249,7 @@ class Tracker:
         # --- ground: rigid motion
         n_gnd = int(np.count_nonzero(gnd))
         motion = None
+        joint = None
         g0 = g1 = scale = None
         flow_px = 0.0
         u0 = u1 = None
@@ -259,70 +270,102 @@ class Tracker:
             scale = (y * y + h2) / (geo.fy * geo.height_m)
             flow = step.cur_px[gnd][ok] - step.prev_px[gnd][ok]
             if len(flow):
-                flow_px = float(np.median(np.hypot(flow[:, 0], flow[:, 1])))
-            prior = rot_sky.dheading_rad if rot_sky and math.isfinite(rot_sky.dheading_rad) else 0.0
+                # the common flow: near zero when standing, whatever the tracking noise
+                med = np.median(flow, axis=0)
+                flow_px = float(np.hypot(med[0], med[1]))
+            prior = 0.0
+            if rot_sky and math.isfinite(rot_sky.dheading_rad):
+                if abs(rot_sky.dheading_rad) < math.radians(2.0):
+                    prior = rot_sky.dheading_rad
             motion = ground_motion(g0, g1, scale, prior)
             if math.isfinite(motion.dheading_rad):
-                # weight: as many sky features as the ground fit is worth in precision
-                sky_sigma = (
-                    rot_sky.sigma_rad * math.sqrt(max(rot_sky.n, 1))
-                    if rot_sky and math.isfinite(rot_sky.sigma_rad)
-                    else 1e-4
+                inl = motion.inliers
+                gi = g1[inl]
+                r2 = np.maximum((gi * gi).sum(1), 0.01) + geo.height_m**2
+                sig_px = self._preset.lk_sigma_px
+                sigma_x = np.sqrt(r2) / geo.fx * sig_px
+                # along the road one pixel covers (y^2 + h^2) / (f h); `depth_weight_power` < 2
+                # trusts the near rows less than that (their flow is the largest and the
+                # most likely to be biased by appearance changes)
+                p_w = self._preset.depth_weight_power
+                sigma_y = r2 ** (0.5 * p_w) / (geo.fy * geo.height_m ** (p_w - 1.0)) * sig_px
+                sky_meas = None
+                if rot_sky is not None and math.isfinite(rot_sky.dheading_rad):
+                    sky_meas = (rot_sky.dheading_rad, max(rot_sky.sigma_rad, 2e-5))
+                joint = solve_motion(
+                    g0[inl],
+                    gi,
+                    sigma_x,
+                    sigma_y,
+                    (motion.dheading_rad, motion.shift_m),
+                    sky_meas,
+                    self._preset.slip_sigma_m * dt * DEFAULT_FPS,
                 )
-                wgt = (sky_sigma / max(motion.sigma_heading_rad, 1e-7)) ** 2
-                pool_vals.append(np.array([motion.dheading_rad]))
-                pool_w.append(np.array([min(max(wgt, 0.5), 1e4)]))
+                samples, weights = ground_rotation_samples(
+                    g0, g1, joint.shift_m, inl, self._px_angle
+                )
+                pool_vals.append(samples)
+                pool_w.append(weights)
 
-        # --- mat edges: searched in a band around where the known edges should be
+        # --- mat edges: traced to sub-pixel precision where the known edges should be; the
+        # dissertation's Canny + Hough only while an edge is not found that way
         h1 = geo.jitter_homography(self._pitch, self._roll)
         fixes: list[EdgeFix] = []
+        lines: list[np.ndarray] = []
+        segments = np.zeros((0, 4), np.float32)
+        lost_s = self._frames_without_fix * dt
         if self.reference_edges:
-            band = min(0.35 + 0.05 * self._frames_without_fix * dt, 1.5)
-            mask = edge_band_mask(
-                geo,
-                h1,
-                self.ground_row,
-                self.reference_edges,
-                self.pose.heading,
-                self.pose.x,
-                band,
-            )
-            segments = (
-                detect_edge_segments(grey, self.ground_row, self._preset, mask)
-                if mask is not None
-                else np.zeros((0, 4), np.float32)
-            )
-            if len(segments):
-                fixes = measure_edges(
-                    segments,
-                    geo,
-                    h1,
-                    self.pose.heading,
-                    self.pose.x,
-                    self.reference_edges,
-                    gate_m=band,
+            search = min(0.3 + 0.1 * lost_s, 1.2)
+            gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
+            untraced = []
+            for ref in self.reference_edges:
+                trace = trace_edge(
+                    grey, geo, h1, ref, self.pose.heading, self.pose.x, self._edge_y_range, search
                 )
+                f = trace.fix
+                if (
+                    f is not None
+                    and abs(f.heading_rad - self.pose.heading) < gate_rad
+                    and abs(f.camera_x_m - self.pose.x) < search + 0.1
+                ):
+                    fixes.append(f)
+                    lines.append(trace.line_raw)
+                else:
+                    untraced.append(ref)
+            if untraced:
+                band = min(0.35 + 0.1 * lost_s, 1.5)
+                mask = edge_band_mask(
+                    geo, h1, self.ground_row, untraced, self.pose.heading, self.pose.x, band
+                )
+                if mask is not None:
+                    segments = detect_edge_segments(grey, self.ground_row, self._preset, mask)
+                if len(segments):
+                    fixes += measure_edges(
+                        segments,
+                        geo,
+                        h1,
+                        self.pose.heading,
+                        self.pose.x,
+                        untraced,
+                        gate_m=band,
+                        gate_rad=gate_rad,
+                    )
         else:
             segments = detect_edge_segments(grey, self.ground_row, self._preset)
+        if lines:
+            segments = np.concatenate([np.array(lines, np.float32), segments])
         self._frames_without_fix = 0 if fixes else self._frames_without_fix + 1
+        self.last_edge_fixes = fixes
 
-        # --- pooled rotation
-        if pool_vals:
-            vals = np.concatenate(pool_vals)
-            wts = np.concatenate(pool_w)
-            dh = weighted_median(vals, wts)
-        else:
-            vals = np.zeros(0)
-            dh = float("nan")
-
-        # --- translation
+        # --- the pool of rotation measurements (shown to the user) and the frame's motion
+        vals = np.concatenate(pool_vals) if pool_vals else np.zeros(0)
         status = "ok"
         confidence = 1.0
         shift = np.zeros(2)
-        if motion is not None and motion.n_inliers >= 3:
-            if not math.isfinite(dh):
-                dh = 0.0
-            shift = shift_for_rotation(g0, g1, scale, motion.inliers, dh)
+        dh = float("nan")
+        if joint is not None and math.isfinite(joint.dheading_rad):
+            dh = joint.dheading_rad
+            shift = joint.shift_m
             if flow_px < STANDSTILL_PX and math.hypot(*shift) < STANDSTILL_M + 0.02 * dt:
                 shift = np.zeros(2)
                 if abs(dh) < math.radians(0.02):
@@ -332,14 +375,14 @@ class Tracker:
             if warming:
                 status = "warming up" if status == "ok" else status
                 confidence = min(confidence, 0.6)
+        elif rot_sky is not None and math.isfinite(rot_sky.dheading_rad):
+            dh = rot_sky.dheading_rad
+            status = "no ground features"
+            confidence = 0.3
         else:
-            if math.isfinite(dh) and n_sky >= 4:
-                status = "no ground features"
-                confidence = 0.3
-            else:
-                dh = 0.0
-                status = "featureless" if len(self.features.pts) < 5 else "warming up"
-                confidence = 0.0 if status == "featureless" else 0.2
+            dh = 0.0
+            status = "featureless" if len(self.features.pts) < 5 else "warming up"
+            confidence = 0.0 if status == "featureless" else 0.2
         if not math.isfinite(dh):
             dh = 0.0
         speed = math.hypot(*shift) / dt
@@ -348,7 +391,6 @@ class Tracker:
             dh = 0.0
             status = "jump held"
             confidence = 0.0
-            self.features.reset()
 
         x_before, y_before, h_before = self.pose.x, self.pose.y, self.pose.heading
         self.pose.apply(shift, dh)
@@ -372,6 +414,17 @@ class Tracker:
         return self._result(index, time_s, grey, t_start, motion_w, dt, status, confidence)
 
     # ------------------------------------------------------------------ helpers
+    def _edge_range(self) -> tuple[float, float]:
+        """Ground distances (m) over which mat edges are traced: from the bottom of the image
+        to about 25 m (further, a pixel covers too much road to add precision)."""
+        geo = self.geometry
+        u = self.width / 2.0
+        rows = np.array([[u, self.height - 2.0], [u, float(self.ground_row)]])
+        g = geo.to_ground(geo.undistort(rows))
+        near = float(g[0, 1]) if np.isfinite(g[0, 1]) else 5.0
+        far = float(g[1, 1]) if np.isfinite(g[1, 1]) else 15.0
+        return near + 0.3, float(np.clip(max(far, 25.0), near + 3.0, 25.0))
+
     def _grey(self, image: np.ndarray) -> np.ndarray:
         img = np.asarray(image)
         if img.ndim == 3 and img.shape[2] == 3:
@@ -438,9 +491,14 @@ class Tracker:
         self._roll_acc = (
             leak * (self._roll_acc + droll) if math.isfinite(droll) else leak * self._roll_acc
         )
+        # Fade the compensation in and out over ~1 s: switching it abruptly would change the
+        # ground mapping between two frames and look like a jump of the roller.
         active = math.sqrt(self._jitter_ms) > math.radians(self._preset.vibration_threshold_deg)
-        self._pitch = self._pitch_acc if active else 0.0
-        self._roll = self._roll_acc if active else 0.0
+        self._jitter_gain = (
+            min(1.0, self._jitter_gain + 0.05) if active else max(0.0, self._jitter_gain - 0.05)
+        )
+        self._pitch = self._jitter_gain * self._pitch_acc
+        self._roll = self._jitter_gain * self._roll_acc
 
     def _auto_adapt(self) -> None:
         """`auto`: lower the Harris quality level while the ground gives too few corners."""

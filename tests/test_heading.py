@@ -1,0 +1,148 @@
+"""Heading: sky rotation, pooled median, mat edges in the top-down view, the fusion filter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.core.camera import CameraModel
+from app.core.features import PRESETS
+from app.core.ground import ground_from_height_tilt
+from app.core.heading import (
+    EdgeFix,
+    PoseFilter,
+    edge_band_mask,
+    measure_edges,
+    sky_rotation,
+    weighted_median,
+)
+from app.core.odometry import ground_jitter, ground_motion, rot
+from app.core.vo_geometry import ViewGeometry
+
+
+@pytest.fixture(scope="module")
+def geometry():
+    cam = CameraModel.nominal(320, 240, 36, 27)
+    plane = ground_from_height_tilt(cam, 2.8, 4.6)
+    return ViewGeometry(cam, plane.homography)
+
+
+def test_weighted_median():
+    assert weighted_median(np.array([3.0, 1.0, 2.0]), np.ones(3)) == 2.0
+    # one heavy measurement outvotes many light ones
+    assert weighted_median(np.array([0.0, 0.0, 5.0]), np.array([1.0, 1.0, 10.0])) == 5.0
+    assert math.isnan(weighted_median(np.zeros(0), np.zeros(0)))
+
+
+def test_sky_rotation_removes_forward_parallax_and_outliers():
+    rng = np.random.default_rng(0)
+    az0 = rng.uniform(-0.3, 0.3, 60)
+    el0 = rng.uniform(0.0, 0.08, 60)
+    turn = math.radians(0.2)
+    # forward motion: distant features drift outwards ~ sin(az) / r, plus tracking noise
+    daz = turn + 4e-4 * np.sin(az0) + rng.normal(0, 2e-5, 60)
+    daz[:5] += 0.01  # a few bad tracks (a moving object)
+    pitch = math.radians(0.1)
+    el1 = el0 + pitch
+    res = sky_rotation(az0, el0, az0 + daz, el1)
+    assert res.dheading_rad == pytest.approx(turn, abs=math.radians(0.003))
+    assert res.dpitch_rad == pytest.approx(pitch, abs=math.radians(0.003))
+    assert math.isnan(sky_rotation(az0[:3], el0[:3], az0[:3], el0[:3]).dheading_rad)
+
+
+def test_level_frame_azimuth_of_a_distant_point(geometry):
+    # a point far away, 5 deg to the right at the horizon: azimuth 5 deg, elevation ~0
+    d = 1000.0
+    ground = np.array([[d * math.sin(math.radians(5)), d * math.cos(math.radians(5))]])
+    px = geometry.to_image(ground)
+    az, el = geometry.azimuth_elevation(px)
+    assert math.degrees(az[0]) == pytest.approx(5.0, abs=0.01)
+    assert math.degrees(el[0]) == pytest.approx(-math.degrees(math.atan(2.8 / d)), abs=0.01)
+
+
+def _edge_segments(geometry, heading_rad, cam_x, edges_x, ys=(9.0, 12.0, 16.0)):
+    """Image segments of world lines x = edge (set-up frame) seen from a pose."""
+    r = rot(-heading_rad)
+    segs = []
+    for ex in edges_x:
+        world = np.array([[ex, ys[0]], [ex, ys[-1]]]) - [cam_x, 0.0]
+        cam = world @ r.T
+        px = geometry.to_image(cam)
+        segs.append(px.ravel())
+    return np.array(segs, np.float32)
+
+
+def test_mat_edges_give_absolute_heading_and_lateral_position(geometry):
+    heading = math.radians(1.5)
+    cam_x = 0.3
+    edges = [-1.0, 2.66]
+    segs = _edge_segments(geometry, heading, cam_x, edges)
+    fixes = measure_edges(segs, geometry, geometry.H, math.radians(1.0), 0.2, edges)
+    assert len(fixes) == 2
+    for f in fixes:
+        assert math.degrees(f.heading_rad) == pytest.approx(1.5, abs=0.05)
+        assert f.camera_x_m == pytest.approx(cam_x, abs=0.02)
+    # a line far from where an edge should be (a paint line 1 m off) is not taken for one
+    fixes = measure_edges(segs, geometry, geometry.H, heading, 1.3, edges)
+    assert fixes == []
+
+
+def test_edge_band_mask_covers_the_predicted_edges(geometry):
+    edges = [-1.0, 2.66]
+    ground_row = 150
+    mask = edge_band_mask(geometry, geometry.H, ground_row, edges, 0.0, 0.0, 0.3)
+    assert mask is not None and mask.shape == (90, 320)
+    for ex in edges:
+        px = geometry.to_image(np.array([[ex, 11.0]]))[0]
+        assert mask[int(px[1]) - ground_row, int(px[0])] == 255
+    centre = geometry.to_image(np.array([[0.8, 11.0]]))[0]
+    assert mask[int(centre[1]) - ground_row, int(centre[0])] == 0
+
+
+def test_pose_filter_pulls_towards_the_edges_in_small_steps():
+    f = PoseFilter(heading_gain=0.05, lateral_gain=0.05)
+    fix = EdgeFix(-1.0, math.radians(2.0), 0.5, 8.0, 3, 0.005)
+    dh, dx = f.correction(0.0, 0.0, [fix], moving=True)
+    assert 0 < dh <= math.radians(0.1) and 0 < dx <= 0.01
+    # standing still: heading may be corrected, position not (no creeping distance)
+    dh2, dx2 = f.correction(0.0, 0.0, [fix], moving=False)
+    assert dh2 > 0 and dx2 == 0.0
+    assert f.correction(0.0, 0.0, [], moving=True) == (0.0, 0.0)
+
+
+def test_ground_motion_is_robust_to_a_moving_object():
+    rng = np.random.default_rng(1)
+    p_cur = np.column_stack([rng.uniform(-3, 3, 80), rng.uniform(8, 15, 80)])
+    turn = math.radians(0.3)
+    shift = np.array([0.01, 0.09])
+    p_prev = p_cur @ rot(turn).T + shift
+    p_prev += rng.normal(0, 0.002, p_prev.shape)
+    p_prev[:12] += [0.0, 0.08]  # a worker walking: 12 points that moved
+    scale = np.full(80, 0.05)
+    m = ground_motion(p_prev, p_cur, scale)
+    assert m.dheading_rad == pytest.approx(turn, abs=math.radians(0.02))
+    assert m.shift_m == pytest.approx(shift, abs=0.003)
+    assert not m.inliers[:12].any()
+
+
+def test_ground_jitter_separates_pitch_from_forward_motion(geometry):
+    rng = np.random.default_rng(2)
+    g0 = np.column_stack([rng.uniform(-3, 3, 120), rng.uniform(9, 16, 120)])
+    g1 = g0 - [0.0, 0.1]
+    u0 = geometry.to_image(g0)
+    # the second frame is seen with the camera pitched by 0.2 deg (rows shift together)
+    j = geometry.jitter_homography(math.radians(0.2), 0.0)
+    u1 = geometry.apply(np.linalg.inv(j), g1)
+    az0, el0 = geometry.azimuth_elevation(u0)
+    az1, el1 = geometry.azimuth_elevation(u1)
+    dpitch, _, _ = ground_jitter(az0, el0, az1, el1)
+    assert abs(dpitch) == pytest.approx(math.radians(0.2), abs=math.radians(0.01))
+    # correcting with the estimate maps the points back onto the ground where they are
+    back = geometry.to_ground(u1, geometry.jitter_homography(math.radians(0.2), 0.0))
+    assert np.abs(back - g1).max() < 1e-6
+
+
+def test_edge_presets_keep_the_longest_lines():
+    assert PRESETS["low"].hough_max_lines < PRESETS["high"].hough_max_lines
