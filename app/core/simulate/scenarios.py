@@ -31,7 +31,7 @@ from .render import Box, Pose, Renderer, project_world
 from .trajectory import RollingPattern, rolling_trajectory
 
 # Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
-RENDERER_VERSION = 5
+RENDERER_VERSION = 6
 
 
 class SimulationError(RollerPathError):
@@ -245,6 +245,7 @@ class Scenario:
         self.renderer.set_agc_reference(Pose(0.0, 0.0, 0.0))
         self._paver_y0 = spec.pass_length_m + 45.0
         self._paver_speed = 0.06  # m/s, a typical paving speed (3.6 m/min)
+        self._cars = self._plan_traffic()
         self.setup = self._make_setup()
 
     # ------------------------------------------------------------------ truth helpers
@@ -304,7 +305,80 @@ class Scenario:
             Box(xw - 0.21, xw + 0.21, yw - 0.13, yw + 0.13, 0.85, 1.5, body + 8.0),
             Box(xw - 0.1, xw + 0.1, yw - 0.1, yw + 0.1, 1.52, 1.76, body + 22.0),
         )
-        return paver + worker
+        return paver + worker + self._traffic(t_s, night)
+
+    def _traffic(self, t_s: float, night: bool) -> tuple[Box, ...]:
+        """Cars in the open lanes beside the work zone (same direction on a freeway, oncoming
+        on a county road): fast movers a tracker has to reject as outliers."""
+        y_cam = float(np.interp(t_s, self.truth.time_s, self.truth.y_m))
+        out: list[Box] = []
+        body = 100.0 if night else 125.0
+        for lane_x, direction, times, speeds in self._cars:
+            # the car passes the origin (y = 0) at time t0, heading `direction` along y
+            y = direction * speeds * (t_s - times)
+            near = np.nonzero((y - y_cam > -15.0) & (y - y_cam < 350.0))[0]
+            for k in near:
+                yc = float(y[k])
+                front = yc + 2.25 * direction
+                out.extend(
+                    (
+                        Box(lane_x - 0.9, lane_x + 0.9, yc - 2.25, yc + 2.25, 0.25, 1.0, body),
+                        Box(
+                            lane_x - 0.75,
+                            lane_x + 0.75,
+                            yc - 1.2 * direction - 0.01,
+                            yc + 0.6 * direction,
+                            1.0,
+                            1.45,
+                            body - 20.0,
+                        ),
+                        # the warm engine bay at the front
+                        Box(
+                            lane_x - 0.85,
+                            lane_x + 0.85,
+                            min(front, front - 1.0 * direction),
+                            max(front, front - 1.0 * direction),
+                            0.3,
+                            0.95,
+                            body + 35.0,
+                        ),
+                    )
+                )
+        # boxes with reversed extents (oncoming cabin) are put in order
+        return tuple(
+            Box(
+                min(b.x0, b.x1),
+                max(b.x0, b.x1),
+                min(b.y0, b.y1),
+                max(b.y0, b.y1),
+                b.z0,
+                b.z1,
+                b.value,
+            )
+            for b in out
+        )
+
+    def _plan_traffic(self) -> list:
+        """(lane x, direction, pass times, speeds) of the cars in each open lane."""
+        if not self.moving_objects:
+            return []
+        rng = np.random.default_rng([self.seed, 777])
+        xl = -self.d1_m
+        if self.spec.site == "county":
+            lanes = [(xl - 1.65, -1, (15.0, 22.0), 20.0)]  # oncoming, 55-80 km/h
+        else:
+            lanes = [(xl - 1.83, 1, (20.0, 27.0), 14.0), (xl - 5.49, 1, (22.0, 30.0), 10.0)]
+        duration = float(self.truth.time_s[-1]) + 60.0
+        out = []
+        for lane_x, direction, (v_lo, v_hi), mean_gap in lanes:
+            times = []
+            t = -30.0 + rng.exponential(mean_gap)
+            while t < duration:
+                times.append(t)
+                t += 2.0 + rng.exponential(mean_gap)
+            times = np.array(times)
+            out.append((lane_x, direction, times, rng.uniform(v_lo, v_hi, len(times))))
+        return out
 
     # ------------------------------------------------------------------ frames
     def render_frame(self, i: int) -> np.ndarray:
