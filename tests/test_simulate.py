@@ -336,3 +336,28 @@ def test_texture_sharpness_changes_smoothly_down_the_image(demo):
     s = np.mean(acc, axis=0)
     ratio = s[rows + 1] / s[rows]
     assert np.all(ratio < 1.35) and np.all(ratio > 1 / 1.35), ratio
+
+
+def test_objects_stand_on_the_ground_where_the_truth_puts_them(demo):
+    # a box standing on the road: its bottom edge meets the ray-cast ground at its near face
+    from app.core.simulate import Box
+
+    r = _plain_renderer(demo)
+    pose = Pose(0.0, 0.0, 0.0)
+    box = Box(-0.5, 0.5, 20.0, 21.0, 0.0, 1.0, 250.0)
+    img = r.render_radiance(pose, boxes=(box,))
+    gx, gy, _, _ = r.ground_xy(pose)
+    col = int(np.argmin(np.abs(gx[200] - 0.0)))  # the column of x = 0 near the bottom
+    inside = np.nonzero(img[:, col] > 240)[0]
+    assert inside.size > 3
+    bottom = int(inside.max())
+    assert abs(gy[bottom, col] - 20.0) < 0.35  # one pixel is about 0.2 m here
+    # and the moving objects of a scene: the worker is drawn where the truth puts it
+    sc = make_scenario("demo-night", seconds=3.0, moving_objects=True)
+    t = float(sc.truth.time_s[30])
+    worker = sc.boxes(t)[4:8]
+    head = worker[-1]
+    p = np.array([[(head.x0 + head.x1) / 2, (head.y0 + head.y1) / 2, (head.z0 + head.z1) / 2]])
+    u, v = sc.project(30, p)[0]
+    frame = sc.renderer.render_radiance(sc.pose(30), t, boxes=sc.boxes(t))
+    assert abs(frame[int(round(v)), int(round(u))] - head.value) < 15
