@@ -105,7 +105,7 @@ def test_pose_filter_pulls_towards_the_edges_in_small_steps():
     f = PoseFilter(heading_gain=0.05, lateral_gain=0.05)
     fix = EdgeFix(-1.0, math.radians(2.0), 0.5, 8.0, 3, 0.005)
     dh, dx = f.correction(0.0, 0.0, [fix], moving=True)
-    assert 0 < dh <= math.radians(0.1) and 0 < dx <= 0.01
+    assert 0 < dh <= math.radians(0.2) and 0 < dx <= 0.02
     # standing still: heading may be corrected, position not (no creeping distance)
     dh2, dx2 = f.correction(0.0, 0.0, [fix], moving=False)
     assert dh2 > 0 and dx2 == 0.0

@@ -58,7 +58,7 @@ from .vo_fpn import FixedPatternFilter
 
 DEFAULT_FPS = 15.0
 MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
-MAX_TURN_DEG_S = 45.0
+MAX_TURN_DEG_S = 15.0  # a roller steers far slower
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
