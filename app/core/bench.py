@@ -16,6 +16,7 @@ like on a site, with no jump at the seams) and samples the resident memory.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import logging
@@ -73,8 +74,12 @@ def _simulate():
     return simulate
 
 
+@functools.lru_cache(maxsize=1)
 def simulator_version() -> str:
-    """The simulator's declared version plus a hash of its source files."""
+    """The simulator's declared version plus a hash of its source files.
+
+    Hashed once per process, right after the import, so the key names the code that renders.
+    """
     sim = _simulate()
     declared = str(getattr(sim, "RENDERER_VERSION", getattr(sim, "__version__", "")))
     digest = hashlib.sha256()
