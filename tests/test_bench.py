@@ -75,7 +75,13 @@ def test_table_has_a_row_per_case_and_names_failures():
         "passmap_within1_pct": 99.5,
     }
     good = CaseResult(
-        "county-day", "base", "high", frames=100, frames_per_second=512.0, metrics=metrics
+        "county-day",
+        "base",
+        "high",
+        frames=100,
+        frames_per_second=300.0,
+        frames_per_cpu_second=512.0,
+        metrics=metrics,
     )
     bad = CaseResult("freeway-night", "moving", "low", error="tracker lost")
     table = format_table([good, bad]).splitlines()

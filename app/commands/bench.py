@@ -15,6 +15,9 @@ scenarios freeway-day-a, freeway-day-b, county-day and freeway-night, each also 
 RMS camera vibration and with moving objects, run every preset through the tracking pipeline
 on the video file (decoding included, one core) and print one table: per-pass distance error
 (mean, max), cumulative error, max lateral error, pass-map agreement and frames per second.
+Frames per second are counted per CPU-second of the one thread that decodes, tracks and
+maps (OpenCV single-threaded), so they measure one core even on a busy machine; the speed
+section also gives the wall-clock rate.
 Then a speed section (high preset at 320x240 and 1280x720) and, with --memory, a two-hour
 memory check (108,000 frames; takes several minutes).
 

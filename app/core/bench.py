@@ -158,7 +158,8 @@ class CaseResult:
     variant: str
     preset: str
     frames: int = 0
-    frames_per_second: float = 0.0
+    frames_per_second: float = 0.0  # wall clock
+    frames_per_cpu_second: float = 0.0  # this thread's CPU time: one core, whatever the load
     metrics: dict[str, Any] = field(default_factory=dict)
     low_confidence_frames: int = 0
     error: str = ""
@@ -170,6 +171,7 @@ class CaseResult:
             "preset": self.preset,
             "frames": self.frames,
             "frames_per_second": round(self.frames_per_second, 1),
+            "frames_per_cpu_second": round(self.frames_per_cpu_second, 1),
             "low_confidence_frames": self.low_confidence_frames,
             "error": self.error,
             "meets_target": meets_target(self),
@@ -200,8 +202,9 @@ def track_source(
     should_stop: Callable[[], bool] | None = None,
     on_update: Callable[[Any], None] | None = None,
     collect: bool = True,
-) -> tuple[dict[str, np.ndarray], JobRun, float]:
-    """Run a source through JobRun; the estimated trajectory arrays, the run, the wall time."""
+) -> tuple[dict[str, np.ndarray], JobRun, tuple[float, float]]:
+    """Run a source through JobRun: the estimated trajectory arrays, the run, and the wall
+    time and this thread's CPU time it took (decoding, tracking and pass map all run here)."""
     from .tracker import TrackerConfig
 
     config = TrackerConfig(
@@ -210,6 +213,7 @@ def track_source(
     job = JobRun(source, camera, ground, config, passmap_config)
     cols: dict[str, list[float]] = {k: [] for k in ("frame", "time_s", "x_m", "y_m", "heading_deg")}
     started = time.perf_counter()
+    cpu_started = time.thread_time()
     for update in job.updates(should_stop):
         r = update.result
         if r is not None and collect:
@@ -221,7 +225,8 @@ def track_source(
         if on_update is not None:
             on_update(update)
     wall = time.perf_counter() - started
-    return {k: np.asarray(v) for k, v in cols.items()}, job, wall
+    cpu = time.thread_time() - cpu_started
+    return {k: np.asarray(v) for k, v in cols.items()}, job, (wall, cpu)
 
 
 def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResult:
@@ -232,9 +237,10 @@ def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResu
         camera, ground, _setup, pm_config = load_job_inputs(folder)
         truth = load_trajectory(folder / "truth.csv")
         source = open_source(folder / "video.avi")
-        est, job, wall = track_source(source, camera, ground, preset, pm_config)
+        est, job, (wall, cpu) = track_source(source, camera, ground, preset, pm_config)
         case.frames = int(len(est["frame"]))
         case.frames_per_second = case.frames / wall if wall > 0 else 0.0
+        case.frames_per_cpu_second = case.frames / cpu if cpu > 0 else 0.0
         case.low_confidence_frames = job.summary.low_confidence_frames
         estimate = Trajectory(
             est["frame"], est["time_s"], est["x_m"], est["y_m"], est["heading_deg"]
@@ -280,7 +286,7 @@ def run_accuracy(
                             + (
                                 f"cum {_f(m.get('cumulative_error_pct'))} %  "
                                 f"lat {_f(m.get('max_lateral_error_m'), 3)} m  "
-                                f"{case.frames_per_second:.0f} frames/s"
+                                f"{case.frames_per_cpu_second:.0f} frames/CPU-s"
                                 if not case.error
                                 else f"FAILED: {case.error}"
                             )
@@ -359,13 +365,15 @@ def run_speed(
                     "preset": preset,
                     "frames": case.frames,
                     "frames_per_second": round(case.frames_per_second, 1),
+                    "frames_per_cpu_second": round(case.frames_per_cpu_second, 1),
                     "cumulative_error_pct": case.metrics.get("cumulative_error_pct"),
                     "error": case.error,
                 }
             )
             if progress:
                 progress(
-                    f"speed {label}: {case.frames_per_second:.0f} frames/s ({case.frames} frames)"
+                    f"speed {label}: {case.frames_per_cpu_second:.0f} frames/CPU-s, "
+                    f"{case.frames_per_second:.0f} frames/s wall ({case.frames} frames)"
                 )
     return rows
 
@@ -443,7 +451,7 @@ def run_memory(
     start_mb = rss_mb()
     with single_threaded():
         # collect=False: the bench itself keeps nothing per frame, so growth is the pipeline's
-        _est, job, wall = track_source(
+        _est, job, (wall, _cpu) = track_source(
             source, camera, ground, preset, pm_config, on_update=watch, collect=False
         )
     by_frame = dict(samples)
@@ -473,7 +481,7 @@ def _f(value: Any, digits: int = 2) -> str:
 
 TABLE_HEADER = (
     "| scenario | variant | preset | per-pass err mean % | max % | cumulative % | "
-    "max lateral m | map exact % | within-1 % | frames/s | target |"
+    "max lateral m | map exact % | within-1 % | frames/s (1 core) | target |"
 )
 
 
@@ -517,21 +525,27 @@ def format_table(cases: Iterable[CaseResult]) -> str:
             f"| {_f(m.get('pass_length_error_pct_mean'))} | {_f(m.get('pass_length_error_pct_max'))} "
             f"| {_f(m.get('cumulative_error_pct'))} | {_f(m.get('max_lateral_error_m'), 3)} "
             f"| {_f(m.get('passmap_exact_pct'), 1)} | {_f(m.get('passmap_within1_pct'), 1)} "
-            f"| {c.frames_per_second:.0f} | {verdict} |"
+            f"| {c.frames_per_cpu_second:.0f} | {verdict} |"
         )
     return "\n".join(lines)
 
 
 def format_speed(rows: Iterable[dict]) -> str:
     lines = [
-        "| image size | preset | frames | frames/s (one core, decoding included) |",
-        "|---|---|---|---|",
+        "| image size | preset | frames | frames per CPU-second (one core, decoding included) "
+        "| frames/s wall clock |",
+        "|---|---|---|---|---|",
     ]
     for r in rows:
-        fps = (
-            f"{r['frames_per_second']:.0f}" if not r.get("error") else f"failed: {r['error'][:50]}"
+        if r.get("error"):
+            lines.append(
+                f"| {r['size']} | {r['preset']} | {r['frames']} | failed: {r['error'][:50]} | |"
+            )
+            continue
+        lines.append(
+            f"| {r['size']} | {r['preset']} | {r['frames']} | {r['frames_per_cpu_second']:.0f} "
+            f"| {r['frames_per_second']:.0f} |"
         )
-        lines.append(f"| {r['size']} | {r['preset']} | {r['frames']} | {fps} |")
     return "\n".join(lines)
 
 
