@@ -549,31 +549,32 @@ class Renderer:
         value = world.look.poles
         for j in range(len(sel)):
             raw = raw_all[j * k : (j + 1) * k]
-            if not np.all(np.isfinite(raw)) or not self._visible(raw):
+            if not np.all(np.isfinite(raw)):
                 continue
             width_px = 0.28 * self.camera.fx / float(depth_all[j * k])
             thick = max(1, int(round(width_px)))
+            bbox = self._extent(raw, thick + 2)
+            if bbox is None:
+                continue
             alpha = min(1.0, width_px) if thick == 1 else 1.0
             poly = np.round(raw[:n_up] * 16).astype(np.int32).reshape(-1, 1, 2)
             cv2.polylines(self._mask, [poly], False, alpha, thick, cv2.LINE_AA, shift=4)
             arm = np.round(raw[n_up - 1 :] * 16).astype(np.int32).reshape(-1, 1, 2)
             cv2.polylines(self._mask, [arm], False, alpha, thick, cv2.LINE_AA, shift=4)
-            self._blend_mask(img, value, self._bbox(raw, thick + 2))
+            self._blend_mask(img, value, bbox)
 
-    def _visible(self, raw):
+    def _extent(self, raw: np.ndarray, margin: int):
+        """Pixel bounding box (x0, y0, x1, y1) of projected points, or None when off-screen."""
+        lo = raw.min(axis=0)
+        hi = raw.max(axis=0)
+        if hi[0] < -5 or lo[0] >= self.width + 5 or hi[1] < -5 or lo[1] >= self.height + 5:
+            return None
         return (
-            raw[:, 0].max() >= -5
-            and raw[:, 0].min() < self.width + 5
-            and raw[:, 1].max() >= -5
-            and raw[:, 1].min() < self.height + 5
+            int(math.floor(lo[0])) - margin,
+            int(math.floor(lo[1])) - margin,
+            int(math.ceil(hi[0])) + margin + 1,
+            int(math.ceil(hi[1])) + margin + 1,
         )
-
-    def _bbox(self, raw, margin):
-        x0 = int(math.floor(np.nanmin(raw[:, 0]))) - margin
-        x1 = int(math.ceil(np.nanmax(raw[:, 0]))) + margin + 1
-        y0 = int(math.floor(np.nanmin(raw[:, 1]))) - margin
-        y1 = int(math.ceil(np.nanmax(raw[:, 1]))) + margin + 1
-        return x0, y0, x1, y1
 
     def _draw_boxes(self, img, pose, boxes):
         hd = math.radians(pose.heading_deg)
@@ -593,14 +594,16 @@ class Renderer:
             ]
         )
         raw_all, depth_all = project_world(self.camera, pose, self.height_m, self.tilt_deg, corners)
-        for k, b in enumerate(order):
-            raw = raw_all[8 * k : 8 * k + 8]
-            depth = depth_all[8 * k : 8 * k + 8]
-            if np.any(depth < 0.5) or not np.all(np.isfinite(raw)) or not self._visible(raw):
+        raw_all = raw_all.reshape(-1, 8, 2)
+        ok = (depth_all.reshape(-1, 8) >= 0.5).all(axis=1) & np.isfinite(raw_all).all(axis=(1, 2))
+        for k in np.nonzero(ok)[0]:
+            raw = raw_all[k]
+            bbox = self._extent(raw, 2)
+            if bbox is None:
                 continue
             hull = cv2.convexHull(np.round(raw * 16).astype(np.int32))
             cv2.fillConvexPoly(self._mask, hull, 1.0, cv2.LINE_AA, shift=4)
-            self._blend_mask(img, b.value, self._bbox(raw, 2))
+            self._blend_mask(img, order[k].value, bbox)
 
     def sensor(self, radiance: np.ndarray, t_s: float) -> np.ndarray:
         """Optics (blur, vignetting), automatic gain, noise and quantisation -> grey uint8.
