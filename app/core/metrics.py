@@ -279,9 +279,9 @@ class Metrics:
                     "pass": p.index,
                     "first_frame": p.first_frame,
                     "last_frame": p.last_frame,
-                    "true_length_m": p.true_length_m,
-                    "estimated_length_m": p.estimated_length_m,
-                    "error_pct": p.error_pct,
+                    "true_length_m": _clean(p.true_length_m),
+                    "estimated_length_m": _clean(p.estimated_length_m),
+                    "error_pct": _clean(p.error_pct),
                 }
                 for p in self.passes
             ],
