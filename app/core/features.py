@@ -57,6 +57,7 @@ class Preset:
     grid_rows_sky: int = 1
     gap_radius_px: float = 6.0  # no new corner closer than this to a live one
     vibration_threshold_deg: float = 0.08  # frame-to-frame pitch RMS that switches on de-jitter
+    detect_every: int = 3  # frames between top-ups of the feature set
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
@@ -122,6 +123,8 @@ class FeatureTracker:
         self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
         self._cells = self._make_cells()
         self._cell_lut: np.ndarray | None = None
+        self._frame = -1
+        self._after_detect = 0
 
     # ------------------------------------------------------------------ setup
     @property
@@ -225,7 +228,15 @@ class FeatureTracker:
             )
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
         self._prev_pyr = pyr
-        self._detect(grey)
+        # Topping up every few frames is enough (a feature lives for tens of frames); sooner
+        # when the set has thinned out, e.g. after a bad frame.
+        self._frame += 1
+        if (
+            self._frame % max(1, self.preset.detect_every) == 0
+            or len(self.pts) < 0.7 * self._after_detect
+        ):
+            self._detect(grey)
+            self._after_detect = len(self.pts)
         return step
 
     def _detect(self, grey: np.ndarray) -> None:

@@ -155,21 +155,26 @@ def ground_jitter(
         return nan, nan, nan
     a = np.column_stack([np.ones(n), g, -az])
     d = el1 - el0
-    keep = np.ones(n, bool)
+    keep = np.ones(n, np.float64)
     coef = np.zeros(3)
-    for _ in range(3):
-        coef, *_ = np.linalg.lstsq(a[keep], d[keep], rcond=None)
-        res = d - a @ coef
-        s = 1.4826 * float(np.median(np.abs(res[keep]))) + 1e-6
-        keep = np.abs(res) < 3.0 * s
-        if np.count_nonzero(keep) < 8:
-            return nan, nan, nan
-    res = d[keep] - a[keep] @ coef
     try:
-        cov = np.linalg.inv(a[keep].T @ a[keep]) * float(np.mean(res**2))
-        sigma = float(np.sqrt(max(cov[0, 0], 0.0)))
+        for _ in range(2):
+            ak = a * keep[:, None]
+            ata = a.T @ ak
+            coef = np.linalg.solve(ata, ak.T @ d)
+            res = d - a @ coef
+            s = 1.4826 * float(np.median(np.abs(res[keep > 0]))) + 1e-6
+            keep = (np.abs(res) < 3.0 * s).astype(np.float64)
+            if keep.sum() < 8:
+                return nan, nan, nan
+        ak = a * keep[:, None]
+        ata = a.T @ ak
+        coef = np.linalg.solve(ata, ak.T @ d)
+        res = (d - a @ coef)[keep > 0]
+        sigma = float(np.sqrt(max(np.linalg.inv(ata)[0, 0] * float(np.mean(res**2)), 0.0)))
     except np.linalg.LinAlgError:
         return nan, nan, nan
+    keep = keep > 0
     roll = float(coef[2]) if np.ptp(az[keep]) > 0.1 else nan
     return float(coef[0]), roll, sigma
 
@@ -216,7 +221,7 @@ def solve_motion(
     start: tuple[float, np.ndarray],
     sky: tuple[float, float] | None = None,
     slip_sigma_m: float = 0.003,
-    iterations: int = 3,
+    iterations: int = 2,
 ) -> JointMotion:
     """Rotation and shift from ground points, the sky's rotation and the roller's motion model.
 

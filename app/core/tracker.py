@@ -169,7 +169,9 @@ class Tracker:
         self._bad_run = 0
         self._frames_without_fix = 0
         self._edge_y_range = self._edge_range()
+        self._last_edge_lines = np.zeros((0, 4), np.float32)
         self._moving_frames = 0
+        self._fpn_travel = 0.0
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
         # one LK pixel of azimuth: the precision of one rotation sample (sky or ground)
@@ -215,8 +217,11 @@ class Tracker:
             return self._result(index, time_s, grey, t_start, (0.0, 0.0, 0.0), 0.0, status, 0.0)
 
         lk_img = self.fpn.apply(grey) if self._preset.fpn_filter else grey
-        if self._preset.fpn_filter and self._moving_frames >= 2:
+        # learn the pattern from frames in which the road has slid on by a few pixels since
+        # the last lesson (slow creeping would teach it the scene instead)
+        if self._preset.fpn_filter and self._moving_frames >= 2 and self._fpn_travel > 0.08:
             self.fpn.update(grey)
+            self._fpn_travel = 0.0
         step = self.features.step(lk_img)
         self._auto_adapt()
         green = step.age >= GREEN_AGE
@@ -314,7 +319,10 @@ class Tracker:
         lines: list[np.ndarray] = []
         segments = np.zeros((0, 4), np.float32)
         lost_s = self._frames_without_fix * dt
-        if self.reference_edges:
+        # Edges every other frame (5-8 fixes a second are plenty to stop drift), the Hough
+        # search for a lost edge every fourth.
+        edge_frame = index % 2 == 0 or self._frames_without_fix > 0
+        if self.reference_edges and edge_frame:
             search = min(0.3 + 0.1 * lost_s, 1.2)
             gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
             untraced = []
@@ -332,7 +340,7 @@ class Tracker:
                     lines.append(trace.line_raw)
                 else:
                     untraced.append(ref)
-            if untraced:
+            if untraced and index % 4 == 0:
                 band = min(0.35 + 0.1 * lost_s, 1.5)
                 mask = edge_band_mask(
                     geo, h1, self.ground_row, untraced, self.pose.heading, self.pose.x, band
@@ -350,11 +358,15 @@ class Tracker:
                         gate_m=band,
                         gate_rad=gate_rad,
                     )
-        else:
+        elif not self.reference_edges and index % 4 == 0:
             segments = detect_edge_segments(grey, self.ground_row, self._preset)
+        elif not edge_frame:
+            segments = self._last_edge_lines
         if lines:
             segments = np.concatenate([np.array(lines, np.float32), segments])
-        self._frames_without_fix = 0 if fixes else self._frames_without_fix + 1
+        if edge_frame:
+            self._frames_without_fix = 0 if fixes else self._frames_without_fix + 1
+            self._last_edge_lines = segments
         self.last_edge_fixes = fixes
 
         # --- the pool of rotation measurements (shown to the user) and the frame's motion
@@ -404,6 +416,7 @@ class Tracker:
         # enough image motion at the ground rows to learn the sensor's fixed pattern
         moved = math.hypot(*shift) > 0.25 * STANDSTILL_M_S_LEARN * dt
         self._moving_frames = self._moving_frames + 1 if moved else 0
+        self._fpn_travel += math.hypot(*shift)
         motion_w = (
             self.pose.x - x_before,
             self.pose.y - y_before,

@@ -17,13 +17,15 @@ import numpy as np
 
 
 class FixedPatternFilter:
-    def __init__(self, width: int, height: int, first_row: int, clip: float = 4.0):
+    def __init__(self, width: int, height: int, first_row: int, clip: float = 2.5):
         self.row0 = int(np.clip(first_row, 0, height))
         self.shape = (height - self.row0, width)
         self.clip = float(clip)
         self.estimate = np.zeros(self.shape, np.float32)
+        self.pixels = np.zeros(self.shape, np.float32)
+        self.columns = np.zeros(self.shape[1], np.float32)
         self.frames = 0
-        self.min_alpha = 0.004
+        self.min_alpha = 0.005
 
     def apply(self, grey: np.ndarray) -> np.ndarray:
         """The frame with the learnt pattern removed from the ground rows (uint8)."""
@@ -36,12 +38,20 @@ class FixedPatternFilter:
         return out
 
     def update(self, grey: np.ndarray) -> None:
-        """Learn from a frame in which the road moved (call only while driving)."""
+        """Learn from a frame in which the road moved (call only while driving).
+
+        Column stripes are taken as each column's median high-pass (the slanted mat edges and
+        lane lines cross a column in a few rows only, so the median ignores them); the
+        per-pixel rest is clipped to a few grey levels, the size of a sensor's pattern."""
         if self.shape[0] <= 0:
             return
         sub = grey[self.row0 :].astype(np.float32)
         hp = sub - cv2.GaussianBlur(sub, (0, 0), 2.0)
-        np.clip(hp, -self.clip, self.clip, out=hp)
         self.frames += 1
         alpha = max(1.0 / self.frames, self.min_alpha)
-        self.estimate += alpha * (hp - self.estimate)
+        col = np.median(hp, axis=0)
+        self.columns += alpha * (col - self.columns)
+        rest = hp - col[None, :]
+        np.clip(rest, -self.clip, self.clip, out=rest)
+        self.pixels += alpha * (rest - self.pixels)
+        self.estimate = self.pixels + self.columns[None, :]
