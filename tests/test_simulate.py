@@ -361,3 +361,19 @@ def test_objects_stand_on_the_ground_where_the_truth_puts_them(demo):
     u, v = sc.project(30, p)[0]
     frame = sc.renderer.render_radiance(sc.pose(30), t, boxes=sc.boxes(t))
     assert abs(frame[int(round(v)), int(round(u))] - head.value) < 15
+
+
+def test_vibration_and_backgrounds_as_specified():
+    sc = make_scenario("demo-night", seconds=20.0, vibration_deg=0.4)
+    for key in ("pitch_jitter_deg", "roll_jitter_deg"):
+        jitter = sc.truth.extra[key]
+        assert jitter[0] == 0.0
+        assert np.sqrt(np.mean(jitter**2)) == pytest.approx(0.4, rel=0.05)
+    # above the horizon: a rich tree line by day on the county road, almost uniform at night
+    spread = {}
+    for name in ("county-day", "freeway-night"):
+        scene = make_scenario(name, seconds=1.0)
+        sky = scene.renderer.render_radiance(Pose(0.0, 0.0, 0.0))[: scene.setup["sky_row"]]
+        spread[name] = float(np.percentile(sky, 98) - np.percentile(sky, 2))
+    assert spread["county-day"] > 25.0
+    assert spread["freeway-night"] < 15.0
