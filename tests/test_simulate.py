@@ -267,8 +267,11 @@ def test_demo_job_is_cached(tmp_path, monkeypatch):
 
     orig = sim.make_scenario
     monkeypatch.setattr(sim, "make_scenario", lambda name, **kw: orig(name, seconds=1.0, **kw))
+    stale = demo_mod.demo_folder().parent / "demo-night-seed0-r0"
+    stale.mkdir(parents=True)
     seen = []
     folder = demo_mod.demo_job(lambda f, m: seen.append(f))
+    assert not stale.exists()  # an older renderer's demo is removed
     assert (folder / "video.avi").is_file() and seen and seen[-1] == 1.0
     assert folder.parent.name == "demo" and "r" in folder.name
     assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]

@@ -43,6 +43,13 @@ def _complete(folder: Path) -> bool:
     return folder.is_dir() and all((folder / name).is_file() for name in _REQUIRED)
 
 
+def _prune_old(parent: Path, keep: str) -> None:
+    """Remove demo scenes of older renderer versions (a few MB each)."""
+    for old in parent.glob(f"{DEMO_SCENARIO}-seed*-r*"):
+        if old.name != keep and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+
+
 def demo_job(
     progress: Callable[[float, str], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -74,6 +81,7 @@ def demo_job(
         if folder.exists():  # an incomplete leftover
             shutil.rmtree(folder, ignore_errors=True)
         os.replace(tmp, folder)
+        _prune_old(parent, keep=folder.name)
     except SimulationError:
         raise
     except OSError as exc:
