@@ -263,7 +263,9 @@ def test_simulated_scene_preview_edges_parallel(form):
         for x in (-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]):
             c = view.to_view(np.array([[x, y]]))[0, 0]
             lo, hi = int(c - 0.5 * view.px_per_m), int(c + 0.5 * view.px_per_m)
-            found.append((lo + np.argmax(step[row, lo:hi]) + 0.5) / view.px_per_m + view.x_min_m)
+            # average a few view rows: one row's strongest step is at the mercy of sensor noise
+            profile = step[row - 3 : row + 4, lo:hi].mean(axis=0)
+            found.append((lo + np.argmax(profile) + 0.5) / view.px_per_m + view.x_min_m)
         edges_m.append(found)
     edges_m = np.array(edges_m)
     truth = np.array([-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]])
