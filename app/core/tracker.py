@@ -136,16 +136,41 @@ class Tracker:
                 f"The ground plane was set up on {ground.image_width}x{ground.image_height} "
                 f"images but the calibration is for {w}x{h}. Use matching files."
             )
-        self.width, self.height = w, h
-        self.geometry = ViewGeometry(camera, ground.homography)
+        self.image_width, self.image_height = w, h
+        self._preset_name, base = preset_for(config.preset)
+        self._preset = base.with_overrides(dict(config.overrides))
+        # Large frames are processed at a reduced size (a factor of 2 per pyramid level, so
+        # that u' = u / 2 exactly): the whole method is scale-free and 640 px across already
+        # resolves the road better than the study's 320x240 camera.
+        self._levels = 0
+        while (w >> self._levels) > max(int(self._preset.max_work_width), 160):
+            self._levels += 1
+        self._scale = float(2**self._levels)
+        work_cam = camera
+        work_h = np.asarray(ground.homography, np.float64)
+        if self._levels:
+            k = camera.camera_matrix.copy()
+            k[:2] /= self._scale
+            work_cam = CameraModel(
+                w >> self._levels,
+                h >> self._levels,
+                k,
+                camera.distortion_coefficients,
+                camera.avg_reprojection_error,
+                camera.camera_name,
+            )
+            work_h = work_h @ np.diag([self._scale, self._scale, 1.0])
+        self.width, self.height = work_cam.image_width, work_cam.image_height
+        self.geometry = ViewGeometry(work_cam, work_h)
         sky = config.sky_row if config.sky_row is not None else ground.sky_row
         gr = config.ground_row if config.ground_row is not None else ground.ground_row
         sky = int(np.clip(sky, 0, h))
         gr = int(np.clip(gr, sky, h))
-        self.sky_row, self.ground_row = sky, gr
-        self._preset_name, base = preset_for(config.preset)
-        self._preset = base.with_overrides(dict(config.overrides))
-        self.features = FeatureTracker(w, h, sky, gr, self._preset)
+        self.sky_row, self.ground_row = int(sky / self._scale), int(np.ceil(gr / self._scale))
+        self._rows_full = (sky, gr)
+        self.features = FeatureTracker(
+            self.width, self.height, self.sky_row, self.ground_row, self._preset
+        )
         self.pose = PoseIntegrator()
         self.filter = PoseFilter()
         inputs = getattr(ground, "inputs", {}) or {}
@@ -178,7 +203,7 @@ class Tracker:
         self._px_angle = 0.1 / camera.fx
         self._pitch_acc = 0.0
         self._roll_acc = 0.0
-        self.fpn = FixedPatternFilter(w, h, max(0, gr - 8))
+        self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
 
     # ------------------------------------------------------------------ presets
     @property
@@ -198,7 +223,9 @@ class Tracker:
     # ------------------------------------------------------------------ per frame
     def process(self, image: np.ndarray, time_s: float | None = None) -> FrameResult:
         t_start = time.perf_counter()
-        grey = self._grey(image)
+        full = self._grey(image)
+        self._display_frame = full
+        grey = self._work_image(full)
         index = self._index
         self._index += 1
         if time_s is None:
@@ -454,12 +481,32 @@ class Tracker:
             else:
                 img = np.clip(img, 0, 255).astype(np.uint8)
         h, w = img.shape
-        if (w, h) != (self.width, self.height):
+        if (w, h) != (self.image_width, self.image_height):
             raise TrackerError(
                 f"The frames are {w}x{h} pixels but the calibration is for "
-                f"{self.width}x{self.height}. Load the calibration and ground plane of this camera."
+                f"{self.image_width}x{self.image_height}. Load the calibration and ground plane "
+                "of this camera."
             )
         return np.ascontiguousarray(img)
+
+    def _work_image(self, grey: np.ndarray) -> np.ndarray:
+        for _ in range(self._levels):
+            grey = cv2.pyrDown(grey)
+        return grey
+
+    def set_regions(self, sky_row: int, ground_row: int) -> None:
+        """Move the sky / ground rows (full-size image rows) between two frames."""
+        h = self.image_height
+        sky = int(np.clip(sky_row, 0, h))
+        gr = int(np.clip(ground_row, sky, h))
+        self._rows_full = (sky, gr)
+        self.sky_row, self.ground_row = int(sky / self._scale), int(np.ceil(gr / self._scale))
+        ft = self.features
+        ft.sky_row, ft.ground_row = self.sky_row, self.ground_row
+        ft.set_preset(ft.preset)
+        ft.reset()
+        self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
+        self._edge_y_range = self._edge_range()
 
     def _frame_status(self, grey: np.ndarray) -> str:
         small = grey[::4, ::4]
@@ -554,12 +601,13 @@ class Tracker:
             dheading_deg=math.degrees(dh),
             speed_m_s=speed,
             distance_m=self._distance,
-            points=ft.pts.copy(),
+            points=ft.pts * np.float32(self._scale) if self._levels else ft.pts.copy(),
             region=ft.region.copy(),
             maturity=mat,
             edge_lines=(edges if edges is not None else np.zeros((0, 4), np.float32)).astype(
                 np.float32
-            ),
+            )
+            * np.float32(self._scale),
             heading_pool_deg=np.degrees(pool if pool is not None else np.zeros(0)).astype(
                 np.float32
             ),
@@ -570,8 +618,8 @@ class Tracker:
             low_confidence=bool(low),
             status=status,
             processing_ms=(time.perf_counter() - t_start) * 1000.0,
-            sky_row=self.sky_row,
-            ground_row=self.ground_row,
+            sky_row=self._rows_full[0],
+            ground_row=self._rows_full[1],
             preset=self._preset_name,
-            frame=grey,
+            frame=self._display_frame,
         )
