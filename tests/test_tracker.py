@@ -174,3 +174,27 @@ def test_bad_inputs_are_refused_clearly(scene):
     # colour frames are accepted
     r = tracker.process(np.zeros((240, 320, 3), np.uint8), 0.0)
     assert r.status == "black" and r.low_confidence
+
+
+def test_large_frames_are_processed_at_a_reduced_size_with_full_size_results():
+    sc = make_scenario("freeway-day-a", seconds=1, width=800, height=600)
+    s = sc.setup
+    ground = ground_from_picks(
+        sc.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
+    )
+    tracker = Tracker(sc.camera, ground)
+    assert (tracker.width, tracker.height) == (400, 300)
+    x, y, h = _straight(seconds=2.5)
+    res = [
+        tracker.process(sc.renderer.render(p, i / FPS, None), i / FPS)
+        for i, p in enumerate(_drive(x, y, h))
+    ]
+    est = res[-1]
+    assert est.distance_m == pytest.approx(_path_length(x, y), rel=0.05)
+    assert est.points[:, 0].max() > 450  # full-size pixel coordinates
+    assert est.frame.shape == (600, 800)
+    assert (est.sky_row, est.ground_row) == (int(ground.sky_row), int(ground.ground_row))
+    tracker.set_regions(150, 400)
+    r = tracker.process(sc.renderer.render(_drive(x, y, h)[-1], 2.5, None), 2.5)
+    assert (r.sky_row, r.ground_row) == (150, 400)
+    assert np.all((r.points[:, 1] < 150) | (r.points[:, 1] >= 400))
