@@ -58,11 +58,13 @@ class Preset:
     gap_radius_px: float = 6.0  # no new corner closer than this to a live one
     vibration_threshold_deg: float = 0.08  # frame-to-frame pitch RMS that switches on de-jitter
     max_work_width: int = 640  # larger frames are processed halved (pyramid) down to this
+    keyframe_travel_m: float = 0.3  # travel between keyframe re-measurements of the distance
     detect_every: int = 3  # frames between top-ups of the feature set
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
-    fpn_filter: bool = True  # learn and remove the sensor's fixed-pattern noise (ground rows)
+    fpn_filter: bool = True
+    prefilter_sigma: float = 0.0  # Gaussian blur of the tracking image (px; 0 = none)  # learn and remove the sensor's fixed-pattern noise (ground rows)
     min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought
     canny_low: float = 30.0
     canny_high: float = 90.0
@@ -120,6 +122,7 @@ class FeatureTracker:
         self.pts = np.zeros((0, 2), np.float32)
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
+        self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
         self._prev_pyr: np.ndarray | None = None
         self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
         self._cells = self._make_cells()
@@ -164,6 +167,7 @@ class FeatureTracker:
 
     def reset(self) -> None:
         """Forget all features (after a bad frame)."""
+        self.key_px = np.zeros((0, 2), np.float32)
         self.pts = np.zeros((0, 2), np.float32)
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
@@ -228,6 +232,7 @@ class FeatureTracker:
                 err1.ravel()[ok].astype(np.float32),
             )
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
+            self.key_px = self.key_px[ok]
         self._prev_pyr = pyr
         # Topping up every few frames is enough (a feature lives for tens of frames); sooner
         # when the set has thinned out, e.g. after a bad frame.
@@ -296,6 +301,7 @@ class FeatureTracker:
             self.pts = np.concatenate([self.pts, pts])
             self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
             self.region = np.concatenate([self.region, reg])
+            self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
 
     def _cell_counts(self) -> np.ndarray:
         n = len(self._cells)
@@ -349,5 +355,9 @@ class FeatureTracker:
         return mask
 
     # ------------------------------------------------------------------ views
+    def set_keyframe(self) -> None:
+        """Remember where every live feature is now (the keyframe)."""
+        self.key_px = self.pts.copy()
+
     def maturity(self) -> np.ndarray:
         return maturity_of(self.age)

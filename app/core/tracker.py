@@ -197,6 +197,8 @@ class Tracker:
         self._last_edge_lines = np.zeros((0, 4), np.float32)
         self._moving_frames = 0
         self._fpn_travel = 0.0
+        self._key: dict | None = None
+        self._key_frames = 0
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
         # one LK pixel of azimuth: the precision of one rotation sample (sky or ground)
@@ -244,6 +246,8 @@ class Tracker:
             return self._result(index, time_s, grey, t_start, (0.0, 0.0, 0.0), 0.0, status, 0.0)
 
         lk_img = self.fpn.apply(grey) if self._preset.fpn_filter else grey
+        if self._preset.prefilter_sigma > 0:
+            lk_img = cv2.GaussianBlur(lk_img, (0, 0), self._preset.prefilter_sigma)
         # learn the pattern from frames in which the road has slid on by a few pixels since
         # the last lesson (slow creeping would teach it the scene instead)
         if self._preset.fpn_filter and self._moving_frames >= 2 and self._fpn_travel > 0.08:
@@ -433,6 +437,7 @@ class Tracker:
 
         x_before, y_before, h_before = self.pose.x, self.pose.y, self.pose.heading
         self.pose.apply(shift, dh)
+        self._keyframe_step(lk_img, status)
         moving = status in ("ok", "warming up")
         corr_h, corr_x = self.filter.correction(self.pose.heading, self.pose.x, fixes, moving)
         self.pose.nudge(corr_h, corr_x)
@@ -452,6 +457,107 @@ class Tracker:
         self._edge_segments = segments
         self._pool = vals
         return self._result(index, time_s, grey, t_start, motion_w, dt, status, confidence)
+
+    # ------------------------------------------------------------------ keyframes
+    def _keyframe_step(self, lk_img: np.ndarray, status: str) -> None:
+        """Re-measure the along-road travel over several frames against a keyframe.
+
+        Frame-to-frame Lucas-Kanade is pulled towards zero motion by anything fixed to the
+        image (the sensor's pattern that is left, compression blocks): each step comes out a
+        little short, and the shortfall adds up (1-5 % on the simulator, worst at night).
+        Tracking the same features from a keyframe a few frames back, starting from where the
+        frame-to-frame chain put them, the true match is pixels away from "no motion", out of
+        that pull's reach. The along-road part of the difference corrects the pose (across the
+        road the mat edges are the better reference)."""
+        key = self._key
+        if status not in ("ok", "standstill") or key is None:
+            self._set_keyframe(lk_img)
+            return
+        self._key_frames += 1
+        moved = math.hypot(self.pose.x - key["x"], self.pose.y - key["y"])
+        if moved < self._preset.keyframe_travel_m:
+            if self._key_frames > 45:
+                self._set_keyframe(lk_img)
+            return
+        corr = self._keyframe_correction(lk_img, key)
+        if corr is not None:
+            self.pose.x += corr[0]
+            self.pose.y += corr[1]
+        self._set_keyframe(lk_img)
+
+    def _set_keyframe(self, lk_img: np.ndarray) -> None:
+        self.features.set_keyframe()
+        self._key = {
+            "img": lk_img,
+            "x": self.pose.x,
+            "y": self.pose.y,
+            "heading": self.pose.heading,
+            "pitch": self._pitch,
+            "roll": self._roll,
+        }
+        self._key_frames = 0
+
+    def _keyframe_correction(self, lk_img: np.ndarray, key: dict) -> tuple[float, float] | None:
+        ft = self.features
+        sel = (ft.region == REGION_GROUND) & np.isfinite(ft.key_px[:, 0])
+        if np.count_nonzero(sel) < 10:
+            return None
+        pk = ft.key_px[sel].reshape(-1, 1, 2)
+        pc = ft.pts[sel].reshape(-1, 1, 2)
+        win = (ft.lk_window, ft.lk_window)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        pn, st, _ = cv2.calcOpticalFlowPyrLK(
+            key["img"],
+            lk_img,
+            pk,
+            pc.copy(),
+            winSize=win,
+            maxLevel=1,
+            criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        pn = pn.reshape(-1, 2)
+        ok = (st.ravel() == 1) & (np.abs(pn - pc.reshape(-1, 2)).max(axis=1) < 1.5)
+        if np.count_nonzero(ok) < 10:
+            return None
+        geo = self.geometry
+        g0 = geo.to_ground(
+            geo.undistort(pk.reshape(-1, 2)[ok]), geo.jitter_homography(key["pitch"], key["roll"])
+        )
+        g1 = geo.to_ground(geo.undistort(pn[ok]), geo.jitter_homography(self._pitch, self._roll))
+        fin = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)
+        g0, g1 = g0[fin], g1[fin]
+        if len(g0) < 10:
+            return None
+        r2 = np.maximum((g1 * g1).sum(1), 0.01) + geo.height_m**2
+        scale = r2 / (geo.fy * geo.height_m)
+        dh_chain = self.pose.heading - key["heading"]
+        m = ground_motion(g0, g1, scale, dh_chain)
+        if not math.isfinite(m.dheading_rad) or m.n_inliers < 8:
+            return None
+        sig_px = self._preset.lk_sigma_px
+        inl = m.inliers
+        joint = solve_motion(
+            g0[inl],
+            g1[inl],
+            np.sqrt(r2[inl]) / geo.fx * sig_px,
+            scale[inl] * sig_px,
+            (dh_chain, m.shift_m),
+            (dh_chain, math.radians(0.05)),
+            self._preset.slip_sigma_m * max(self._key_frames, 1),
+        )
+        c, s = math.cos(key["heading"]), math.sin(key["heading"])
+        d = joint.shift_m
+        end_x = key["x"] + c * d[0] - s * d[1]
+        end_y = key["y"] + s * d[0] + c * d[1]
+        ex, ey = end_x - self.pose.x, end_y - self.pose.y
+        # along the road only
+        hx, hy = -math.sin(self.pose.heading), math.cos(self.pose.heading)
+        along = ex * hx + ey * hy
+        travel = math.hypot(d[0], d[1])
+        if abs(along) > 0.1 * max(travel, 0.05):
+            return None  # implausible: keep the chain
+        return along * hx, along * hy
 
     # ------------------------------------------------------------------ helpers
     def _edge_range(self) -> tuple[float, float]:
