@@ -58,7 +58,7 @@ class Preset:
     gap_radius_px: float = 6.0  # no new corner closer than this to a live one
     vibration_threshold_deg: float = 0.08  # frame-to-frame pitch RMS that switches on de-jitter
     max_work_width: int = 640  # larger frames are processed halved (pyramid) down to this
-    keyframe_travel_m: float = 0.3  # travel between keyframe re-measurements of the distance
+    keyframe_travel_m: float = 0.6  # travel between keyframe re-measurements of the distance
     detect_every: int = 3  # frames between top-ups of the feature set
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
