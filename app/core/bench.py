@@ -116,6 +116,7 @@ def scenario_folder(
         raise BenchError(f"Unknown scenario {name!r}; known: {', '.join(sorted(sim.SCENARIOS))}.")
     if variant not in VARIANTS:
         raise BenchError(f"Unknown variant {variant!r}; known: {', '.join(VARIANTS)}.")
+    seconds = float(seconds) if seconds else None  # 120 and 120.0 are the same render
     options = dict(VARIANTS[variant], seconds=seconds, width=width, height=height, seed=seed)
     key = scenario_key(name, options)
     tag = f"{int(seconds)}s" if seconds else "full"
