@@ -63,6 +63,7 @@ class Preset:
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
+    vibration_smoothing: float = 0.35  # velocity smoothing factor while de-jitter is active
     fpn_filter: bool = True
     prefilter_sigma: float = 0.0  # Gaussian blur of the tracking image (px; 0 = none)  # learn and remove the sensor's fixed-pattern noise (ground rows)
     min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought

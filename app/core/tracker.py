@@ -198,6 +198,7 @@ class Tracker:
         self._moving_frames = 0
         self._fpn_travel = 0.0
         self._key: dict | None = None
+        self._smooth_shift = np.zeros(2)
         self._key_frames = 0
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
@@ -409,7 +410,10 @@ class Tracker:
         if joint is not None and math.isfinite(joint.dheading_rad):
             dh = joint.dheading_rad
             shift = joint.shift_m
-            if flow_px < STANDSTILL_PX and math.hypot(*shift) < STANDSTILL_M + 0.02 * dt:
+            # under vibration the raw image flow shakes; the de-jittered shift decides alone
+            still_flow = flow_px < STANDSTILL_PX or self._jitter_gain > 0.5
+            still_m = STANDSTILL_M * (1.0 + self._jitter_gain) + 0.02 * dt
+            if still_flow and math.hypot(*shift) < still_m:
                 shift = np.zeros(2)
                 if abs(dh) < math.radians(0.02):
                     dh = 0.0
@@ -436,6 +440,16 @@ class Tracker:
             confidence = 0.0
 
         x_before, y_before, h_before = self.pose.x, self.pose.y, self.pose.heading
+        if self._jitter_gain > 0:
+            # Vibration leaves a few mm of noise in each frame's shift that cancels in the
+            # position but lengthens the path: smooth the velocity while it is active.
+            beta = 1.0 - self._jitter_gain * (1.0 - self._preset.vibration_smoothing)
+            self._smooth_shift = (1.0 - beta) * self._smooth_shift + beta * np.asarray(shift)
+            if status == "standstill":
+                self._smooth_shift = np.zeros(2)
+            shift = self._smooth_shift
+        else:
+            self._smooth_shift = np.asarray(shift, np.float64)
         self.pose.apply(shift, dh)
         self._keyframe_step(lk_img, status)
         moving = status in ("ok", "warming up")
