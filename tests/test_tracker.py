@@ -97,12 +97,13 @@ def test_reverse_drive(scene):
 
 def test_standing_still_adds_no_drift(scene):
     x, y, h = _straight(seconds=3.0)
-    still = 45
+    still = 50
     x = np.concatenate([x, np.full(still, x[-1])])
     h = np.concatenate([h, np.full(still, h[-1])])
     y = np.concatenate([y, np.full(still, y[-1])])
     _, res = _run(scene, _drive(x, y, h))
-    start = res[-still + 2]
+    # (the first second may still take the keyframe's correction of the last metres driven)
+    start = res[-still + 17]
     end = res[-1]
     assert math.hypot(end.x_m - start.x_m, end.y_m - start.y_m) < 0.005
     assert end.distance_m - start.distance_m < 0.005

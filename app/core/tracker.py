@@ -489,9 +489,9 @@ class Tracker:
             return
         self._key_frames += 1
         moved = math.hypot(self.pose.x - key["x"], self.pose.y - key["y"])
-        if moved < self._preset.keyframe_travel_m:
-            if self._key_frames > 45:
-                self._set_keyframe(lk_img)
+        # also after a second of creeping: motion too slow for the frame-to-frame chain
+        # (snapped to standstill) still shows against the keyframe
+        if moved < self._preset.keyframe_travel_m and self._key_frames < 15:
             return
         corr = self._keyframe_correction(lk_img, key)
         if corr is not None:
@@ -569,8 +569,11 @@ class Tracker:
         hx, hy = -math.sin(self.pose.heading), math.cos(self.pose.heading)
         along = ex * hx + ey * hy
         travel = math.hypot(d[0], d[1])
-        if abs(along) > 0.1 * max(travel, 0.05):
+        if abs(along) > 0.1 * travel + 0.03:
             return None  # implausible: keep the chain
+        chain = math.hypot(self.pose.x - key["x"], self.pose.y - key["y"])
+        if chain < 0.05 and abs(along) < 0.01:
+            return None  # standing: the keyframe sees only its own noise
         return along * hx, along * hy
 
     # ------------------------------------------------------------------ helpers
