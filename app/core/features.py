@@ -59,6 +59,7 @@ class Preset:
     vibration_threshold_deg: float = 0.08  # frame-to-frame pitch RMS that switches on de-jitter
     max_work_width: int = 640  # larger frames are processed halved (pyramid) down to this
     keyframe_travel_m: float = 0.6  # travel between keyframe re-measurements of the distance
+    edge_exclusion_m: float = 0.0  # no corners this close to a known mat edge (0 = off)
     detect_every: int = 3  # frames between top-ups of the feature set
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
@@ -129,6 +130,9 @@ class FeatureTracker:
         self._cells = self._make_cells()
         self._cell_lut: np.ndarray | None = None
         self._frame = -1
+        # 0 where no corner should be sought (set by the tracker: along the mat edges, whose
+        # corners only slide along the edge and outshine the road's texture in a cell)
+        self.exclude_mask: np.ndarray | None = None
         self._after_detect = 0
 
     # ------------------------------------------------------------------ setup
@@ -268,6 +272,8 @@ class FeatureTracker:
         if not todo:
             return
         mask = cv2.bitwise_and(self._gap_mask(), self._texture_mask(grey))
+        if self.exclude_mask is not None and self.exclude_mask.shape == mask.shape:
+            mask = cv2.bitwise_and(mask, self.exclude_mask)
         new_pts, new_region = [], []
         sky_found = 0
         sky_tried = False

@@ -254,6 +254,12 @@ class Tracker:
         if self._preset.fpn_filter and self._moving_frames >= 2 and self._fpn_travel > 0.08:
             self.fpn.update(grey)
             self._fpn_travel = 0.0
+        if (
+            self._preset.edge_exclusion_m > 0
+            and self.reference_edges
+            and index % max(1, self._preset.detect_every) == 0
+        ):
+            self._update_edge_exclusion()
         step = self.features.step(lk_img)
         self._auto_adapt()
         green = step.age >= GREEN_AGE
@@ -262,7 +268,7 @@ class Tracker:
         warming = False
         # Until enough features have matured (start, after a bad frame), younger ones stand in
         # rather than losing the motion of those frames; the result says so.
-        if np.count_nonzero(gnd) < 8:
+        if np.count_nonzero(gnd) < 5:
             gnd = step.region == REGION_GROUND
             warming = True
         if np.count_nonzero(sky) < 6:
@@ -472,6 +478,23 @@ class Tracker:
         self._pool = vals
         return self._result(index, time_s, grey, t_start, motion_w, dt, status, confidence)
 
+    def _update_edge_exclusion(self) -> None:
+        band = edge_band_mask(
+            self.geometry,
+            self.geometry.jitter_homography(self._pitch, self._roll),
+            self.ground_row,
+            self.reference_edges,
+            self.pose.heading,
+            self.pose.x,
+            self._preset.edge_exclusion_m,
+        )
+        if band is None:
+            self.features.exclude_mask = None
+            return
+        full = np.full((self.height, self.width), 255, np.uint8)
+        full[self.ground_row :][band > 0] = 0
+        self.features.exclude_mask = full
+
     # ------------------------------------------------------------------ keyframes
     def _keyframe_step(self, lk_img: np.ndarray, status: str) -> None:
         """Re-measure the along-road travel over several frames against a keyframe.
@@ -484,7 +507,7 @@ class Tracker:
         that pull's reach. The along-road part of the difference corrects the pose (across the
         road the mat edges are the better reference)."""
         key = self._key
-        if status not in ("ok", "standstill") or key is None:
+        if status not in ("ok", "standstill", "warming up") or key is None:
             self._set_keyframe(lk_img)
             return
         self._key_frames += 1
@@ -685,11 +708,17 @@ class Tracker:
 
     def _auto_adapt(self) -> None:
         """`auto`: lower the Harris quality level while the ground gives too few corners."""
-        if self._preset_name != "auto":
-            return
         ft = self.features
         _, ground_budget = ft.budgets()
         n_ground = int(np.count_nonzero(ft.region == REGION_GROUND))
+        if self._preset_name != "auto":
+            # a fixed preset keeps its quality level unless the road is starved of corners
+            # (the low preset's 0.1 at night leaves ~3): then it is lowered as far as needed
+            if n_ground < 0.3 * ground_budget:
+                ft.quality_scale = max(ft.quality_scale * 0.9, 0.01)
+            elif n_ground >= 0.5 * ground_budget:
+                ft.quality_scale = min(ft.quality_scale * 1.02, 1.0)
+            return
         if n_ground < 0.6 * ground_budget:
             ft.quality_scale = max(ft.quality_scale * 0.9, 0.05)
         elif n_ground >= 0.95 * ground_budget:
