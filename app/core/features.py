@@ -121,6 +121,7 @@ class FeatureTracker:
         self.ground_row = int(np.clip(max(ground_row, self.sky_row), 0, height))
         self.preset = preset
         self.quality_scale = 1.0  # set by the tracker's auto mode
+        self.contrast_scale = 1.0  # of the ground's min_contrast, set by the tracker
         self.pts = np.zeros((0, 2), np.float32)
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
@@ -332,10 +333,12 @@ class FeatureTracker:
         Each region is measured on its own, so the textured ground cannot lend the sky
         contrast across the dead zone."""
         mask = np.zeros((self.height, self.width), np.uint8)
-        thr = float(self.preset.min_contrast) ** 2
         for y0, y1 in ((0, self.sky_row), (self.ground_row, self.height)):
             if y1 - y0 < 8:
                 continue
+            # the ground's threshold drops when it is starved (night: weak road texture)
+            scale = self.contrast_scale if y0 == self.ground_row else 1.0
+            thr = (float(self.preset.min_contrast) * scale) ** 2
             small = cv2.pyrDown(grey[y0:y1]).astype(np.float32)
             m = cv2.boxFilter(small, -1, (5, 5))
             m2 = cv2.boxFilter(small * small, -1, (5, 5))

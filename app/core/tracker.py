@@ -712,13 +712,7 @@ class Tracker:
         _, ground_budget = ft.budgets()
         n_ground = int(np.count_nonzero(ft.region == REGION_GROUND))
         if self._preset_name != "auto":
-            # a fixed preset keeps its quality level unless the road is starved of corners
-            # (the low preset's 0.1 at night leaves ~3): then it is lowered as far as needed
-            if n_ground < 0.3 * ground_budget:
-                ft.quality_scale = max(ft.quality_scale * 0.9, 0.01)
-            elif n_ground >= 0.5 * ground_budget:
-                ft.quality_scale = min(ft.quality_scale * 1.02, 1.0)
-            return
+            return  # a fixed preset keeps the dissertation's parameters
         if n_ground < 0.6 * ground_budget:
             ft.quality_scale = max(ft.quality_scale * 0.9, 0.05)
         elif n_ground >= 0.95 * ground_budget:
