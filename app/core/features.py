@@ -89,7 +89,8 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5),
+    # few corners survive 0.6 m of travel with only 50 of them: re-measure sooner
+    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5, keyframe_travel_m=0.3),
     "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10),
     "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
 }

@@ -268,7 +268,7 @@ class Tracker:
         warming = False
         # Until enough features have matured (start, after a bad frame), younger ones stand in
         # rather than losing the motion of those frames; the result says so.
-        if np.count_nonzero(gnd) < 5:
+        if np.count_nonzero(gnd) < 8:
             gnd = step.region == REGION_GROUND
             warming = True
         if np.count_nonzero(sky) < 6:
@@ -507,7 +507,7 @@ class Tracker:
         that pull's reach. The along-road part of the difference corrects the pose (across the
         road the mat edges are the better reference)."""
         key = self._key
-        if status not in ("ok", "standstill", "warming up") or key is None:
+        if status not in ("ok", "standstill") or key is None:
             self._set_keyframe(lk_img)
             return
         self._key_frames += 1
