@@ -89,9 +89,9 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # few corners survive 0.6 m of travel with only 50 of them: re-measure sooner
+    # with 50-100 corners few survive 0.6 m of travel: re-measure against the keyframe sooner
     "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5, keyframe_travel_m=0.3),
-    "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10),
+    "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10, keyframe_travel_m=0.3),
     "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
 }
 
