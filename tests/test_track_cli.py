@@ -202,3 +202,28 @@ def test_image_folder_tracks_like_the_video(demo_clip, tmp_path, capsys):
     assert np.allclose(a.time_s, b.time_s, atol=1e-3)
     assert np.allclose(a.x_m, b.x_m, atol=1e-4) and np.allclose(a.y_m, b.y_m, atol=1e-4)
     assert np.allclose(a.heading_deg, b.heading_deg, atol=1e-3)
+
+
+def test_homography_made_with_another_calibration_warns(demo_clip, tmp_path, capsys):
+    from app.core.ground import ground_from_picks, load_ground
+
+    setup = json.loads((demo_clip / "setup.json").read_text())
+    sim_cal = demo_clip / "calibration.yaml"
+    plane = ground_from_picks(
+        load_camera(sim_cal),
+        setup["points_px"],
+        setup["lane_width_m"],
+        setup["d1_m"],
+        setup["d2_m"],
+        setup["d3_m"],
+        calibration_file=sim_cal,
+    )
+    hom = save_ground(plane, tmp_path / "h.yaml")
+    assert load_ground(hom).inputs["calibration_file"]
+    args = ["track", str(demo_clip / "video.avi"), "--homography", str(hom), "--max-frames", "5"]
+    assert main([*args, "--calibration", str(sim_cal), "--out", str(tmp_path / "a")]) == 0
+    assert "set up with the calibration" not in capsys.readouterr().err
+    other = str(default_calibration_file())
+    assert main([*args, "--calibration", other, "--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err
+    assert "set up with the calibration" in err and str(sim_cal) in err

@@ -158,6 +158,31 @@ class _Progress:
             self.stream.flush()
 
 
+def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
+    """The calibration file the homography was made with, when it is not the one in use.
+
+    Compared by content when that file can still be read (the recorded path may be relative
+    to another folder), else by file name.
+    """
+    import numpy as np
+
+    from ..core.camera import load_camera
+    from ..core.errors import RollerPathError
+
+    recorded = str(ground.inputs.get("calibration_file") or "")
+    if not recorded:
+        return None
+    try:
+        other = load_camera(recorded)
+    except RollerPathError:
+        return None if Path(recorded).name == Path(cal_path).name else recorded
+    same = np.allclose(other.camera_matrix, camera.camera_matrix) and np.allclose(
+        np.ravel(other.distortion_coefficients)[:5],
+        np.ravel(camera.distortion_coefficients)[:5],
+    )
+    return None if same else recorded
+
+
 def _resolve_inputs(args: argparse.Namespace, settings: Any):
     from ..core import paths
     from ..core.camera import load_camera
@@ -222,6 +247,12 @@ def run(args: argparse.Namespace) -> int:
         camera, cal_path, ground, hom_path, ground_source, setup, setup_path = _resolve_inputs(
             args, settings
         )
+        made_with = _other_calibration(ground, camera, cal_path)
+        if made_with:
+            progress.message(
+                f"warning: the homography was set up with the calibration {made_with}, "
+                f"not {cal_path}; distances are only right with the calibration it was made with."
+            )
         setup = setup or {}
 
         def pick(value, setup_key, default):
