@@ -71,6 +71,9 @@ class Preset:
     canny_low: float = 30.0
     canny_high: float = 90.0
     hough_threshold: int = 15
+    # Harris block (px) tried in a ground cell where the preset's own block finds fewer than
+    # half the corners it wants (night: weak road texture; 0 = never)
+    starved_block_size: int = 5
 
     def with_overrides(self, overrides: dict) -> Preset:
         """A copy with some fields replaced (unknown names are an error)."""
@@ -293,6 +296,28 @@ class FeatureTracker:
             )
             if region == REGION_SKY:
                 sky_tried = True
+            small = p.starved_block_size
+            if (
+                region == REGION_GROUND
+                and 0 < small < p.block_size
+                and (found is None or 2 * len(found) < n)
+            ):
+                # Starved ground (weak night texture): the dissertation's large Harris block
+                # averages the faint road grain away (low: 3-8 ground corners instead of 45).
+                # A small block finds the corners that are there; they are tracked, aged and
+                # checked forward-backward like any other.
+                retry = cv2.goodFeaturesToTrack(
+                    grey[y0:y1, x0:x1],
+                    maxCorners=n,
+                    qualityLevel=quality,
+                    minDistance=max(p.min_distance, 1.0),
+                    mask=mask[y0:y1, x0:x1],
+                    blockSize=small,
+                    useHarrisDetector=True,
+                    k=0.04,
+                )
+                if retry is not None and (found is None or len(retry) > len(found)):
+                    found = retry
             if found is None:
                 continue
             found = found.reshape(-1, 2)
