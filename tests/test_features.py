@@ -129,3 +129,24 @@ def test_flat_noisy_sky_gives_no_corners():
     assert np.count_nonzero(ft.region == REGION_SKY) == 0
     # the sky's unused share went to the ground
     assert ft.budgets()[1] > PRESETS["high"].max_corners * 0.9
+
+
+def test_low_preset_finds_the_faint_night_road_texture():
+    """Low's 20 px Harris block averages the night road's grain away; the small-block retry
+    in starved ground cells finds it (simulated night frames, the preset's own budget)."""
+    from app.core.simulate.scenarios import make_scenario
+
+    sc = make_scenario("freeway-night", seconds=2)
+    frames = sc.iter_frames()
+    frames = [next(frames) for _ in range(4)]
+    sky, gr = sc.setup["sky_row"], sc.setup["ground_row"]
+    counts = {}
+    for small in (0, 5):
+        preset = PRESETS["low"].with_overrides({"starved_block_size": small})
+        ft = FeatureTracker(320, 240, sky, gr, preset)
+        for f in frames:
+            ft.step(f)
+        counts[small] = int(np.count_nonzero(ft.region == REGION_GROUND))
+    assert PRESETS["low"].starved_block_size == 5
+    assert counts[0] < 0.35 * ft.budgets()[1]  # the dissertation's block alone: starved
+    assert counts[5] > 2 * counts[0]

@@ -72,8 +72,11 @@ class Preset:
     canny_high: float = 90.0
     hough_threshold: int = 15
     # Harris block (px) tried in a ground cell where the preset's own block finds fewer than
-    # half the corners it wants (night: weak road texture; 0 = never)
-    starved_block_size: int = 5
+    # half the corners it wants (night: weak road texture; 0 = never). Only `low` uses it:
+    # medium's 10 px block finds enough at night and measured a little worse with it.
+    starved_block_size: int = 0
+    # keyframe travel while the ground is starved (fewer, younger features: re-measure sooner)
+    starved_keyframe_travel_m: float = 0.15
 
     def with_overrides(self, overrides: dict) -> Preset:
         """A copy with some fields replaced (unknown names are an error)."""
@@ -93,7 +96,8 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     # with 50-100 corners few survive 0.6 m of travel: re-measure against the keyframe sooner
-    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5, keyframe_travel_m=0.3),
+    # its 20 px Harris block averages faint night road grain away: a 5 px block where starved
+    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5, keyframe_travel_m=0.3, starved_block_size=5),
     "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10, keyframe_travel_m=0.3),
     "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
 }
@@ -132,6 +136,8 @@ class FeatureTracker:
         self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
         self._prev_pyr: np.ndarray | None = None
         self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
+        # most ground cells needed the small Harris block at the last detection (weak texture)
+        self.ground_starved = False
         self._cells = self._make_cells()
         self._cell_lut: np.ndarray | None = None
         self._frame = -1
@@ -281,6 +287,7 @@ class FeatureTracker:
             mask = cv2.bitwise_and(mask, self.exclude_mask)
         new_pts, new_region = [], []
         sky_found = 0
+        ground_tried = ground_small = 0
         sky_tried = False
         quality = float(np.clip(p.quality_level * self.quality_scale, 1e-5, 0.5))
         for (region, x0, y0, x1, y1, _), n in todo:
@@ -296,12 +303,15 @@ class FeatureTracker:
             )
             if region == REGION_SKY:
                 sky_tried = True
+            else:
+                ground_tried += 1
             small = p.starved_block_size
             if (
                 region == REGION_GROUND
                 and 0 < small < p.block_size
                 and (found is None or 2 * len(found) < n)
             ):
+                ground_small += 1
                 # Starved ground (weak night texture): the dissertation's large Harris block
                 # averages the faint road grain away (low: 3-8 ground corners instead of 45).
                 # A small block finds the corners that are there; they are tracked, aged and
@@ -326,6 +336,12 @@ class FeatureTracker:
             new_region.append(np.full(len(found), region, np.uint8))
             if region == REGION_SKY:
                 sky_found += len(found)
+        if ground_tried >= 2:
+            n_ground = int(np.count_nonzero(self.region == REGION_GROUND))
+            n_ground += sum(len(f) for f, r in zip(new_pts, new_region) if r[0] == REGION_GROUND)
+            self.ground_starved = (
+                2 * ground_small > ground_tried and n_ground < 0.35 * ground_budget
+            )
         if sky_tried:
             n_sky_live = int(np.count_nonzero(self.region == REGION_SKY))
             self._sky_supply = n_sky_live + sky_found

@@ -514,7 +514,10 @@ class Tracker:
         moved = math.hypot(self.pose.x - key["x"], self.pose.y - key["y"])
         # also after a second of creeping: motion too slow for the frame-to-frame chain
         # (snapped to standstill) still shows against the keyframe
-        if moved < self._preset.keyframe_travel_m and self._key_frames < 15:
+        travel = self._preset.keyframe_travel_m
+        if self.features.ground_starved:
+            travel = min(travel, self._preset.starved_keyframe_travel_m)
+        if moved < travel and self._key_frames < 15:
             return
         corr = self._keyframe_correction(lk_img, key)
         if corr is not None:
