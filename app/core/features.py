@@ -75,6 +75,8 @@ class Preset:
     # half the corners it wants (night: weak road texture; 0 = never). Only `low` uses it:
     # medium's 10 px block finds enough at night and measured a little worse with it.
     starved_block_size: int = 0
+    starved_min_distance: float = 0.0  # min_distance of that retry (and the gap mask while
+    # the ground is starved); 0 = the preset's own
     # keyframe travel while the ground is starved (fewer, younger features: re-measure sooner)
     starved_keyframe_travel_m: float = 0.15
 
@@ -97,7 +99,19 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     # with 50-100 corners few survive 0.6 m of travel: re-measure against the keyframe sooner
     # its 20 px Harris block averages faint night road grain away: a 5 px block where starved
-    "low": Preset("low", 50, 20, 0.1, 10, 10, 40, 5, keyframe_travel_m=0.3, starved_block_size=5),
+    "low": Preset(
+        "low",
+        50,
+        20,
+        0.1,
+        10,
+        10,
+        40,
+        5,
+        keyframe_travel_m=0.3,
+        starved_block_size=5,
+        starved_min_distance=5,
+    ),
     "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10, keyframe_travel_m=0.3),
     "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
 }
@@ -320,7 +334,7 @@ class FeatureTracker:
                     grey[y0:y1, x0:x1],
                     maxCorners=n,
                     qualityLevel=quality,
-                    minDistance=max(p.min_distance, 1.0),
+                    minDistance=max(p.starved_min_distance or p.min_distance, 1.0),
                     mask=mask[y0:y1, x0:x1],
                     blockSize=small,
                     useHarrisDetector=True,
@@ -400,7 +414,11 @@ class FeatureTracker:
             iu = np.clip(self.pts[:, 0].round().astype(int), 0, self.width - 1)
             iv = np.clip(self.pts[:, 1].round().astype(int), 0, self.height - 1)
             mask[iv, iu] = 0
-            r = int(max(self.preset.gap_radius_px, self.preset.min_distance))
+            p = self.preset
+            dist = p.min_distance
+            if self.ground_starved and p.starved_min_distance > 0:
+                dist = min(dist, p.starved_min_distance)
+            r = int(max(p.gap_radius_px, dist))
             mask = cv2.erode(
                 mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
             )
