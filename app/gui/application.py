@@ -26,12 +26,24 @@ def make_context(screenshot_mode: bool = False) -> AppContext:
     )
 
 
+def _qt_message(mode, context, message: str) -> None:
+    """Qt's own messages go to our log, not to the user's terminal."""
+    from PySide6.QtCore import QtMsgType
+
+    level = (
+        logging.DEBUG if mode in (QtMsgType.QtDebugMsg, QtMsgType.QtInfoMsg) else logging.WARNING
+    )
+    logging.getLogger("qt").log(level, "%s", message)
+
+
 def ensure_qapp():
     import pyqtgraph as pg
+    from PySide6.QtCore import qInstallMessageHandler
     from PySide6.QtWidgets import QApplication
 
     app = QApplication.instance()
     if app is None:
+        qInstallMessageHandler(_qt_message)
         app = QApplication(sys.argv[:1])
         app.setApplicationName("RollerPath")
         app.setOrganizationName("RollerPath")
