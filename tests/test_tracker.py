@@ -102,9 +102,12 @@ def test_standing_still_adds_no_drift(scene):
     h = np.concatenate([h, np.full(still, h[-1])])
     y = np.concatenate([y, np.full(still, y[-1])])
     _, res = _run(scene, _drive(x, y, h))
-    # (the first second may still take the keyframe's correction of the last metres driven)
-    start = res[-still + 17]
+    # The first 1.5 s after stopping may still bring the keyframe's late correction of the last
+    # metres driven: that moves the pose towards the truth, which is not drift.
+    stopped = res[-still]
+    start = res[-still + 23]
     end = res[-1]
+    assert abs(end.y_m - y[-1]) <= abs(stopped.y_m - y[-1]) + 0.005
     assert math.hypot(end.x_m - start.x_m, end.y_m - start.y_m) < 0.005
     assert end.distance_m - start.distance_m < 0.005
     assert sum(r.status == "standstill" for r in res[-still:]) > still * 0.7
