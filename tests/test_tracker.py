@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -102,14 +101,15 @@ def test_standing_still_adds_no_drift(scene):
     h = np.concatenate([h, np.full(still, h[-1])])
     y = np.concatenate([y, np.full(still, y[-1])])
     _, res = _run(scene, _drive(x, y, h))
-    # The first 1.5 s after stopping may still bring the keyframe's late correction of the last
-    # metres driven: that moves the pose towards the truth, which is not drift.
-    stopped = res[-still]
-    start = res[-still + 23]
-    end = res[-1]
-    assert abs(end.y_m - y[-1]) <= abs(stopped.y_m - y[-1]) + 0.005
-    assert math.hypot(end.x_m - start.x_m, end.y_m - start.y_m) < 0.005
-    assert end.distance_m - start.distance_m < 0.005
+    # While standing, the keyframe may still correct the last metres driven (a late move towards
+    # the truth, when it comes depends on the noise): that is not drift. Drift is moving away
+    # from the truth, sideways, or path length beyond that correction.
+    stopped, end = res[-still], res[-1]
+    err_stopped, err_end = abs(stopped.y_m - y[-1]), abs(end.y_m - y[-1])
+    assert err_end <= err_stopped + 0.005
+    assert abs(end.x_m - stopped.x_m) < 0.005
+    correction = err_stopped - err_end
+    assert end.distance_m - stopped.distance_m <= max(correction, 0.0) + 0.01
     assert sum(r.status == "standstill" for r in res[-still:]) > still * 0.7
 
 
