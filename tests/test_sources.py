@@ -399,3 +399,12 @@ def test_demo_opens_the_cached_demo_video(tmp_path, monkeypatch):
         open_source("demo")
     with pytest.raises(SourceError, match="only apply to a camera"):
         open_source(str(tmp_path), stall_timeout_s=1.0)
+
+
+def test_open_camera_capture_tries_the_backend_and_reports_a_missing_camera():
+    from app.core.sources import camera_apis, open_camera_capture
+
+    assert camera_apis("dshow") == (cv2.CAP_DSHOW,)
+    assert len(camera_apis("auto")) >= 2  # a platform backend first, then OpenCV's choice
+    cap = open_camera_capture(97, "any")
+    assert not cap.isOpened()

@@ -442,6 +442,20 @@ def camera_apis(backend: str) -> tuple[int, ...]:
         ) from None
 
 
+def open_camera_capture(index: int, backend: str = "auto") -> cv2.VideoCapture:
+    """Camera `index` through the first of the backend's OpenCV APIs that opens it.
+
+    The returned capture is not opened when none of them could open the camera.
+    """
+    cap = cv2.VideoCapture()
+    for api in camera_apis(backend):
+        cap = cv2.VideoCapture(int(index), api)
+        if cap.isOpened():
+            return cap
+        cap.release()
+    return cap
+
+
 def opencv_capture(index: int, api: int) -> Capture:
     cap = cv2.VideoCapture(index, api)
     if cap.isOpened():

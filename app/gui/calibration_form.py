@@ -121,10 +121,10 @@ def live_frames(
     `search()` returns the (pattern, options) to look for, or None; the search runs here, in
     the worker thread, a few times a second so the live view shows whether the pattern is seen.
     """
-    from ..core.calibration.inputs import _BACKENDS
+    from ..core.sources import open_camera_capture
 
     if isinstance(source, int):
-        cap = cv2.VideoCapture(source, _BACKENDS.get(backend, cv2.CAP_ANY))
+        cap = open_camera_capture(source, backend)
         what = f"camera {source}"
     else:
         cap = cv2.VideoCapture(str(source))

@@ -15,20 +15,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..sources import open_camera_capture
 from .detect import find_pattern, preprocess, to_grey
 from .patterns import CalibrationError, CalibrationOptions, PatternSpec
 from .solve import View
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".mpg", ".mpeg", ".wmv", ".m4v", ".webm"}
-
-_BACKENDS = {
-    "auto": cv2.CAP_ANY,
-    "any": cv2.CAP_ANY,
-    "dshow": getattr(cv2, "CAP_DSHOW", cv2.CAP_ANY),
-    "msmf": getattr(cv2, "CAP_MSMF", cv2.CAP_ANY),
-    "v4l2": getattr(cv2, "CAP_V4L2", cv2.CAP_ANY),
-}
 
 
 def read_image(path: str | Path) -> np.ndarray:
@@ -174,7 +167,7 @@ def camera_views(
 ) -> list[View]:
     """Grab `count` frames (with the pattern, when given) from a live camera, `interval_s` apart."""
     options = options or CalibrationOptions()
-    cap = cv2.VideoCapture(int(index), _BACKENDS.get(backend, cv2.CAP_ANY))
+    cap = open_camera_capture(int(index), backend)
     if not cap.isOpened():
         raise CalibrationError(
             f"Could not open camera {index}. Check that it is plugged in and not used by another "
