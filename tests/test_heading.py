@@ -127,21 +127,60 @@ def test_ground_motion_is_robust_to_a_moving_object():
     assert not m.inliers[:12].any()
 
 
-def test_ground_jitter_separates_pitch_from_forward_motion(geometry):
+def _seen(geometry, pts_level, pitch=0.0, roll=0.0):
+    """Pixels of level-frame points (x right, y forward, z up; camera at the origin) seen by
+    the set-up camera jittered by (pitch, roll), as the tracker would measure them."""
+    from app.core.vo_geometry import small_rotation
+
+    cam = geometry.R @ np.asarray(pts_level, np.float64).T
+    cam = small_rotation(pitch, roll) @ cam
+    px = geometry.K @ cam
+    return (px[:2] / px[2]).T
+
+
+def test_ground_jitter_separates_pitch_and_roll_from_forward_motion(geometry):
     rng = np.random.default_rng(2)
-    g0 = np.column_stack([rng.uniform(-3, 3, 120), rng.uniform(9, 16, 120)])
-    g1 = g0 - [0.0, 0.1]
-    u0 = geometry.to_image(g0)
-    # the second frame is seen with the camera pitched by 0.2 deg (rows shift together)
-    j = geometry.jitter_homography(math.radians(0.2), 0.0)
-    u1 = geometry.apply(np.linalg.inv(j), g1)
+    h = geometry.height_m
+    g0 = np.column_stack([rng.uniform(-3, 3, 120), rng.uniform(9, 16, 120), np.full(120, -h)])
+    g1 = g0 - [0.0, 0.1, 0.0]  # the camera advanced by 0.1 m
+    pitch, roll = math.radians(0.2), math.radians(0.15)
+    u0 = _seen(geometry, g0)
+    u1 = _seen(geometry, g1, pitch, roll)
     az0, el0 = geometry.azimuth_elevation(u0)
     az1, el1 = geometry.azimuth_elevation(u1)
-    dpitch, _, _ = ground_jitter(az0, el0, az1, el1)
-    assert abs(dpitch) == pytest.approx(math.radians(0.2), abs=math.radians(0.01))
+    dpitch, droll, sp, sr = ground_jitter(az0, el0, az1, el1, geometry.cos_tilt)
+    assert dpitch == pytest.approx(pitch, abs=math.radians(0.003))
+    assert droll == pytest.approx(roll, abs=math.radians(0.005))
+    assert 0 <= sp < math.radians(0.01) and 0 <= sr < math.radians(0.01)
     # correcting with the estimate maps the points back onto the ground where they are
-    back = geometry.to_ground(u1, geometry.jitter_homography(math.radians(0.2), 0.0))
-    assert np.abs(back - g1).max() < 1e-6
+    back = geometry.to_ground(u1, geometry.jitter_homography(dpitch, droll))
+    assert np.abs(back - g1[:, :2]).max() < 0.03
+
+
+def test_sky_pitch_is_free_of_the_parallax_of_coming_closer(geometry):
+    rng = np.random.default_rng(4)
+    n = 40
+    dist = rng.uniform(60, 150, n)
+    az = rng.uniform(-0.35, 0.35, n)
+    z = rng.uniform(1.0, 12.0, n)
+    p0 = np.column_stack([dist * np.sin(az), dist * np.cos(az), z])
+    step, turn = 0.12, math.radians(0.2)
+    p1 = p0 - [0.0, step, 0.0]
+    c, s = math.cos(turn), math.sin(turn)
+    p1 = p1 @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T  # the roller turned
+    pitch, roll = math.radians(0.1), math.radians(0.05)
+    az0, el0 = geometry.azimuth_elevation(_seen(geometry, p0))
+    az1, el1 = geometry.azimuth_elevation(_seen(geometry, p1, pitch, roll))
+    horiz = np.hypot(p0[:, 0], p0[:, 1])
+    lift = step / horiz * np.sin(el0) * np.cos(el0) * np.cos(az0)
+    exact = sky_rotation(az0, el0, az1, el1, cos_tilt=geometry.cos_tilt, el_parallax=lift)
+    common = sky_rotation(az0, el0, az1, el1, cos_tilt=geometry.cos_tilt)
+    assert exact.dpitch_rad == pytest.approx(pitch, abs=math.radians(0.0005))
+    assert exact.droll_rad == pytest.approx(roll, abs=math.radians(0.003))
+    # with only the features' common distance the lift is mostly removed
+    naive = float(np.median((el1 - el0) / np.cos(az0)))
+    assert abs(common.dpitch_rad - pitch) < 0.6 * abs(naive - pitch)
+    assert abs(naive - pitch) > math.radians(0.002)  # the effect is real at this scale
 
 
 def test_edge_presets_keep_the_longest_lines():

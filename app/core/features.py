@@ -65,6 +65,7 @@ class Preset:
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
     vibration_smoothing: float = 0.35  # velocity smoothing factor while de-jitter is active
+    jitter_leak: float = 0.9  # per-frame pull of the jitter estimate back to the mount's rest
     fpn_filter: bool = True
     prefilter_sigma: float = 0.0  # Gaussian blur of the tracking image (px; 0 = none)  # learn and remove the sensor's fixed-pattern noise (ground rows)
     min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought
@@ -148,6 +149,8 @@ class FeatureTracker:
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
         self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
+        # per feature: sums for its parallax (inverse distance) fit, kept by the tracker
+        self.parallax = np.zeros((0, 2), np.float64)
         self._prev_pyr: np.ndarray | None = None
         self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
         # most ground cells needed the small Harris block at the last detection (weak texture)
@@ -198,6 +201,7 @@ class FeatureTracker:
     def reset(self) -> None:
         """Forget all features (after a bad frame)."""
         self.key_px = np.zeros((0, 2), np.float32)
+        self.parallax = np.zeros((0, 2), np.float64)
         self.pts = np.zeros((0, 2), np.float32)
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
@@ -263,6 +267,7 @@ class FeatureTracker:
             )
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
             self.key_px = self.key_px[ok]
+            self.parallax = self.parallax[ok]
         self._prev_pyr = pyr
         # Topping up every few frames is enough (a feature lives for tens of frames); sooner
         # when the set has thinned out, e.g. after a bad frame.
@@ -366,6 +371,7 @@ class FeatureTracker:
             self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
             self.region = np.concatenate([self.region, reg])
             self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
+            self.parallax = np.concatenate([self.parallax, np.zeros((len(pts), 2))])
 
     def _cell_counts(self) -> np.ndarray:
         n = len(self._cells)

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from .features import Preset
-from .vo_geometry import ViewGeometry
+from .vo_geometry import ViewGeometry, trimmed_lstsq
 
 
 # ============================================================================ pooling
@@ -55,12 +55,30 @@ class SkyRotation:
     dpitch_rad: float  # common change of elevation (camera pitching up = +)
     droll_rad: float  # roll change estimate
     n: int
+    sigma_pitch_rad: float = float("nan")  # standard errors of the two (NaN: not measured)
+    sigma_roll_rad: float = float("nan")
+    inv_dist: float = float("nan")  # common forward-step / distance of the features (or NaN)
 
 
 def sky_rotation(
-    az0: np.ndarray, el0: np.ndarray, az1: np.ndarray, el1: np.ndarray, min_features: int = 4
+    az0: np.ndarray,
+    el0: np.ndarray,
+    az1: np.ndarray,
+    el1: np.ndarray,
+    min_features: int = 4,
+    cos_tilt: float = 1.0,
+    el_parallax: np.ndarray | None = None,
 ) -> SkyRotation:
-    """Rotation of the camera between two frames from distant features' level-frame angles."""
+    """Rotation of the camera between two frames from distant features' level-frame angles.
+
+    Pitch (about the camera's x axis) lifts a ray at azimuth az by cos(az) times the angle;
+    roll (about the optical axis, tilted down by the camera's tilt t) lifts it by
+    -cos(t) sin(az) times the angle. Away from the image centre those factors are several per
+    cent from 1, as much as the per-frame jitter budget.
+
+    Coming closer lifts a feature above the horizon (by sin(el) cos(el) cos(az) step / D):
+    `el_parallax` is that lift per feature when the caller knows each one's distance; else
+    the features' common inverse distance, from their outward azimuth drift, stands in."""
     n = len(az0)
     nan = float("nan")
     if n < min_features:
@@ -73,24 +91,40 @@ def sky_rotation(
     # Forward-motion parallax: outward drift ~ sin(2 az). Fit it when both sides are covered.
     s = np.sin(2.0 * az_k)
     per = daz_k
+    inv_dist = 0.0  # forward step / distance of the features (their common parallax)
     if len(daz_k) >= 8 and (s > 0.05).sum() >= 3 and (s < -0.05).sum() >= 3:
         a = np.column_stack([np.ones_like(s), s])
         coef, *_ = np.linalg.lstsq(a, daz_k, rcond=None)
         per = daz_k - coef[1] * s
+        # the azimuth drifts by sin(az) step / D, i.e. sin(2 az) / (2 cos az) step / D
+        inv_dist = 2.0 * float(coef[1])
     dh = float(np.median(per))
     spread = float(np.median(np.abs(per - dh))) * 1.4826 + 1e-5
     sigma = 1.2533 * spread / math.sqrt(len(per))
     # Pitch / roll jitter: common elevation change; roll shows as elevation change growing with
     # azimuth (rotation about the optical axis lifts one side and drops the other).
     del_ = (el1 - el0)[keep]
-    dpitch = float(np.median(del_))
-    droll = nan
+    caz = np.cos(az_k)
+    if el_parallax is not None:
+        del_ = del_ - np.asarray(el_parallax)[keep]
+    elif inv_dist:
+        # The same parallax lifts a feature above the horizon as it comes closer, by
+        # sin(el) cos(el) cos(az) step / D: a per-frame bias of the pitch that has the sign of
+        # the driving direction (and would scale every distance by a per cent or two).
+        el_k = el0[keep]
+        del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * caz
+    dpitch = float(np.median(del_ / caz))
+    droll = sig_p = sig_r = nan
     if len(az_k) >= 6 and np.ptp(az_k) > 0.1:
-        a = np.column_stack([np.ones_like(az_k), az_k])
-        coef, *_ = np.linalg.lstsq(a, del_, rcond=None)
-        dpitch = float(coef[0])
-        droll = float(-coef[1])
-    return SkyRotation(dh, per, sigma, dpitch, droll, int(len(per)))
+        a = np.column_stack([caz, -cos_tilt * np.sin(az_k)])
+        fit = trimmed_lstsq(a, del_, min_keep=5)
+        if fit is not None:
+            coef, se, _ = fit
+            dpitch, droll = float(coef[0]), float(coef[1])
+            sig_p, sig_r = float(se[0]), float(se[1])
+    return SkyRotation(
+        dh, per, sigma, dpitch, droll, int(len(per)), sig_p, sig_r, inv_dist if inv_dist else nan
+    )
 
 
 # ============================================================================ edges

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .vo_geometry import trimmed_lstsq
+
 WEIGHT_POWER = 2.0
 
 
@@ -133,50 +135,35 @@ class PoseIntegrator:
 
 
 def ground_jitter(
-    az0: np.ndarray, el0: np.ndarray, az1: np.ndarray, el1: np.ndarray
-) -> tuple[float, float, float]:
+    az0: np.ndarray, el0: np.ndarray, az1: np.ndarray, el1: np.ndarray, cos_tilt: float = 1.0
+) -> tuple[float, float, float, float]:
     """Pitch and roll change of the camera between two frames from ground features alone.
 
     A ground point seen at depression angle b (= -elevation) moves, when the camera advances by
-    dy, by dy cos(az) sin^2(b) / h in depression; a pitch change of the camera moves every
-    point by the same angle, a roll change by an angle growing with the azimuth. So the
-    elevation changes fit  d_el = dpitch + k cos(az) sin^2(el) - droll az  (linear least
-    squares, trimmed): the three terms have different shapes across the image, and the
-    intercept is the pitch change even while the roller drives. Returns (dpitch, droll,
-    sigma_dpitch) in radians (NaN when the points do not span enough rows)."""
+    dy, by dy cos(az) sin^2(b) / h in depression; a pitch change of the camera (about its x
+    axis) lifts every ray by cos(az) times the angle, a roll change (about the optical axis,
+    tilted down by t) by -cos(t) sin(az) times it. So the elevation changes fit
+    d_el = dpitch cos(az) + k cos(az) sin^2(el) - droll cos(t) sin(az)  (trimmed least
+    squares): the three terms have different shapes across the image, and the pitch change is
+    measured even while the roller drives. Returns (dpitch, droll, sigma_dpitch, sigma_droll)
+    in radians (NaN when the points do not span enough rows or columns)."""
     nan = float("nan")
     n = len(az0)
     if n < 10:
-        return nan, nan, nan
+        return nan, nan, nan, nan
     el = 0.5 * (el0 + el1)
     az = 0.5 * (az0 + az1)
     g = np.cos(az) * np.sin(el) ** 2
     if np.ptp(g) < 1e-3:
-        return nan, nan, nan
-    a = np.column_stack([np.ones(n), g, -az])
-    d = el1 - el0
-    keep = np.ones(n, np.float64)
-    coef = np.zeros(3)
-    try:
-        for _ in range(2):
-            ak = a * keep[:, None]
-            ata = a.T @ ak
-            coef = np.linalg.solve(ata, ak.T @ d)
-            res = d - a @ coef
-            s = 1.4826 * float(np.median(np.abs(res[keep > 0]))) + 1e-6
-            keep = (np.abs(res) < 3.0 * s).astype(np.float64)
-            if keep.sum() < 8:
-                return nan, nan, nan
-        ak = a * keep[:, None]
-        ata = a.T @ ak
-        coef = np.linalg.solve(ata, ak.T @ d)
-        res = (d - a @ coef)[keep > 0]
-        sigma = float(np.sqrt(max(np.linalg.inv(ata)[0, 0] * float(np.mean(res**2)), 0.0)))
-    except np.linalg.LinAlgError:
-        return nan, nan, nan
-    keep = keep > 0
-    roll = float(coef[2]) if np.ptp(az[keep]) > 0.1 else nan
-    return float(coef[0]), roll, sigma
+        return nan, nan, nan, nan
+    a = np.column_stack([np.cos(az), g, -cos_tilt * np.sin(az)])
+    fit = trimmed_lstsq(a, el1 - el0, min_keep=8)
+    if fit is None:
+        return nan, nan, nan, nan
+    coef, se, keep = fit
+    if np.ptp(az[keep]) > 0.1:
+        return float(coef[0]), float(coef[2]), float(se[0]), float(se[2])
+    return float(coef[0]), nan, float(se[0]), nan
 
 
 def ground_rotation_samples(

@@ -5,9 +5,12 @@ Per frame (DESIGN.md, the method; the modules named here hold the formulas):
 1. Check the frame: black, featureless or frozen (identical to the last) frames are flagged
    low-confidence and add no motion.
 2. Track and top up the Harris features of the sky and ground regions (`features`).
-3. Vibration: distant features shift together when the camera pitches or rolls on its mount;
-   their common elevation change is accumulated (leaking back to the mount's rest position)
-   and removed from the ground points before they are projected (`vo_geometry`).
+3. Vibration: distant features shift together when the camera pitches or rolls on its mount,
+   ground features too (with a shape across the image that forward motion does not have).
+   The two measurements of the change are weighted by their errors, freed of the sky's
+   parallax (features rise as the camera comes closer), and accumulated, leaking back to the
+   mount's rest position. Each frame pair is projected with the measured change alone
+   (`vo_geometry`).
 4. Rotation: the pooled weighted median of the sky features' azimuth changes, the ground
    features' rigid fit and the mat edges' angle changes (`heading`).
 5. Translation: the green ground features' shift on the ground plane for that rotation, robust
@@ -62,6 +65,14 @@ MAX_TURN_DEG_S = 15.0  # a roller steers far slower
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
+
+
+def _inverse_variance_mean(estimates: list[tuple[float, float]]) -> float:
+    """The inverse-variance weighted mean of (value, sigma) pairs; NaN for none."""
+    if not estimates:
+        return float("nan")
+    w = [1.0 / (s * s) for _, s in estimates]
+    return sum(v * wi for (v, _), wi in zip(estimates, w, strict=True)) / sum(w)
 
 
 class TrackerError(RollerPathError):
@@ -202,10 +213,16 @@ class Tracker:
         self._key_frames = 0
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
+        self._jitter_n = 0
+        self._last_forward = 0.0  # the last frame's forward step (m), for the sky parallax
+        self._inv_dist_common = 0.0  # the sky features' common 1 / distance (1/m)
         # one LK pixel of azimuth: the precision of one rotation sample (sky or ground)
         self._px_angle = 0.1 / camera.fx
         self._pitch_acc = 0.0
         self._roll_acc = 0.0
+        # the measured changes alone, summed without the leak (keyframe <-> now steps)
+        self._pitch_sum = 0.0
+        self._roll_sum = 0.0
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
 
     # ------------------------------------------------------------------ presets
@@ -285,7 +302,16 @@ class Tracker:
             s1 = geo.undistort(step.cur_px[sky])
             az0, el0 = geo.azimuth_elevation(s0)
             az1, el1 = geo.azimuth_elevation(s1)
-            rot_sky = sky_rotation(az0, el0, az1, el1)
+            idx = np.flatnonzero(sky)
+            rot_sky = sky_rotation(
+                az0,
+                el0,
+                az1,
+                el1,
+                cos_tilt=geo.cos_tilt,
+                el_parallax=self._sky_parallax(idx, az0, el0),
+            )
+            self._learn_sky_parallax(idx, az0, az1, rot_sky)
             if math.isfinite(rot_sky.dheading_rad):
                 pool_vals.append(rot_sky.per_feature_rad)
                 pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
@@ -457,6 +483,7 @@ class Tracker:
         else:
             self._smooth_shift = np.asarray(shift, np.float64)
         self.pose.apply(shift, dh)
+        self._last_forward = float(shift[1])
         self._keyframe_step(lk_img, status)
         moving = status in ("ok", "warming up")
         corr_h, corr_x = self.filter.correction(self.pose.heading, self.pose.x, fixes, moving)
@@ -477,6 +504,33 @@ class Tracker:
         self._edge_segments = segments
         self._pool = vals
         return self._result(index, time_s, grey, t_start, motion_w, dt, status, confidence)
+
+    # ------------------------------------------------------------------ sky parallax
+    def _sky_parallax(self, idx: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
+        """How far each sky feature rises this frame because the camera comes closer (rad).
+
+        A feature at distance D drifts outwards in azimuth by sin(az) s / D and rises by
+        sin(el) cos(el) cos(az) s / D for a forward step s. Its 1 / D is fitted from the
+        azimuth drift over its life (`_learn_sky_parallax`), starting from the features'
+        common value. Uncorrected, the rise reads as the camera pitching by ~1e-5 rad a frame
+        with the sign of the driving direction, which scales every distance by 1-2 %."""
+        num_den = self.features.parallax[idx]
+        prior_w = 2e-4  # the common value counts as a few frames of one feature's drift
+        inv_d = (num_den[:, 0] + prior_w * self._inv_dist_common) / (num_den[:, 1] + prior_w)
+        return self._last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(az)
+
+    def _learn_sky_parallax(self, idx, az0, az1, rot_sky) -> None:
+        s = self._last_forward
+        if not math.isfinite(rot_sky.dheading_rad) or abs(s) < 0.01:
+            return
+        if math.isfinite(rot_sky.inv_dist):
+            self._inv_dist_common = 0.95 * self._inv_dist_common + 0.05 * rot_sky.inv_dist / s
+        x = np.sin(az0) * s
+        y = az1 - az0 - rot_sky.dheading_rad
+        ok = np.abs(y) < 5e-3  # a moving object or a bad track would poison the sums
+        par = self.features.parallax
+        par[idx[ok], 0] += x[ok] * y[ok]
+        par[idx[ok], 1] += x[ok] * x[ok]
 
     def _update_edge_exclusion(self) -> None:
         band = edge_band_mask(
@@ -532,8 +586,8 @@ class Tracker:
             "x": self.pose.x,
             "y": self.pose.y,
             "heading": self.pose.heading,
-            "pitch": self._pitch,
-            "roll": self._roll,
+            "pitch_sum": self._pitch_sum,
+            "roll_sum": self._roll_sum,
         }
         self._key_frames = 0
 
@@ -561,8 +615,11 @@ class Tracker:
         if np.count_nonzero(ok) < 10:
             return None
         geo = self.geometry
+        # the keyframe seen at today's jitter level minus the changes measured since
+        key_pitch = self._pitch - (self._pitch_sum - key["pitch_sum"])
+        key_roll = self._roll - (self._roll_sum - key["roll_sum"])
         g0 = geo.to_ground(
-            geo.undistort(pk.reshape(-1, 2)[ok]), geo.jitter_homography(key["pitch"], key["roll"])
+            geo.undistort(pk.reshape(-1, 2)[ok]), geo.jitter_homography(key_pitch, key_roll)
         )
         g1 = geo.to_ground(geo.undistort(pn[ok]), geo.jitter_homography(self._pitch, self._roll))
         fin = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)
@@ -682,32 +739,56 @@ class Tracker:
         Compensation is only switched on when the frame-to-frame changes are clearly larger than
         the measurement's own noise: driving towards distant features also lifts them a little,
         and on a steady camera that bias would be all the "correction" did."""
-        self._prev_pitch, self._prev_roll = self._pitch, self._roll
-        dpitch = droll = float("nan")
-        leak = 0.9
+        leak = self._preset.jitter_leak
+        # Sky and ground measure the change independently; each is weighted by its own
+        # standard error of this frame (floored: a fit of a few points can look too good).
+        floor = math.radians(0.003)
+        est_p: list[tuple[float, float]] = []
+        est_r: list[tuple[float, float]] = []
         if rot_sky is not None and rot_sky.n >= 6 and math.isfinite(rot_sky.dpitch_rad):
-            dpitch, droll = rot_sky.dpitch_rad, rot_sky.droll_rad
-        elif u0 is not None and len(u0) >= 10:
+            sp = rot_sky.sigma_pitch_rad if math.isfinite(rot_sky.sigma_pitch_rad) else 1e-3
+            est_p.append((rot_sky.dpitch_rad, max(sp, floor)))
+            if math.isfinite(rot_sky.droll_rad) and math.isfinite(rot_sky.sigma_roll_rad):
+                est_r.append((rot_sky.droll_rad, max(rot_sky.sigma_roll_rad, floor)))
+        if u0 is not None and len(u0) >= 10:
             az0, el0 = self.geometry.azimuth_elevation(u0)
             az1, el1 = self.geometry.azimuth_elevation(u1)
-            dpitch, droll, _ = ground_jitter(az0, el0, az1, el1)
+            gp, gr, sgp, sgr = ground_jitter(az0, el0, az1, el1, self.geometry.cos_tilt)
+            if math.isfinite(gp) and math.isfinite(sgp):
+                est_p.append((gp, max(sgp, floor)))
+            if math.isfinite(gr) and math.isfinite(sgr):
+                est_r.append((gr, max(sgr, floor)))
+        dpitch = _inverse_variance_mean(est_p)
+        droll = _inverse_variance_mean(est_r)
         if not math.isfinite(dpitch):
             self._pitch *= leak
             self._roll *= leak
+            self._prev_pitch, self._prev_roll = self._pitch, self._roll
             return
-        self._jitter_ms = 0.97 * self._jitter_ms + 0.03 * dpitch * dpitch
+        # a running mean over the first frames (vibration is known within a second of the
+        # start), then an exponential one over ~2 s
+        self._jitter_n += 1
+        w = max(0.03, 1.0 / self._jitter_n)
+        self._jitter_ms = (1.0 - w) * self._jitter_ms + w * dpitch * dpitch
         self._pitch_acc = leak * (self._pitch_acc + dpitch)
         self._roll_acc = (
             leak * (self._roll_acc + droll) if math.isfinite(droll) else leak * self._roll_acc
         )
-        # Fade the compensation in and out over ~1 s: switching it abruptly would change the
-        # ground mapping between two frames and look like a jump of the roller.
+        # Fade the compensation in and out over a few frames (the pair of frames is always
+        # projected with the same level, so the fade itself does not read as motion).
         active = math.sqrt(self._jitter_ms) > math.radians(self._preset.vibration_threshold_deg)
         self._jitter_gain = (
-            min(1.0, self._jitter_gain + 0.05) if active else max(0.0, self._jitter_gain - 0.05)
+            min(1.0, self._jitter_gain + 0.25) if active else max(0.0, self._jitter_gain - 0.05)
         )
         self._pitch = self._jitter_gain * self._pitch_acc
         self._roll = self._jitter_gain * self._roll_acc
+        # This frame's pair is projected with the measured change alone: the leak and the
+        # fade move the level between frames, where they would read as a step of the roller.
+        step_p = self._jitter_gain * dpitch
+        step_r = self._jitter_gain * droll if math.isfinite(droll) else 0.0
+        self._prev_pitch, self._prev_roll = self._pitch - step_p, self._roll - step_r
+        self._pitch_sum += step_p
+        self._roll_sum += step_r
 
     def _auto_adapt(self) -> None:
         """`auto`: lower the Harris quality level while the ground gives too few corners."""
