@@ -61,6 +61,7 @@ class Preset:
     keyframe_travel_m: float = 0.6  # travel between keyframe re-measurements of the distance
     edge_exclusion_m: float = 0.0  # no corners this close to a known mat edge (0 = off)
     detect_every: int = 3  # frames between top-ups of the feature set
+    edge_every: int = 3  # frames between mat-edge traces (while the edges are found)
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
@@ -236,15 +237,15 @@ class FeatureTracker:
             p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
                 self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=self.lk_levels, criteria=crit
             )
-            # Backward check started at the original position: cheap (no coarse levels) and
-            # it still fails when the patch at p1 does not match the one at p0.
+            # Backward check started at the original position: cheap (the base level only)
+            # and it still fails when the patch at p1 does not match the one at p0.
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
                 pyr,
                 self._prev_pyr,
                 p1,
                 p0.copy(),
                 winSize=win,
-                maxLevel=1,
+                maxLevel=0,
                 criteria=crit,
                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
             )

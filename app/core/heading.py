@@ -30,7 +30,8 @@ import cv2
 import numpy as np
 
 from .features import Preset
-from .vo_geometry import ViewGeometry, trimmed_lstsq
+from .robust import median, trimmed_lstsq
+from .vo_geometry import ViewGeometry
 
 
 # ============================================================================ pooling
@@ -84,8 +85,8 @@ def sky_rotation(
     if n < min_features:
         return SkyRotation(nan, np.zeros(0), nan, nan, nan, n)
     daz = az1 - az0
-    med = float(np.median(daz))
-    mad = float(np.median(np.abs(daz - med))) + 1e-6
+    med = float(median(daz))
+    mad = float(median(np.abs(daz - med))) + 1e-6
     keep = np.abs(daz - med) < 4.0 * 1.4826 * mad + 2e-4
     daz_k, az_k = daz[keep], az0[keep]
     # Forward-motion parallax: outward drift ~ sin(2 az). Fit it when both sides are covered.
@@ -98,8 +99,8 @@ def sky_rotation(
         per = daz_k - coef[1] * s
         # the azimuth drifts by sin(az) step / D, i.e. sin(2 az) / (2 cos az) step / D
         inv_dist = 2.0 * float(coef[1])
-    dh = float(np.median(per))
-    spread = float(np.median(np.abs(per - dh))) * 1.4826 + 1e-5
+    dh = float(median(per))
+    spread = float(median(np.abs(per - dh))) * 1.4826 + 1e-5
     sigma = 1.2533 * spread / math.sqrt(len(per))
     # Pitch / roll jitter: common elevation change; roll shows as elevation change growing with
     # azimuth (rotation about the optical axis lifts one side and drops the other).
@@ -113,7 +114,7 @@ def sky_rotation(
         # the driving direction (and would scale every distance by a per cent or two).
         el_k = el0[keep]
         del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * caz
-    dpitch = float(np.median(del_ / caz))
+    dpitch = float(median(del_ / caz))
     droll = sig_p = sig_r = nan
     if len(az_k) >= 6 and np.ptp(az_k) > 0.1:
         a = np.column_stack([caz, -cos_tilt * np.sin(az_k)])
@@ -410,7 +411,7 @@ def trace_edge(
         b = (wgt[keep] * (yy[keep] - my) * (xx[keep] - mx)).sum() / syy
         a = mx - b * my
         res = xx - (a + b * yy)
-        sd = 1.4826 * float(np.median(np.abs(res[keep]))) + 0.003
+        sd = 1.4826 * float(median(np.abs(res[keep]))) + 0.003
         keep = np.abs(res) < 3.0 * sd
         if np.count_nonzero(keep) < 8:
             return empty

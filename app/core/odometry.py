@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vo_geometry import trimmed_lstsq
+from .robust import median, median_rows, trimmed_lstsq
 
 WEIGHT_POWER = 2.0
 
@@ -75,13 +75,13 @@ def ground_motion(
     w = 1.0 / np.maximum(px_scale_m, 1e-4) ** WEIGHT_POWER
     r0 = rot(prior_dheading)
     shifts = p_prev - p_cur @ r0.T
-    t = np.median(shifts, axis=0)
+    t = median_rows(shifts)
     a = prior_dheading
     inl = np.ones(n, bool)
     for it in range(3):
         res = np.hypot(*(p_prev - p_cur @ rot(a).T - t).T) / px_scale_m
         if it == 0:
-            mad = float(np.median(res)) * 1.4826
+            mad = float(median(res)) * 1.4826
             thr = max(inlier_px, 3.0 * mad)
         else:
             thr = max(inlier_px * 0.6, 3.0 * float(np.sqrt(np.mean(res[inl] ** 2))))

@@ -57,6 +57,7 @@ from .odometry import (
     ground_rotation_samples,
     solve_motion,
 )
+from .robust import median_rows
 from .vo_fpn import FixedPatternFilter
 
 DEFAULT_FPS = 15.0
@@ -340,7 +341,7 @@ class Tracker:
             flow = step.cur_px[gnd][ok] - step.prev_px[gnd][ok]
             if len(flow):
                 # the common flow: near zero when standing, whatever the tracking noise
-                med = np.median(flow, axis=0)
+                med = median_rows(flow)
                 flow_px = float(np.hypot(med[0], med[1]))
             prior = 0.0
             if rot_sky and math.isfinite(rot_sky.dheading_rad):
@@ -383,9 +384,9 @@ class Tracker:
         lines: list[np.ndarray] = []
         segments = np.zeros((0, 4), np.float32)
         lost_s = self._frames_without_fix * dt
-        # Edges every other frame (5-8 fixes a second are plenty to stop drift), the Hough
-        # search for a lost edge every fourth.
-        edge_frame = index % 2 == 0 or self._frames_without_fix > 0
+        # Edges every `edge_every` frames (5 fixes a second are plenty to stop drift), the
+        # Hough search for a lost edge every fourth.
+        edge_frame = index % max(1, self._preset.edge_every) == 0 or self._frames_without_fix > 0
         if self.reference_edges and edge_frame:
             search = min(0.3 + 0.1 * lost_s, 1.2)
             gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
@@ -750,7 +751,8 @@ class Tracker:
             est_p.append((rot_sky.dpitch_rad, max(sp, floor)))
             if math.isfinite(rot_sky.droll_rad) and math.isfinite(rot_sky.sigma_roll_rad):
                 est_r.append((rot_sky.droll_rad, max(rot_sky.sigma_roll_rad, floor)))
-        if u0 is not None and len(u0) >= 10:
+        # (on a steady camera the sky alone is enough to notice vibration starting)
+        if u0 is not None and len(u0) >= 10 and (self._jitter_gain > 0 or not est_p):
             az0, el0 = self.geometry.azimuth_elevation(u0)
             az1, el1 = self.geometry.azimuth_elevation(u1)
             gp, gr, sgp, sgr = ground_jitter(az0, el0, az1, el1, self.geometry.cos_tilt)

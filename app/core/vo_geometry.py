@@ -117,35 +117,3 @@ class ViewGeometry:
         y = ground_m[:, 1]
         h2 = self.height_m**2
         return (h2 / (y * y + h2)) ** 2
-
-
-def trimmed_lstsq(
-    a: np.ndarray, d: np.ndarray, rounds: int = 2, k: float = 3.0, min_keep: int = 6
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Least squares a @ coef = d with outliers trimmed at k robust sigmas, `rounds` times.
-
-    Returns (coef, standard errors of coef, kept mask), or None when too few points are left
-    or the columns are degenerate. The standard errors come from the kept residuals' scatter,
-    so they grow on a frame where the measurement is poor (fewer, noisier features)."""
-    n, m = a.shape
-    if n < max(min_keep, m + 2):
-        return None
-    keep = np.ones(n, bool)
-    try:
-        for r in range(rounds + 1):
-            ak = a[keep]
-            ata = ak.T @ ak
-            coef = np.linalg.solve(ata, ak.T @ d[keep])
-            res = d - a @ coef
-            if r == rounds:
-                break
-            s = 1.4826 * float(np.median(np.abs(res[keep]))) + 1e-7
-            keep = np.abs(res) < k * s
-            if keep.sum() < max(min_keep, m + 2):
-                return None
-        dof = max(int(keep.sum()) - m, 1)
-        var = float(np.sum(res[keep] ** 2)) / dof
-        cov = np.linalg.inv(ata) * var
-    except np.linalg.LinAlgError:
-        return None
-    return coef, np.sqrt(np.maximum(np.diag(cov), 0.0)), keep
