@@ -114,8 +114,11 @@ def sky_rotation(
         # the driving direction (and would scale every distance by a per cent or two).
         el_k = el0[keep]
         del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * caz
-    dpitch = float(median(del_ / caz))
-    droll = sig_p = sig_r = nan
+    lift = del_ / caz
+    dpitch = float(median(lift))
+    # the median's standard error from the spread (a few features: the caller floors it)
+    sig_p = 1.2533 * 1.4826 * float(median(np.abs(lift - dpitch))) / math.sqrt(len(lift))
+    droll = sig_r = nan
     if len(az_k) >= 6 and np.ptp(az_k) > 0.1:
         a = np.column_stack([caz, -cos_tilt * np.sin(az_k)])
         fit = trimmed_lstsq(a, del_, min_keep=5)

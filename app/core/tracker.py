@@ -295,27 +295,31 @@ class Tracker:
         pool_vals: list[np.ndarray] = []
         pool_w: list[np.ndarray] = []
 
-        # --- sky: rotation and jitter
+        # --- sky: rotation (six features or more) and jitter (three are enough for pitch)
         n_sky = int(np.count_nonzero(sky))
         rot_sky = None
-        if n_sky >= 6:
+        sky_jitter = None
+        if n_sky >= 3:
             s0 = geo.undistort(step.prev_px[sky])
             s1 = geo.undistort(step.cur_px[sky])
             az0, el0 = geo.azimuth_elevation(s0)
             az1, el1 = geo.azimuth_elevation(s1)
             idx = np.flatnonzero(sky)
-            rot_sky = sky_rotation(
+            sky_jitter = sky_rotation(
                 az0,
                 el0,
                 az1,
                 el1,
+                min_features=3,
                 cos_tilt=geo.cos_tilt,
                 el_parallax=self._sky_parallax(idx, az0, el0),
             )
-            self._learn_sky_parallax(idx, az0, az1, rot_sky)
-            if math.isfinite(rot_sky.dheading_rad):
-                pool_vals.append(rot_sky.per_feature_rad)
-                pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
+            if n_sky >= 6:
+                rot_sky = sky_jitter
+                self._learn_sky_parallax(idx, az0, az1, rot_sky)
+                if math.isfinite(rot_sky.dheading_rad):
+                    pool_vals.append(rot_sky.per_feature_rad)
+                    pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
         # --- ground: rigid motion
         n_gnd = int(np.count_nonzero(gnd))
         motion = None
@@ -326,7 +330,7 @@ class Tracker:
         if n_gnd >= 3:
             u0 = geo.undistort(step.prev_px[gnd])
             u1 = geo.undistort(step.cur_px[gnd])
-        self._update_jitter(rot_sky, u0, u1)
+        self._update_jitter(sky_jitter, u0, u1)
         if n_gnd >= 3:
             h0 = geo.jitter_homography(self._prev_pitch, self._prev_roll)
             h1 = geo.jitter_homography(self._pitch, self._roll)
@@ -746,11 +750,13 @@ class Tracker:
         floor = math.radians(0.003)
         est_p: list[tuple[float, float]] = []
         est_r: list[tuple[float, float]] = []
-        if rot_sky is not None and rot_sky.n >= 6 and math.isfinite(rot_sky.dpitch_rad):
+        if rot_sky is not None and rot_sky.n >= 3 and math.isfinite(rot_sky.dpitch_rad):
+            # a handful of features cannot be trusted beyond their tracking noise
+            f_sky = max(floor, self._px_angle / math.sqrt(rot_sky.n))
             sp = rot_sky.sigma_pitch_rad if math.isfinite(rot_sky.sigma_pitch_rad) else 1e-3
-            est_p.append((rot_sky.dpitch_rad, max(sp, floor)))
+            est_p.append((rot_sky.dpitch_rad, max(sp, f_sky)))
             if math.isfinite(rot_sky.droll_rad) and math.isfinite(rot_sky.sigma_roll_rad):
-                est_r.append((rot_sky.droll_rad, max(rot_sky.sigma_roll_rad, floor)))
+                est_r.append((rot_sky.droll_rad, max(rot_sky.sigma_roll_rad, f_sky)))
         # (on a steady camera the sky alone is enough to notice vibration starting)
         if u0 is not None and len(u0) >= 10 and (self._jitter_gain > 0 or not est_p):
             az0, el0 = self.geometry.azimuth_elevation(u0)
