@@ -15,7 +15,9 @@ from app.core.heading import (
     PoseFilter,
     edge_band_mask,
     measure_edges,
+    EdgeTrace,
     sky_rotation,
+    vanishing_pitch,
     weighted_median,
 )
 from app.core.odometry import ground_jitter, ground_motion, rot
@@ -185,3 +187,30 @@ def test_sky_pitch_is_free_of_the_parallax_of_coming_closer(geometry):
 
 def test_edge_presets_keep_the_longest_lines():
     assert PRESETS["low"].hough_max_lines < PRESETS["high"].hough_max_lines
+
+
+def test_vanishing_point_of_the_mat_edges_gives_the_pitch(geometry):
+    h = geometry.height_m
+    ys = np.linspace(5.0, 25.0, 28)
+    pitch = math.radians(0.25)
+
+    def traces(p, r=0.0, heading=0.0):
+        out = []
+        for x_edge in (-0.9, 2.76):
+            # a straight edge, the roller turned by `heading` relative to it
+            pts = np.column_stack([np.full_like(ys, x_edge), ys, np.full_like(ys, -h)])
+            c, s = math.cos(heading), math.sin(heading)
+            pts = pts @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T
+            out.append(EdgeTrace(None, np.zeros(0, np.float32), _seen(geometry, pts, p, r)))
+        return out
+
+    got, sigma = vanishing_pitch(traces(pitch), geometry)
+    assert got == pytest.approx(pitch, abs=math.radians(0.002))
+    assert 0 < sigma < math.radians(0.1)
+    # the set-up view: the edges meet on the homography's horizon
+    assert vanishing_pitch(traces(0.0), geometry)[0] == pytest.approx(0.0, abs=math.radians(1e-3))
+    # neither a small turn nor roll moves it off the pitch by much
+    got2, _ = vanishing_pitch(traces(pitch, math.radians(0.2), math.radians(1.0)), geometry)
+    assert got2 == pytest.approx(pitch, abs=math.radians(0.01))
+    # one edge is not enough
+    assert vanishing_pitch(traces(pitch)[:1], geometry) is None

@@ -62,6 +62,7 @@ class Preset:
     edge_exclusion_m: float = 0.0  # no corners this close to a known mat edge (0 = off)
     detect_every: int = 3  # frames between top-ups of the feature set
     edge_every: int = 3  # frames between mat-edge traces (while the edges are found)
+    vp_point_sigma_px: float = 0.6  # scatter of traced edge points (vanishing-point pitch)
     lk_sigma_px: float = 0.15  # tracking noise of one feature (weights of the motion fit)
     depth_weight_power: float = 2.0  # along-road noise of a ground point ~ distance^power
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)

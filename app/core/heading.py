@@ -329,6 +329,7 @@ class EdgeTrace:
 
     fix: EdgeFix | None
     line_raw: np.ndarray  # (4,) raw px x1,y1,x2,y2 of the fitted edge (for display), or empty
+    points_und: np.ndarray | None = None  # (N,2) undistorted px of the points kept in the fit
 
 
 def trace_edge(
@@ -394,9 +395,10 @@ def trace_edge(
     pts_raw = np.column_stack([u0[good] + centre[kk[good]] + frac[good], v[good]]).astype(
         np.float64
     )
-    g = geometry.to_ground(geometry.undistort(pts_raw), ground_h)
+    pts_und = geometry.undistort(pts_raw)
+    g = geometry.to_ground(pts_und, ground_h)
     fin = np.all(np.isfinite(g), axis=1)
-    g, pts_raw = g[fin], pts_raw[fin]
+    g, pts_raw, pts_und = g[fin], pts_raw[fin], pts_und[fin]
     if len(g) < 8:
         return empty
     yy, xx = g[:, 1], g[:, 0]
@@ -428,4 +430,48 @@ def trace_edge(
     kp = pts_raw[keep]
     i0, i1 = int(np.argmax(kp[:, 1])), int(np.argmin(kp[:, 1]))
     line = np.array([kp[i0, 0], kp[i0, 1], kp[i1, 0], kp[i1, 1]], np.float32)
-    return EdgeTrace(fix, line)
+    return EdgeTrace(fix, line, pts_und[keep])
+
+
+def vanishing_pitch(
+    traces: list[EdgeTrace], geometry: ViewGeometry, point_sigma_px: float = 0.3
+) -> tuple[float, float] | None:
+    """The camera's pitch relative to the set-up from where the mat edges meet.
+
+    Parallel lines on the road meet at a vanishing point on the horizon, whatever the
+    camera's position; its elevation in the set-up's level frame is the camera's pitch away
+    from the set-up (as the homography was made on these edges, it is 0 there). Unlike the
+    frame-to-frame changes it does not add up errors. Each edge's traced points are fitted as
+    u = a + b v (undistorted pixels); returns (pitch, standard error) in radians, or None
+    without two usable edges."""
+    fits = []
+    for t in traces:
+        p = t.points_und
+        if p is None or len(p) < 8:
+            continue
+        v, u = p[:, 1], p[:, 0]
+        vm = float(v.mean())
+        dv = v - vm
+        svv = float((dv * dv).sum())
+        if svv < 100.0:  # the points must span rows
+            continue
+        b = float((dv * (u - u.mean())).sum()) / svv
+        a = float(u.mean()) - b * vm
+        fits.append((a, b, vm, svv, len(p)))
+    if len(fits) < 2:
+        return None
+    (a1, b1, m1, s1, n1), (a2, b2, m2, s2, n2) = fits[0], fits[-1]
+    if abs(b1 - b2) < 0.05:  # (nearly) parallel in the image: no usable meeting point
+        return None
+    v_vp = (a2 - a1) / (b1 - b2)
+    u_vp = a1 + b1 * v_vp
+    # error of the meeting row from each line's position error at the meeting row:
+    # var(u at v) = s^2 (1/n + (v - vm)^2 / svv), moved along the row by 1 / |b1 - b2|
+    var_u = point_sigma_px**2 * (
+        1.0 / n1 + (v_vp - m1) ** 2 / s1 + 1.0 / n2 + (v_vp - m2) ** 2 / s2
+    )
+    sigma_v = math.sqrt(var_u) / abs(b1 - b2)
+    az, el = geometry.azimuth_elevation(np.array([[u_vp, v_vp]]))
+    if not (np.isfinite(az[0]) and np.isfinite(el[0])):
+        return None
+    return float(el[0] / math.cos(az[0])), sigma_v / geometry.fy

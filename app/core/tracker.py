@@ -9,8 +9,10 @@ Per frame (DESIGN.md, the method; the modules named here hold the formulas):
    ground features too (with a shape across the image that forward motion does not have).
    The two measurements of the change are weighted by their errors, freed of the sky's
    parallax (features rise as the camera comes closer), and accumulated, leaking back to the
-   mount's rest position. Each frame pair is projected with the measured change alone
-   (`vo_geometry`).
+   mount's rest position; where the mat edges meet (their vanishing point) measures the pitch
+   itself and pins that level (a Kalman update). Each frame pair is projected with the
+   measured change alone (`vo_geometry`). Under vibration a roller's speed cannot change
+   within a frame: one near-zero step is not a stop, and a jump keeps the recent speed.
 4. Rotation: the pooled weighted median of the sky features' azimuth changes, the ground
    features' rigid fit and the mat edges' angle changes (`heading`).
 5. Translation: the green ground features' shift on the ground plane for that rotation, robust
@@ -49,6 +51,7 @@ from .heading import (
     measure_edges,
     sky_rotation,
     trace_edge,
+    vanishing_pitch,
 )
 from .odometry import (
     PoseIntegrator,
@@ -215,6 +218,9 @@ class Tracker:
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
         self._jitter_n = 0
+        self._jitter_sigma = 0.0  # standard error of the last measured pitch change (rad)
+        self._pitch_var = 0.0  # variance of the pitch level (rad^2)
+        self._pitch_sum_var = 0.0  # variance gathered by the summed changes
         self._last_forward = 0.0  # the last frame's forward step (m), for the sky parallax
         self._inv_dist_common = 0.0  # the sky features' common 1 / distance (1/m)
         # one LK pixel of azimuth: the precision of one rotation sample (sky or ground)
@@ -330,7 +336,15 @@ class Tracker:
         if n_gnd >= 3:
             u0 = geo.undistort(step.prev_px[gnd])
             u1 = geo.undistort(step.cur_px[gnd])
-        self._update_jitter(sky_jitter, u0, u1)
+        # the jitter fit takes every ground pair (a young feature's one step is as good as
+        # an old one's; at night the green ones alone are too few)
+        all_gnd = step.region == REGION_GROUND
+        if u0 is not None and np.count_nonzero(all_gnd) > n_gnd:
+            j0 = geo.undistort(step.prev_px[all_gnd])
+            j1 = geo.undistort(step.cur_px[all_gnd])
+        else:
+            j0, j1 = u0, u1
+        self._update_jitter(sky_jitter, j0, j1)
         if n_gnd >= 3:
             h0 = geo.jitter_homography(self._prev_pitch, self._prev_roll)
             h1 = geo.jitter_homography(self._pitch, self._roll)
@@ -395,6 +409,7 @@ class Tracker:
             search = min(0.3 + 0.1 * lost_s, 1.2)
             gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
             untraced = []
+            traced = []
             for ref in self.reference_edges:
                 trace = trace_edge(
                     grey, geo, h1, ref, self.pose.heading, self.pose.x, self._edge_y_range, search
@@ -407,8 +422,13 @@ class Tracker:
                 ):
                     fixes.append(f)
                     lines.append(trace.line_raw)
+                    traced.append(trace)
                 else:
                     untraced.append(ref)
+            if len(traced) >= 2 and self._jitter_gain > 0:
+                vp = vanishing_pitch(traced, geo, self._preset.vp_point_sigma_px)
+                if vp is not None:
+                    self._pitch_fix(*vp)
             if untraced and index % 4 == 0:
                 band = min(0.35 + 0.1 * lost_s, 1.5)
                 mask = edge_band_mask(
@@ -450,7 +470,10 @@ class Tracker:
             # under vibration the raw image flow shakes; the de-jittered shift decides alone
             still_flow = flow_px < STANDSTILL_PX or self._jitter_gain > 0.5
             still_m = STANDSTILL_M * (1.0 + self._jitter_gain) + 0.02 * dt
-            if still_flow and math.hypot(*shift) < still_m:
+            # A roller does not stop within one frame: under vibration, a single near-zero
+            # step while it was moving is a noisy measurement (smoothed below), not a stop.
+            slowing = self._jitter_gain == 0 or math.hypot(*self._smooth_shift) < 2.0 * still_m
+            if still_flow and math.hypot(*shift) < still_m and slowing:
                 shift = np.zeros(2)
                 if abs(dh) < math.radians(0.02):
                     dh = 0.0
@@ -471,7 +494,9 @@ class Tracker:
             dh = 0.0
         speed = math.hypot(*shift) / dt
         if speed > MAX_SPEED_M_S or abs(math.degrees(dh)) / dt > MAX_TURN_DEG_S:
-            shift = np.zeros(2)
+            # held: no turn, and the roller keeps the speed it had (zero while not vibrating:
+            # there the recent steps are exact and a jump is more likely a bumped camera)
+            shift = self._smooth_shift.copy() if self._jitter_gain > 0 else np.zeros(2)
             dh = 0.0
             status = "jump held"
             confidence = 0.0
@@ -592,6 +617,9 @@ class Tracker:
             "y": self.pose.y,
             "heading": self.pose.heading,
             "pitch_sum": self._pitch_sum,
+            "pitch_sum_var": self._pitch_sum_var,
+            "pitch": self._pitch,
+            "pitch_var": self._pitch_var * self._jitter_gain**2,
             "roll_sum": self._roll_sum,
         }
         self._key_frames = 0
@@ -621,7 +649,16 @@ class Tracker:
             return None
         geo = self.geometry
         # the keyframe seen at today's jitter level minus the changes measured since
-        key_pitch = self._pitch - (self._pitch_sum - key["pitch_sum"])
+        # The pitch change since then: the sum of the frames' changes (its error grows with
+        # each frame) or the difference of the levels (bounded once the mat edges' vanishing
+        # point pins them), whichever is better, or both weighted.
+        rel = self._pitch_sum - key["pitch_sum"]
+        v_sum = self._pitch_sum_var - key["pitch_sum_var"]
+        v_lvl = key["pitch_var"] + self._pitch_var * self._jitter_gain**2
+        if v_sum > 0 and v_lvl > 0:
+            rel_lvl = self._pitch - key["pitch"]
+            rel = (rel / v_sum + rel_lvl / v_lvl) / (1.0 / v_sum + 1.0 / v_lvl)
+        key_pitch = self._pitch - rel
         key_roll = self._roll - (self._roll_sum - key["roll_sum"])
         g0 = geo.to_ground(
             geo.undistort(pk.reshape(-1, 2)[ok]), geo.jitter_homography(key_pitch, key_roll)
@@ -768,6 +805,9 @@ class Tracker:
                 est_r.append((gr, max(sgr, floor)))
         dpitch = _inverse_variance_mean(est_p)
         droll = _inverse_variance_mean(est_r)
+        self._jitter_sigma = (
+            1.0 / math.sqrt(sum(1.0 / (sg * sg) for _, sg in est_p)) if est_p else 0.0
+        )
         if not math.isfinite(dpitch):
             self._pitch *= leak
             self._roll *= leak
@@ -779,15 +819,26 @@ class Tracker:
         w = max(0.03, 1.0 / self._jitter_n)
         self._jitter_ms = (1.0 - w) * self._jitter_ms + w * dpitch * dpitch
         self._pitch_acc = leak * (self._pitch_acc + dpitch)
+        # the level's error: the leak's pull, the change's own error, and the part of the true
+        # jitter the pull takes away
+        sig_dp = self._jitter_sigma
+        self._pitch_var = (
+            leak * leak * self._pitch_var
+            + sig_dp * sig_dp
+            + (1.0 - leak) ** 2 * self._pitch_acc * self._pitch_acc
+        )
         self._roll_acc = (
             leak * (self._roll_acc + droll) if math.isfinite(droll) else leak * self._roll_acc
         )
-        # Fade the compensation in and out over a few frames (the pair of frames is always
-        # projected with the same level, so the fade itself does not read as motion).
-        active = math.sqrt(self._jitter_ms) > math.radians(self._preset.vibration_threshold_deg)
-        self._jitter_gain = (
-            min(1.0, self._jitter_gain + 0.25) if active else max(0.0, self._jitter_gain - 0.05)
-        )
+        # On at once (the pair of frames is always projected with the same level, so
+        # switching does not read as motion; a fade would leave the first shaken frames
+        # uncorrected), off below 70 % of the threshold (no flapping around it).
+        rms = math.sqrt(self._jitter_ms)
+        threshold = math.radians(self._preset.vibration_threshold_deg)
+        if rms > threshold:
+            self._jitter_gain = 1.0
+        elif rms < 0.7 * threshold:
+            self._jitter_gain = 0.0
         self._pitch = self._jitter_gain * self._pitch_acc
         self._roll = self._jitter_gain * self._roll_acc
         # This frame's pair is projected with the measured change alone: the leak and the
@@ -797,6 +848,19 @@ class Tracker:
         self._prev_pitch, self._prev_roll = self._pitch - step_p, self._roll - step_r
         self._pitch_sum += step_p
         self._roll_sum += step_r
+        self._pitch_sum_var += (self._jitter_gain * self._jitter_sigma) ** 2
+
+    def _pitch_fix(self, pitch: float, sigma: float) -> None:
+        """An absolute measurement of the pitch (the mat edges' vanishing point) corrects the
+        level: a Kalman update, skipped when it disagrees beyond 4 standard errors."""
+        var_z = sigma * sigma
+        innov = pitch - self._pitch_acc
+        if innov * innov > 16.0 * (self._pitch_var + var_z):
+            return
+        k = self._pitch_var / (self._pitch_var + var_z)
+        self._pitch_acc += k * innov
+        self._pitch_var *= 1.0 - k
+        self._pitch = self._jitter_gain * self._pitch_acc
 
     def _auto_adapt(self) -> None:
         """`auto`: lower the Harris quality level while the ground gives too few corners."""
