@@ -12,10 +12,10 @@ from app.core.features import PRESETS
 from app.core.ground import ground_from_height_tilt
 from app.core.heading import (
     EdgeFix,
+    EdgeTrace,
     PoseFilter,
     edge_band_mask,
     measure_edges,
-    EdgeTrace,
     sky_rotation,
     vanishing_pitch,
     weighted_median,
