@@ -100,15 +100,13 @@ def test_standing_still_adds_no_drift(scene):
     h = np.concatenate([h, np.full(still, h[-1])])
     y = np.concatenate([y, np.full(still, y[-1])])
     _, res = _run(scene, _drive(x, y, h))
-    # While standing, the keyframe may still correct the last metres driven (a late move towards
-    # the truth, when it comes depends on the noise): that is not drift. Drift is moving away
-    # from the truth, sideways, or path length beyond that correction.
-    stopped, end = res[-still], res[-1]
-    err_stopped, err_end = abs(stopped.y_m - y[-1]), abs(end.y_m - y[-1])
-    assert err_end <= err_stopped + 0.005
-    assert abs(end.x_m - stopped.x_m) < 0.005
-    correction = err_stopped - err_end
-    assert end.distance_m - stopped.distance_m <= max(correction, 0.0) + 0.01
+    # The keyframe settles the last metres as the roller stops; from then on it stays put.
+    stop = next(i for i in range(len(res) - still, len(res)) if res[i].status == "standstill")
+    assert stop <= len(res) - still + 3  # the stop is seen within a few frames
+    stopped, end = res[stop], res[-1]
+    assert abs(end.y_m - stopped.y_m) < 0.005 and abs(end.x_m - stopped.x_m) < 0.005
+    assert end.distance_m - stopped.distance_m < 0.01
+    assert abs(end.y_m - y[-1]) < 0.03  # and where it stands is right
     assert sum(r.status == "standstill" for r in res[-still:]) > still * 0.7
 
 

@@ -218,6 +218,7 @@ class Tracker:
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
         self._jitter_n = 0
+        self._last_status = ""
         self._jitter_sigma = 0.0  # standard error of the last measured pitch change (rad)
         self._pitch_var = 0.0  # variance of the pitch level (rad^2)
         self._pitch_sum_var = 0.0  # variance gathered by the summed changes
@@ -592,6 +593,7 @@ class Tracker:
         road the mat edges are the better reference)."""
         key = self._key
         if status not in ("ok", "standstill") or key is None:
+            self._last_status = status
             self._set_keyframe(lk_img)
             return
         self._key_frames += 1
@@ -601,7 +603,11 @@ class Tracker:
         travel = self._preset.keyframe_travel_m
         if self.features.ground_starved:
             travel = min(travel, self._preset.starved_keyframe_travel_m)
-        if moved < travel and self._key_frames < 15:
+        # and at once when the roller stops: the last metres are settled before it stands,
+        # rather than moving the standing roller a second later
+        stopping = status == "standstill" and self._last_status != "standstill" and moved > 0.02
+        self._last_status = status
+        if moved < travel and self._key_frames < 15 and not stopping:
             return
         corr = self._keyframe_correction(lk_img, key)
         if corr is not None:
