@@ -302,31 +302,27 @@ class Tracker:
         pool_vals: list[np.ndarray] = []
         pool_w: list[np.ndarray] = []
 
-        # --- sky: rotation (six features or more) and jitter (three are enough for pitch)
+        # --- sky: rotation and jitter (six features or more)
         n_sky = int(np.count_nonzero(sky))
         rot_sky = None
-        sky_jitter = None
-        if n_sky >= 3:
+        if n_sky >= 6:
             s0 = geo.undistort(step.prev_px[sky])
             s1 = geo.undistort(step.cur_px[sky])
             az0, el0 = geo.azimuth_elevation(s0)
             az1, el1 = geo.azimuth_elevation(s1)
             idx = np.flatnonzero(sky)
-            sky_jitter = sky_rotation(
+            rot_sky = sky_rotation(
                 az0,
                 el0,
                 az1,
                 el1,
-                min_features=3,
                 cos_tilt=geo.cos_tilt,
                 el_parallax=self._sky_parallax(idx, az0, el0),
             )
-            if n_sky >= 6:
-                rot_sky = sky_jitter
-                self._learn_sky_parallax(idx, az0, az1, rot_sky)
-                if math.isfinite(rot_sky.dheading_rad):
-                    pool_vals.append(rot_sky.per_feature_rad)
-                    pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
+            self._learn_sky_parallax(idx, az0, az1, rot_sky)
+            if math.isfinite(rot_sky.dheading_rad):
+                pool_vals.append(rot_sky.per_feature_rad)
+                pool_w.append(np.ones(len(rot_sky.per_feature_rad)))
         # --- ground: rigid motion
         n_gnd = int(np.count_nonzero(gnd))
         motion = None
@@ -345,7 +341,7 @@ class Tracker:
             j1 = geo.undistort(step.cur_px[all_gnd])
         else:
             j0, j1 = u0, u1
-        self._update_jitter(sky_jitter, j0, j1)
+        self._update_jitter(rot_sky, j0, j1)
         if n_gnd >= 3:
             h0 = geo.jitter_homography(self._prev_pitch, self._prev_roll)
             h1 = geo.jitter_homography(self._pitch, self._roll)
@@ -405,7 +401,13 @@ class Tracker:
         lost_s = self._frames_without_fix * dt
         # Edges every `edge_every` frames (5 fixes a second are plenty to stop drift), the
         # Hough search for a lost edge every fourth.
-        edge_frame = index % max(1, self._preset.edge_every) == 0 or self._frames_without_fix > 0
+        # While vibrating without a sky (night), every frame: the edges' vanishing point is
+        # then the best measure of the pitch.
+        edge_frame = (
+            index % max(1, self._preset.edge_every) == 0
+            or self._frames_without_fix > 0
+            or (self._jitter_gain > 0 and rot_sky is None)
+        )
         if self.reference_edges and edge_frame:
             search = min(0.3 + 0.1 * lost_s, 1.2)
             gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
@@ -793,8 +795,10 @@ class Tracker:
         floor = math.radians(0.003)
         est_p: list[tuple[float, float]] = []
         est_r: list[tuple[float, float]] = []
-        if rot_sky is not None and rot_sky.n >= 3 and math.isfinite(rot_sky.dpitch_rad):
-            # a handful of features cannot be trusted beyond their tracking noise
+        # Six sky features at least: a handful gave a better pitch by day (distant trees),
+        # and a worse one at night (lamps close by, whose parallax is not learnt), than the
+        # ground's and the mat edges'.
+        if rot_sky is not None and rot_sky.n >= 6 and math.isfinite(rot_sky.dpitch_rad):
             f_sky = max(floor, self._px_angle / math.sqrt(rot_sky.n))
             sp = rot_sky.sigma_pitch_rad if math.isfinite(rot_sky.sigma_pitch_rad) else 1e-3
             est_p.append((rot_sky.dpitch_rad, max(sp, f_sky)))
