@@ -92,7 +92,13 @@ class CameraModel:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(np.abs(self.distortion_coefficients) > 1e-12))
+        # (asked for every point conversion: cached for the array it was computed on)
+        d = self.distortion_coefficients
+        cached = self.__dict__.get("_has_dist")
+        if cached is None or cached[0] is not d:
+            cached = (d, bool(np.any(np.abs(d) > 1e-12)))
+            self.__dict__["_has_dist"] = cached
+        return cached[1]
 
     def fov_deg(self) -> tuple[float, float]:
         h = 2.0 * math.degrees(math.atan(self.image_width / (2.0 * self.fx)))

@@ -310,7 +310,7 @@ class FeatureTracker:
         sky_found = 0
         ground_tried = ground_small = 0
         sky_tried = False
-        quality = float(np.clip(p.quality_level * self.quality_scale, 1e-5, 0.5))
+        quality = min(max(float(p.quality_level * self.quality_scale), 1e-5), 0.5)
         for (region, x0, y0, x1, y1, _), n in todo:
             found = cv2.goodFeaturesToTrack(
                 grey[y0:y1, x0:x1],

@@ -94,8 +94,11 @@ def sky_rotation(
     per = daz_k
     inv_dist = 0.0  # forward step / distance of the features (their common parallax)
     if len(daz_k) >= 8 and (s > 0.05).sum() >= 3 and (s < -0.05).sum() >= 3:
-        a = np.column_stack([np.ones_like(s), s])
-        coef, *_ = np.linalg.lstsq(a, daz_k, rcond=None)
+        # straight-line fit daz = c0 + c1 s (closed form: it runs every frame)
+        sm = float(s.mean())
+        ds = s - sm
+        c1 = float((ds * (daz_k - daz_k.mean())).sum()) / max(float((ds * ds).sum()), 1e-12)
+        coef = (float(daz_k.mean()) - c1 * sm, c1)
         per = daz_k - coef[1] * s
         # the azimuth drifts by sin(az) step / D, i.e. sin(2 az) / (2 cos az) step / D
         inv_dist = 2.0 * float(coef[1])
@@ -313,8 +316,9 @@ class PoseFilter:
         dh = self.heading_gain * q * _wrap(h_meas - heading_rad)
         dx = self.lateral_gain * q * (x_meas - x_m) if moving else 0.0
         # never let one frame's correction be large
-        dh = float(np.clip(dh, -math.radians(0.2), math.radians(0.2)))
-        dx = float(np.clip(dx, -0.02, 0.02))
+        lim = math.radians(0.2)
+        dh = min(max(float(dh), -lim), lim)
+        dx = min(max(float(dx), -0.02), 0.02)
         return dh, dx
 
 

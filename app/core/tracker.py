@@ -68,6 +68,10 @@ MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
 MAX_TURN_DEG_S = 15.0  # a roller steers far slower
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
+# The ground fit's standard error comes from its residuals, which miss the errors the points
+# share (measured on the simulator: the real error is 1.4-2.2 times larger); scaled so that
+# the sky and the vanishing point get their fair weight against it.
+GROUND_JITTER_SIGMA_SCALE = 2.0
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
 
 
@@ -810,7 +814,7 @@ class Tracker:
             az1, el1 = self.geometry.azimuth_elevation(u1)
             gp, gr, sgp, sgr = ground_jitter(az0, el0, az1, el1, self.geometry.cos_tilt)
             if math.isfinite(gp) and math.isfinite(sgp):
-                est_p.append((gp, max(sgp, floor)))
+                est_p.append((gp, max(sgp * GROUND_JITTER_SIGMA_SCALE, floor)))
             if math.isfinite(gr) and math.isfinite(sgr):
                 est_r.append((gr, max(sgr, floor)))
         dpitch = _inverse_variance_mean(est_p)
@@ -926,7 +930,7 @@ class Tracker:
             n_features=len(ft.pts),
             n_green_sky=n_green_sky,
             n_green_ground=n_green_ground,
-            confidence=float(np.clip(confidence, 0.0, 1.0)),
+            confidence=min(max(float(confidence), 0.0), 1.0),
             low_confidence=bool(low),
             status=status,
             processing_ms=(time.perf_counter() - t_start) * 1000.0,
