@@ -222,6 +222,7 @@ class Tracker:
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
         self._jitter_n = 0
+        self._jitter_recent: list[float] = []
         self._last_status = ""
         self._jitter_sigma = 0.0  # standard error of the last measured pitch change (rad)
         self._pitch_var = 0.0  # variance of the pitch level (rad^2)
@@ -827,11 +828,14 @@ class Tracker:
             self._roll *= leak
             self._prev_pitch, self._prev_roll = self._pitch, self._roll
             return
-        # a running mean over the first frames (vibration is known within a second of the
-        # start), then an exponential one over ~2 s
+        # How strongly the camera shakes: a robust RMS of the last two seconds' changes
+        # (1.48 x their median size), so that a passing car or worker, which throws a few
+        # frames' estimates, does not switch the compensation on; known within a few frames.
         self._jitter_n += 1
-        w = max(0.03, 1.0 / self._jitter_n)
-        self._jitter_ms = (1.0 - w) * self._jitter_ms + w * dpitch * dpitch
+        self._jitter_recent.append(abs(dpitch))
+        if len(self._jitter_recent) > 31:
+            self._jitter_recent.pop(0)
+        self._jitter_ms = (1.4826 * float(np.median(self._jitter_recent))) ** 2
         self._pitch_acc = leak * (self._pitch_acc + dpitch)
         # the level's error: the leak's pull, the change's own error, and the part of the true
         # jitter the pull takes away
