@@ -221,7 +221,6 @@ class Tracker:
         self._key_frames = 0
         self._jitter_ms = 0.0
         self._jitter_gain = 0.0
-        self._jitter_n = 0
         self._jitter_recent: list[float] = []
         self._last_status = ""
         self._jitter_sigma = 0.0  # standard error of the last measured pitch change (rad)
@@ -831,7 +830,6 @@ class Tracker:
         # How strongly the camera shakes: a robust RMS of the last two seconds' changes
         # (1.48 x their median size), so that a passing car or worker, which throws a few
         # frames' estimates, does not switch the compensation on; known within a few frames.
-        self._jitter_n += 1
         self._jitter_recent.append(abs(dpitch))
         if len(self._jitter_recent) > 31:
             self._jitter_recent.pop(0)
