@@ -17,6 +17,7 @@ from app.core.heading import (
     edge_band_mask,
     measure_edges,
     sky_rotation,
+    trace_edges,
     vanishing_pitch,
     weighted_median,
 )
@@ -214,3 +215,33 @@ def test_vanishing_point_of_the_mat_edges_gives_the_pitch(geometry):
     assert got2 == pytest.approx(pitch, abs=math.radians(0.01))
     # one edge is not enough
     assert vanishing_pitch(traces(pitch)[:1], geometry) is None
+
+
+def _mat_image(geometry, heading, cam_x, edges, hot=200.0, cold=60.0, ss=4):
+    """The camera's view of a hot mat between two edges on a cold road (4x supersampled)."""
+    w, h = geometry.camera.image_width, geometry.camera.image_height
+    u, v = np.meshgrid((np.arange(w * ss) + 0.5) / ss - 0.5, (np.arange(h * ss) + 0.5) / ss - 0.5)
+    g = geometry.to_ground(np.column_stack([u.ravel(), v.ravel()]))
+    world_x = cam_x + g[:, 0] * math.cos(heading) - g[:, 1] * math.sin(heading)
+    on_mat = (world_x > edges[0]) & (world_x < edges[1])
+    img = np.where(np.isfinite(world_x) & on_mat, hot, cold).reshape(h * ss, w * ss)
+    return img.reshape(h, ss, w, ss).mean(axis=(1, 3)).round().astype(np.uint8)
+
+
+def test_traced_mat_edges_give_heading_and_lateral_position_to_a_centimetre(geometry):
+    heading, cam_x, edges = math.radians(1.0), 0.2, [-0.9, 2.76]
+    img = _mat_image(geometry, heading, cam_x, edges)
+    # predicted a little off, as the tracker's pose would be
+    traces = trace_edges(
+        img, geometry, geometry.H, edges, math.radians(1.2), 0.25, (6.0, 20.0), 0.3
+    )
+    assert len(traces) == 2
+    for t, x_edge in zip(traces, edges):
+        f = t.fix
+        assert f is not None and f.edge_x_m == x_edge
+        assert math.degrees(f.heading_rad) == pytest.approx(1.0, abs=0.05)
+        assert f.camera_x_m == pytest.approx(cam_x, abs=0.01)
+        assert f.length_m > 10.0 and len(t.points_und) >= 20
+    # an edge predicted where the image has none is not found; the other one still is
+    traces = trace_edges(img, geometry, geometry.H, [0.8, 2.76], heading, cam_x, (6.0, 20.0))
+    assert traces[0].fix is None and traces[1].fix is not None

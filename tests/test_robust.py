@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.robust import median, median_rows, trimmed_lstsq
+from app.core.robust import inverse_small, median, median_rows, trimmed_lstsq
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10, 101])
@@ -40,3 +40,19 @@ def test_trimmed_lstsq_ignores_outliers_and_reports_its_errors():
     # too few points or degenerate columns: no answer rather than a wild one
     assert trimmed_lstsq(a[:3], d[:3]) is None
     assert trimmed_lstsq(np.column_stack([np.ones(n), np.ones(n)]), d) is None
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+def test_small_inverse_agrees_with_lapack_and_refuses_singular_matrices(m):
+    rng = np.random.default_rng(m)
+    a = rng.normal(size=(m, m)) + m * np.eye(m)
+    assert inverse_small(a) == pytest.approx(np.linalg.inv(a), rel=1e-12, abs=1e-12)
+    assert inverse_small(np.zeros((m, m))) is None
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_small_inverse_of_a_matrix_with_repeated_rows_is_none(m):
+    a = np.arange(1.0, m * m + 1).reshape(m, m)
+    a[-1] = a[0]
+    assert inverse_small(a) is None
+    assert inverse_small(np.full((m, m), np.nan)) is None

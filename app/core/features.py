@@ -21,6 +21,7 @@ scene's feature supply).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import cv2
@@ -129,6 +130,9 @@ class TrackStep:
     age: np.ndarray  # (N,) int32 tracked frames (after this step)
     region: np.ndarray  # (N,) uint8
     lk_error: np.ndarray | None = None  # (N,) mean absolute patch difference of the track
+    # undistorted px of prev_px / cur_px (float64), when the tracker has an `undistort`
+    prev_und: np.ndarray | None = None
+    cur_und: np.ndarray | None = None
 
 
 def maturity_of(age: np.ndarray) -> np.ndarray:
@@ -139,7 +143,15 @@ def maturity_of(age: np.ndarray) -> np.ndarray:
 class FeatureTracker:
     """Keeps the live feature set of one video: detect, track, age, drop."""
 
-    def __init__(self, width: int, height: int, sky_row: int, ground_row: int, preset: Preset):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        sky_row: int,
+        ground_row: int,
+        preset: Preset,
+        undistort: Callable[[np.ndarray], np.ndarray] | None = None,
+    ):
         self.width = int(width)
         self.height = int(height)
         self.sky_row = int(np.clip(sky_row, 0, height))
@@ -148,6 +160,11 @@ class FeatureTracker:
         self.quality_scale = 1.0  # set by the tracker's auto mode
         self.contrast_scale = 1.0  # of the ground's min_contrast, set by the tracker
         self.pts = np.zeros((0, 2), np.float32)
+        # Each point's undistorted position, kept with it: a feature's position of this frame
+        # is the previous one of the next, so each frame undistorts only the tracked and the
+        # new points once (float64; empty without `undistort`).
+        self.undistort = undistort
+        self.und = np.zeros((0, 2))
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
         self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
@@ -205,6 +222,7 @@ class FeatureTracker:
         self.key_px = np.zeros((0, 2), np.float32)
         self.parallax = np.zeros((0, 2), np.float64)
         self.pts = np.zeros((0, 2), np.float32)
+        self.und = np.zeros((0, 2))
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
         self._prev_pyr = None
@@ -230,6 +248,8 @@ class FeatureTracker:
             np.zeros((0, 2), np.float32),
             np.zeros(0, np.int32),
             np.zeros(0, np.uint8),
+            prev_und=np.zeros((0, 2)),
+            cur_und=np.zeros((0, 2)),
         )
         if self._prev_pyr is not None and len(self.pts):
             p0 = self.pts.reshape(-1, 1, 2)
@@ -267,6 +287,10 @@ class FeatureTracker:
                 self.region[ok],
                 err1.ravel()[ok].astype(np.float32),
             )
+            if self.undistort is not None:
+                step.prev_und = self.und[ok]
+                step.cur_und = self.undistort(step.cur_px)
+                self.und = step.cur_und
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
             self.key_px = self.key_px[ok]
             self.parallax = self.parallax[ok]
@@ -370,6 +394,8 @@ class FeatureTracker:
             pts = np.concatenate(new_pts).astype(np.float32)
             reg = np.concatenate(new_region)
             self.pts = np.concatenate([self.pts, pts])
+            if self.undistort is not None:
+                self.und = np.concatenate([self.und, self.undistort(pts)])
             self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
             self.region = np.concatenate([self.region, reg])
             self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])

@@ -336,101 +336,131 @@ class EdgeTrace:
     points_und: np.ndarray | None = None  # (N,2) undistorted px of the points kept in the fit
 
 
-def trace_edge(
+def trace_edges(
     grey: np.ndarray,
     geometry: ViewGeometry,
     ground_h: np.ndarray,
-    edge_x_m: float,
+    edges_x_m: list[float],
     heading_rad: float,
     x_m: float,
     y_range_m: tuple[float, float],
     search_m: float = 0.3,
     samples: int = 28,
     min_step: float = 6.0,
-) -> EdgeTrace:
-    """Find a mat edge to sub-pixel precision along its predicted image line.
+) -> list[EdgeTrace]:
+    """Find mat edges to sub-pixel precision along their predicted image lines.
 
     The hot mat against the cold road is the strongest brightness step across the image rows
     near the predicted edge. Along ~30 rows it is located by the peak of the horizontal
     gradient (parabola through the three samples around the peak), the points go to the
     top-down view, and a robust straight-line fit x = a + b y gives the heading (atan b) and
     the camera's lateral offset from the edge, as in `measure_edges` but ~10x more precisely
-    than Hough segments' end points."""
-    empty = EdgeTrace(None, np.zeros(0, np.float32))
+    than Hough segments' end points. All edges are sampled in one pass (one projection, one
+    image lookup), then fitted one by one; returns one trace per edge, in order."""
+    n_edges = len(edges_x_m)
+    empty = [EdgeTrace(None, np.zeros(0, np.float32)) for _ in range(n_edges)]
     cam = geometry.camera
     h, w = grey.shape
     c, s = math.cos(heading_rad), math.sin(heading_rad)
-    if c < 0.5:
+    if c < 0.5 or not n_edges:
         return empty
-    ys = np.linspace(y_range_m[0], y_range_m[1], samples)
-    xs = (edge_x_m - x_m + ys * s) / c
+    ys1 = np.linspace(y_range_m[0], y_range_m[1], samples)
+    ys = np.tile(ys1, n_edges)
+    which = np.repeat(np.arange(n_edges), samples)
+    xs = (np.asarray(edges_x_m, np.float64)[which] - x_m + ys * s) / c
     und = geometry.apply(np.linalg.inv(ground_h), np.column_stack([xs, ys]))
-    ok = np.all(np.isfinite(und), axis=1)
-    if np.count_nonzero(ok) < 8:
+    ok = np.isfinite(und).all(axis=1)
+    und, ys, xs, which = und[ok], ys[ok], xs[ok], which[ok]
+    if not len(und):
         return empty
-    und, ys = und[ok], ys[ok]
     raw = cam.distort_points(und) if cam.has_distortion else und
-    dist = np.hypot(np.hypot(xs[ok], ys), geometry.height_m)
+    dist = np.hypot(np.hypot(xs, ys), geometry.height_m)
     half = np.clip(np.round(search_m * geometry.fx / dist), 3, 40).astype(int)
-    hw = int(half.max())
+    # each edge's window is as wide as its own widest row needs
+    hw_edge = np.zeros(n_edges, int)
+    np.maximum.at(hw_edge, which, half)
+    hw_row = hw_edge[which]
+    hw = int(hw_edge.max())
     v = np.round(raw[:, 1]).astype(int)
     u0 = np.round(raw[:, 0]).astype(int)
-    inside = (v >= 0) & (v < h) & (u0 - hw - 1 >= 0) & (u0 + hw + 1 < w)
-    if np.count_nonzero(inside) < 8:
+    inside = (v >= 0) & (v < h) & (u0 - hw_row - 1 >= 0) & (u0 + hw_row + 1 < w)
+    v, u0, half, hw_row, which = v[inside], u0[inside], half[inside], hw_row[inside], which[inside]
+    raw = raw[inside]
+    if len(v) < 8:
         return empty
-    v, u0, half = v[inside], u0[inside], half[inside]
     offs = np.arange(-hw - 1, hw + 2)
-    prof = grey[v[:, None], u0[:, None] + offs[None, :]].astype(np.float32)
+    cols = np.clip(u0[:, None] + offs[None, :], 0, w - 1)  # (outside a row's window: masked)
+    prof = grey[v[:, None], cols].astype(np.float32)
     grad = np.abs(prof[:, 2:] - prof[:, :-2]) * 0.5  # central difference at offs[1:-1]
     centre = offs[1:-1]
     grad[np.abs(centre)[None, :] > half[:, None]] = 0.0
+    rows = np.arange(len(v))
     k = np.argmax(grad, axis=1)
-    peak = grad[np.arange(len(k)), k]
+    peak = grad[rows, k]
     kk = np.clip(k, 1, grad.shape[1] - 2)
-    g0 = grad[np.arange(len(k)), kk - 1]
-    g1 = grad[np.arange(len(k)), kk]
-    g2 = grad[np.arange(len(k)), kk + 1]
+    g0 = grad[rows, kk - 1]
+    g1 = grad[rows, kk]
+    g2 = grad[rows, kk + 1]
     den = g0 - 2 * g1 + g2
     frac = np.where(np.abs(den) > 1e-6, 0.5 * (g0 - g2) / np.where(den == 0, 1, den), 0.0)
     frac = np.clip(frac, -0.5, 0.5)
-    good = (peak >= min_step) & (k > 0) & (k < grad.shape[1] - 1)
-    if np.count_nonzero(good) < 8:
+    # a peak on the rim of the row's own window is no peak
+    good = (peak >= min_step) & (np.abs(centre[k]) < hw_row)
+    pts_raw = np.column_stack([u0 + centre[kk] + frac, v]).astype(np.float64)[good]
+    which = which[good]
+    if len(pts_raw) < 8:
         return empty
-    pts_raw = np.column_stack([u0[good] + centre[kk[good]] + frac[good], v[good]]).astype(
-        np.float64
-    )
     pts_und = geometry.undistort(pts_raw)
     g = geometry.to_ground(pts_und, ground_h)
-    fin = np.all(np.isfinite(g), axis=1)
-    g, pts_raw, pts_und = g[fin], pts_raw[fin], pts_und[fin]
-    if len(g) < 8:
-        return empty
+    fin = np.isfinite(g).all(axis=1)
+    g, pts_raw, pts_und, which = g[fin], pts_raw[fin], pts_und[fin], which[fin]
+    out = []
+    for e in range(n_edges):
+        sel = which == e
+        out.append(
+            _fit_edge(float(edges_x_m[e]), g[sel], pts_raw[sel], pts_und[sel], geometry.height_m)
+            if np.count_nonzero(sel) >= 8
+            else empty[e]
+        )
+    return out
+
+
+def _fit_edge(
+    edge_x_m: float, g: np.ndarray, pts_raw: np.ndarray, pts_und: np.ndarray, height_m: float
+) -> EdgeTrace:
+    """Robust straight-line fit x = a + b y of one edge's ground points (see `trace_edges`)."""
+    empty = EdgeTrace(None, np.zeros(0, np.float32))
     yy, xx = g[:, 1], g[:, 0]
-    wgt = 1.0 / (yy * yy + geometry.height_m**2)  # lateral precision falls with distance
+    wgt = 1.0 / (yy * yy + height_m**2)  # lateral precision falls with distance
     keep = np.ones(len(g), bool)
     a = b = 0.0
     res = np.zeros(len(g))
     for _ in range(3):
-        sw = wgt[keep].sum()
-        my = (wgt[keep] * yy[keep]).sum() / sw
-        mx = (wgt[keep] * xx[keep]).sum() / sw
-        syy = (wgt[keep] * (yy[keep] - my) ** 2).sum()
+        wk, yk, xk = wgt[keep], yy[keep], xx[keep]
+        sw = wk.sum()
+        my = (wk @ yk) / sw
+        mx = (wk @ xk) / sw
+        dy = yk - my
+        wdy = wk * dy
+        syy = wdy @ dy
         if syy <= 0:
             return empty
-        b = (wgt[keep] * (yy[keep] - my) * (xx[keep] - mx)).sum() / syy
+        b = (wdy @ (xk - mx)) / syy
         a = mx - b * my
         res = xx - (a + b * yy)
         sd = 1.4826 * float(median(np.abs(res[keep]))) + 0.003
         keep = np.abs(res) < 3.0 * sd
         if np.count_nonzero(keep) < 8:
             return empty
-    span = float(np.ptp(yy[keep]))
+    yk = yy[keep]
+    span = float(yk.max() - yk.min())
     if span < 2.0:
         return empty
     heading = math.atan(b)
     offset = a * math.cos(heading)
-    rms = float(np.sqrt(np.mean(res[keep] ** 2)))
-    fix = EdgeFix(edge_x_m, heading, edge_x_m - offset, span, int(np.count_nonzero(keep)), rms)
+    rk = res[keep]
+    rms = math.sqrt(float(rk @ rk) / len(rk))
+    fix = EdgeFix(edge_x_m, heading, edge_x_m - offset, span, len(rk), rms)
     kp = pts_raw[keep]
     i0, i1 = int(np.argmax(kp[:, 1])), int(np.argmin(kp[:, 1]))
     line = np.array([kp[i0, 0], kp[i0, 1], kp[i1, 0], kp[i1, 1]], np.float32)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robust import median, median_rows, trimmed_lstsq
+from .robust import inverse_small, median, trimmed_lstsq
 
 WEIGHT_POWER = 2.0
 
@@ -34,16 +34,32 @@ def rot(a: float) -> np.ndarray:
 
 def rigid_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[float, np.ndarray]:
     """Weighted least-squares dst ~ R(a) src + t (2-D Procrustes); returns (a, t)."""
-    sw = w.sum()
-    ms = (w[:, None] * src).sum(0) / sw
-    md = (w[:, None] * dst).sum(0) / sw
-    s = src - ms
-    d = dst - md
-    sxx = (w * (s[:, 0] * d[:, 0] + s[:, 1] * d[:, 1])).sum()
-    sxy = (w * (s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0])).sum()
-    a = math.atan2(sxy, sxx)
-    t = md - rot(a) @ ms
-    return a, t
+    a, tx, ty = _rigid_fit_xy(
+        np.ascontiguousarray(src[:, 0]),
+        np.ascontiguousarray(src[:, 1]),
+        np.ascontiguousarray(dst[:, 0]),
+        np.ascontiguousarray(dst[:, 1]),
+        w,
+    )
+    return a, np.array([tx, ty])
+
+
+def _rigid_fit_xy(
+    sx: np.ndarray, sy: np.ndarray, dx: np.ndarray, dy: np.ndarray, w: np.ndarray
+) -> tuple[float, float, float]:
+    """`rigid_fit` on coordinate vectors: (a, tx, ty). The weighted cross-covariance of the
+    centred sets comes from raw sums (a handful of dot products, no temporaries)."""
+    sw = float(w.sum())
+    wsx, wsy = w * sx, w * sy
+    msx, msy = float(wsx.sum()) / sw, float(wsy.sum()) / sw
+    mdx, mdy = float(w @ dx) / sw, float(w @ dy) / sw
+    m00 = float(wsx @ dx) - sw * msx * mdx
+    m01 = float(wsx @ dy) - sw * msx * mdy
+    m10 = float(wsy @ dx) - sw * msy * mdx
+    m11 = float(wsy @ dy) - sw * msy * mdy
+    a = math.atan2(m01 - m10, m00 + m11)
+    c, s = math.cos(a), math.sin(a)
+    return a, mdx - (c * msx - s * msy), mdy - (s * msx + c * msy)
 
 
 @dataclass
@@ -73,32 +89,44 @@ def ground_motion(
     if n < min_pairs:
         return GroundMotion(nan, nan, np.zeros(2), np.zeros(n, bool), 0, nan)
     w = 1.0 / np.maximum(px_scale_m, 1e-4) ** WEIGHT_POWER
-    r0 = rot(prior_dheading)
-    shifts = p_prev - p_cur @ r0.T
-    t = median_rows(shifts)
+    # coordinate vectors (contiguous: the sums below are dot products)
+    qx, qy = np.ascontiguousarray(np.asarray(p_prev, np.float64).T)
+    cx, cy = np.ascontiguousarray(np.asarray(p_cur, np.float64).T)
+
+    def residual_px(a: float, tx: float, ty: float) -> np.ndarray:
+        c, s = math.cos(a), math.sin(a)
+        return np.hypot(qx - (c * cx - s * cy) - tx, qy - (s * cx + c * cy) - ty) / px_scale_m
+
+    c0, s0 = math.cos(prior_dheading), math.sin(prior_dheading)
+    tx = median(qx - (c0 * cx - s0 * cy))
+    ty = median(qy - (s0 * cx + c0 * cy))
     a = prior_dheading
     inl = np.ones(n, bool)
     for it in range(3):
-        res = np.hypot(*(p_prev - p_cur @ rot(a).T - t).T) / px_scale_m
+        res = residual_px(a, tx, ty)
         if it == 0:
-            mad = float(median(res)) * 1.4826
-            thr = max(inlier_px, 3.0 * mad)
+            thr = max(inlier_px, 3.0 * float(median(res)) * 1.4826)
         else:
-            thr = max(inlier_px * 0.6, 3.0 * float(np.sqrt(np.mean(res[inl] ** 2))))
+            ri = res[inl]
+            thr = max(inlier_px * 0.6, 3.0 * math.sqrt(float(ri @ ri) / len(ri)))
         inl = res < thr
-        if np.count_nonzero(inl) < min_pairs:
-            return GroundMotion(nan, nan, t, inl, int(np.count_nonzero(inl)), nan)
-        a, t = rigid_fit(p_cur[inl], p_prev[inl], w[inl])
-    res = np.hypot(*(p_prev - p_cur @ rot(a).T - t).T) / px_scale_m
-    rms = float(np.sqrt(np.mean(res[inl] ** 2)))
+        n_in = int(np.count_nonzero(inl))
+        if n_in < min_pairs:
+            return GroundMotion(nan, nan, np.array([tx, ty]), inl, n_in, nan)
+        a, tx, ty = _rigid_fit_xy(cx[inl], cy[inl], qx[inl], qy[inl], w[inl])
+    t = np.array([tx, ty])
+    ri = residual_px(a, tx, ty)[inl]
+    rms = math.sqrt(float(ri @ ri) / len(ri))
     # standard error of the angle: residual noise over the spread of the points
-    src = p_cur[inl]
     ws = w[inl]
-    ms = (ws[:, None] * src).sum(0) / ws.sum()
-    spread2 = float((ws * ((src - ms) ** 2).sum(1)).sum() / ws.sum())
-    noise_m = max(rms, 0.05) * float(np.sqrt(np.sum(ws * px_scale_m[inl] ** 2) / ws.sum()))
-    sigma = noise_m / math.sqrt(max(spread2, 1e-6) * max(np.count_nonzero(inl) - 2, 1))
-    return GroundMotion(a, sigma, t, inl, int(np.count_nonzero(inl)), rms)
+    sw = float(ws.sum())
+    sx, sy = cx[inl], cy[inl]
+    ex, ey = sx - float(ws @ sx) / sw, sy - float(ws @ sy) / sw
+    spread2 = float(ws @ (ex * ex + ey * ey)) / sw
+    pk = px_scale_m[inl]
+    noise_m = max(rms, 0.05) * math.sqrt(float(ws @ (pk * pk)) / sw)
+    sigma = noise_m / math.sqrt(max(spread2, 1e-6) * max(n_in - 2, 1))
+    return GroundMotion(a, sigma, t, inl, n_in, rms)
 
 
 def shift_for_rotation(
@@ -222,26 +250,30 @@ def solve_motion(
     a, d = float(start[0]), np.asarray(start[1], np.float64).copy()
     wx = 1.0 / np.maximum(sigma_x_m, 1e-5) ** 2
     wy = 1.0 / np.maximum(sigma_y_m, 1e-5) ** 2
-    x, y = p_cur[:, 0], p_cur[:, 1]
+    # coordinate vectors (contiguous: the normal equations' sums are dot products)
+    x, y = np.ascontiguousarray(np.asarray(p_cur, np.float64).T)
+    px, py = np.ascontiguousarray(np.asarray(p_prev, np.float64).T)
+    sum_wx, sum_wy = float(wx.sum()), float(wy.sum())
+    use_sky = sky is not None and math.isfinite(sky[0]) and sky[1] > 0
     info = 0.0
     for _ in range(iterations):
         c, s = math.cos(a), math.sin(a)
-        rx = p_prev[:, 0] - (c * x - s * y) - d[0]
-        ry = p_prev[:, 1] - (s * x + c * y) - d[1]
-        # d(residual)/d(a, dx, dy)
+        # d(residual)/d(a, dx, dy): x residual (jax, -1, 0), y residual (jay, 0, -1)
         jax = s * x + c * y
-        jay = -(c * x - s * y)
-        n = np.zeros((3, 3))
-        g = np.zeros(3)
-        n[0, 0] = (wx * jax * jax).sum() + (wy * jay * jay).sum()
-        n[0, 1] = n[1, 0] = -(wx * jax).sum()
-        n[0, 2] = n[2, 0] = -(wy * jay).sum()
-        n[1, 1] = wx.sum()
-        n[2, 2] = wy.sum()
-        g[0] = (wx * jax * rx).sum() + (wy * jay * ry).sum()
-        g[1] = -(wx * rx).sum()
-        g[2] = -(wy * ry).sum()
-        if sky is not None and math.isfinite(sky[0]) and sky[1] > 0:
+        jay = s * y - c * x
+        rx = px + jay - d[0]
+        ry = py - jax - d[1]
+        wjx, wjy = wx * jax, wy * jay
+        n01, n02 = -float(wjx.sum()), -float(wjy.sum())
+        n = np.array(
+            [
+                [float(wjx @ jax) + float(wjy @ jay), n01, n02],
+                [n01, sum_wx, 0.0],
+                [n02, 0.0, sum_wy],
+            ]
+        )
+        g = np.array([float(wjx @ rx) + float(wjy @ ry), -float(wx @ rx), -float(wy @ ry)])
+        if use_sky:
             w = 1.0 / sky[1] ** 2
             n[0, 0] += w
             g[0] += w * (sky[0] - a)
@@ -252,12 +284,13 @@ def solve_motion(
             w = 1.0 / slip_sigma_m**2
             n += w * np.outer(jc, jc)
             g -= w * jc * cval
-        try:
-            step = np.linalg.solve(n, g)
-        except np.linalg.LinAlgError:
+        cov = inverse_small(n)
+        if cov is None:
             break
+        step = cov @ g
         a += float(step[0])
         d += step[1:]
-        info = n[0, 0] - n[0, 1:] @ np.linalg.solve(n[1:, 1:], n[1:, 0])
+        # the information on the angle with the shift free: 1 / (N^-1)[0, 0]
+        info = 1.0 / cov[0, 0] if cov[0, 0] > 0 else 0.0
     sigma = 1.0 / math.sqrt(info) if info > 0 else float("nan")
     return JointMotion(a, d, sigma)

@@ -50,7 +50,7 @@ from .heading import (
     edge_band_mask,
     measure_edges,
     sky_rotation,
-    trace_edge,
+    trace_edges,
     vanishing_pitch,
 )
 from .odometry import (
@@ -60,7 +60,7 @@ from .odometry import (
     ground_rotation_samples,
     solve_motion,
 )
-from .robust import median_rows
+from .robust import median, median_rows
 from .vo_fpn import FixedPatternFilter
 
 DEFAULT_FPS = 15.0
@@ -188,7 +188,12 @@ class Tracker:
         self.sky_row, self.ground_row = int(sky / self._scale), int(np.ceil(gr / self._scale))
         self._rows_full = (sky, gr)
         self.features = FeatureTracker(
-            self.width, self.height, self.sky_row, self.ground_row, self._preset
+            self.width,
+            self.height,
+            self.sky_row,
+            self.ground_row,
+            self._preset,
+            undistort=lambda px: self.geometry.undistort(px),
         )
         self.pose = PoseIntegrator()
         self.filter = PoseFilter()
@@ -310,8 +315,8 @@ class Tracker:
         n_sky = int(np.count_nonzero(sky))
         rot_sky = None
         if n_sky >= 6:
-            s0 = geo.undistort(step.prev_px[sky])
-            s1 = geo.undistort(step.cur_px[sky])
+            s0 = step.prev_und[sky]
+            s1 = step.cur_und[sky]
             az0, el0 = geo.azimuth_elevation(s0)
             az1, el1 = geo.azimuth_elevation(s1)
             idx = np.flatnonzero(sky)
@@ -335,14 +340,14 @@ class Tracker:
         flow_px = 0.0
         u0 = u1 = None
         if n_gnd >= 3:
-            u0 = geo.undistort(step.prev_px[gnd])
-            u1 = geo.undistort(step.cur_px[gnd])
+            u0 = step.prev_und[gnd]
+            u1 = step.cur_und[gnd]
         # the jitter fit takes every ground pair (a young feature's one step is as good as
         # an old one's; at night the green ones alone are too few)
         all_gnd = step.region == REGION_GROUND
         if u0 is not None and np.count_nonzero(all_gnd) > n_gnd:
-            j0 = geo.undistort(step.prev_px[all_gnd])
-            j1 = geo.undistort(step.cur_px[all_gnd])
+            j0 = step.prev_und[all_gnd]
+            j1 = step.cur_und[all_gnd]
         else:
             j0, j1 = u0, u1
         self._update_jitter(rot_sky, j0, j1)
@@ -417,10 +422,17 @@ class Tracker:
             gate_rad = math.radians(min(2.0 + 1.0 * lost_s, 12.0))
             untraced = []
             traced = []
-            for ref in self.reference_edges:
-                trace = trace_edge(
-                    grey, geo, h1, ref, self.pose.heading, self.pose.x, self._edge_y_range, search
-                )
+            all_traces = trace_edges(
+                grey,
+                geo,
+                h1,
+                self.reference_edges,
+                self.pose.heading,
+                self.pose.x,
+                self._edge_y_range,
+                search,
+            )
+            for ref, trace in zip(self.reference_edges, all_traces):
                 f = trace.fix
                 if (
                     f is not None
@@ -833,7 +845,7 @@ class Tracker:
         self._jitter_recent.append(abs(dpitch))
         if len(self._jitter_recent) > 31:
             self._jitter_recent.pop(0)
-        self._jitter_ms = (1.4826 * float(np.median(self._jitter_recent))) ** 2
+        self._jitter_ms = (1.4826 * median(np.array(self._jitter_recent))) ** 2
         self._pitch_acc = leak * (self._pitch_acc + dpitch)
         # the level's error: the leak's pull, the change's own error, and the part of the true
         # jitter the pull takes away
