@@ -84,11 +84,11 @@ class ViewGeometry:
         """Apply a 3x3 projective map to (N,2) points; NaN where the weight is not positive."""
         pts = np.asarray(undist_px, np.float64).reshape(-1, 2)
         w = pts @ h[2, :2] + h[2, 2]
-        x = pts @ h[0, :2] + h[0, 2]
-        y = pts @ h[1, :2] + h[1, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = np.column_stack([x / w, y / w])
-        out[w <= 1e-12] = np.nan
+        ok = w > 1e-12
+        out = np.full((len(pts), 2), np.nan)
+        # (divisions only where the weight is positive: no warnings to silence)
+        np.divide(pts @ h[0, :2] + h[0, 2], w, out=out[:, 0], where=ok)
+        np.divide(pts @ h[1, :2] + h[1, 2], w, out=out[:, 1], where=ok)
         return out
 
     def to_ground(self, undist_px: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
