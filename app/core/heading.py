@@ -93,12 +93,14 @@ def sky_rotation(
     s = np.sin(2.0 * az_k)
     per = daz_k
     inv_dist = 0.0  # forward step / distance of the features (their common parallax)
-    if len(daz_k) >= 8 and (s > 0.05).sum() >= 3 and (s < -0.05).sum() >= 3:
+    nk = len(daz_k)
+    if nk >= 8 and np.count_nonzero(s > 0.05) >= 3 and np.count_nonzero(s < -0.05) >= 3:
         # straight-line fit daz = c0 + c1 s (closed form: it runs every frame)
-        sm = float(s.mean())
+        sm = float(s.sum()) / nk
+        dm = float(daz_k.sum()) / nk
         ds = s - sm
-        c1 = float((ds * (daz_k - daz_k.mean())).sum()) / max(float((ds * ds).sum()), 1e-12)
-        coef = (float(daz_k.mean()) - c1 * sm, c1)
+        c1 = float(ds @ (daz_k - dm)) / max(float(ds @ ds), 1e-12)
+        coef = (dm - c1 * sm, c1)
         per = daz_k - coef[1] * s
         # the azimuth drifts by sin(az) step / D, i.e. sin(2 az) / (2 cos az) step / D
         inv_dist = 2.0 * float(coef[1])
@@ -117,18 +119,21 @@ def sky_rotation(
         # the driving direction (and would scale every distance by a per cent or two).
         el_k = el0[keep]
         del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * caz
-    lift = del_ / caz
-    dpitch = float(median(lift))
-    # the median's standard error from the spread (a few features: the caller floors it)
-    sig_p = 1.2533 * 1.4826 * float(median(np.abs(lift - dpitch))) / math.sqrt(len(lift))
     droll = sig_r = nan
-    if len(az_k) >= 6 and np.ptp(az_k) > 0.1:
-        a = np.column_stack([caz, -cos_tilt * np.sin(az_k)])
-        fit = trimmed_lstsq(a, del_, min_keep=5)
-        if fit is not None:
-            coef, se, _ = fit
-            dpitch, droll = float(coef[0]), float(coef[1])
-            sig_p, sig_r = float(se[0]), float(se[1])
+    fit = None
+    if len(az_k) >= 6 and float(az_k.max() - az_k.min()) > 0.1:
+        a = np.stack([caz, -cos_tilt * np.sin(az_k)])  # (2, N): trimmed_lstsq wants it so
+        fit = trimmed_lstsq(a.T, del_, min_keep=5)
+    if fit is not None:
+        coef, se, _ = fit
+        dpitch, droll = float(coef[0]), float(coef[1])
+        sig_p, sig_r = float(se[0]), float(se[1])
+    else:
+        # pitch alone: the median lift, its standard error from the spread (with a few
+        # features the caller floors it)
+        lift = del_ / caz
+        dpitch = float(median(lift))
+        sig_p = 1.2533 * 1.4826 * float(median(np.abs(lift - dpitch))) / math.sqrt(len(lift))
     return SkyRotation(
         dh, per, sigma, dpitch, droll, int(len(per)), sig_p, sig_r, inv_dist if inv_dist else nan
     )

@@ -34,7 +34,9 @@ class FixedPatternFilter:
         out = grey.copy()
         sub = out[self.row0 :].astype(np.float32)
         sub -= self.estimate
-        out[self.row0 :] = np.clip(sub + 0.5, 0, 255).astype(np.uint8)
+        sub += 0.5
+        np.clip(sub, 0, 255, out=sub)
+        out[self.row0 :] = sub  # (truncates: with the 0.5 above, rounds to the nearest)
         return out
 
     def update(self, grey: np.ndarray) -> None:
@@ -54,7 +56,10 @@ class FixedPatternFilter:
         k = hp.shape[0] // 2
         col = np.partition(np.ascontiguousarray(hp.T), k, axis=1)[:, k]
         self.columns += alpha * (col - self.columns)
-        rest = hp - col[None, :]
+        rest = hp  # (in place from here: the high-pass is not needed again)
+        rest -= col[None, :]
         np.clip(rest, -self.clip, self.clip, out=rest)
-        self.pixels += alpha * (rest - self.pixels)
+        rest -= self.pixels
+        rest *= alpha
+        self.pixels += rest
         self.estimate = self.pixels + self.columns[None, :]
