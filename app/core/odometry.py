@@ -32,23 +32,12 @@ def rot(a: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def rigid_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[float, np.ndarray]:
-    """Weighted least-squares dst ~ R(a) src + t (2-D Procrustes); returns (a, t)."""
-    a, tx, ty = _rigid_fit_xy(
-        np.ascontiguousarray(src[:, 0]),
-        np.ascontiguousarray(src[:, 1]),
-        np.ascontiguousarray(dst[:, 0]),
-        np.ascontiguousarray(dst[:, 1]),
-        w,
-    )
-    return a, np.array([tx, ty])
-
-
-def _rigid_fit_xy(
+def rigid_fit(
     sx: np.ndarray, sy: np.ndarray, dx: np.ndarray, dy: np.ndarray, w: np.ndarray
 ) -> tuple[float, float, float]:
-    """`rigid_fit` on coordinate vectors: (a, tx, ty). The weighted cross-covariance of the
-    centred sets comes from raw sums (a handful of dot products, no temporaries)."""
+    """Weighted least-squares dst ~ R(a) src + t (2-D Procrustes) on coordinate vectors;
+    returns (a, tx, ty). The weighted cross-covariance of the centred sets comes from raw
+    sums (a handful of dot products, no temporaries)."""
     sw = float(w.sum())
     wsx, wsy = w * sx, w * sy
     msx, msy = float(wsx.sum()) / sw, float(wsy.sum()) / sw
@@ -113,7 +102,7 @@ def ground_motion(
         n_in = int(np.count_nonzero(inl))
         if n_in < min_pairs:
             return GroundMotion(nan, nan, np.array([tx, ty]), inl, n_in, nan)
-        a, tx, ty = _rigid_fit_xy(cx[inl], cy[inl], qx[inl], qy[inl], w[inl])
+        a, tx, ty = rigid_fit(cx[inl], cy[inl], qx[inl], qy[inl], w[inl])
     t = np.array([tx, ty])
     ri = residual_px(a, tx, ty)[inl]
     rms = math.sqrt(float(ri @ ri) / len(ri))
@@ -127,17 +116,6 @@ def ground_motion(
     noise_m = max(rms, 0.05) * math.sqrt(float(ws @ (pk * pk)) / sw)
     sigma = noise_m / math.sqrt(max(spread2, 1e-6) * max(n_in - 2, 1))
     return GroundMotion(a, sigma, t, inl, n_in, rms)
-
-
-def shift_for_rotation(
-    p_prev: np.ndarray, p_cur: np.ndarray, px_scale_m: np.ndarray, inliers: np.ndarray, a: float
-) -> np.ndarray:
-    """Camera displacement d for a given rotation: weighted mean of p_prev - R(a) p_cur."""
-    if not np.any(inliers):
-        return np.zeros(2)
-    w = 1.0 / np.maximum(px_scale_m[inliers], 1e-4) ** WEIGHT_POWER
-    s = p_prev[inliers] - p_cur[inliers] @ rot(a).T
-    return (w[:, None] * s).sum(0) / w.sum()
 
 
 class PoseIntegrator:
