@@ -8,7 +8,7 @@ def main() -> int:
     # OpenCV's own warnings (e.g. which video backend failed) are noise to a user: our messages
     # say what went wrong. Must be set before cv2 is first imported.
     os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
-    from .cli import main as cli_main
+    from app.cli import main as cli_main
 
     return cli_main()
 

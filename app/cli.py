@@ -17,10 +17,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__, commands
-from .core.errors import RollerPathError
-from .core.logs import setup_logging, user_message
-from .core.settings import ARCHIVE_SUFFIX
+from app import __version__, commands
+from app.core.errors import RollerPathError
+from app.core.logs import setup_logging, user_message
+from app.core.settings import ARCHIVE_SUFFIX
 
 log = logging.getLogger(__name__)
 
@@ -64,19 +64,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) == 1 and argv[0].lower().endswith(ARCHIVE_SUFFIX) and Path(argv[0]).is_file():
         # a job archive double-clicked in the file manager: open it in the archive viewer
-        from .gui.application import run_gui
+        from app.gui.application import run_gui
 
         return run_gui(archive=Path(argv[0]))
     found = discover_commands()
     parser = build_parser(found)
     args = parser.parse_args(argv)
     if args.self_test:
-        from .selftest import run_self_test
+        from app.selftest import run_self_test
 
         setup_logging()
         return run_self_test()
     if not args.command:
-        from .gui.application import run_gui
+        from app.gui.application import run_gui
 
         return run_gui()
     logs = setup_logging()

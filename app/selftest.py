@@ -19,7 +19,7 @@ import numpy as np
 
 
 def _check_files() -> str:
-    from .core.paths import resources_dir
+    from app.core.paths import resources_dir
 
     needed = [
         resources_dir() / "help" / "index.md",
@@ -32,8 +32,8 @@ def _check_files() -> str:
 
 
 def _check_calibration() -> str:
-    from .core.camera import load_camera
-    from .core.paths import default_calibration_file
+    from app.core.camera import load_camera
+    from app.core.paths import default_calibration_file
 
     cam = load_camera(default_calibration_file())
     hfov, vfov = cam.fov_deg()
@@ -45,9 +45,9 @@ def _check_calibration() -> str:
 
 
 def _check_tracking(results: list, seconds: float = 8.0) -> str:
-    from .core.ground import ground_from_picks
-    from .core.simulate import make_scenario
-    from .core.tracker import Tracker
+    from app.core.ground import ground_from_picks
+    from app.core.simulate import make_scenario
+    from app.core.vo.tracker import Tracker
 
     scenario = make_scenario("demo-night", seconds=seconds)
     setup = scenario.setup
@@ -103,7 +103,7 @@ def _check_video(folder: Path) -> str:
 
 
 def _check_archive(folder: Path, results: list) -> str:
-    from .core.archive import Archive
+    from app.core.archive.store import Archive
 
     if not results:
         raise RuntimeError("no tracked frames to record (the tracking check failed)")
@@ -126,7 +126,7 @@ def _check_archive(folder: Path, results: list) -> str:
 
 
 def _suffix() -> str:
-    from .core.settings import ARCHIVE_SUFFIX
+    from app.core.settings import ARCHIVE_SUFFIX
 
     return ARCHIVE_SUFFIX
 
@@ -134,7 +134,7 @@ def _suffix() -> str:
 def _check_gui(folder: Path) -> str:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("QT_LOGGING_RULES", "qt.qpa.*=false")
-    from .gui.screenshot import render_form
+    from app.gui.screenshot import render_form
 
     out = render_form("startup", folder / "startup.png")
     import cv2
@@ -146,7 +146,7 @@ def _check_gui(folder: Path) -> str:
 
 
 def run_self_test(print_fn: Callable[[str], None] = print) -> int:
-    from . import __version__
+    from app import __version__
 
     print_fn(f"RollerPath {__version__} self-test")
     failures = 0

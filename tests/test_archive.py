@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.core.archive import (
+from app.core.archive.store import (
     APPLICATION_ID,
     SCHEMA_VERSION,
     Archive,
@@ -161,7 +161,7 @@ def test_commits_are_time_based(tmp_path):
 DRIVER = textwrap.dedent(
     """
     import sys, time, types
-    from app.core.archive import Archive
+    from app.core.archive.store import Archive
     db, name, fps = sys.argv[1], sys.argv[2], float(sys.argv[3])
     rec = Archive.open(db).start_job(name, site="kill test")
     i = 0
@@ -411,7 +411,7 @@ def test_read_only_folder_and_file_are_refused(tmp_path):
 def test_sigkill_of_the_track_command(tmp_path):
     """The real pipeline: `python -m app track <sim clip> --archive DB --job NAME --realtime`."""
     simulate = pytest.importorskip("app.core.simulate")
-    pytest.importorskip("app.core.tracker")
+    pytest.importorskip("app.core.vo.tracker")
     if not hasattr(simulate, "make_scenario"):
         pytest.skip("simulator not ready")
     clip = simulate.write_scenario(

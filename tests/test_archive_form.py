@@ -8,7 +8,7 @@ import numpy as np
 import pyqtgraph as pg
 import pytest
 
-from app.core.archive import Archive
+from app.core.archive.store import Archive
 from app.core.passmap import passmap_from_trajectory
 from app.gui.archive_form import ArchiveForm, make_demo_archive
 from app.gui.context import AppContext

@@ -6,12 +6,12 @@ import types
 
 import numpy as np
 
-from app.core.archive import Archive
+from app.core.archive.store import Archive
 from app.core.camera import CameraModel
+from app.core.frames.sources import Frame, FrameSource, SourceEvent
 from app.core.ground import ground_from_height_tilt
+from app.core.jobs.session import JobRun
 from app.core.passmap import PassMapConfig
-from app.core.session import JobRun
-from app.core.sources import Frame, FrameSource, SourceEvent
 
 W, H = 64, 48
 

@@ -7,7 +7,8 @@ import json
 import cv2
 import numpy as np
 
-from app.core.bench import (
+from app.core.camera import CameraModel, load_camera, save_camera
+from app.core.evaluation.bench import (
     CaseResult,
     PingPongSource,
     _scaled_inputs,
@@ -15,8 +16,7 @@ from app.core.bench import (
     meets_target,
     rss_mb,
 )
-from app.core.camera import CameraModel, load_camera, save_camera
-from app.core.joboutput import ground_from_setup, load_setup
+from app.core.jobs.output import ground_from_setup, load_setup
 
 
 def test_ping_pong_goes_to_and_fro_without_jumps():

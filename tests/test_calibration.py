@@ -27,7 +27,7 @@ from app.core.calibration import (
 )
 from app.core.camera import load_camera
 from app.core.fileio import WriteError
-from app.core.targets import TargetScene, render_views
+from app.core.simulate.targets import TargetScene, render_views
 
 CIRCLES = PatternSpec("circles", 7, 6, 30.0)
 

@@ -10,7 +10,7 @@ from PySide6.QtCore import Qt
 
 from app.core.calibration import PatternSpec
 from app.core.camera import load_camera
-from app.core.targets import TargetScene, render_views
+from app.core.simulate.targets import TargetScene, render_views
 from app.gui import calibration_form, calibration_results
 from app.gui.context import AppContext
 
@@ -137,7 +137,7 @@ def test_screenshot_state(qtbot, form):
 
 def test_bad_view_is_highlighted(qtbot, form):
     from app.core.calibration import CalibrationOptions, Detection, calibrate_detections
-    from app.core.targets import random_poses
+    from app.core.simulate.targets import random_poses
 
     pattern, scene = PatternSpec("circles", 7, 6, 30.0), TargetScene(seed=6)
     rng = np.random.default_rng(0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.core.errors import SettingsError
-from app.core.features import (
+from app.core.vo.features import (
     MATURITY_GREEN,
     MATURITY_RED,
     MATURITY_YELLOW,

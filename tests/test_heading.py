@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from app.core.camera import CameraModel
-from app.core.features import PRESETS
 from app.core.ground import ground_from_height_tilt
-from app.core.heading import (
+from app.core.vo.features import PRESETS
+from app.core.vo.geometry import ViewGeometry
+from app.core.vo.heading import (
     EdgeFix,
     EdgeTrace,
     PoseFilter,
@@ -21,8 +22,7 @@ from app.core.heading import (
     vanishing_pitch,
     weighted_median,
 )
-from app.core.odometry import ground_jitter, ground_motion, rot
-from app.core.vo_geometry import ViewGeometry
+from app.core.vo.odometry import ground_jitter, ground_motion, rot
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +133,7 @@ def test_ground_motion_is_robust_to_a_moving_object():
 def _seen(geometry, pts_level, pitch=0.0, roll=0.0):
     """Pixels of level-frame points (x right, y forward, z up; camera at the origin) seen by
     the set-up camera jittered by (pitch, roll), as the tracker would measure them."""
-    from app.core.vo_geometry import small_rotation
+    from app.core.vo.geometry import small_rotation
 
     cam = geometry.R @ np.asarray(pts_level, np.float64).T
     cam = small_rotation(pitch, roll) @ cam

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.metrics import (
+from app.core.evaluation.metrics import (
     Trajectory,
     TrajectoryError,
     evaluate,

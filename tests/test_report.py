@@ -13,9 +13,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.core.archive import Archive, record_trajectory, synthetic_pattern
-from app.core.passmap import grid_to_rgb, pass_colour
-from app.core.report import (
+from app.core.archive.exports import (
     VETA_COLUMNS,
     Georef,
     ReportError,
@@ -27,6 +25,8 @@ from app.core.report import (
     load_job_data,
     validate_geojson,
 )
+from app.core.archive.store import Archive, record_trajectory, synthetic_pattern
+from app.core.passmap import grid_to_rgb, pass_colour
 
 
 @pytest.fixture
@@ -122,7 +122,7 @@ def test_cell_csv_georeferenced(archived, tmp_path):
 
 
 def test_trajectory_csv_round_trip(archived, tmp_path):
-    from app.core.metrics import load_trajectory
+    from app.core.evaluation.metrics import load_trajectory
 
     _, data = archived
     geo = Georef(1000.0, 2000.0, 45.0)
@@ -314,8 +314,8 @@ def test_empty_job_exports_explain(tmp_path):
 def test_last_pass_fills_cells_the_sweep_missed(archived):
     import dataclasses
 
+    from app.core.archive.exports import last_pass_fields
     from app.core.passmap import PassGrid
-    from app.core.report import last_pass_fields
 
     _, data = archived
     grid = data.grids[1]

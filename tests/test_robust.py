@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.robust import inverse_small, median, median_rows, trimmed_lstsq
+from app.core.vo.robust import inverse_small, median, median_rows, trimmed_lstsq
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10, 101])

@@ -10,10 +10,10 @@ import pytest
 
 from app.core.camera import CameraModel
 from app.core.errors import CameraError
+from app.core.frames.sources import Frame, FrameSource, SourceEvent
 from app.core.ground import ground_from_height_tilt
+from app.core.jobs.session import JobRun, check_sizes
 from app.core.passmap import PassMapConfig
-from app.core.session import JobRun, check_sizes
-from app.core.sources import Frame, FrameSource, SourceEvent
 
 W, H = 64, 48
 
@@ -260,20 +260,20 @@ def test_keep_results_drops_images():
 
 # ----------------------------------------------------------------- the real engine
 def test_real_tracker_on_a_short_simulated_clip(tmp_path):
-    pytest.importorskip("app.core.tracker")
+    pytest.importorskip("app.core.vo.tracker")
     simulate = pytest.importorskip("app.core.simulate")
     if not hasattr(simulate, "make_scenario"):
         pytest.skip("simulator not ready")
-    from app.core.bench import load_job_inputs
-    from app.core.metrics import load_trajectory
-    from app.core.sources import open_source
+    from app.core.evaluation.bench import load_job_inputs
+    from app.core.evaluation.metrics import load_trajectory
+    from app.core.frames.sources import open_source
 
     scenario = simulate.make_scenario("demo-night", seconds=6)
     folder = simulate.write_scenario(scenario, tmp_path / "clip")
     cam, ground, _setup, pm_config = load_job_inputs(folder)
     truth = load_trajectory(folder / "truth.csv")
     rec = FakeRecorder()
-    from app.core.tracker import TrackerConfig
+    from app.core.vo.tracker import TrackerConfig
 
     config = TrackerConfig(sky_row=ground.sky_row, ground_row=ground.ground_row)
     job = JobRun(

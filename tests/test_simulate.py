@@ -12,7 +12,7 @@ import pytest
 
 from app import cli
 from app.core.camera import load_camera
-from app.core.metrics import load_trajectory, split_passes
+from app.core.evaluation.metrics import load_trajectory, split_passes
 from app.core.simulate import (
     SCENARIOS,
     Pose,
@@ -261,7 +261,7 @@ def test_cli_benchmark(capsys):
 
 def test_demo_job_is_cached(tmp_path, monkeypatch):
     import app.core.simulate as sim
-    from app.core import demo as demo_mod
+    from app.core.frames import demo as demo_mod
 
     # a one-second demo keeps the test quick
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.core.errors import SourceError
-from app.core.sources import (
+from app.core.frames.sources import (
     CameraSource,
     Frame,
     ImageSequenceSource,
@@ -382,7 +382,7 @@ def test_camera_lost_longer_than_stall_timeout_reports_lost_not_stalled():
 
 
 def test_demo_opens_the_cached_demo_video(tmp_path, monkeypatch):
-    demo = pytest.importorskip("app.core.demo")
+    demo = pytest.importorskip("app.core.frames.demo")
     write_video(tmp_path / "video.avi", n=6)
     calls = []
 
@@ -402,7 +402,7 @@ def test_demo_opens_the_cached_demo_video(tmp_path, monkeypatch):
 
 
 def test_open_camera_capture_tries_the_backend_and_reports_a_missing_camera():
-    from app.core.sources import camera_apis, open_camera_capture
+    from app.core.frames.sources import camera_apis, open_camera_capture
 
     assert camera_apis("dshow") == (cv2.CAP_DSHOW,)
     assert len(camera_apis("auto")) >= 2  # a platform backend first, then OpenCV's choice

@@ -44,7 +44,7 @@ def test_homography_required_without_setup(tmp_path, capsys):
 
 
 def test_size_mismatch_names_both_sizes(tmp_path, capsys, homography_320):
-    pytest.importorskip("app.core.tracker")
+    pytest.importorskip("app.core.vo.tracker")
     video = tiny_video(tmp_path / "clip.avi", size=(64, 48))
     out = tmp_path / "out"
     rc = main(["track", str(video), "--homography", str(homography_320), "--out", str(out)])
@@ -73,7 +73,7 @@ def test_archive_needs_job(tmp_path, capsys, homography_320):
 
 @pytest.fixture(scope="module")
 def demo_clip(tmp_path_factory):
-    pytest.importorskip("app.core.tracker")
+    pytest.importorskip("app.core.vo.tracker")
     simulate = pytest.importorskip("app.core.simulate")
     if not hasattr(simulate, "make_scenario"):
         pytest.skip("simulator not ready")
@@ -83,7 +83,7 @@ def demo_clip(tmp_path_factory):
 
 
 def test_track_simulated_clip_end_to_end(demo_clip, tmp_path, capsys):
-    from app.core.metrics import evaluate, load_trajectory
+    from app.core.evaluation.metrics import evaluate, load_trajectory
     from app.core.passmap import PassMapConfig, load_passmap_csv
 
     out = tmp_path / "out"
@@ -140,7 +140,7 @@ def test_track_simulated_clip_end_to_end(demo_clip, tmp_path, capsys):
 
 
 def test_track_records_into_archive(demo_clip, tmp_path, capsys):
-    archive = pytest.importorskip("app.core.archive")
+    archive = pytest.importorskip("app.core.archive.store")
     db = tmp_path / "jobs.sqlite"
     rc = main(
         [
@@ -167,8 +167,8 @@ def test_track_records_into_archive(demo_clip, tmp_path, capsys):
 
 def test_image_folder_tracks_like_the_video(demo_clip, tmp_path, capsys):
     """The same frames as PNG files give the same trajectory as the video they came from."""
-    from app.core.metrics import load_trajectory
-    from app.core.sources import open_source
+    from app.core.evaluation.metrics import load_trajectory
+    from app.core.frames.sources import open_source
 
     frames_dir = tmp_path / "frames"
     frames_dir.mkdir()

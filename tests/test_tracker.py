@@ -8,7 +8,7 @@ import pytest
 from app.core.ground import ground_from_picks
 from app.core.simulate.render import Pose
 from app.core.simulate.scenarios import make_scenario
-from app.core.tracker import FrameResult, Tracker, TrackerConfig, TrackerError
+from app.core.vo.tracker import FrameResult, Tracker, TrackerConfig, TrackerError
 
 FPS = 15.0
 

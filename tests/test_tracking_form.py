@@ -11,19 +11,19 @@ import pytest
 
 pytest.importorskip("pytestqt")
 pytest.importorskip(
-    "app.core.tracker", reason="the tracking engine (app/core/tracker.py) is missing"
+    "app.core.vo.tracker", reason="the tracking engine (app/core/vo/tracker.py) is missing"
 )
-pytest.importorskip("app.core.session", reason="app/core/session.py (JobRun) is missing")
+pytest.importorskip("app.core.jobs.session", reason="app/core/jobs/session.py (JobRun) is missing")
 
 import cv2  # noqa: E402
 import pyqtgraph as pg  # noqa: E402
 from PySide6.QtCore import Qt  # noqa: E402
 
 from app.core.camera import CameraModel  # noqa: E402
+from app.core.frames.sources import CameraSource  # noqa: E402
 from app.core.ground import ground_from_height_tilt  # noqa: E402
 from app.core.passmap import PassMapConfig, passmap_from_trajectory  # noqa: E402
 from app.core.settings import Settings  # noqa: E402
-from app.core.sources import CameraSource  # noqa: E402
 from app.gui.context import AppContext  # noqa: E402
 from app.gui.job_setup import JobSetup  # noqa: E402
 
@@ -95,7 +95,7 @@ def _wait_finished(qtbot, form, timeout=120_000):
 
 
 def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
-    from app.core.archive import Archive
+    from app.core.archive.store import Archive
     from app.gui.tracking_form import create
 
     tex = _texture()
@@ -168,7 +168,7 @@ class _Dead:
 
 
 def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
-    from app.core.archive import Archive
+    from app.core.archive.store import Archive
     from app.gui.tracking_form import create
 
     tex = _texture(1)
@@ -212,7 +212,7 @@ def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
 
 
 def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
-    from app.core.archive import Archive
+    from app.core.archive.store import Archive
     from app.gui.tracking_form import create
 
     tex = _texture(2)
@@ -268,7 +268,9 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
 
 
 def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
-    pytest.importorskip("app.core.demo", reason="the demo scene (app/core/demo.py) is missing")
+    pytest.importorskip(
+        "app.core.frames.demo", reason="the demo scene (app/core/frames/demo.py) is missing"
+    )
     from app.gui.tracking_form import create
 
     form = create(ctx, max_frames=150, realtime=False)

@@ -96,7 +96,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _archive_path(args: argparse.Namespace) -> Path:
     if args.archive:
         return Path(args.archive)
-    from ..core.settings import load_settings_or_defaults
+    from app.core.settings import load_settings_or_defaults
 
     settings, warning = load_settings_or_defaults()
     if warning:
@@ -105,7 +105,7 @@ def _archive_path(args: argparse.Namespace) -> Path:
 
 
 def _open(args: argparse.Namespace):
-    from ..core.archive import Archive
+    from app.core.archive.store import Archive
 
     archive = Archive.open(_archive_path(args), create=False)
     for name in archive.interrupted_on_open:
@@ -117,12 +117,12 @@ def _open(args: argparse.Namespace):
 
 
 def _georef(args: argparse.Namespace):
-    from ..core.report import Georef
+    from app.core.archive.exports import Georef
 
     values = (args.easting, args.northing, args.bearing)
     if all(v is None for v in values):
         if args.epsg is not None:
-            from ..core.report import ReportError
+            from app.core.archive.exports import ReportError
 
             raise ReportError(
                 "--epsg needs the georeference too: --easting, --northing, --bearing."
@@ -139,7 +139,7 @@ def _georef(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     action = args.archive_command
     if action == "delete" and not args.yes:
-        from ..core.archive import ArchiveError
+        from app.core.archive.store import ArchiveError
 
         raise ArchiveError(f"Deleting {args.name!r} removes all its data; add --yes to confirm.")
     with _open(args) as archive:
@@ -174,7 +174,7 @@ def _list(archive, args) -> int:
 
 
 def _show(archive, args) -> int:
-    from ..core.report import details_table, load_job_data
+    from app.core.archive.exports import details_table, load_job_data
 
     data = load_job_data(archive, args.name)
     zones = {}
@@ -214,14 +214,14 @@ def _show(archive, args) -> int:
 
 
 def _export(archive, args) -> int:
-    from ..core.report import export_cells_csv, export_geojson, export_job, load_job_data
+    from app.core.archive.exports import export_cells_csv, export_geojson, export_job, load_job_data
 
     georef = _georef(args)
     data = load_job_data(archive, args.name)
     out = Path(args.out)
     if args.format == "pdf":
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        from ..gui.report_pdf import write_pdf_report
+        from app.gui.report_pdf import write_pdf_report
 
         path = write_pdf_report(data, out, zone=args.zone, georef=georef)
     elif args.format == "geojson":

@@ -26,7 +26,7 @@ memory check (108,000 frames; takes several minutes).
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..core.bench import PRESET_NAMES, SITE_SCENARIOS, VARIANTS
+    from app.core.evaluation.bench import PRESET_NAMES, SITE_SCENARIOS, VARIANTS
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--quick", action="store_true", help="a short subset (~1-2 minutes)")
@@ -59,8 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core import bench
-    from ..core.errors import RollerPathError
+    from app.core.errors import RollerPathError
+    from app.core.evaluation import bench
 
     if args.quick:
         scenarios = args.scenarios or list(bench.QUICK_SCENARIOS)
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         presets = args.presets or list(bench.PRESET_NAMES)
         seconds = args.seconds
         speed_seconds = 20.0
-    from ..core.simulate import SCENARIOS
+    from app.core.simulate import SCENARIOS
 
     unknown = [name for name in scenarios if name not in SCENARIOS]
     if unknown:

@@ -115,7 +115,7 @@ def _say(msg: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.calibration import (
+    from app.core.calibration import (
         CalibrationError,
         CalibrationOptions,
         PatternSpec,
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         save_calibration,
         save_features_csv,
     )
-    from ..core.paths import calibration_dir
+    from app.core.paths import calibration_dir
 
     options = CalibrationOptions(
         equalize=args.equalize,
@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _settings_backend() -> str:
-    from ..core.settings import load_settings_or_defaults
+    from app.core.settings import load_settings_or_defaults
 
     settings, _warning = load_settings_or_defaults()
     return settings.camera_backend
@@ -216,8 +216,8 @@ def _print_summary(result, path: Path) -> None:
 
 def _benchmark(args: argparse.Namespace) -> int:
     """Synthetic heated circle grids (soft blobs, noise, vignetting, uneven heating, distortion)."""
-    from ..core.calibration import CalibrationOptions, PatternSpec, View, calibrate_views
-    from ..core.targets import TargetScene, render_views
+    from app.core.calibration import CalibrationOptions, PatternSpec, View, calibrate_views
+    from app.core.simulate.targets import TargetScene, render_views
 
     pattern = PatternSpec("circles", args.cols or 7, args.rows or 6, args.spacing or 30.0)
     scene = TargetScene(seed=args.seed)

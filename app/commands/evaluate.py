@@ -29,9 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_truth(path: Path):
     """(truth trajectory, pass-map config) from a scene folder or a truth CSV."""
-    from ..core.errors import RollerPathError
-    from ..core.metrics import load_trajectory
-    from ..core.passmap import PassMapConfig
+    from app.core.errors import RollerPathError
+    from app.core.evaluation.metrics import load_trajectory
+    from app.core.passmap import PassMapConfig
 
     path = Path(path)
     setup = {}
@@ -65,7 +65,7 @@ def load_truth(path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.metrics import evaluate, load_trajectory
+    from app.core.evaluation.metrics import evaluate, load_trajectory
 
     truth, config = load_truth(Path(args.truth))
     estimate = load_trajectory(args.trajectory)

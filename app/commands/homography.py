@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_points(text: str) -> np.ndarray:
-    from ..core.ground import GroundPlaneError
+    from app.core.ground import GroundPlaneError
 
     pairs = [p for p in re.split(r"[\s;]+", text.strip()) if p]
     pts = []
@@ -79,7 +79,7 @@ def parse_points(text: str) -> np.ndarray:
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:
-    from ..core.ground import GroundPlaneError
+    from app.core.ground import GroundPlaneError
 
     if not text:
         return None
@@ -92,8 +92,8 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
 def _read_frame(path_text: str) -> np.ndarray:
     import cv2
 
-    from ..core.ground import GroundPlaneError
-    from ..core.sources import to_grey_u8
+    from app.core.frames.sources import to_grey_u8
+    from app.core.ground import GroundPlaneError
 
     path = Path(path_text)
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED) if path.is_file() else None
@@ -103,8 +103,8 @@ def _read_frame(path_text: str) -> np.ndarray:
 
 
 def _check_frame_fits(camera, size: tuple[int, int]) -> None:
-    from ..core.errors import CameraError
-    from ..core.ground import GroundPlaneError
+    from app.core.errors import CameraError
+    from app.core.ground import GroundPlaneError
 
     try:
         camera.check_image_size(size[0], size[1], what="The frames")
@@ -113,8 +113,8 @@ def _check_frame_fits(camera, size: tuple[int, int]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.camera import load_camera
-    from ..core.ground import (
+    from app.core.camera import load_camera
+    from app.core.ground import (
         GroundPlaneError,
         ground_from_height_tilt,
         ground_from_picks,
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         save_ground,
         snap_picks_to_edges,
     )
-    from ..core.paths import default_calibration_file
+    from app.core.paths import default_calibration_file
 
     calib_path = Path(args.calibration) if args.calibration else default_calibration_file()
     camera = load_camera(calib_path)

@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("QT_LOGGING_RULES", "qt.qpa.*=false")
-    from ..gui.screenshot import render_form
+    from app.gui.screenshot import render_form
 
     path = render_form(args.form, args.out, width=args.width, height=args.height, units=args.units)
     print(f"wrote {path}")

@@ -18,7 +18,7 @@ DESCRIPTION = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..core.simulate import SCENARIOS
+    from app.core.simulate import SCENARIOS
 
     parser.add_argument("scenario", nargs="?", help="one of: " + ", ".join(SCENARIOS))
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
@@ -86,8 +86,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import cv2
 
-    from ..core.errors import RollerPathError
-    from ..core.simulate import SCENARIOS, make_scenario, write_scenario
+    from app.core.errors import RollerPathError
+    from app.core.simulate import SCENARIOS, make_scenario, write_scenario
 
     if args.list:
         for name, spec in SCENARIOS.items():

@@ -166,8 +166,8 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
     """
     import numpy as np
 
-    from ..core.camera import load_camera
-    from ..core.errors import RollerPathError
+    from app.core.camera import load_camera
+    from app.core.errors import RollerPathError
 
     recorded = str(ground.inputs.get("calibration_file") or "")
     if not recorded:
@@ -184,11 +184,11 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
 
 
 def _resolve_inputs(args: argparse.Namespace, settings: Any):
-    from ..core import paths
-    from ..core.camera import load_camera
-    from ..core.errors import RollerPathError
-    from ..core.ground import load_ground
-    from ..core.joboutput import find_setup, ground_from_setup, load_setup
+    from app.core import paths
+    from app.core.camera import load_camera
+    from app.core.errors import RollerPathError
+    from app.core.ground import load_ground
+    from app.core.jobs.output import find_setup, ground_from_setup, load_setup
 
     setup_path = find_setup(args.source)
     setup = load_setup(setup_path) if setup_path else None
@@ -221,14 +221,14 @@ def _resolve_inputs(args: argparse.Namespace, settings: Any):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.errors import RollerPathError
-    from ..core.fileio import atomic_write_text
-    from ..core.ground import save_ground
-    from ..core.joboutput import MultiRecorder, TrajectoryCsvWriter, stats_dict
-    from ..core.passmap import PassMapConfig, save_passmap_csv, save_passmap_png
-    from ..core.session import JobRun, check_sizes
-    from ..core.settings import load_settings_or_defaults
-    from ..core.sources import open_source
+    from app.core.errors import RollerPathError
+    from app.core.fileio import atomic_write_text
+    from app.core.frames.sources import open_source
+    from app.core.ground import save_ground
+    from app.core.jobs.output import MultiRecorder, TrajectoryCsvWriter, stats_dict
+    from app.core.jobs.session import JobRun, check_sizes
+    from app.core.passmap import PassMapConfig, save_passmap_csv, save_passmap_png
+    from app.core.settings import load_settings_or_defaults
 
     settings, warning = load_settings_or_defaults()
     progress = _Progress()
@@ -280,10 +280,10 @@ def run(args: argparse.Namespace) -> int:
             raise RollerPathError(str(exc)) from exc
 
         try:
-            from ..core.tracker import TrackerConfig
+            from app.core.vo.tracker import TrackerConfig
         except ImportError as exc:
             raise RollerPathError(
-                "The tracking engine (app.core.tracker) is not available."
+                "The tracking engine (app.core.vo.tracker) is not available."
             ) from exc
 
         preset = args.preset or settings.preset
@@ -429,13 +429,13 @@ def run(args: argparse.Namespace) -> int:
 def _start_archive_job(
     args, camera, cal_path, ground, hom_path, passmap_config, preset, source, setup
 ):
-    from ..core.errors import RollerPathError
+    from app.core.errors import RollerPathError
 
     try:
-        from ..core.archive import Archive
+        from app.core.archive.store import Archive
     except ImportError as exc:
         raise RollerPathError(
-            "Recording to an archive is not available in this build (app.core.archive is "
+            "Recording to an archive is not available in this build (app.core.archive.store is "
             "missing); run without --archive/--job."
         ) from exc
     try:

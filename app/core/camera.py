@@ -19,8 +19,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .errors import CameraError
-from .fileio import WriteError, atomic_path
+from app.core.errors import CameraError
+from app.core.fileio import WriteError, atomic_path
 
 _STANDARD_KEYS = (
     "image_width",

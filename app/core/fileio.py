@@ -12,7 +12,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from .errors import RollerPathError
+from app.core.errors import RollerPathError
 
 
 class WriteError(RollerPathError):

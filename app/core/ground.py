@@ -49,9 +49,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .camera import CameraModel, open_storage, read_node, write_extra
-from .errors import CameraError, RollerPathError
-from .fileio import WriteError, atomic_path
+from app.core.camera import CameraModel, open_storage, read_node, write_extra
+from app.core.errors import CameraError, RollerPathError
+from app.core.fileio import WriteError, atomic_path
 
 PICK_NAMES = ("near-left (NL)", "near-right (NR)", "far-right (FR)", "far-left (FL)")
 PICK_SHORT = ("NL", "NR", "FR", "FL")

@@ -12,7 +12,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import paths
+from app.core import paths
 
 LOG_NAME = "rollerpath.log"
 _FORMAT = "%(asctime)s %(levelname)-7s %(name)s [%(threadName)s] %(message)s"
@@ -77,7 +77,7 @@ def current_log_path() -> Path | None:
 
 def user_message(exc: BaseException) -> str:
     """A short message for an unexpected error, naming the log that has the details."""
-    from .errors import RollerPathError
+    from app.core.errors import RollerPathError
 
     if isinstance(exc, RollerPathError):
         return str(exc)

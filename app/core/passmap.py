@@ -64,8 +64,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import RollerPathError
-from .fileio import atomic_path, atomic_write_text
+from app.core.errors import RollerPathError
+from app.core.fileio import atomic_path, atomic_write_text
 
 log = logging.getLogger(__name__)
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import paths
-from .errors import SettingsError
-from .fileio import atomic_write_text
+from app.core import paths
+from app.core.errors import SettingsError
+from app.core.fileio import atomic_write_text
 
 SCHEMA_VERSION = 1
 UNITS = ("metric", "imperial")

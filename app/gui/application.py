@@ -6,9 +6,9 @@ import logging
 import sys
 from pathlib import Path
 
-from ..core.logs import setup_logging
-from ..core.settings import load_settings_or_defaults
-from .context import AppContext
+from app.core.logs import setup_logging
+from app.core.settings import load_settings_or_defaults
+from app.gui.context import AppContext
 
 log = logging.getLogger(__name__)
 
@@ -54,9 +54,9 @@ def ensure_qapp():
 def run_gui(archive: Path | None = None) -> int:
     """Open the start window (and the archive viewer on `archive`, for a double-clicked file)."""
     app = ensure_qapp()
-    from .errors import install_excepthook
-    from .startup import StartupWindow
-    from .style import app_icon
+    from app.gui.errors import install_excepthook
+    from app.gui.startup import StartupWindow
+    from app.gui.style import app_icon
 
     install_excepthook()
     app.setWindowIcon(app_icon())

@@ -8,7 +8,7 @@ speed, heading, feature count and confidence over time, with a cursor at the rep
 Bottom: exports (PNG, Veta cell CSV, trajectory CSV, GeoJSON, PDF), optionally georeferenced.
 
 Loading a job and writing exports run in a worker thread (`FunctionWorker`); the GUI thread only
-draws. The core does the work: app.core.archive (the store) and app.core.report (the exports),
+draws. The core does the work: app.core.archive.store (the store) and app.core.archive.exports (the exports),
 app.gui.report_pdf for the PDF.
 """
 
@@ -48,15 +48,15 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core import paths
-from ..core.archive import Archive, JobInfo
-from ..core.errors import RollerPathError
-from ..core.passmap import PassMap, pass_colour
-from ..core.report import FORMAT_SUFFIX, Georef, JobData, export_job, load_job_data
-from .context import AppContext
-from .errors import show_error, show_exception
-from .map_view import MapView
-from .worker import FunctionWorker
+from app.core import paths
+from app.core.archive.exports import FORMAT_SUFFIX, Georef, JobData, export_job, load_job_data
+from app.core.archive.store import Archive, JobInfo
+from app.core.errors import RollerPathError
+from app.core.passmap import PassMap, pass_colour
+from app.gui.context import AppContext
+from app.gui.errors import show_error, show_exception
+from app.gui.map_view import MapView
+from app.gui.worker import FunctionWorker
 
 log = logging.getLogger(__name__)
 
@@ -821,7 +821,7 @@ class ArchiveForm(QWidget):
         for key, attr in (("calibration", "last_calibration"), ("homography", "last_homography")):
             text = getattr(job, key)
             if text.lstrip().startswith("%YAML"):
-                from ..core.fileio import atomic_write_text
+                from app.core.fileio import atomic_write_text
 
                 path = folder / f"{safe}_{key}.yaml"
                 try:
@@ -845,7 +845,7 @@ class ArchiveForm(QWidget):
     @staticmethod
     def _tracking_accepts_job_settings() -> bool:
         try:
-            from .forms import load_form_module
+            from app.gui.forms import load_form_module
 
             module = load_form_module("tracking")
         except Exception:
@@ -890,7 +890,7 @@ class ArchiveForm(QWidget):
         data, georef = self.data, self.georef()
         zone = self._shown_zone
         if fmt == "pdf":
-            from .report_pdf import write_pdf_report
+            from app.gui.report_pdf import write_pdf_report
 
             worker = FunctionWorker(write_pdf_report, data, path, zone, georef)
         else:
@@ -946,7 +946,7 @@ def make_demo_archive(folder: str | os.PathLike) -> Path:
     """An archive with a few jobs: a simulated night scene (the simulator's ground truth when
     it is available, else a synthetic back-and-forth pattern), a longer day job in two zones,
     and an interrupted one."""
-    from ..core.archive import record_trajectory, synthetic_pattern
+    from app.core.archive.store import record_trajectory, synthetic_pattern
 
     folder = Path(folder)
     db = folder / "demo-archive.sqlite"
@@ -954,7 +954,7 @@ def make_demo_archive(folder: str | os.PathLike) -> Path:
     with Archive.open(db) as archive:
         truth = None
         try:
-            from ..core.simulate import make_scenario
+            from app.core.simulate import make_scenario
 
             scenario = make_scenario("demo-night", passes=8)  # 4 passes a strip
             truth = scenario.truth

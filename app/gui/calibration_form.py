@@ -43,7 +43,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.calibration import (
+from app.core.calibration import (
     PATTERN_KINDS,
     PATTERN_LABELS,
     CalibrationError,
@@ -64,13 +64,13 @@ from ..core.calibration import (
     to_grey,
     video_views,
 )
-from ..core.camera import CameraModel, load_camera
-from ..core.errors import RollerPathError
-from ..core.paths import calibration_dir, install_root
-from .calibration_results import ResultsPanel, qpixmap
-from .context import AppContext
-from .errors import show_error, show_exception
-from .worker import GeneratorWorker
+from app.core.camera import CameraModel, load_camera
+from app.core.errors import RollerPathError
+from app.core.paths import calibration_dir, install_root
+from app.gui.calibration_results import ResultsPanel, qpixmap
+from app.gui.context import AppContext
+from app.gui.errors import show_error, show_exception
+from app.gui.worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +121,7 @@ def live_frames(
     `search()` returns the (pattern, options) to look for, or None; the search runs here, in
     the worker thread, a few times a second so the live view shows whether the pattern is seen.
     """
-    from ..core.sources import open_camera_capture
+    from app.core.frames.sources import open_camera_capture
 
     if isinstance(source, int):
         cap = open_camera_capture(source, backend)
@@ -961,7 +961,7 @@ def _screenshot_views() -> tuple[list[View], tuple[str, int, int, float], str]:
             ("chessboard", 11, 8, 20.0),
             "IR camera (test images)",
         )
-    from ..core.targets import TargetScene, render_views
+    from app.core.simulate.targets import TargetScene, render_views
 
     synth = render_views(PatternSpec("circles", 7, 6, 30.0), 12, TargetScene(seed=1), seed=1)
     return (

@@ -25,8 +25,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.calibration import CalibrationResult
-from ..core.camera import CameraModel
+from app.core.calibration import CalibrationResult
+from app.core.camera import CameraModel
 
 QUALITY_COLOURS = {"good": "#1e8c3a", "acceptable": "#b07800", "recalibrate": "#c0392b"}
 VERDICTS = {"good": "Good", "acceptable": "Acceptable", "recalibrate": "Recalibrate"}

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ..core.settings import Settings, save_settings
+from app.core.settings import Settings, save_settings
 
 
 @dataclass
@@ -19,7 +19,7 @@ class AppContext:
 
     def save_settings(self) -> str | None:
         """Persist the settings; returns an error message or None."""
-        from ..core.errors import RollerPathError
+        from app.core.errors import RollerPathError
 
         try:
             save_settings(self.settings)

@@ -8,7 +8,7 @@ import traceback
 
 from PySide6.QtWidgets import QMessageBox, QWidget
 
-from ..core.logs import user_message
+from app.core.logs import user_message
 
 log = logging.getLogger(__name__)
 
@@ -28,7 +28,7 @@ def show_exception(parent: QWidget | None, title: str, exc: BaseException) -> No
 
 
 def _is_user_error(exc: BaseException) -> bool:
-    from ..core.errors import RollerPathError
+    from app.core.errors import RollerPathError
 
     return isinstance(exc, RollerPathError)
 

@@ -7,7 +7,7 @@ from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFont, QPainter, QPaintEvent, QPen, QPolygonF
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
-from .pick_view import PICK_COLOURS, PICK_LABELS
+from app.gui.pick_view import PICK_COLOURS, PICK_LABELS
 
 
 class GroundDiagram(QWidget):

@@ -5,8 +5,8 @@ from __future__ import annotations
 from PySide6.QtCore import QUrl
 from PySide6.QtWidgets import QHBoxLayout, QListWidget, QTextBrowser, QWidget
 
-from ..core.paths import resources_dir
-from .context import AppContext
+from app.core.paths import resources_dir
+from app.gui.context import AppContext
 
 TOPICS = (
     ("index.md", "Overview"),

@@ -44,9 +44,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.camera import CameraModel, load_camera
-from ..core.errors import RollerPathError
-from ..core.ground import (
+from app.core.camera import CameraModel, load_camera
+from app.core.errors import RollerPathError
+from app.core.ground import (
     GroundPlane,
     GroundPlaneError,
     ground_from_height_tilt,
@@ -58,13 +58,13 @@ from ..core.ground import (
     snap_picks_to_edges,
     top_down_view,
 )
-from ..core.paths import calibration_dir, default_calibration_file
-from .context import AppContext
-from .errors import show_error
-from .ground_diagram import GroundDiagram
-from .pick_view import PICK_LABELS, Magnifier, PickCanvas
-from .top_down_view import TopDownWidget
-from .worker import GeneratorWorker
+from app.core.paths import calibration_dir, default_calibration_file
+from app.gui.context import AppContext
+from app.gui.errors import show_error
+from app.gui.ground_diagram import GroundDiagram
+from app.gui.pick_view import PICK_LABELS, Magnifier, PickCanvas
+from app.gui.top_down_view import TopDownWidget
+from app.gui.worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +108,7 @@ class LengthSpin(QDoubleSpinBox):
 def preview_frames(spec: str, backend: str, realtime: bool = True):
     """Frames (grey uint8 arrays) of a camera or video for the live preview; a generator for
     GeneratorWorker. Video files are paced at their frame rate so Grab Frame can aim."""
-    from ..core.sources import Frame, open_source
+    from app.core.frames.sources import Frame, open_source
 
     source = open_source(spec, backend=backend)
     try:
@@ -411,7 +411,7 @@ class HomographyForm(QWidget):
                 self.load_image(path)
 
     def load_image(self, path: str | Path) -> bool:
-        from ..core.sources import to_grey_u8
+        from app.core.frames.sources import to_grey_u8
 
         path = Path(path)
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED) if path.is_file() else None
@@ -868,7 +868,7 @@ def demo_frame() -> tuple[np.ndarray, CameraModel, dict]:
 @functools.lru_cache(maxsize=1)
 def _demo_frame_cached() -> tuple[np.ndarray, CameraModel, dict]:
     try:
-        from ..core.simulate import make_scenario  # type: ignore[import-not-found]
+        from app.core.simulate import make_scenario  # type: ignore[import-not-found]
 
         scenario = make_scenario("freeway-day-a", seconds=1)
         frame = next(iter(scenario.iter_frames()))

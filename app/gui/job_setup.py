@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core import paths
-from ..core.camera import CameraModel, load_camera
-from ..core.errors import RollerPathError, SourceError
-from ..core.fileio import atomic_write_text
-from ..core.passmap import PassGrid, PassMapStats, save_passmap_csv, save_passmap_png
-from ..core.settings import Settings
+from app.core import paths
+from app.core.camera import CameraModel, load_camera
+from app.core.errors import RollerPathError, SourceError
+from app.core.fileio import atomic_write_text
+from app.core.passmap import PassGrid, PassMapStats, save_passmap_csv, save_passmap_png
+from app.core.settings import Settings
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +70,7 @@ def _scene_folder(path: Path) -> Path | None:
 
 def setup_from_scene(folder: Path) -> JobSetup:
     """Calibration, ground plane and roller set-up of a simulator / demo folder."""
-    from ..core.joboutput import ground_from_setup, load_setup
+    from app.core.jobs.output import ground_from_setup, load_setup
 
     setup = load_setup(folder / "setup.json")
     camera = load_camera(folder / "calibration.yaml")
@@ -87,10 +87,10 @@ def resolve_setup(
     """Camera model and ground plane for the chosen source (may render the demo: slow once)."""
     if choice.kind == "demo":
         try:
-            from ..core.demo import demo_job
+            from app.core.frames.demo import demo_job
         except ImportError as exc:
             raise SourceError(
-                "The built-in demo scene is not available in this build (app.core.demo is missing)."
+                "The built-in demo scene is not available in this build (app.core.frames.demo is missing)."
             ) from exc
         import inspect
 
@@ -102,7 +102,7 @@ def resolve_setup(
         folder = _scene_folder(Path(choice.spec()).expanduser())
         if folder is not None:
             return setup_from_scene(folder)
-    from ..core.ground import load_ground
+    from app.core.ground import load_ground
 
     calibration = settings.last_calibration or str(paths.default_calibration_file())
     camera = load_camera(calibration)
@@ -168,7 +168,7 @@ class FolderRecorder:
 def make_recorder(settings: Settings, name: str, **metadata: Any) -> tuple[Any, str]:
     """The archive's recorder when possible, else a job folder; and where it records."""
     try:
-        from ..core.archive import Archive
+        from app.core.archive.store import Archive
     except ImportError:
         rec = FolderRecorder(metadata=metadata)
         return rec, f"job folder {rec.folder}"
@@ -189,7 +189,7 @@ def limit_frames(source: Any, max_frames: int | None) -> Any:
     """`source`, ending after `max_frames` frames (None: unchanged)."""
     if not max_frames:
         return source
-    from ..core.sources import Frame, FrameSource
+    from app.core.frames.sources import Frame, FrameSource
 
     class _Limited(FrameSource):
         def __init__(self) -> None:

@@ -27,7 +27,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.passmap import PassGrid, colour_table, pass_colour
+from app.core.passmap import PassGrid, colour_table, pass_colour
 
 FT_PER_M = 3.280839895
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading

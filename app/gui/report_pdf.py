@@ -27,10 +27,10 @@ from PySide6.QtGui import (
     QPen,
 )
 
-from .. import __version__
-from ..core.fileio import WriteError, atomic_path
-from ..core.passmap import pass_colour
-from ..core.report import Georef, JobData, ReportError, details_table, job_map
+from app import __version__
+from app.core.archive.exports import Georef, JobData, ReportError, details_table, job_map
+from app.core.fileio import WriteError, atomic_path
+from app.core.passmap import pass_colour
 
 PAGE_W, PAGE_H = 595, 842  # A4 in points: the painter's window
 MARGIN = 36
@@ -46,7 +46,7 @@ def _ensure_gui_app() -> None:
     global _app
     if QGuiApplication.instance() is None:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        from .application import ensure_qapp
+        from app.gui.application import ensure_qapp
 
         _app = ensure_qapp()
 

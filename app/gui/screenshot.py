@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..core.errors import RollerPathError
-from .forms import FORMS, FormUnavailable, load_form_module
+from app.core.errors import RollerPathError
+from app.gui.forms import FORMS, FormUnavailable, load_form_module
 
 
 def render_form(
     name: str, out: str | Path, width: int = 0, height: int = 0, units: str | None = None
 ) -> Path:
-    from .application import ensure_qapp, make_context
+    from app.gui.application import ensure_qapp, make_context
 
     app = ensure_qapp()
     if name not in FORMS:

@@ -19,10 +19,10 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.errors import SettingsError
-from ..core.settings import ARCHIVE_SUFFIX, CAMERA_BACKENDS, PRESETS, UNITS, Settings
-from .context import AppContext
-from .errors import show_error
+from app.core.errors import SettingsError
+from app.core.settings import ARCHIVE_SUFFIX, CAMERA_BACKENDS, PRESETS, UNITS, Settings
+from app.gui.context import AppContext
+from app.gui.errors import show_error
 
 BACKEND_LABELS = {
     "auto": "Automatic (OpenCV's choice)",

@@ -17,11 +17,11 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from .. import __version__
-from .context import AppContext
-from .errors import show_exception
-from .forms import FORMS, FormUnavailable, load_form_module
-from .style import app_icon, icon_path
+from app import __version__
+from app.gui.context import AppContext
+from app.gui.errors import show_exception
+from app.gui.forms import FORMS, FormUnavailable, load_form_module
+from app.gui.style import app_icon, icon_path
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ class StartupWindow(QMainWindow):
         )
 
     def edit_settings(self) -> bool:
-        from .settings_dialog import SettingsDialog
+        from app.gui.settings_dialog import SettingsDialog
 
         dialog = SettingsDialog(self.ctx, self)
         accepted = dialog.exec() == SettingsDialog.DialogCode.Accepted

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from PySide6.QtGui import QIcon
 
-from ..core.paths import resources_dir
+from app.core.paths import resources_dir
 
 # Maturity colours of tracked features (red = new, yellow = 3 frames, green = 5 frames).
 MATURITY_COLOURS = ((220, 40, 40), (240, 200, 0), (40, 200, 60))

@@ -11,8 +11,8 @@ from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QFont, QPainter, QPaintEvent, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
-from ..core.ground import TopDownView
-from .pick_view import PICK_COLOURS, grey_to_qimage
+from app.core.ground import TopDownView
+from app.gui.pick_view import PICK_COLOURS, grey_to_qimage
 
 
 class TopDownWidget(QWidget):

@@ -1,6 +1,6 @@
 """The live tracking form: camera view, read-outs, pass map, and the controls of a run.
 
-The engine (`app.core.session.JobRun`: source -> Tracker -> PassMap -> recorder) runs in a
+The engine (`app.core.jobs.session.JobRun`: source -> Tracker -> PassMap -> recorder) runs in a
 `GeneratorWorker`. Everything slow happens in that thread too: rendering the demo scene on first
 use, opening the source and the archive. The worker batches the run's updates (at most ~60
 batches a second, each carrying only the newest camera image) so a fast replay cannot flood the
@@ -13,7 +13,7 @@ Source faults come as `SourceEvent`s: "lost" (camera unplugged; the source recon
 itself), "reconnected", "stalled" (nothing delivered for a while) — each turns the state banner
 into a clear message, and the run carries on when frames flow again.
 
-Every run is recorded: into the archive when `app.core.archive` is there, else into a job folder
+Every run is recorded: into the archive when `app.core.archive.store` is there, else into a job folder
 (see `job_setup.FolderRecorder`).
 """
 
@@ -51,16 +51,16 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from ..core.errors import RollerPathError
-from ..core.features import PRESETS
-from ..core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
-from .context import AppContext
-from .errors import show_exception
-from .job_setup import JobSetup, SourceChoice
-from .map_view import FT_PER_M, MapView
-from .tracking_run import JobReady, RunControl, RunRequest, UpdateBatch, run_tracking
-from .video_view import VideoView
-from .worker import GeneratorWorker
+from app.core.errors import RollerPathError
+from app.core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
+from app.core.vo.features import PRESETS
+from app.gui.context import AppContext
+from app.gui.errors import show_exception
+from app.gui.job_setup import JobSetup, SourceChoice
+from app.gui.map_view import FT_PER_M, MapView
+from app.gui.tracking_run import JobReady, RunControl, RunRequest, UpdateBatch, run_tracking
+from app.gui.video_view import VideoView
+from app.gui.worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ BANNER_STYLES = {
 def engine_presets() -> dict[str, dict]:
     """The editable parameters of the engine's presets (dissertation table 4); `auto` shows
     the parameters the tracker starts from before it adapts them."""
-    from ..core.tracker import preset_for
+    from app.core.vo.tracker import preset_for
 
     presets = dict(PRESETS)
     presets["auto"] = preset_for("auto")[1]
@@ -568,7 +568,7 @@ class TrackingForm(QWidget):
         if kind == "folder":
             path = QFileDialog.getExistingDirectory(self, "Folder of images")
         else:
-            from ..core.sources import VIDEO_SUFFIXES
+            from app.core.frames.sources import VIDEO_SUFFIXES
 
             pattern = " ".join(f"*{s}" for s in VIDEO_SUFFIXES)
             path, _ = QFileDialog.getOpenFileName(
@@ -790,7 +790,7 @@ class TrackingForm(QWidget):
         if isinstance(exc, ModuleNotFoundError):
             text = f"The tracking engine is not available in this build ({exc.name} is missing)."
         else:
-            from ..core.logs import user_message
+            from app.core.logs import user_message
 
             text = user_message(exc) if isinstance(exc, BaseException) else str(exc)
         self._set_state("failed", f"Tracking stopped: {text}")

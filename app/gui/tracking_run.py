@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.passmap import PassMapConfig
-from .job_setup import JobSetup, SourceChoice, limit_frames, make_recorder, resolve_setup
+from app.core.passmap import PassMapConfig
+from app.gui.job_setup import JobSetup, SourceChoice, limit_frames, make_recorder, resolve_setup
 
 BATCH_INTERVAL_S = 1 / 60
 GUI_BREATH_S = 0.003
@@ -117,7 +117,7 @@ def _tracker_factory(request: RunRequest, control: RunControl) -> Callable[..., 
         if request.tracker_factory is not None:
             inner = request.tracker_factory(camera, ground, config)
         else:
-            from ..core.tracker import Tracker
+            from app.core.vo.tracker import Tracker
 
             inner = Tracker(camera, ground, config)
         return _LiveTracker(inner, control)
@@ -139,9 +139,9 @@ def _progress_callback(control: RunControl) -> Callable[..., None]:
 
 def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
     """Worker thread: set the run up, then yield batches of its updates."""
-    from ..core.session import JobRun
-    from ..core.sources import open_source
-    from ..core.tracker import TrackerConfig
+    from app.core.frames.sources import open_source
+    from app.core.jobs.session import JobRun
+    from app.core.vo.tracker import TrackerConfig
 
     control.progress_text = "Opening the source…"
     if request.source_factory is not None:
@@ -193,7 +193,7 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
             tracker_factory=_tracker_factory(request, control),
         )
         if request.overrides:
-            from ..core.features import PRESETS
+            from app.core.vo.features import PRESETS
 
             # applied before the first frame (requests are taken between frames)
             job.set_preset(PRESETS[request.preset].with_overrides(dict(request.overrides)))

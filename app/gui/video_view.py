@@ -14,7 +14,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QSizePolicy
 
-from .style import MATURITY_COLOURS
+from app.gui.style import MATURITY_COLOURS
 
 SKY_COLOUR = (80, 170, 255)
 GROUND_COLOUR = (255, 140, 0)

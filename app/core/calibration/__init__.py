@@ -7,10 +7,15 @@ solve     calibration from views, the result and its advice, the calibration fil
 inputs    views from images, folders, globs, videos and cameras
 """
 
-from ..camera import CameraModel, load_camera
-from .detect import find_pattern, preprocess, to_grey
-from .inputs import camera_views, expand_inputs, load_views, read_image, video_views
-from .patterns import (
+from app.core.calibration.detect import find_pattern, preprocess, to_grey
+from app.core.calibration.inputs import (
+    camera_views,
+    expand_inputs,
+    load_views,
+    read_image,
+    video_views,
+)
+from app.core.calibration.patterns import (
     GOOD_RMS_PX,
     MIN_VIEWS,
     PATTERN_KINDS,
@@ -21,7 +26,7 @@ from .patterns import (
     CalibrationOptions,
     PatternSpec,
 )
-from .solve import (
+from app.core.calibration.solve import (
     CalibrationProgress,
     CalibrationResult,
     Detection,
@@ -36,6 +41,7 @@ from .solve import (
     save_calibration,
     save_features_csv,
 )
+from app.core.camera import CameraModel, load_camera
 
 
 def load_calibration(path) -> CameraModel:

@@ -15,10 +15,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..sources import open_camera_capture
-from .detect import find_pattern, preprocess, to_grey
-from .patterns import CalibrationError, CalibrationOptions, PatternSpec
-from .solve import View
+from app.core.calibration.detect import find_pattern, preprocess, to_grey
+from app.core.calibration.patterns import CalibrationError, CalibrationOptions, PatternSpec
+from app.core.calibration.solve import View
+from app.core.frames.sources import open_camera_capture
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mov", ".mkv", ".mpg", ".mpeg", ".wmv", ".m4v", ".webm"}

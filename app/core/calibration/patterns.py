@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import RollerPathError
+from app.core.errors import RollerPathError
 
 PATTERN_KINDS = ("chessboard", "circles", "acircles")
 PATTERN_LABELS = {

@@ -17,8 +17,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .detect import ellipse_centre, weighted_centre
-from .patterns import PatternSpec
+from app.core.calibration.detect import ellipse_centre, weighted_centre
+from app.core.calibration.patterns import PatternSpec
 
 RECTIFIED_PX_PER_SPACING = 40.0
 

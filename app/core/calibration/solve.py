@@ -21,9 +21,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..camera import CameraModel, save_camera
-from .detect import PatternFound, find_pattern, preprocess
-from .patterns import (
+from app.core.calibration.detect import PatternFound, find_pattern, preprocess
+from app.core.calibration.patterns import (
     GOOD_RMS_PX,
     MIN_VIEWS,
     PATTERN_LABELS,
@@ -33,7 +32,8 @@ from .patterns import (
     CalibrationOptions,
     PatternSpec,
 )
-from .refine import refine_view_points
+from app.core.calibration.refine import refine_view_points
+from app.core.camera import CameraModel, save_camera
 
 STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 COVERAGE_STEP_PX = 4  # the coverage map is 1/4 of the image resolution
@@ -542,7 +542,7 @@ def save_calibration(result: CalibrationResult, path: str | Path, camera_name: s
 
 def save_features_csv(result: CalibrationResult, path: str | Path) -> Path:
     """The detected pattern points of every used view, as CSV (view, point, u_px, v_px, x_mm, y_mm)."""
-    from ..fileio import atomic_write_text
+    from app.core.fileio import atomic_write_text
 
     obj = result.pattern.object_points()
     lines = ["view,point,u_px,v_px,x_mm,y_mm"]

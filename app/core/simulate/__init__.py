@@ -25,8 +25,15 @@ columns: speed_m_s, pass (1-based, 0 before the first), direction (+1 forward, -
 0 standing), pitch_jitter_deg, roll_jitter_deg.
 """
 
-from .render import Box, Pose, Renderer, camera_rotation, ground_homography, project_world
-from .scenarios import (
+from app.core.simulate.render import (
+    Box,
+    Pose,
+    Renderer,
+    camera_rotation,
+    ground_homography,
+    project_world,
+)
+from app.core.simulate.scenarios import (
     RENDERER_VERSION,
     SCENARIOS,
     Scenario,

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..camera import CameraModel
-from . import textures as tx
-from .textures import World
+from app.core.camera import CameraModel
+from app.core.simulate import textures as tx
+from app.core.simulate.textures import World
 
 FAR_M = 5000.0  # rays that meet the ground further than this count as sky
 

@@ -22,13 +22,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..camera import CameraModel, save_camera
-from ..errors import RollerPathError
-from ..fileio import WriteError, atomic_path, atomic_write_text
-from ..metrics import Trajectory, save_trajectory
-from . import textures as tx
-from .render import Box, Pose, Renderer, project_world
-from .trajectory import RollingPattern, rolling_trajectory
+from app.core.camera import CameraModel, save_camera
+from app.core.errors import RollerPathError
+from app.core.evaluation.metrics import Trajectory, save_trajectory
+from app.core.fileio import WriteError, atomic_path, atomic_write_text
+from app.core.simulate import textures as tx
+from app.core.simulate.render import Box, Pose, Renderer, project_world
+from app.core.simulate.trajectory import RollingPattern, rolling_trajectory
 
 # Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
 RENDERER_VERSION = 6
@@ -463,7 +463,7 @@ class Scenario:
         }
 
     def passmap_config(self):
-        from ..passmap import PassMapConfig
+        from app.core.passmap import PassMapConfig
 
         s = self.setup
         return PassMapConfig(
@@ -576,7 +576,7 @@ def write_scenario(
     save_camera(scenario.camera, out / "calibration.yaml")
     atomic_write_text(out / "setup.json", json.dumps(scenario.setup, indent=2) + "\n")
     try:
-        from ..passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
+        from app.core.passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
     except ImportError:  # the pass map module is not there yet: the rest is still useful
         passmap_from_trajectory = None
     if passmap_from_trajectory is not None:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import Trajectory
+from app.core.evaluation.metrics import Trajectory
 
 
 @dataclass(frozen=True)

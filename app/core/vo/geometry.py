@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .camera import CameraModel
+from app.core.camera import CameraModel
 
 
 def camera_rotation(camera: CameraModel, homography: np.ndarray) -> tuple[np.ndarray, float]:

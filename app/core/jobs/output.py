@@ -17,9 +17,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .camera import CameraModel
-from .errors import RollerPathError
-from .fileio import WriteError, atomic_path
+from app.core.camera import CameraModel
+from app.core.errors import RollerPathError
+from app.core.fileio import WriteError, atomic_path
 
 SETUP_FILE = "setup.json"
 
@@ -56,7 +56,7 @@ def find_setup(spec: Any) -> Path | None:
     if text.isdigit():
         return None
     if text.lower() == "demo":
-        from .sources import demo_video
+        from app.core.frames.sources import demo_video
 
         return _existing(demo_video().parent / SETUP_FILE)
     path = Path(text).expanduser()
@@ -84,7 +84,7 @@ def load_setup(path: str | os.PathLike) -> dict:
 
 def ground_from_setup(camera: CameraModel, setup: dict, where: str = SETUP_FILE):
     """The ground plane from a simulator setup's picks (NL, NR, FR, FL raw px) and distances."""
-    from .ground import ground_from_picks
+    from app.core.ground import ground_from_picks
 
     missing = [k for k in ("points_px", "lane_width_m", "d1_m", "d2_m", "d3_m") if k not in setup]
     if missing:

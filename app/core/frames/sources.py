@@ -35,7 +35,7 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from .errors import SourceError
+from app.core.errors import SourceError
 
 log = logging.getLogger(__name__)
 
@@ -700,7 +700,7 @@ class CameraSource(FrameSource):
 def demo_video(progress: Callable[[float, str], None] | None = None) -> Path:
     """The built-in demo scene's video file (rendered and cached on first use)."""
     try:
-        from .demo import demo_job
+        from app.core.frames.demo import demo_job
     except ImportError as exc:
         raise SourceError("The built-in demo scene is not available in this build.") from exc
     folder = Path(demo_job(progress) if progress is not None else demo_job())

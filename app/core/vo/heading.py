@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .features import Preset
-from .robust import median, trimmed_lstsq
-from .vo_geometry import ViewGeometry
+from app.core.vo.features import Preset
+from app.core.vo.geometry import ViewGeometry
+from app.core.vo.robust import median, trimmed_lstsq
 
 
 # ============================================================================ pooling

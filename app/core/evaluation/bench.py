@@ -4,7 +4,7 @@ Each case renders a simulator scenario once (cached in user_data_dir()/bench/, k
 scenario, its options and a hash of the simulator's source, so a changed simulator renders
 afresh), then runs the real pipeline on its video file, decoding included, exactly as the
 `track` command does: `open_source` -> `JobRun` (Tracker -> PassMap). The estimate is scored
-with `app.core.metrics.evaluate` (DESIGN.md's metrics). OpenCV runs single-threaded
+with `app.core.evaluation.metrics.evaluate` (DESIGN.md's metrics). OpenCV runs single-threaded
 (cv2.setNumThreads(1)) so frames per second are per core.
 
 Also here: a speed check of the high preset at 320x240 and at 1280x720 (an upscaled clip, with
@@ -33,13 +33,13 @@ from typing import Any
 import cv2
 import numpy as np
 
-from . import paths
-from .camera import CameraModel, load_camera, save_camera
-from .errors import RollerPathError
-from .joboutput import ground_from_setup, load_setup
-from .passmap import PassMapConfig
-from .session import JobRun
-from .sources import FrameSource, open_source
+from app.core import paths
+from app.core.camera import CameraModel, load_camera, save_camera
+from app.core.errors import RollerPathError
+from app.core.frames.sources import FrameSource, open_source
+from app.core.jobs.output import ground_from_setup, load_setup
+from app.core.jobs.session import JobRun
+from app.core.passmap import PassMapConfig
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ class BenchError(RollerPathError):
 # ===================================================================== scenario cache
 def _simulate():
     try:
-        from . import simulate
+        from app.core import simulate
     except ImportError as exc:
         raise BenchError(
             "The simulator (app.core.simulate) is not available; the benchmark needs it."
@@ -206,7 +206,7 @@ def track_source(
 ) -> tuple[dict[str, np.ndarray], JobRun, tuple[float, float]]:
     """Run a source through JobRun: the estimated trajectory arrays, the run, and the wall
     time and this thread's CPU time it took (decoding, tracking and pass map all run here)."""
-    from .tracker import TrackerConfig
+    from app.core.vo.tracker import TrackerConfig
 
     config = TrackerConfig(
         preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row)
@@ -231,7 +231,7 @@ def track_source(
 
 
 def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResult:
-    from .metrics import Trajectory, evaluate, load_trajectory
+    from app.core.evaluation.metrics import Trajectory, evaluate, load_trajectory
 
     case = CaseResult(scenario, variant, preset)
     try:
@@ -411,7 +411,7 @@ class PingPongSource(FrameSource):
         self._i = 0
 
     def _read(self, timeout_s):
-        from .sources import Frame
+        from app.core.frames.sources import Frame
 
         if self._i >= self.frame_count:
             return None

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robust import inverse_small, median, trimmed_lstsq
+from app.core.vo.robust import inverse_small, median, trimmed_lstsq
 
 WEIGHT_POWER = 2.0
 

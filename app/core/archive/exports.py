@@ -36,10 +36,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .archive import Archive, Event, JobInfo, Samples
-from .errors import RollerPathError
-from .fileio import atomic_write_bytes, atomic_write_text
-from .passmap import (
+from app.core.archive.store import Archive, Event, JobInfo, Samples
+from app.core.errors import RollerPathError
+from app.core.fileio import atomic_write_bytes, atomic_write_text
+from app.core.passmap import (
     PassGrid,
     PassMapConfig,
     PassMapStats,

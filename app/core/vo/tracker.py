@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .camera import CameraModel
-from .errors import RollerPathError
-from .features import (
+from app.core.camera import CameraModel
+from app.core.errors import RollerPathError
+from app.core.vo.features import (
     GREEN_AGE,
     PRESETS,
     REGION_GROUND,
@@ -43,7 +43,8 @@ from .features import (
     Preset,
     maturity_of,
 )
-from .heading import (
+from app.core.vo.fpn import FixedPatternFilter
+from app.core.vo.heading import (
     EdgeFix,
     PoseFilter,
     detect_edge_segments,
@@ -53,15 +54,14 @@ from .heading import (
     trace_edges,
     vanishing_pitch,
 )
-from .odometry import (
+from app.core.vo.odometry import (
     PoseIntegrator,
     ground_jitter,
     ground_motion,
     ground_rotation_samples,
     solve_motion,
 )
-from .robust import median, median_rows
-from .vo_fpn import FixedPatternFilter
+from app.core.vo.robust import median, median_rows
 
 DEFAULT_FPS = 15.0
 MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
@@ -144,7 +144,7 @@ class Tracker:
 
     def __init__(self, camera: CameraModel, ground, config: TrackerConfig | None = None):
         config = config or TrackerConfig()
-        from .vo_geometry import ViewGeometry
+        from app.core.vo.geometry import ViewGeometry
 
         self.camera = camera
         self.ground = ground

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RollerPathError
-from .fileio import atomic_write_text
+from app.core.errors import RollerPathError
+from app.core.fileio import atomic_write_text
 
 TRAJECTORY_COLUMNS = ("frame", "time_s", "x_m", "y_m", "heading_deg")
 # A true pass shorter than this (metres) is a manoeuvre, not a pass: left out of per-pass errors.
@@ -345,7 +345,7 @@ def _span(traj: Trajectory) -> str:
 
 def evaluate(estimate: Trajectory, truth: Trajectory, passmap_config=None) -> Metrics:
     """All metrics of DESIGN.md for an estimated trajectory against the truth."""
-    from .passmap import PassMapConfig, compare_grids, passmap_from_trajectory
+    from app.core.passmap import PassMapConfig, compare_grids, passmap_from_trajectory
 
     if passmap_config is None:
         passmap_config = PassMapConfig()

@@ -16,8 +16,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import paths
-from .errors import RollerPathError
+from app.core import paths
+from app.core.errors import RollerPathError
 
 DEMO_SCENARIO = "demo-night"
 DEMO_SEED = 0
@@ -29,7 +29,7 @@ class DemoError(RollerPathError):
 
 
 def demo_key() -> str:
-    from .simulate import RENDERER_VERSION
+    from app.core.simulate import RENDERER_VERSION
 
     return f"{DEMO_SCENARIO}-seed{DEMO_SEED}-r{RENDERER_VERSION}"
 
@@ -61,7 +61,7 @@ def demo_job(
     folder = demo_folder()
     if _complete(folder):
         return folder
-    from .simulate import SimulationError, make_scenario, write_scenario
+    from app.core.simulate import SimulationError, make_scenario, write_scenario
 
     parent = folder.parent
     tmp = parent / f".{folder.name}.tmp-{os.getpid()}-{int(time.time() * 1000) % 100000}"

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .calibration.patterns import PatternSpec
+from app.core.calibration.patterns import PatternSpec
 
 
 @dataclass(frozen=True)

@@ -27,14 +27,14 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-from .errors import CameraError
-from .passmap import PassGrid, PassMap, PassMapConfig, PassMapStats, grid_statistics
-from .sources import Frame, FrameSource, SourceEvent
+from app.core.errors import CameraError
+from app.core.frames.sources import Frame, FrameSource, SourceEvent
+from app.core.passmap import PassGrid, PassMap, PassMapConfig, PassMapStats, grid_statistics
 
 if TYPE_CHECKING:
-    from .camera import CameraModel
-    from .ground import GroundPlane
-    from .tracker import FrameResult, TrackerConfig
+    from app.core.camera import CameraModel
+    from app.core.ground import GroundPlane
+    from app.core.vo.tracker import FrameResult, TrackerConfig
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +51,7 @@ RECORDER_EVENT = {
 
 
 class Recorder(Protocol):
-    """Receives a run as it happens (implemented by app.core.archive.ArchiveRecorder)."""
+    """Receives a run as it happens (implemented by app.core.archive.store.ArchiveRecorder)."""
 
     def on_frame(self, result: FrameResult) -> None: ...
     def on_event(self, kind: str, message: str = "") -> None: ...
@@ -217,7 +217,7 @@ class JobRun:
     def _make_tracker(self) -> Any:
         if self._tracker_factory is not None:
             return self._tracker_factory(self.camera, self.ground, self.tracker_config)
-        from .tracker import Tracker, TrackerConfig
+        from app.core.vo.tracker import Tracker, TrackerConfig
 
         return Tracker(self.camera, self.ground, self.tracker_config or TrackerConfig())
 

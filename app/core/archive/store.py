@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from .errors import RollerPathError
+from app import __version__
+from app.core.errors import RollerPathError
 
 log = logging.getLogger(__name__)
 
@@ -882,7 +882,7 @@ class Archive:
 
     def load_grids(self, name_or_id: str | int | JobInfo) -> dict:
         """{zone: PassGrid} of the latest pass-map snapshot of every zone."""
-        from .passmap import PassGrid
+        from app.core.passmap import PassGrid
 
         job = self.get_job(name_or_id)
         rows = self._query(
@@ -906,7 +906,7 @@ class Archive:
 
     def passmap_config(self, name_or_id: str | int | JobInfo):
         """The job's pass-map settings (defaults where the job did not record them)."""
-        from .passmap import PassMapConfig
+        from app.core.passmap import PassMapConfig
 
         job = self.get_job(name_or_id)
         base = PassMapConfig()
@@ -921,7 +921,7 @@ class Archive:
     def job_grids(self, name_or_id: str | int | JobInfo) -> dict:
         """{zone: PassGrid} for every zone with data: the stored snapshot, or, where none was
         stored (a run killed before its zone closed), the pass map rebuilt from the samples."""
-        from .passmap import passmap_from_trajectory
+        from app.core.passmap import passmap_from_trajectory
 
         job = self.get_job(name_or_id)
         grids = self.load_grids(job)
@@ -989,7 +989,7 @@ def record_trajectory(
 
     zone_starts: sample indices where a new rolling zone begins.
     """
-    from .passmap import PassMapConfig, passmap_from_trajectory
+    from app.core.passmap import PassMapConfig, passmap_from_trajectory
 
     t = np.asarray(time_s, dtype=float)
     x = np.asarray(x_m, dtype=float)
@@ -1136,7 +1136,7 @@ def _num(value: Any, default: float | None = None) -> float | None:
 
 
 class ArchiveRecorder:
-    """Writes one job while it is tracked (the `Recorder` protocol of app.core.session).
+    """Writes one job while it is tracked (the `Recorder` protocol of app.core.jobs.session).
 
     Rows are buffered and committed when `commit_interval_s` has passed since the last commit
     (checked on every frame), at every event, and at `close`. It has its own connection, so a
@@ -1160,7 +1160,7 @@ class ArchiveRecorder:
         self._samples: list[tuple] = []
         self._events: list[tuple] = []
         self._grids: dict[int, tuple] = {}
-        self._zone = 1  # zones count from 1, as in app.core.session.JobRun
+        self._zone = 1  # zones count from 1, as in app.core.jobs.session.JobRun
         self._frames = 0
         self._committed_frames = 0
         self._distance_m = 0.0

@@ -91,7 +91,7 @@ class Preset:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(overrides) - known)
         if unknown:
-            from .errors import SettingsError
+            from app.core.errors import SettingsError
 
             raise SettingsError(
                 f"Unknown tracker override(s): {', '.join(unknown)}. "
