@@ -212,3 +212,30 @@ def test_default_calibration_ships_and_checks_sizes():
     assert hfov == pytest.approx(36.0, abs=0.01) and vfov == pytest.approx(27.0, abs=0.01)
     with pytest.raises(CameraError, match="640x480"):
         cam.check_image_size(640, 480)
+
+
+def test_log_survives_a_rollover_another_process_prevents(tmp_path):
+    """On Windows a shared log cannot be renamed (WinError 32): no record may be lost."""
+    import logging
+
+    setup = logs.setup_logging(tmp_path)
+    handler = next(h for h in logging.getLogger().handlers if getattr(h, "_rollerpath", False))
+
+    def locked(_source, _dest):
+        raise PermissionError(13, "The process cannot access the file (WinError 32)")
+
+    handler.rotator = locked
+    handler.maxBytes = 500  # roll over after a few lines
+    log = logging.getLogger("rollover-test")
+    for i in range(40):
+        log.info("record %03d %s", i, "x" * 40)
+    handler.flush()
+    text = setup.path.read_text(encoding="utf-8")
+    assert all(f"record {i:03d}" in text for i in range(40))
+    assert handler.failed_rollovers == 1  # tried once, then waits before trying again
+    assert f"[{os.getpid()} " in text  # lines name their process
+    handler.rotator = None
+    handler._retry_at = 0.0
+    log.info("after the lock")
+    assert setup.path.with_name(setup.path.name + ".1").exists()  # rolls over once it can
+    logs.setup_logging(tmp_path / "again")  # detach from tmp_path

@@ -64,6 +64,6 @@ def run_gui(archive: Path | None = None) -> int:
     window = StartupWindow(ctx)
     window.show()
     if archive is not None:
-        ctx.settings.archive_path = str(archive)  # for this session only; not saved
+        ctx.set_for_session("archive_path", str(archive))  # never saved as the default
         window.open_form("archive")
     return app.exec()
