@@ -20,3 +20,7 @@ class CameraError(RollerPathError):
 
 class SourceError(RollerPathError):
     """A camera, video file or image folder cannot be opened or read."""
+
+
+class OutputError(RollerPathError):
+    """An output would destroy something the user has (one of the inputs, the open archive)."""

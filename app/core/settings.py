@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +26,89 @@ CAMERA_BACKENDS = ("auto", "dshow", "msmf", "v4l2", "any")
 PRESETS = ("auto", "low", "medium", "high")
 # The job archive (SQLite) uses its own extension so that Windows can associate it with us.
 ARCHIVE_SUFFIX = ".rollerpath"
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of one number, shared by the settings, the forms and the command
+    line (`app/commands/options.py` builds its option validators from `RANGES`)."""
+
+    low: float
+    high: float
+    label: str
+    unit: str = ""
+    integer: bool = False
+    low_open: bool = False  # the low end itself is not allowed (a length that must be > 0)
+
+    def describe(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if math.isinf(self.high):
+            return f"{'more than' if self.low_open else 'at least'} {self.low:g}{unit}"
+        if self.low_open:
+            return f"more than {self.low:g} and at most {self.high:g}{unit}"
+        return f"between {self.low:g} and {self.high:g}{unit}"
+
+    def contains(self, value: float) -> bool:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False
+        if not math.isfinite(value):
+            return False
+        if self.integer and value != int(value):
+            return False
+        above = value > self.low if self.low_open else value >= self.low
+        return above and value <= self.high
+
+    def problem(self, value: float) -> str | None:
+        """None when `value` is allowed, else a message naming the allowed range."""
+        if self.contains(value):
+            return None
+        kind = "a whole number" if self.integer else "a number"
+        return f"{self.label} must be {kind} {self.describe()}; got {value!r}"
+
+
+INF = math.inf
+#: every numeric value a user can enter, by name: settings fields and command-line options
+RANGES: dict[str, Range] = {
+    # the settings (and the settings dialog / tracking form)
+    "roller_width_m": Range(0.3, 6.0, "roller width", "m"),
+    "required_passes": Range(1, 50, "required passes", integer=True),
+    "cell_size_m": Range(0.01, 2.0, "cell size", "m"),
+    # the ground plane (homography form)
+    "lane_width_m": Range(0.0, 50.0, "lane width W", "m", low_open=True),
+    "d1_m": Range(-50.0, 50.0, "d1", "m"),
+    "d2_m": Range(0.0, 200.0, "d2", "m"),
+    "d3_m": Range(0.0, 200.0, "d3", "m", low_open=True),
+    "height_m": Range(0.0, 20.0, "camera height", "m", low_open=True),
+    "tilt_deg": Range(0.0, 89.0, "tilt", "degrees"),
+    "distance_m": Range(0.0, 500.0, "distance D", "m", low_open=True),
+    # tracking (tracking form)
+    "reference_offset_m": Range(-10.0, 10.0, "reference offset", "m"),
+    "over_margin": Range(0, 20, "over-rolled margin", integer=True),
+    "fps": Range(0.0, 1000.0, "frame rate", "frames/s", low_open=True),
+    "max_frames": Range(1, INF, "max frames", integer=True),
+    "image_row": Range(0, 100_000, "row", integer=True),
+    "camera_index": Range(0, 16, "camera index", integer=True),
+    # calibration (calibration form)
+    "pattern_points": Range(2, 40, "points per row/column", integer=True),
+    "spacing_mm": Range(0.1, 1000.0, "spacing", "mm"),
+    "equalize_level": Range(0.5, 20.0, "CLAHE clip limit"),
+    "max_views": Range(3, 500, "views", integer=True),
+    "every": Range(0, 1_000_000, "every Nth frame", integer=True),
+    # simulation, benchmark, archive exports
+    "seconds": Range(0.0, 86_400.0, "seconds", "s", low_open=True),
+    "seed": Range(0, 2**32 - 1, "seed", integer=True),
+    "vibration_deg": Range(0.0, 5.0, "vibration", "degrees RMS"),
+    "passes": Range(1, 50, "passes", integer=True),
+    "pass_length_m": Range(1.0, 2000.0, "pass length", "m"),
+    "strips": Range(1, 20, "strips", integer=True),
+    "frames": Range(1, 10_000_000, "frames", integer=True),
+    "zone": Range(0, 1_000_000, "zone", integer=True),
+    "epsg": Range(1024, 32767, "EPSG code", integer=True),
+    "coordinate_m": Range(-1e8, 1e8, "coordinate", "m"),
+    "bearing_deg": Range(-360.0, 360.0, "bearing", "degrees"),
+}
 
 
 @dataclass
@@ -43,12 +128,10 @@ class Settings:
         problems = []
         if self.units not in UNITS:
             problems.append(f"units must be one of {', '.join(UNITS)}")
-        if not (0.3 <= self.roller_width_m <= 6.0):
-            problems.append("roller_width_m must be between 0.3 and 6 m")
-        if not (1 <= self.required_passes <= 50):
-            problems.append("required_passes must be between 1 and 50")
-        if not (0.01 <= self.cell_size_m <= 2.0):
-            problems.append("cell_size_m must be between 0.01 and 2 m")
+        for name in ("roller_width_m", "required_passes", "cell_size_m"):
+            problem = RANGES[name].problem(getattr(self, name))
+            if problem:
+                problems.append(f"{name}: {problem}")
         if self.preset not in PRESETS:
             problems.append(f"preset must be one of {', '.join(PRESETS)}")
         if self.camera_backend not in CAMERA_BACKENDS:
@@ -78,13 +161,15 @@ def _from_dict(data: Any, path: Path) -> Settings:
             "using the defaults and keeping that file untouched."
         )
     fields = {f.name: f for f in dataclasses.fields(Settings)}
-    values = {}
+    values: dict[str, Any] = {}
     for key, value in data.items():
         if key not in fields:
             continue  # settings of a removed option: ignore
         default = fields[key].default
         if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SettingsError(f"The settings file {path} has a bad value for {key}: {value!r}.")
         if type(value) is not type(default):
             raise SettingsError(
                 f"The settings file {path} has a bad value for {key}: {value!r} "
@@ -97,30 +182,54 @@ def _from_dict(data: Any, path: Path) -> Settings:
     return settings
 
 
+def _decode(raw: bytes, path: Path) -> str:
+    """The file's text: UTF-8 (a byte-order mark allowed); anything else is refused."""
+    text: str | None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = None
+    if text is not None and "\x00" not in text:
+        return text
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff") or b"\x00" in raw[:64]:
+        kind = "UTF-16 text (as Notepad saves 'Unicode')"
+    else:
+        kind = "in another encoding (perhaps Latin-1 or a Windows code page)"
+    raise SettingsError(
+        f"The settings file {path} is {kind}, not UTF-8; using the defaults. The file is kept "
+        "and renamed aside when the settings are next saved."
+    )
+
+
 def load_settings(path: Path | None = None) -> Settings:
     """Read the settings; defaults when the file does not exist; SettingsError when corrupt."""
     path = path or settings_file()
     if not path.exists():
         return Settings()
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
-        raise SettingsError(f"The settings file {path} cannot be read: {exc.strerror}.") from exc
+        raise SettingsError(
+            f"The settings file {path} cannot be read: {exc.strerror or exc}; using the defaults."
+        ) from exc
+    text = _decode(raw, path)
     try:
         data = json.loads(text)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, or a number too long
         raise SettingsError(
-            f"The settings file {path} is corrupt ({exc}); using the defaults. "
-            "The file is kept as it is."
+            f"The settings file {path} is corrupt ({exc}); using the defaults. The file is kept "
+            "and renamed aside when the settings are next saved."
         ) from exc
     return _from_dict(data, path)
 
 
 def load_settings_or_defaults(path: Path | None = None) -> tuple[Settings, str | None]:
-    """Settings and a warning to show (None when all is well). Never raises."""
+    """Settings and a warning to show (None when all is well). Never raises for a bad file:
+    the warning is also written to the log."""
     try:
         return load_settings(path), None
     except SettingsError as exc:
+        log.warning("%s", exc)
         return Settings(), str(exc)
 
 
@@ -130,8 +239,8 @@ def save_settings(settings: Settings, path: Path | None = None) -> Path:
     path = path or settings_file()
     if path.exists():
         try:
-            _from_dict(json.loads(path.read_text(encoding="utf-8")), path)
-        except (SettingsError, ValueError, OSError):
+            _from_dict(json.loads(_decode(path.read_bytes(), path)), path)
+        except (SettingsError, ValueError, OSError, RecursionError):
             stamp = time.strftime("%Y%m%d-%H%M%S")
             path.replace(path.with_name(f"{path.name}.corrupt-{stamp}"))
     atomic_write_text(path, json.dumps(dataclasses.asdict(settings), indent=2) + "\n")
