@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -20,28 +19,9 @@ from typing import Any
 from app.core.camera import CameraModel
 from app.core.errors import RollerPathError
 from app.core.fileio import WriteError, atomic_path
+from app.core.trajectory import trajectory_header, trajectory_row
 
 SETUP_FILE = "setup.json"
-
-TRAJECTORY_COLUMNS = (
-    "frame",
-    "time_s",
-    "x_m",
-    "y_m",
-    "heading_deg",
-    "dx_m",
-    "dy_m",
-    "dheading_deg",
-    "speed_m_s",
-    "distance_m",
-    "confidence",
-    "low_confidence",
-    "n_features",
-    "n_green_sky",
-    "n_green_ground",
-    "processing_ms",
-    "status",
-)
 
 
 class JobInputError(RollerPathError):
@@ -99,44 +79,6 @@ def ground_from_setup(camera: CameraModel, setup: dict, where: str = SETUP_FILE)
     )
 
 
-def _fmt(value: Any, digits: int = 5) -> str:
-    if isinstance(value, bool):
-        return "1" if value else "0"
-    if isinstance(value, int):
-        return str(value)
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return str(value).replace(",", ";")
-    if not math.isfinite(v):
-        return "nan"
-    return f"{v:.{digits}f}"
-
-
-def trajectory_row(result: Any) -> str:
-    g = getattr
-    cells = [
-        str(int(result.index)),
-        _fmt(result.time_s, 4),
-        _fmt(result.x_m),
-        _fmt(result.y_m),
-        _fmt(result.heading_deg, 4),
-        _fmt(g(result, "dx_m", float("nan"))),
-        _fmt(g(result, "dy_m", float("nan"))),
-        _fmt(g(result, "dheading_deg", float("nan")), 4),
-        _fmt(g(result, "speed_m_s", float("nan")), 4),
-        _fmt(g(result, "distance_m", float("nan")), 4),
-        _fmt(g(result, "confidence", float("nan")), 3),
-        _fmt(bool(g(result, "low_confidence", False))),
-        str(int(g(result, "n_features", 0))),
-        str(int(g(result, "n_green_sky", 0))),
-        str(int(g(result, "n_green_ground", 0))),
-        _fmt(g(result, "processing_ms", float("nan")), 3),
-        str(g(result, "status", "")).replace(",", ";").replace("\n", " "),
-    ]
-    return ",".join(cells) + "\n"
-
-
 class TrajectoryCsvWriter:
     """A Recorder writing DIR/trajectory.csv row by row, renamed into place on close."""
 
@@ -149,7 +91,7 @@ class TrajectoryCsvWriter:
         except OSError as exc:
             self._stack.close()
             raise WriteError(f"Could not write {self.path}: {exc.strerror or exc}") from exc
-        self._fh.write(",".join(TRAJECTORY_COLUMNS) + "\n")
+        self._fh.write(trajectory_header())
         self.rows = 0
         self.closed = False
 
