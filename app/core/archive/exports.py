@@ -23,6 +23,7 @@ Elevation is 0: one camera gives no height.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -826,3 +827,74 @@ def details_table(data: JobData) -> list[tuple[str, str]]:
         ("Software", j.software_version or "-"),
     ]
     return rows
+
+
+# --------------------------------------------------------------------------------- safe writing
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
+
+
+def write_files(
+    files: list[tuple[Path, bytes]], protect: tuple[str | os.PathLike, ...] = ()
+) -> None:
+    """Write one or more export files all-or-nothing.
+
+    Refuses a target that is one of `protect` (the open archive, an input). A target that
+    another program holds open (Excel and Acrobat lock the files they show: PermissionError on
+    Windows) is found before anything is replaced, and named in the message. Each file is first
+    written to a temporary name beside it, then renamed over the target.
+    """
+    targets = [Path(p) for p, _ in files]
+    for t in targets:
+        for prot in protect:
+            if prot and _same_file(t, Path(prot)):
+                raise ReportError(
+                    f"The export file {t} is the archive or an input of this export; writing "
+                    "there would destroy it. Choose another file name."
+                )
+        if t.exists() and t.is_dir():
+            raise ReportError(f"The export file {t} is a folder; give a file name.")
+    for t in targets:
+        if t.exists():
+            try:
+                with open(t, "r+b"):
+                    pass
+            except PermissionError:
+                raise ReportError(_locked_message(t)) from None
+            except OSError:
+                pass
+    temps: list[Path] = []
+    try:
+        for t, data in files:
+            t.parent.mkdir(parents=True, exist_ok=True)
+            tmp = t.with_name(f".{t.stem}.tmp-{os.getpid()}{t.suffix}")
+            temps.append(tmp)
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        for (t, _), tmp in zip(files, temps):
+            try:
+                os.replace(tmp, t)
+            except PermissionError:
+                raise ReportError(_locked_message(t)) from None
+    except OSError as exc:
+        from app.core.fileio import describe_os_error
+
+        raise ReportError(describe_os_error(exc, Path(exc.filename or targets[0]))) from exc
+    finally:
+        for tmp in temps:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def _locked_message(path: Path) -> str:
+    return (
+        f"Cannot write {path}: the file is open in another program (Excel, Acrobat or a "
+        "viewer keeps it locked). Close it there and export again."
+    )
