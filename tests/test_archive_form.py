@@ -10,7 +10,8 @@ import pytest
 
 from app.core.archive.store import Archive
 from app.core.passmap import passmap_from_trajectory
-from app.gui.archive_form import ArchiveForm, make_demo_archive
+from app.gui.archive_demo import make_demo_archive
+from app.gui.archive_form import ArchiveForm
 from app.gui.context import AppContext
 
 
@@ -43,13 +44,13 @@ def open_job(qtbot, form, name):
 
 
 def test_list_search_and_sort(form):
-    assert form.proxy.rowCount() == 3
-    form.search.setText("ramp")
+    assert form.jobs.proxy.rowCount() == 3
+    form.jobs.search.setText("ramp")
     assert form.job_names() == ["Freeway ramp C (power cut)"]
-    form.search.setText("COMPLETE")  # any column, any case
+    form.jobs.search.setText("COMPLETE")  # any column, any case
     assert sorted(form.job_names()) == ["County road 17, base course", "I-90 EB night, lift 2"]
-    form.search.clear()
-    form.table.sortByColumn(3, pg.QtCore.Qt.SortOrder.AscendingOrder)  # frames, numerically
+    form.jobs.search.clear()
+    form.jobs.table.sortByColumn(3, pg.QtCore.Qt.SortOrder.AscendingOrder)  # frames, numerically
     frames = [form.archive.get_job(n).frames for n in form.job_names()]
     assert frames == sorted(frames) and len(frames) == 3
 
@@ -57,59 +58,65 @@ def test_list_search_and_sort(form):
 def test_open_replay_and_statistics(qtbot, form):
     data = open_job(qtbot, form, "I-90 EB night, lift 2")
     s = data.samples
-    assert form.slider.maximum() == len(s) - 1
-    assert form.map_view._grid is not None and form.map_view._grid.counts.max() >= 4
-    form.slider.setValue(100)
-    assert form.map_view._pose == pytest.approx((s.x_m[100], s.y_m[100], s.heading_deg[100]))
-    assert "frame 100" in form.replay_label.text()
-    assert form.cursors[0].value() == pytest.approx(s.time_s[100])
+    assert form.replay_panel.slider.maximum() == len(s) - 1
+    assert (
+        form.replay_panel.shown_grid is not None and form.replay_panel.shown_grid.counts.max() >= 4
+    )
+    form.replay_panel.slider.setValue(100)
+    assert form.replay_panel.shown_pose == pytest.approx(
+        (s.x_m[100], s.y_m[100], s.heading_deg[100])
+    )
+    assert "frame 100" in form.replay_panel.replay_label.text()
+    assert form.plots.cursors[0].value() == pytest.approx(s.time_s[100])
     # the map shows the passes made up to the replay time ...
-    qtbot.waitUntil(lambda: not form._map_timer.isActive(), timeout=5000)
+    qtbot.waitUntil(lambda: not form.replay_panel.map_pending(), timeout=5000)
     so_far = passmap_from_trajectory(s.x_m[:101], s.y_m[:101], s.heading_deg[:101], data.config)
-    np.testing.assert_array_equal(form.map_view._grid.counts, so_far.grid().counts)
-    form.slider.setValue(150)  # forward: updated at once
+    np.testing.assert_array_equal(form.replay_panel.shown_grid.counts, so_far.grid().counts)
+    form.replay_panel.slider.setValue(150)  # forward: updated at once
     so_far = passmap_from_trajectory(s.x_m[:151], s.y_m[:151], s.heading_deg[:151], data.config)
-    np.testing.assert_array_equal(form.map_view._grid.counts, so_far.grid().counts)
+    np.testing.assert_array_equal(form.replay_panel.shown_grid.counts, so_far.grid().counts)
     # ... and at the end the zone's stored map
-    form.slider.setValue(form.slider.maximum())
-    np.testing.assert_array_equal(form.map_view._grid.counts, data.grids[1].counts)
-    form.progressive.setChecked(False)
-    form.slider.setValue(100)
-    qtbot.waitUntil(lambda: not form._map_timer.isActive(), timeout=5000)
-    np.testing.assert_array_equal(form.map_view._grid.counts, data.grids[1].counts)
-    form.slider.setValue(100)
-    x, y = form.curves["speed"].getData()
+    form.replay_panel.slider.setValue(form.replay_panel.slider.maximum())
+    np.testing.assert_array_equal(form.replay_panel.shown_grid.counts, data.grids[1].counts)
+    form.replay_panel.progressive.setChecked(False)
+    form.replay_panel.slider.setValue(100)
+    qtbot.waitUntil(lambda: not form.replay_panel.map_pending(), timeout=5000)
+    np.testing.assert_array_equal(form.replay_panel.shown_grid.counts, data.grids[1].counts)
+    form.replay_panel.slider.setValue(100)
+    x, y = form.plots.curves["speed"].getData()
     np.testing.assert_allclose(y, s.speed_m_s * 3.6)
-    bars = [i for i in form.histogram.getPlotItem().items if isinstance(i, pg.BarGraphItem)]
+    bars = form.details.histogram_bars()
     assert len(bars) == 1
     stats = data.zone_stats()
     heights = bars[0].opts["height"]
     assert heights[3] == pytest.approx(stats.histogram[4] * data.config.cell_size_m**2)
-    assert f"{stats.pct_at:.1f} %" in form.details.text()
+    assert f"{stats.pct_at:.1f} %" in form.details.details.text()
 
 
 def test_replay_plays_forward(qtbot, form):
     open_job(qtbot, form, "I-90 EB night, lift 2")
-    form.slider.setValue(0)
-    form.speed_box.setCurrentIndex(3)  # x64
-    form.play_button.setChecked(True)
-    qtbot.waitUntil(lambda: form.slider.value() > 50, timeout=10000)
-    form.play_button.setChecked(False)
-    assert not form.timer.isActive()
+    form.replay_panel.slider.setValue(0)
+    form.replay_panel.speed_box.setCurrentIndex(3)  # x64
+    form.replay_panel.play_button.setChecked(True)
+    qtbot.waitUntil(lambda: form.replay_panel.slider.value() > 50, timeout=10000)
+    form.replay_panel.play_button.setChecked(False)
+    assert not form.replay_panel.timer.isActive()
 
 
 def test_interrupted_job_is_viewable(qtbot, form):
     data = open_job(qtbot, form, "Freeway ramp C (power cut)")
     assert data.job.status == "interrupted"
-    assert form.map_view._grid is not None and form.map_view._grid.counts.max() >= 1
+    assert (
+        form.replay_panel.shown_grid is not None and form.replay_panel.shown_grid.counts.max() >= 1
+    )
 
 
 def test_exports_from_the_form(qtbot, form, tmp_path):
     open_job(qtbot, form, "County road 17, base course")
-    form.georef_check.setChecked(True)
-    form.easting.setValue(500000.0)
-    form.northing.setValue(4000000.0)
-    form.bearing.setValue(90.0)
+    form.exports.georef_check.setChecked(True)
+    form.exports.easting.setValue(500000.0)
+    form.exports.northing.setValue(4000000.0)
+    form.exports.bearing.setValue(90.0)
     with qtbot.waitSignal(form.export_done, timeout=30000):
         form.export("csv", tmp_path / "cells")  # the suffix is added
     with open(tmp_path / "cells.csv", newline="") as fh:
@@ -119,7 +126,7 @@ def test_exports_from_the_form(qtbot, form, tmp_path):
         form.export("pdf", tmp_path / "report.pdf")
     assert (tmp_path / "report.pdf").read_bytes().startswith(b"%PDF")
     assert form.last_export == tmp_path / "report.pdf"
-    assert all(b.isEnabled() for b in form.export_buttons.values())
+    assert form.exports.buttons_enabled()
 
 
 def test_rename_delete_and_track_again(qtbot, form):
@@ -130,8 +137,8 @@ def test_rename_delete_and_track_again(qtbot, form):
     assert "I-90 night 2" in form.job_names()
     assert form.selected_name() == "I-90 night 2"
 
-    form._confirm = lambda title, text: False
-    form._ask_delete()
+    form.confirm = lambda title, text: False
+    form.ask_delete()
     assert "I-90 night 2" in form.job_names()
     open_job(qtbot, form, "I-90 night 2")
     settings = form.track_with_settings()
@@ -139,8 +146,8 @@ def test_rename_delete_and_track_again(qtbot, form):
     assert settings["required_passes"] == 4 and form.ctx.settings.required_passes == 4
     assert settings["preset"] == "high" and form.ctx.settings.preset == "high"
 
-    form._confirm = lambda title, text: "cannot be undone" in text
-    form._ask_delete()
+    form.confirm = lambda title, text: "cannot be undone" in text
+    form.ask_delete()
     assert "I-90 night 2" not in form.job_names()
     with Archive.open(form.archive.path) as again:
         assert again.find_job("I-90 night 2") is None
@@ -153,5 +160,5 @@ def test_refused_archive_is_explained(qtbot, tmp_path):
     qtbot.addWidget(widget)
     assert widget.archive is None
     assert "not an SQLite database" in widget.status.text()
-    assert widget.proxy.rowCount() == 0
+    assert widget.jobs.proxy.rowCount() == 0
     widget.close()

@@ -1,0 +1,158 @@
+"""The archive form's job table: a searchable, sortable list of the jobs with rename, delete,
+edit details and "track a new video with these settings".
+
+The table is a QTableView over a QSortFilterProxyModel: the search filters on every column
+(name, status, project, lot, site ...), and every column sorts by its value, not its text.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pyqtgraph as pg
+from PySide6.QtCore import QSortFilterProxyModel, Qt, Signal
+from PySide6.QtGui import QStandardItem, QStandardItemModel
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QHBoxLayout,
+    QHeaderView,
+    QLineEdit,
+    QPushButton,
+    QTableView,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.core.archive.records import JobInfo
+from app.gui.archive_format import ArchiveUnits
+
+COLUMNS = ("Name", "Status", "Started (UTC)", "Frames", "Distance", "Site")
+SORT_ROLE = Qt.ItemDataRole.UserRole + 1
+NAME_ROLE = Qt.ItemDataRole.UserRole + 2
+STATUS_COLOURS = {
+    "complete": "#1e7b34",
+    "interrupted": "#b35c00",
+    "recording": "#1f5fbf",
+    "stopped": "#555555",
+    "failed": "#b00020",
+}
+
+
+class _Item(QStandardItem):
+    def __init__(self, text: str, sort_value: Any = None, name: str = "") -> None:
+        super().__init__(text)
+        self.setEditable(False)
+        self.setData(text.lower() if sort_value is None else sort_value, SORT_ROLE)
+        self.setData(name, NAME_ROLE)
+
+
+class JobTable(QWidget):
+    """Search box, job table and the job actions. `selected(name)` when a job is picked."""
+
+    selected = Signal(str)
+
+    def __init__(self, units: ArchiveUnits, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.units = units
+        lv = QVBoxLayout(self)
+        lv.setContentsMargins(0, 0, 0, 0)
+        self.search = QLineEdit()
+        self.search.setObjectName("search")
+        self.search.setPlaceholderText("Search jobs: name, site, status…")
+        self.search.setClearButtonEnabled(True)
+        lv.addWidget(self.search)
+        self.model = QStandardItemModel(0, len(COLUMNS), self)
+        self.model.setHorizontalHeaderLabels(list(COLUMNS))
+        self.proxy = QSortFilterProxyModel(self)
+        self.proxy.setSourceModel(self.model)
+        self.proxy.setFilterCaseSensitivity(Qt.CaseSensitivity.CaseInsensitive)
+        self.proxy.setFilterKeyColumn(-1)
+        self.proxy.setSortRole(SORT_ROLE)
+        self.search.textChanged.connect(self.proxy.setFilterFixedString)
+        self.table = self._make_table()
+        lv.addWidget(self.table, 1)
+
+        actions = QHBoxLayout()
+        self.rename_button = QPushButton("Rename…")
+        self.delete_button = QPushButton("Delete…")
+        self.track_button = QPushButton("Track a new video with these settings")
+        self.track_button.setObjectName("track_again")
+        for b in (self.rename_button, self.delete_button, self.track_button):
+            actions.addWidget(b)
+        lv.addLayout(actions)
+
+    def _make_table(self) -> QTableView:
+        table = QTableView()
+        table.setObjectName("jobs")
+        table.setModel(self.proxy)
+        table.setSortingEnabled(True)
+        table.sortByColumn(2, Qt.SortOrder.DescendingOrder)
+        table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+        table.verticalHeader().setVisible(False)
+        table.setAlternatingRowColors(True)
+        header = table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        header.setSectionResizeMode(0, QHeaderView.ResizeMode.Interactive)
+        header.setStretchLastSection(True)
+        header.resizeSection(0, 165)
+        table.setWordWrap(False)
+        table.setTextElideMode(Qt.TextElideMode.ElideRight)
+        table.selectionModel().selectionChanged.connect(self._selection_changed)
+        table.doubleClicked.connect(lambda *_: self._selection_changed())
+        table.setMinimumHeight(150)
+        return table
+
+    def set_actions_enabled(self, enabled: bool) -> None:
+        for b in (self.rename_button, self.delete_button, self.track_button):
+            b.setEnabled(enabled)
+
+    def set_jobs(self, jobs: list[JobInfo]) -> None:
+        """Show these jobs, keeping the selected one selected."""
+        keep = self.selected_name()
+        self.table.setSortingEnabled(False)
+        self.model.removeRows(0, self.model.rowCount())
+        for job in jobs:
+            self.model.appendRow(self._row(job))
+        self.table.setSortingEnabled(True)
+        if keep:
+            self.select_job(keep)
+
+    def clear(self) -> None:
+        self.model.removeRows(0, self.model.rowCount())
+
+    def _row(self, job: JobInfo) -> list[QStandardItem]:
+        started = job.started_iso.replace("T", " ")[:16]
+        status = _Item(job.status, name=job.name)
+        status.setForeground(pg.mkColor(STATUS_COLOURS.get(job.status, "#333")))
+        dist = job.distance_m
+        name = _Item(job.name, name=job.name)
+        name.setToolTip(f"{job.name}\n{job.source}" if job.source else job.name)
+        return [
+            name,
+            status,
+            _Item(started, job.started_at or job.created_at, job.name),
+            _Item(f"{job.frames:,}", job.frames, job.name),
+            _Item(self.units.dist(dist), dist, job.name),
+            _Item(job.site, name=job.name),
+        ]
+
+    def job_names(self) -> list[str]:
+        """Names in the table's current (sorted, filtered) order."""
+        return [self.proxy.index(r, 0).data(NAME_ROLE) for r in range(self.proxy.rowCount())]
+
+    def selected_name(self) -> str | None:
+        rows = self.table.selectionModel().selectedRows()
+        return rows[0].data(NAME_ROLE) if rows else None
+
+    def select_job(self, name: str) -> bool:
+        for r in range(self.proxy.rowCount()):
+            if self.proxy.index(r, 0).data(NAME_ROLE) == name:
+                self.table.selectRow(r)
+                return True
+        return False
+
+    def _selection_changed(self, *_a: object) -> None:
+        name = self.selected_name()
+        if name is not None:
+            self.selected.emit(name)
