@@ -40,6 +40,7 @@ import numpy as np
 from app.core.archive.store import Archive, Event, JobInfo, Samples
 from app.core.errors import RollerPathError
 from app.core.fileio import atomic_write_bytes, atomic_write_text
+from app.core.georef import Georeference
 from app.core.passmap import (
     PassGrid,
     PassMapConfig,
@@ -87,6 +88,10 @@ FORMAT_SUFFIX = {
     "geojson": ".geojson",
     "pdf": ".pdf",
 }
+
+
+GEOREF_KEY = "georeference"  # job_meta keys
+STATIONING_KEY = "stationing"
 
 
 class ReportError(RollerPathError):
@@ -148,6 +153,13 @@ class JobData:
     config: PassMapConfig
     archive_path: str = ""
     extra: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)  # the job's `job_meta` (georeference, stationing)
+
+    @property
+    def georeference(self) -> Georeference | None:
+        """The job's stored georeference (app.core.georef), or None."""
+        stored = self.meta.get(GEOREF_KEY)
+        return Georeference.from_dict(stored) if stored else None
 
     @property
     def zones(self) -> list[int]:
@@ -201,6 +213,7 @@ def load_job_data(archive: Archive, name_or_id: str | int | JobInfo) -> JobData:
         stats=stats,
         config=config,
         archive_path=str(archive.path),
+        meta=archive.job_meta(job),
     )
 
 
