@@ -162,3 +162,21 @@ def test_refused_archive_is_explained(qtbot, tmp_path):
     assert "not an SQLite database" in widget.status.text()
     assert widget.jobs.proxy.rowCount() == 0
     widget.close()
+
+
+def test_imperial_units_follow_the_settings(qtbot, demo_db, tmp_path):
+    from app.core import units
+
+    db = tmp_path / "jobs.sqlite"
+    db.write_bytes(demo_db.read_bytes())
+    ctx = AppContext()
+    ctx.settings.units = "imperial"
+    widget = ArchiveForm(ctx, archive_path=db)
+    qtbot.addWidget(widget)
+    data = open_job(qtbot, widget, "I-90 EB night, lift 2")
+    _x, y = widget.plots.curves["speed"].getData()
+    np.testing.assert_allclose(y, data.samples.speed_m_s * units.MPH_PER_MPS)
+    assert (
+        " ft" in widget.details.details.text() and "mph" in widget.replay_panel.replay_label.text()
+    )
+    widget.close()

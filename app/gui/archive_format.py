@@ -1,8 +1,5 @@
-"""How the archive form's panels write distances, areas, cells, speeds and durations.
-
-One place for the archive panels; it follows the settings' units ("metric" or "imperial").
-The conversion factors move to app.core.units once that module exists.
-"""
+"""How the archive form's panels write distances, areas, cells, speeds and durations: the
+conversions of app.core.units, bound to the settings' units ("metric" or "imperial")."""
 
 from __future__ import annotations
 
@@ -10,38 +7,37 @@ from typing import Any
 
 import numpy as np
 
-FT_PER_M = 3.280839895
-IN_PER_M = 39.37007874
-MPH_PER_M_S = 2.2369362921
-KMH_PER_M_S = 3.6
+from app.core import units as u
 
 
 class ArchiveUnits:
-    def __init__(self, units: str = "metric") -> None:
-        self.imperial = units == "imperial"
+    def __init__(self, units: str = u.METRIC) -> None:
+        self.units = units
 
     def dist(self, m: float) -> str:
-        return f"{m * FT_PER_M:,.1f} ft" if self.imperial else f"{m:,.1f} m"
+        return u.format_length(m, self.units)
 
     def area(self, m2: float) -> str:
-        return f"{m2 * FT_PER_M**2:,.0f} ft²" if self.imperial else f"{m2:,.1f} m²"
+        return u.format_area(m2, self.units)
 
     def area_value(self, m2: Any) -> Any:
-        return np.asarray(m2) * FT_PER_M**2 if self.imperial else np.asarray(m2)
+        return u.area(np.asarray(m2, dtype=float), self.units)
 
     @property
     def area_unit(self) -> str:
-        return "ft²" if self.imperial else "m²"
+        return u.area_unit(self.units)
 
     def cell(self, m: float) -> str:
-        return f"{m * IN_PER_M:.1f} in" if self.imperial else f"{m * 100:g} cm"
+        if self.units == u.IMPERIAL:
+            return f"{u.metres_to_feet(float(m)) * 12:.1f} in"
+        return f"{m * 100:g} cm"
 
     def speed(self, m_s: Any) -> Any:
-        return np.asarray(m_s) * (MPH_PER_M_S if self.imperial else KMH_PER_M_S)
+        return u.speed(np.asarray(m_s, dtype=float), self.units)
 
     @property
     def speed_unit(self) -> str:
-        return "mph" if self.imperial else "km/h"
+        return u.speed_unit(self.units)
 
 
 def fmt_duration(seconds: float) -> str:
