@@ -5,16 +5,25 @@ Each subcommand is one module in `app/commands/` that defines
 and is found automatically, so a new capability adds a file and touches nothing else.
 A `RollerPathError` is printed as `error: <message>` (exit 2), never as a traceback; anything
 unexpected is logged in full and summarised in one line (exit 1).
+
+While a command runs, SIGTERM and SIGHUP (and on Windows Ctrl-Break, closing the console
+window, logging off and shutting down) stop it the way Ctrl-C does: a KeyboardInterrupt in the
+main thread, so every command's own clean-up (outputs finished and labelled "stopped", the
+archive job closed) runs for them too.
 """
 
 from __future__ import annotations
 
+import _thread
 import argparse
+import contextlib
 import importlib
 import logging
 import pkgutil
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from app import __version__, commands
@@ -25,12 +34,136 @@ from app.core.settings import ARCHIVE_SUFFIX
 log = logging.getLogger(__name__)
 
 
+# Windows console control events (wincon.h) that end the process after the handler returns
+_CONSOLE_EVENTS = {2: "console window closed", 5: "logoff", 6: "shutdown"}
+#: how long a console close / logoff may hold the process for the clean-up (Windows allows 5 s
+#: for a close and ends the process when the handler returns)
+CONSOLE_GRACE_S = 4.5
+
+
+class StopSignals:
+    """Turns termination requests into a KeyboardInterrupt in the main thread, once.
+
+    A second request while the command is cleaning up is ignored, so the clean-up completes.
+    """
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self.active = True  # False once the command has returned
+        self.signal_number: int | None = None
+        self.finished = threading.Event()
+        self._previous: dict[int, object] = {}
+        self._console_callback: object = None
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        if not self.active:
+            return  # the command has ended: nothing left to stop
+        if self.received is not None:
+            log.warning("%s again while stopping: ignored", signal.Signals(signum).name)
+            return
+        self.received = signal.Signals(signum).name
+        self.signal_number = signum
+        log.warning("%s received: stopping as for Ctrl-C", self.received)
+        raise KeyboardInterrupt
+
+    def _on_console_event(self, event: int) -> bool:
+        if event not in _CONSOLE_EVENTS:
+            return False  # Ctrl-C, Ctrl-Break: Python's signal handlers deal with them
+        if self.received is None and self.active:
+            self.received = _CONSOLE_EVENTS[event]
+            log.warning("%s: stopping as for Ctrl-C", self.received)
+            _thread.interrupt_main()
+        # the process ends as soon as this returns: give the main thread time to clean up
+        self.finished.wait(CONSOLE_GRACE_S)
+        return True
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for name in ("SIGTERM", "SIGHUP", "SIGBREAK"):
+            sig = getattr(signal, name, None)
+            if sig is None:
+                continue
+            try:
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+            except (OSError, ValueError):  # not settable here
+                pass
+        if sys.platform == "win32":
+            self._install_console_handler()
+
+    def _install_console_handler(self) -> None:
+        try:
+            import ctypes
+            from ctypes import wintypes
+
+            prototype = ctypes.WINFUNCTYPE(wintypes.BOOL, wintypes.DWORD)  # type: ignore[attr-defined]
+            callback = prototype(lambda event: bool(self._on_console_event(int(event))))
+            if ctypes.windll.kernel32.SetConsoleCtrlHandler(callback, True):  # type: ignore[attr-defined]
+                self._console_callback = callback  # keep it alive while installed
+        except (AttributeError, OSError):
+            log.warning("console close handler not installed", exc_info=True)
+
+    def uninstall(self) -> None:
+        self.active = False
+        self.finished.set()
+        for sig, previous in self._previous.items():
+            with contextlib.suppress(OSError, ValueError, TypeError):
+                signal.signal(sig, previous)  # type: ignore[arg-type]
+        self._previous.clear()
+        if self._console_callback is not None:
+            with contextlib.suppress(AttributeError, OSError):
+                import ctypes
+
+                ctypes.windll.kernel32.SetConsoleCtrlHandler(self._console_callback, False)  # type: ignore[attr-defined]
+            self._console_callback = None
+
+    def exit_code(self, code: int) -> int:
+        """The shell's convention for a process ended by a signal (128 + its number)."""
+        if self.signal_number is not None and code in (130, 0):
+            return 128 + self.signal_number
+        return code
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[StopSignals]:
+    stops = StopSignals()
+    stops.install()
+    try:
+        yield stops
+    finally:
+        stops.uninstall()
+
+
+class _Unavailable:
+    """Stands in for a command whose module (or its options) failed to load, so that one
+    broken command (a missing optional library, say) does not take the others down with it."""
+
+    def __init__(self, name: str, exc: BaseException) -> None:
+        self.NAME = name
+        self.HELP = f"(unavailable: {type(exc).__name__})"
+        self.error = exc
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        pass  # main() lets any arguments through to run(), which explains the problem
+
+    def run(self, _args: argparse.Namespace) -> int:
+        log.error("command %s unavailable", self.NAME, exc_info=self.error)
+        raise RollerPathError(
+            f"The {self.NAME} command cannot be loaded ({type(self.error).__name__}: "
+            f"{self.error}); this installation is incomplete. The other commands work."
+        )
+
+
 def discover_commands() -> dict[str, object]:
-    found = {}
+    found: dict[str, object] = {}
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        if info.name.startswith("_"):
+        if info.name.startswith("_") or info.name == "options":
             continue
-        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        try:
+            module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        except Exception as exc:  # a broken command must not break the others (logged on use)
+            found[info.name] = _Unavailable(info.name, exc)
+            continue
         name = getattr(module, "NAME", None)
         if name and callable(getattr(module, "run", None)):
             found[name] = module
@@ -52,11 +185,18 @@ def build_parser(found: dict[str, object] | None = None) -> argparse.ArgumentPar
         "video, archive, drawing), exit non-zero on failure",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module in found.items():
+    for name, module in list(found.items()):
         p = sub.add_parser(
-            name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP)
+            name,
+            help=module.HELP,  # type: ignore[attr-defined]
+            description=getattr(module, "DESCRIPTION", module.HELP),  # type: ignore[attr-defined]
         )
-        module.add_arguments(p)
+        try:
+            module.add_arguments(p)  # type: ignore[attr-defined]
+        except Exception as exc:
+            broken = _Unavailable(name, exc)
+            found[name] = broken
+            broken.add_arguments(p)  # take whatever follows; running it explains the problem
     return parser
 
 
@@ -69,7 +209,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_gui(archive=Path(argv[0]))
     found = discover_commands()
     parser = build_parser(found)
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown and not isinstance(found.get(args.command or ""), _Unavailable):
+        parser.parse_args(argv)  # argparse's own message for the unknown arguments (exit 2)
     if args.self_test:
         from app.selftest import run_self_test
 
@@ -82,8 +224,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     logs = setup_logging()
     if logs.warning:
         print(f"warning: {logs.warning}", file=sys.stderr)
+    with stop_signals() as stops:
+        try:
+            code = _run_command(found[args.command], args)
+        except KeyboardInterrupt:  # a stop request in the last instant of the command
+            code = 130
+        finally:
+            stops.active = False
+        if stops.received:
+            print(f"stopped: {stops.received}", file=sys.stderr)
+        return stops.exit_code(code)
+
+
+def _run_command(module: object, args: argparse.Namespace) -> int:
     try:
-        return int(found[args.command].run(args) or 0)
+        return int(module.run(args) or 0)  # type: ignore[attr-defined]
     except RollerPathError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from app.commands.options import number, refuse_overwrite
+
 NAME = "homography"
 HELP = "set up the ground plane (homography file) from four picks or from camera height + tilt"
 DESCRIPTION = (
@@ -32,14 +34,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--points", help='four raw pixels "u1,v1 u2,v2 u3,v3 u4,v4" in the order NL NR FR FL'
     )
-    parser.add_argument("--lane-width", type=float, help="lane (mat) width W, metres")
-    parser.add_argument("--d1", type=float, help="camera to the left mat edge, sideways, metres")
-    parser.add_argument("--d2", type=float, help="camera foot point to the near side, metres")
-    parser.add_argument("--d3", type=float, help="length of the rectangle along the road, metres")
-    parser.add_argument("--height", type=float, help="camera height above the road, metres")
-    parser.add_argument("--tilt", type=float, help="camera tilt, degrees down from horizontal")
     parser.add_argument(
-        "--distance", type=float, help="distance ahead where the optical axis meets the road, m"
+        "--lane-width", type=number("lane_width_m"), help="lane (mat) width W, metres"
+    )
+    parser.add_argument(
+        "--d1", type=number("d1_m"), help="camera to the left mat edge, sideways, metres"
+    )
+    parser.add_argument(
+        "--d2", type=number("d2_m"), help="camera foot point to the near side, metres"
+    )
+    parser.add_argument(
+        "--d3", type=number("d3_m"), help="length of the rectangle along the road, metres"
+    )
+    parser.add_argument(
+        "--height", type=number("height_m"), help="camera height above the road, metres"
+    )
+    parser.add_argument(
+        "--tilt", type=number("tilt_deg"), help="camera tilt, degrees down from horizontal"
+    )
+    parser.add_argument(
+        "--distance",
+        type=number("distance_m"),
+        help="distance ahead where the optical axis meets the road, m",
     )
     parser.add_argument(
         "--image-size", help="size WxH of the frames the points were picked on (checked)"
@@ -116,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     from app.core.camera import load_camera
     from app.core.ground import (
         GroundPlaneError,
+        ground_file_path,
         ground_from_height_tilt,
         ground_from_picks,
         ground_points,
@@ -126,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
     from app.core.paths import default_calibration_file
 
     calib_path = Path(args.calibration) if args.calibration else default_calibration_file()
+    # the output must not replace what this command reads (e.g. --out cal.yaml)
+    refuse_overwrite(ground_file_path(args.out), calib_path, args.frame)
     camera = load_camera(calib_path)
     size = _parse_size(args.image_size)
     picks_mode = args.points is not None

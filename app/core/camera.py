@@ -12,6 +12,7 @@ ground metres.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,60 @@ import numpy as np
 
 from app.core.errors import CameraError
 from app.core.fileio import WriteError, atomic_path
+
+#: the numbers of distortion coefficients OpenCV's models use
+DISTORTION_SIZES = (4, 5, 8, 12, 14)
+#: the largest image side (pixels) a calibration may claim
+MAX_IMAGE_SIDE = 100_000
+#: largest |coefficient| accepted: real lenses, even OpenCV's rational model, stay far below
+MAX_DISTORTION_COEFFICIENT = 1e4
+
+
+def camera_matrix_problem(k: np.ndarray) -> str | None:
+    """What makes `k` unusable as a pinhole camera matrix (None when it is fine).
+
+    It must be 3x3 and finite, upper triangular with the last row 0 0 1 (OpenCV's form), and
+    have positive focal lengths: then it is invertible and maps the image the right way up.
+    """
+    k = np.asarray(k, dtype=np.float64)
+    if k.size != 9:
+        return f"has {k.size} numbers instead of 3x3"
+    k = k.reshape(3, 3)
+    if not np.all(np.isfinite(k)):
+        return "holds NaN or infinite numbers"
+    fx, fy = float(k[0, 0]), float(k[1, 1])
+    if not (fx > 0 and fy > 0):
+        return f"has focal lengths fx = {fx:g}, fy = {fy:g} px (both must be more than zero)"
+    last = k[2]
+    if abs(last[0]) > 1e-9 or abs(last[1]) > 1e-9 or abs(last[2] - 1.0) > 1e-9:
+        return (
+            f"has the last row {last[0]:g} {last[1]:g} {last[2]:g} (a camera matrix ends in 0 0 1)"
+        )
+    if abs(k[1, 0]) > 1e-9 * max(fx, fy):
+        return "is not upper triangular (k21 must be 0)"
+    if not 0.1 <= fx / fy <= 10.0:
+        return f"has fx/fy = {fx / fy:.3g} (pixels that much longer than wide are not a camera)"
+    return None
+
+
+def camera_geometry_problem(k: np.ndarray, width: int, height: int) -> str | None:
+    """A camera matrix that is valid but does not fit images of `width` x `height`."""
+    k = np.asarray(k, dtype=np.float64).reshape(3, 3)
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    # fields of view between about 0.1 and 179.9 degrees
+    if not (width / 2000.0 <= fx <= 1000.0 * width and height / 2000.0 <= fy <= 1000.0 * height):
+        return (
+            f"focal lengths fx = {fx:g}, fy = {fy:g} px do not fit {width}x{height} images "
+            "(the field of view would be nearly 0 or 180 degrees)"
+        )
+    if not (-0.5 * width <= cx <= 1.5 * width and -0.5 * height <= cy <= 1.5 * height):
+        return (
+            f"the principal point ({cx:g}, {cy:g}) px lies far outside the {width}x{height} image"
+        )
+    if abs(k[0, 1]) > fx:
+        return f"the skew {k[0, 1]:g} is larger than the focal length"
+    return None
+
 
 _STANDARD_KEYS = (
     "image_width",
@@ -44,12 +99,27 @@ class CameraModel:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.camera_matrix = np.asarray(self.camera_matrix, dtype=np.float64).reshape(3, 3)
-        self.distortion_coefficients = np.asarray(
-            self.distortion_coefficients, dtype=np.float64
-        ).reshape(1, -1)
+        try:
+            k = np.asarray(self.camera_matrix, dtype=np.float64)
+            d = np.asarray(self.distortion_coefficients, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise CameraError("The camera matrix or distortion holds non-numbers.") from exc
+        problem = camera_matrix_problem(k)
+        if problem:
+            raise CameraError(f"Invalid camera: the camera matrix {problem}.")
+        if d.size not in DISTORTION_SIZES or not np.all(np.isfinite(d)):
+            raise CameraError(
+                f"Invalid camera: {d.size} distortion coefficients (need 4, 5, 8, 12 or 14 "
+                "finite numbers)."
+            )
+        self.camera_matrix = k.reshape(3, 3)
+        self.distortion_coefficients = d.reshape(1, -1)
         self.image_width = int(self.image_width)
         self.image_height = int(self.image_height)
+        if not (0 < self.image_width <= MAX_IMAGE_SIDE and 0 < self.image_height <= MAX_IMAGE_SIDE):
+            raise CameraError(
+                f"Invalid camera: image size {self.image_width}x{self.image_height} pixels."
+            )
         self._maps: tuple[np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- construction
@@ -166,8 +236,10 @@ def save_camera(model: CameraModel, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix.lower() not in (".yaml", ".yml", ".xml", ".json"):
         path = path.with_suffix(".yaml")
+    keys = [*_STANDARD_KEYS, *(k for k, v in model.extra.items() if v is not None)]
+    check = storage_check(keys, "camera_matrix", model.camera_matrix)
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, verify=check) as tmp:
             fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
             if not fs.isOpened():
                 raise WriteError(f"Could not open {path} for writing.")
@@ -185,6 +257,28 @@ def save_camera(model: CameraModel, path: str | Path) -> Path:
     except cv2.error as exc:
         raise WriteError(f"Could not write the calibration file {path}: {exc}") from exc
     return path
+
+
+def storage_check(keys: list[str], matrix_key: str, matrix: np.ndarray) -> Callable[[Path], None]:
+    """A `verify` for `atomic_path`: the written FileStorage file opens, holds every key and
+    gives the main matrix back (a full disk can leave a short file without an error)."""
+
+    def check(tmp: Path) -> None:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_READ)
+        try:
+            if not fs.isOpened():
+                raise WriteError(f"{tmp.name} does not open")
+            present = set(fs.root().keys())
+            missing = [k for k in keys if k not in present]
+            if missing:
+                raise WriteError(f"{', '.join(missing)} missing")
+            back = fs.getNode(matrix_key).mat()
+            if back is None or not np.array_equal(back, np.asarray(matrix)):
+                raise WriteError(f"{matrix_key} differs")
+        finally:
+            fs.release()
+
+    return check
 
 
 def write_extra(fs: cv2.FileStorage, extra: dict[str, Any]) -> None:
@@ -245,6 +339,8 @@ def load_camera(path: str | Path) -> CameraModel:
     try:
         root = fs.root()
         values = {key: read_node(fs.getNode(key)) for key in root.keys()}
+    except (cv2.error, SystemError, ValueError) as exc:
+        raise CameraError(f"The calibration file {path} is corrupt: {exc}") from exc
     finally:
         fs.release()
     missing = [k for k in ("camera_matrix", "distortion_coefficients") if values.get(k) is None]
@@ -253,18 +349,47 @@ def load_camera(path: str | Path) -> CameraModel:
             f"The calibration file {path} lacks {', '.join(missing)}; it is not a camera "
             "calibration."
         )
-    k = np.asarray(values["camera_matrix"], dtype=np.float64)
-    dist = np.asarray(values["distortion_coefficients"], dtype=np.float64)
-    if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
-        raise CameraError(f"The calibration file {path} has an invalid camera_matrix.")
-    if dist.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
-        raise CameraError(f"The calibration file {path} has invalid distortion_coefficients.")
+    try:
+        k = np.asarray(values["camera_matrix"], dtype=np.float64)
+        dist = np.asarray(values["distortion_coefficients"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CameraError(
+            f"The calibration file {path} has a camera_matrix or distortion_coefficients that "
+            "is not a matrix of numbers."
+        ) from exc
+    problem = camera_matrix_problem(k)
+    if problem:
+        raise CameraError(
+            f"The calibration file {path} has an invalid camera_matrix: it {problem}. "
+            "Calibrate the camera again or load another file."
+        )
+    if dist.size not in DISTORTION_SIZES or not np.all(np.isfinite(dist)):
+        raise CameraError(
+            f"The calibration file {path} has invalid distortion_coefficients (need 4, 5, 8, 12 "
+            "or 14 finite numbers)."
+        )
+    if np.any(np.abs(dist) > MAX_DISTORTION_COEFFICIENT):
+        raise CameraError(
+            f"The calibration file {path} has distortion_coefficients far too large for a lens "
+            f"(largest {float(np.max(np.abs(dist))):g}). Calibrate the camera again."
+        )
     width = values.get("image_width")
     height = values.get("image_height")
-    if not isinstance(width, int) or not isinstance(height, int) or width <= 0 or height <= 0:
+    if (
+        not isinstance(width, int)
+        or not isinstance(height, int)
+        or not 0 < width <= MAX_IMAGE_SIDE
+        or not 0 < height <= MAX_IMAGE_SIDE
+    ):
         raise CameraError(f"The calibration file {path} lacks a valid image_width/image_height.")
+    problem = camera_geometry_problem(k, width, height)
+    if problem:
+        raise CameraError(
+            f"The calibration file {path} has an invalid camera_matrix: {problem}. Calibrate "
+            "the camera again or load another file."
+        )
     err = values.get("avg_reprojection_error")
-    err = float(err) if isinstance(err, int | float) and err >= 0 else float("nan")
+    err = float(err) if isinstance(err, int | float) and 0 <= err < 1e6 else float("nan")
     extra = {k: v for k, v in values.items() if k not in _STANDARD_KEYS}
     return CameraModel(
         width,
@@ -272,6 +397,6 @@ def load_camera(path: str | Path) -> CameraModel:
         k,
         dist,
         avg_reprojection_error=err,
-        camera_name=str(values.get("camera_name") or ""),
+        camera_name=name if isinstance(name := values.get("camera_name"), str) else "",
         extra=extra,
     )

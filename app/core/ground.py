@@ -42,14 +42,14 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from app.core.camera import CameraModel, open_storage, read_node, write_extra
+from app.core.camera import CameraModel, open_storage, read_node, storage_check, write_extra
 from app.core.errors import CameraError, RollerPathError
 from app.core.fileio import WriteError, atomic_path
 
@@ -62,10 +62,37 @@ MAX_GROUND_METRES_PER_PIXEL = 0.15
 MIN_PICK_SEPARATION_PX = 3.0
 #: the smallest sky region suggested, rows
 MIN_SKY_ROWS = 8
+#: largest condition number of a usable homography, normalised (pixels scaled to [-1, 1] by the
+#: image size, ground rows balanced against the third row). Real planes measure 4-40 (odd
+#: but valid picks up to ~300); a near-singular one (squashing the road onto a line) 1e6 and up.
+MAX_HOMOGRAPHY_CONDITION = 1e4
 
 
 class GroundPlaneError(RollerPathError):
     """The ground-plane inputs or file are unusable; the message says what to fix."""
+
+
+def normalised_condition(h: np.ndarray, image_width: int, image_height: int) -> float:
+    """Condition number of a pixel -> ground homography, independent of units and image size.
+
+    The pixels are scaled to [-1, 1] across the image and the two ground rows are balanced
+    against the third, so that the number measures how close the map is to squashing the road
+    onto a line, not the choice of pixels and metres (a bare determinant is ~1e-6 for a good
+    320x240 plane and smaller still for larger images).
+    """
+    h = np.asarray(h, dtype=np.float64).reshape(3, 3)
+    if not np.all(np.isfinite(h)):
+        return math.inf
+    to_unit = np.array(
+        [[2.0 / image_width, 0.0, -1.0], [0.0, 2.0 / image_height, -1.0], [0.0, 0.0, 1.0]]
+    )
+    m = h @ np.linalg.inv(to_unit)
+    top, bottom = np.linalg.norm(m[:2]), np.linalg.norm(m[2])
+    if top == 0 or bottom == 0:
+        return math.inf
+    m = np.diag([bottom / top, bottom / top, 1.0]) @ m
+    s = np.linalg.svd(m, compute_uv=False)
+    return float(s[0] / s[2]) if s[2] > 0 else math.inf
 
 
 def _dead_zone_margin(image_height: int) -> int:
@@ -89,12 +116,29 @@ class GroundPlane:
     image_width: int
     image_height: int
     inputs: dict[str, Any] = field(default_factory=dict)
+    #: check that the plane is usable (builders that first give a more specific reason pass
+    #: False and call `check_usable` themselves)
+    check: InitVar[bool] = True
 
-    def __post_init__(self) -> None:
-        h = np.asarray(self.homography, dtype=np.float64).reshape(3, 3)
-        if not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-300:
+    def __post_init__(self, check: bool = True) -> None:
+        try:
+            h = np.asarray(self.homography, dtype=np.float64).reshape(3, 3)
+        except (TypeError, ValueError) as exc:
+            raise GroundPlaneError("The homography is not a 3x3 matrix of numbers.") from exc
+        if not np.all(np.isfinite(h)) or not np.any(h):
             raise GroundPlaneError(
                 "The homography is singular or not finite; compute the ground plane again."
+            )
+        if int(self.image_width) <= 0 or int(self.image_height) <= 0:
+            raise GroundPlaneError(
+                f"The ground plane's image size {self.image_width}x{self.image_height} is invalid."
+            )
+        condition = normalised_condition(h, int(self.image_width), int(self.image_height))
+        if not condition <= MAX_HOMOGRAPHY_CONDITION:
+            raise GroundPlaneError(
+                f"The homography is (nearly) singular: its normalised condition number is "
+                f"{condition:.3g} (usable planes stay below {MAX_HOMOGRAPHY_CONDITION:g}). It "
+                "would squash the road onto a line. Set up the ground plane again."
             )
         # Scale so that the third coordinate is positive below the horizon (the road side,
         # where image rows grow) and the matrix has unit Frobenius norm. The sign matters:
@@ -106,6 +150,38 @@ class GroundPlane:
         self.image_width = int(self.image_width)
         self.image_height = int(self.image_height)
         self._inverse = np.linalg.inv(h)
+        if check:
+            self.check_usable()
+
+    def check_usable(self) -> None:
+        """Refuse a plane that shows no road in front of the camera, or a mirrored one.
+
+        At the bottom centre of the image (the nearest road the camera sees) the pixel must be
+        below the horizon, moving right in the image must go right on the road (x) and moving
+        up the image must go forward (y): otherwise the road would lie behind the camera, or
+        the pass map would come out mirrored or back to front.
+        """
+        u, v = self.centre_column, self.image_height - 1.0
+        pts = np.array([[u, v], [u + 1.0, v], [u, v - 1.0]])
+        g = self.to_ground(pts)
+        if not np.all(np.isfinite(g)):
+            raise GroundPlaneError(
+                "The homography puts the whole image above the horizon: the camera would see no "
+                "road (the ground lies behind it). Set up the ground plane again."
+            )
+        right = g[1] - g[0]
+        up = g[2] - g[0]
+        if up[1] <= 0:
+            raise GroundPlaneError(
+                "The homography puts the road behind the camera: going up the image goes "
+                "backwards on the ground. Set up the ground plane again (near picks low in the "
+                "image, far picks higher)."
+            )
+        if right[0] * up[1] - right[1] * up[0] <= 0:
+            raise GroundPlaneError(
+                "The homography maps the road mirrored (left and right swapped). Set up the "
+                "ground plane again, picking near-left, near-right, far-right, far-left."
+            )
 
     # ------------------------------------------------------------------ mapping
     def _w_scale(self) -> float:
@@ -491,7 +567,7 @@ def ground_from_picks(
     ground = ground_points(lane_width, d1, d2, d3)
     # float32 inputs (OpenCV's requirement) round by ~1e-5 px: negligible on the road
     h = cv2.getPerspectiveTransform(undist.astype(np.float32), ground.astype(np.float32))
-    plane = GroundPlane(h, camera.image_width, camera.image_height)
+    plane = GroundPlane(h, camera.image_width, camera.image_height, check=False)
     # every pick must be on the road side of the horizon (its ray hits the ground in front)
     for i, (u, v) in enumerate(undist):
         hz = plane.horizon_row_at(u)
@@ -501,6 +577,7 @@ def ground_from_picks(
                 f"(row {hz:.0f}): its ray never reaches the road. The far picks are probably too "
                 "far apart or the near picks too close together; move them onto the mat edges."
             )
+    plane.check_usable()
     plane.inputs = {
         "mode": "picks",
         "points_px": raw.copy(),
@@ -560,12 +637,13 @@ def ground_from_height_tilt(
     # ground (x, y, 1) -> camera (X, Y, Z): columns r1, r2 and the translation
     ground_to_camera = np.array([[1.0, 0.0, 0.0], [0.0, -s, height * c], [0.0, c, height * s]])
     g = camera.camera_matrix @ ground_to_camera
-    plane = GroundPlane(np.linalg.inv(g), camera.image_width, camera.image_height)
+    plane = GroundPlane(np.linalg.inv(g), camera.image_width, camera.image_height, check=False)
     bottom = camera.image_height - 1
     if not plane.horizon_row < bottom - 1:
         raise GroundPlaneError(
             f"With a tilt of {tilt:g} deg the camera sees no road; increase the tilt."
         )
+    plane.check_usable()
     plane.inputs = {
         "mode": "geometric",
         "height_m": height,
@@ -583,6 +661,14 @@ _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = {"homography", "image_width", "image_height", "horizon_row", "sky_row", "ground_row"}
 
 
+def ground_file_path(path: str | Path) -> Path:
+    """The file `save_ground` writes for `path` (.yaml added unless it is YAML or XML)."""
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml", ".xml"):
+        path = path.with_suffix(".yaml")
+    return path
+
+
 def save_ground(plane: GroundPlane, path: str | Path) -> Path:
     """Write the ground plane as OpenCV FileStorage YAML, atomically.
 
@@ -590,9 +676,7 @@ def save_ground(plane: GroundPlane, path: str | Path) -> Path:
     `horizon_row`, `sky_row`, `ground_row` and the inputs (mode, points_px, lane_width_m, d1_m,
     d2_m, d3_m or height_m, tilt_deg, calibration_file, ...).
     """
-    path = Path(path)
-    if path.suffix.lower() not in (".yaml", ".yml", ".xml"):
-        path = path.with_suffix(".yaml")
+    path = ground_file_path(path)
     extra: dict[str, Any] = {}
     for key, value in plane.inputs.items():
         if key in _RESERVED or not _KEY_RE.match(str(key)) or value is None:
@@ -602,8 +686,9 @@ def save_ground(plane: GroundPlane, path: str | Path) -> Path:
         extra[key] = value
     extra.setdefault("created", _dt.datetime.now().isoformat(timespec="seconds"))
     hz = plane.horizon_row
+    check = storage_check([*_RESERVED, *extra], "homography", plane.homography)
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, verify=check) as tmp:
             fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
             if not fs.isOpened():
                 raise WriteError(f"Could not open {path} for writing.")
@@ -632,7 +717,7 @@ def load_ground(path: str | Path) -> GroundPlane:
     try:
         root = fs.root()
         values = {key: read_node(fs.getNode(key)) for key in root.keys()}
-    except cv2.error as exc:
+    except (cv2.error, SystemError, ValueError) as exc:
         raise GroundPlaneError(f"The ground-plane file {path} is corrupt: {exc}") from exc
     finally:
         fs.release()
@@ -642,22 +727,49 @@ def load_ground(path: str | Path) -> GroundPlane:
             f"The file {path} has no `homography`; it is not a ground-plane file. Load a file "
             "saved by the homography form or `python -m app homography`."
         )
-    hom = np.asarray(hom, dtype=np.float64)
-    if hom.shape != (3, 3) or not np.all(np.isfinite(hom)) or abs(np.linalg.det(hom)) < 1e-300:
-        raise GroundPlaneError(f"The `homography` in {path} is not a valid 3x3 matrix.")
+    try:
+        hom = np.asarray(hom, dtype=np.float64)
+    except (TypeError, ValueError):
+        hom = np.zeros(0)
+    if hom.shape != (3, 3) or not np.all(np.isfinite(hom)):
+        raise GroundPlaneError(
+            f"The `homography` in {path} is not a valid 3x3 matrix of finite numbers."
+        )
     width, height = values.get("image_width"), values.get("image_height")
-    if not isinstance(width, int) or not isinstance(height, int) or width <= 0 or height <= 0:
+    if (
+        not isinstance(width, int)
+        or not isinstance(height, int)
+        or not 0 < width <= 100_000
+        or not 0 < height <= 100_000
+    ):
         raise GroundPlaneError(
             f"The ground-plane file {path} lacks a valid image_width/image_height."
         )
     inputs = {k: v for k, v in values.items() if k not in _RESERVED}
-    if isinstance(inputs.get("points_px"), np.ndarray):
-        inputs["points_px"] = inputs["points_px"].reshape(-1, 2)
-    if isinstance(inputs.get("points_undistorted_px"), np.ndarray):
-        inputs["points_undistorted_px"] = inputs["points_undistorted_px"].reshape(-1, 2)
-    if "mode" not in inputs:
+    # optional extras: keep only those of the right form (a damaged one is dropped, not fatal)
+    for key, size in (("points_px", 8), ("points_undistorted_px", 8), ("horizon_raw_rows", 0)):
+        value = inputs.get(key)
+        if value is None:
+            continue
+        ok = isinstance(value, np.ndarray) and value.size > 0 and np.all(np.isfinite(value))
+        if ok and size and value.size != size:
+            ok = False
+        if not ok:
+            del inputs[key]
+        elif key != "horizon_raw_rows":
+            inputs[key] = value.reshape(-1, 2)
+    for key in [k for k in inputs if k.endswith(("_m", "_deg")) or k == "consistency"]:
+        value = inputs[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            del inputs[key]
+        elif not math.isfinite(value) or abs(value) > 1e6:
+            del inputs[key]
+    if not isinstance(inputs.get("mode"), str):
         inputs["mode"] = "file"
-    return GroundPlane(hom, width, height, inputs)
+    try:
+        return GroundPlane(hom, width, height, inputs)
+    except GroundPlaneError as exc:
+        raise GroundPlaneError(f"The ground-plane file {path} is unusable: {exc}") from exc
 
 
 # ============================================================================ top-down view

@@ -1,0 +1,232 @@
+"""Camera matrices and homographies that cannot work are refused when they are loaded or made,
+with a message naming the problem, never a LinAlgError or a silent 0 m run later."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.core.camera import CameraModel, load_camera, save_camera
+from app.core.errors import CameraError
+from app.core.ground import (
+    MAX_HOMOGRAPHY_CONDITION,
+    GroundPlane,
+    GroundPlaneError,
+    ground_from_height_tilt,
+    ground_from_picks,
+    load_ground,
+    normalised_condition,
+    save_ground,
+)
+
+
+@pytest.fixture
+def camera() -> CameraModel:
+    return CameraModel.nominal(320, 240, 36, 27, camera_name="test")
+
+
+def _write_storage(path, **values):
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for key, value in values.items():
+        fs.write(key, value)
+    fs.release()
+    return path
+
+
+def _calibration(path, k, dist=None, width=320, height=240):
+    dist = np.zeros((1, 5)) if dist is None else dist
+    return _write_storage(
+        path,
+        image_width=width,
+        image_height=height,
+        camera_matrix=np.asarray(k, dtype=np.float64),
+        distortion_coefficients=np.asarray(dist, dtype=np.float64),
+    )
+
+
+GOOD_K = np.array([[490.0, 0.0, 160.0], [0.0, 500.0, 120.0], [0.0, 0.0, 1.0]])
+
+
+# ------------------------------------------------------------------ camera matrices
+@pytest.mark.parametrize(
+    "k, words",
+    [
+        (np.array([[490.0, 0, 160], [0, 500, 120], [0, 0, 0]]), "last row 0 0 0"),
+        (np.zeros((3, 3)), "focal lengths"),
+        (np.array([[np.nan, 0, 160], [0, 500, 120], [0, 0, 1]]), "NaN"),
+        (np.array([[-490.0, 0, 160], [0, 500, 120], [0, 0, 1]]), "focal lengths"),
+        (np.array([[490.0, 0, 160], [0, -500, 120], [0, 0, 1]]), "focal lengths"),
+        (np.array([[490.0, 0, 160, 0], [0, 500, 120, 0]]), "8 numbers"),
+        (np.array([[490.0, 0, 160], [0, 500, 120], [0, 0, 2]]), "last row"),
+        (np.array([[490.0, 0, 160], [0, 500, 120], [0.1, 0, 1]]), "last row"),
+        (np.array([[490.0, 0, 160], [30, 500, 120], [0, 0, 1]]), "upper triangular"),
+        (np.array([[1e-9, 0, 160], [0, 1e-9, 120], [0, 0, 1]]), "field of view"),
+        (np.array([[1e12, 0, 160], [0, 1e12, 120], [0, 0, 1]]), "field of view"),
+        (np.array([[490.0, 0, 1e7], [0, 500, 120], [0, 0, 1]]), "principal point"),
+        (np.array([[490.0, 0, 160], [0, 5.0, 120], [0, 0, 1]]), "fx/fy"),
+    ],
+)
+def test_invalid_camera_matrix_refused_at_load(tmp_path, k, words):
+    path = _calibration(tmp_path / "cal.yaml", k)
+    with pytest.raises(CameraError, match="camera_matrix") as exc:
+        load_camera(path)
+    assert words in str(exc.value) and str(path) in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "dist, words",
+    [
+        (np.array([[np.inf, 0, 0, 0, 0]]), "distortion"),
+        (np.array([[0.1, 0.2, 0.0]]), "distortion"),
+        (np.array([[1e9, 0, 0, 0, 0]]), "far too large"),
+    ],
+)
+def test_invalid_distortion_refused(tmp_path, dist, words):
+    with pytest.raises(CameraError, match=words):
+        load_camera(_calibration(tmp_path / "cal.yaml", GOOD_K, dist))
+
+
+def test_invalid_camera_matrix_refused_in_memory():
+    for k in (np.zeros((3, 3)), np.array([[490.0, 0, 160], [0, 500, 120], [0, 0, 0]])):
+        with pytest.raises(CameraError, match="camera matrix"):
+            CameraModel(320, 240, k, np.zeros(5))
+    with pytest.raises(CameraError, match="image size"):
+        CameraModel(0, 240, GOOD_K, np.zeros(5))
+
+
+def test_good_calibration_still_loads(tmp_path):
+    cam = load_camera(_calibration(tmp_path / "cal.yaml", GOOD_K, [[-0.2, 0.05, 0, 0, 0]]))
+    assert cam.fx == 490.0 and cam.has_distortion
+
+
+def test_singular_camera_is_refused_by_track_with_exit_2(tmp_path, capsys):
+    """The issue's case: `track` ended with a LinAlgError on a last row of 0 0 0."""
+    cal = _calibration(tmp_path / "cal.yaml", np.array([[490.0, 0, 160], [0, 500, 120], [0, 0, 0]]))
+    good = save_camera(CameraModel(320, 240, GOOD_K, np.zeros(5)), tmp_path / "good.yaml")
+    hom = save_ground(ground_from_height_tilt(load_camera(good), 2.8, 10.0), tmp_path / "h.yaml")
+    out = tmp_path / "run"
+    code = main(["track", "demo", "--calibration", str(cal), "--homography", str(hom),
+                 "--out", str(out), "--max-frames", "5"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "camera_matrix" in err and "last row" in err and "LinAlg" not in err
+
+
+# ------------------------------------------------------------------ homographies
+def _near_singular(plane: GroundPlane, ratio: float = 1e-12) -> np.ndarray:
+    u, s, vt = np.linalg.svd(plane.homography)
+    s = s.copy()
+    s[2] = s[0] * ratio
+    return u @ np.diag(s) @ vt
+
+
+def test_real_planes_are_well_conditioned(camera):
+    for height, tilt in ((0.5, 1.0), (2.8, 9.0), (8.0, 45.0), (1.0, 89.0)):
+        plane = ground_from_height_tilt(camera, height, tilt)
+        assert normalised_condition(plane.homography, 320, 240) < 100
+    big = CameraModel.nominal(1920, 1080, 90, 60)
+    plane = ground_from_height_tilt(big, 20.0, 2.0)
+    assert normalised_condition(plane.homography, 1920, 1080) < 100
+
+
+def test_near_singular_homography_refused(camera, tmp_path):
+    """det 7e-18 passed the old `|det| < 1e-300` test; the run then reported 0.00 m."""
+    good = ground_from_height_tilt(camera, 2.8, 9.0)
+    bad = _near_singular(good, 1e-14)
+    det = abs(np.linalg.det(bad))
+    assert 1e-300 < det < 1e-16  # what the old test let through
+    with pytest.raises(GroundPlaneError, match="nearly\\) singular"):
+        GroundPlane(bad, 320, 240)
+    # the same matrix in a file: refused at load, naming the file
+    path = _write_storage(tmp_path / "h.yaml", homography=bad, image_width=320, image_height=240)
+    with pytest.raises(GroundPlaneError, match="condition number") as exc:
+        load_ground(path)
+    assert str(path) in str(exc.value)
+    # and `track` stops with a clean error instead of tracking 0 m
+    cal = save_camera(camera, tmp_path / "cal.yaml")
+    code = main(["track", "demo", "--calibration", str(cal), "--homography", str(path),
+                 "--out", str(tmp_path / "run"), "--max-frames", "5"])  # fmt: skip
+    assert code == 2
+    assert not (tmp_path / "run" / "trajectory.csv").exists()
+
+
+def test_condition_threshold_scale_free(camera):
+    """Scaling the matrix, or the ground units, does not change the verdict."""
+    good = ground_from_height_tilt(camera, 2.8, 9.0).homography
+    for scale in (1e-12, 1.0, 1e12):
+        GroundPlane(good * scale, 320, 240)
+    feet = np.diag([3.28084, 3.28084, 1.0]) @ good
+    assert normalised_condition(feet, 320, 240) < 100
+    assert normalised_condition(_near_singular(GroundPlane(good, 320, 240), 1e-8), 320, 240) > (
+        MAX_HOMOGRAPHY_CONDITION
+    )
+
+
+def test_zero_and_rank_one_homographies_refused():
+    for h in (np.zeros((3, 3)), np.outer([1.0, 2.0, 3.0], [0.0, 1.0, 1.0])):
+        with pytest.raises(GroundPlaneError, match="singular"):
+            GroundPlane(h, 320, 240)
+
+
+def test_ground_behind_the_camera_refused(camera, tmp_path):
+    good = ground_from_height_tilt(camera, 2.8, 9.0).homography
+    # the ground frame turned round (x and y negated): the road would lie behind the camera
+    backwards = np.diag([-1.0, -1.0, 1.0]) @ good
+    with pytest.raises(GroundPlaneError, match="behind the camera"):
+        GroundPlane(backwards, 320, 240)
+    # left and right swapped
+    mirrored = np.diag([-1.0, 1.0, 1.0]) @ good
+    with pytest.raises(GroundPlaneError, match="mirrored"):
+        GroundPlane(mirrored, 320, 240)
+    # the horizon below the image: every pixel is sky
+    flip_rows = np.array([[1.0, 0, 0], [0, -1.0, 239.0], [0, 0, 1.0]])
+    upside_down = good @ flip_rows
+    with pytest.raises(GroundPlaneError, match="no road|behind"):
+        GroundPlane(upside_down, 320, 240)
+    path = _write_storage(
+        tmp_path / "h.yaml", homography=backwards, image_width=320, image_height=240
+    )
+    with pytest.raises(GroundPlaneError, match="behind the camera"):
+        load_ground(path)
+
+
+def _project(camera, ground_xy, height, tilt):
+    t = math.radians(tilt)
+    rot = np.array([[1, 0, 0], [0, -math.sin(t), -math.cos(t)], [0, math.cos(t), -math.sin(t)]])
+    obj = np.column_stack([ground_xy, np.zeros(len(ground_xy))]).astype(np.float64)
+    rvec, _ = cv2.Rodrigues(rot)
+    img, _ = cv2.projectPoints(obj, rvec, -rot @ np.array([0, 0, height]), camera.camera_matrix,
+                               camera.distortion_coefficients)  # fmt: skip
+    return img.reshape(-1, 2)
+
+
+@pytest.mark.parametrize(
+    "picks, words",
+    [
+        ([[60, 220], [120, 180], [180, 140], [240, 100]], "one line"),  # four collinear
+        ([[100, 200], [100, 200], [100, 200], [100, 200]], "same point"),  # all coincident
+        ([[100, 200], [220, 200], [100, 200], [100, 200]], "same point"),
+        ([[100, 200], [220, 200], [180.0, 150.0], [180.5, 150.0]], "same point"),
+    ],
+)
+def test_collinear_and_coincident_picks_refused(camera, picks, words):
+    with pytest.raises(GroundPlaneError, match=words):
+        ground_from_picks(camera, np.array(picks, dtype=float), 3.6, 1.2, 9.0, 10.0)
+
+
+def test_nearly_collinear_picks_never_give_a_singular_plane(camera):
+    """Picks just off one line either give a usable plane or a clear refusal."""
+    rng = np.random.default_rng(3)
+    good = _project(camera, np.array([[-1.2, 9.0], [2.4, 9.0], [2.4, 19.0], [-1.2, 19.0]]), 2.8, 9)
+    for _ in range(200):
+        picks = good + rng.normal(0.0, rng.choice([0.5, 5.0, 40.0]), good.shape)
+        try:
+            plane = ground_from_picks(camera, picks, 3.6, 1.2, 9.0, 10.0)
+        except GroundPlaneError:
+            continue
+        assert normalised_condition(plane.homography, 320, 240) <= MAX_HOMOGRAPHY_CONDITION
+        assert np.all(np.isfinite(plane.to_ground([[160.0, 239.0]])))
