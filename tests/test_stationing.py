@@ -1,0 +1,136 @@
+"""Stationing: start station and direction, LandXML alignments of lines and arcs, formatting."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.core.georef import US_FOOT_M, ControlPoint, fit_georeference
+from app.core.stationing import (
+    StationingError,
+    StationLine,
+    alignment_stationing,
+    format_station,
+    read_landxml,
+    stationing_from_dict,
+)
+
+E0, N0 = 500_000.0, 4_100_000.0
+
+
+def landxml(tmp_path, body, unit="meter", epsg=None, sta="1000"):
+    cs = f'<CoordinateSystem epsgCode="{epsg}"/>' if epsg else ""
+    kind = "Metric" if unit == "meter" else "Imperial"
+    text = f"""<?xml version="1.0"?>
+<LandXML xmlns="http://www.landxml.org/schema/LandXML-1.2" version="1.2">
+  <Units><{kind} linearUnit="{unit}" areaUnit="squareMeter" volumeUnit="cubicMeter"/></Units>
+  {cs}
+  <Alignments><Alignment name="CL Main" staStart="{sta}" length="0">
+    <CoordGeom>{body}</CoordGeom>
+  </Alignment></Alignments>
+</LandXML>"""
+    path = tmp_path / "road.xml"
+    path.write_text(text)
+    return path
+
+
+# north 100 m, then a 90-degree left (counter-clockwise) curve of radius 50 m, then west 40 m
+ROAD = f"""
+<Line><Start>{N0} {E0}</Start><End>{N0 + 100} {E0}</End></Line>
+<Curve rot="ccw" radius="50"><Start>{N0 + 100} {E0}</Start><Center>{N0 + 100} {E0 - 50}</Center>
+  <End>{N0 + 150} {E0 - 50}</End></Curve>
+<Line><Start>{N0 + 150} {E0 - 50}</Start><End>{N0 + 150} {E0 - 90}</End></Line>
+"""
+
+
+def test_start_station_and_direction():
+    st = StationLine(start_station_m=100.0)
+    s, o = st.station_offset([0.5, -1.0], [10.0, 2.0])
+    assert s.tolist() == pytest.approx([110.0, 102.0]) and o.tolist() == pytest.approx([0.5, -1.0])
+    back = StationLine(start_station_m=100.0, direction_deg=180.0)
+    s, o = back.station_offset(0.5, 10.0)
+    assert float(s) == pytest.approx(90.0) and float(o) == pytest.approx(-0.5)
+    assert stationing_from_dict(back.to_dict(), None) == back
+
+
+def test_landxml_lines_and_arc(tmp_path):
+    al = read_landxml(landxml(tmp_path, ROAD))
+    assert al.name == "CL Main" and len(al.elements) == 3
+    arc_len = 50 * math.pi / 2
+    assert al.end_station_m == pytest.approx(1000 + 100 + arc_len + 40)
+    # on the first line, 2 m right (east) of it
+    s, o = al.station_offset_grid([E0 + 2.0], [N0 + 30.0])
+    assert (s[0], o[0]) == pytest.approx((1030.0, 2.0))
+    # on the arc, 45 degrees in, 3 m outside (right of a left curve)
+    a = math.radians(45)
+    e = E0 - 50 + 53 * math.cos(a)
+    n = N0 + 100 + 53 * math.sin(a)
+    s, o = al.station_offset_grid(e, n)
+    assert float(s) == pytest.approx(1100 + 50 * a) and float(o) == pytest.approx(3.0)
+    # on the last line, heading west, 1 m to the north = right
+    s, o = al.station_offset_grid(E0 - 70, N0 + 151)
+    assert float(s) == pytest.approx(1100 + arc_len + 20) and float(o) == pytest.approx(1.0)
+
+
+def test_clockwise_arc_and_feet(tmp_path):
+    ft = US_FOOT_M
+    body = f"""
+<Curve rot="cw"><Start>{N0 / ft} {E0 / ft}</Start><Center>{N0 / ft} {(E0 + 100) / ft}</Center>
+  <End>{(N0 + 100) / ft} {(E0 + 100) / ft}</End></Curve>"""
+    al = read_landxml(landxml(tmp_path, body, unit="USSurveyFoot", sta="4000"))
+    assert al.start_station_m == pytest.approx(4000 * ft)
+    a = math.radians(30)  # 30 degrees along the right-hand curve, 2 m inside (right)
+    e = E0 + 100 - 98 * math.cos(a)
+    n = N0 + 98 * math.sin(a)
+    s, o = al.station_offset_grid(e, n)
+    assert float(s) == pytest.approx(4000 * ft + 100 * a) and float(o) == pytest.approx(2.0)
+
+
+def test_job_points_through_the_georeference(tmp_path):
+    geo = fit_georeference(
+        [ControlPoint(0, 0, E0 + 1.0, N0 + 10.0), ControlPoint(0, 20, E0 + 1.0, N0 + 30.0)],
+        "EPSG:32615",
+    )
+    st = alignment_stationing(landxml(tmp_path, ROAD, epsg=32615), geo)
+    s, o = st.station_offset([0.0, 0.5], [0.0, 5.0])
+    assert s.tolist() == pytest.approx([1010.0, 1015.0], abs=1e-6)
+    assert o.tolist() == pytest.approx([1.0, 1.5], abs=1e-6)
+    assert stationing_from_dict(st.to_dict(), geo).station_offset(0.0, 0.0)[0] == pytest.approx(
+        1010.0
+    )
+    with pytest.raises(StationingError, match="georeference the job first"):
+        alignment_stationing(landxml(tmp_path, ROAD), None)
+    with pytest.raises(StationingError, match="EPSG:26915 but the job"):
+        alignment_stationing(landxml(tmp_path, ROAD, epsg=26915), geo)
+
+
+def test_bad_landxml_files(tmp_path):
+    empty = tmp_path / "empty.xml"
+    empty.write_text(
+        '<LandXML xmlns="http://www.landxml.org/schema/LandXML-1.2"><Surfaces/></LandXML>'
+    )
+    with pytest.raises(StationingError, match="has no alignment"):
+        read_landxml(empty)
+    other = tmp_path / "other.xml"
+    other.write_text("<kml/>")
+    with pytest.raises(StationingError, match="not a LandXML file"):
+        read_landxml(other)
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<LandXML><Alignments>")
+    with pytest.raises(StationingError, match="not a readable XML file"):
+        read_landxml(broken)
+    spiral = landxml(tmp_path, "<Spiral><Start>0 0</Start><End>1 1</End></Spiral>")
+    with pytest.raises(StationingError, match="<Spiral> is not supported"):
+        read_landxml(spiral)
+    with pytest.raises(StationingError, match="no alignment 'CL 2'"):
+        read_landxml(landxml(tmp_path, ROAD), name="CL 2")
+
+
+def test_format_station():
+    assert format_station(1234.5671) == "1+234.567"
+    assert format_station(12.0) == "0+012.000"
+    assert format_station(4050.12 * US_FOOT_M, imperial=True) == "40+50.12"
+    assert format_station(float("nan")) == "-"
+    assert np.isfinite(StationLine().station_offset(1.0, 1.0)[0])
