@@ -382,23 +382,27 @@ def test_camera_lost_longer_than_stall_timeout_reports_lost_not_stalled():
 
 
 def test_demo_opens_the_cached_demo_video(tmp_path, monkeypatch):
-    demo = pytest.importorskip("app.core.frames.demo")
+    from app.core.frames import demo
+
     write_video(tmp_path / "video.avi", n=6)
     calls = []
 
-    def fake_demo_job(progress=None):
+    def fake_demo_job(progress=None, should_stop=None):
         calls.append(progress)
         return tmp_path
 
     monkeypatch.setattr(demo, "demo_job", fake_demo_job)
-    with open_source("demo") as src:
+    with demo.open_demo() as src:
         assert src.description == "demo" and src.frame_count == 6
         assert len(list(src.frames())) == 6
     (tmp_path / "video.avi").unlink()
     with pytest.raises(SourceError, match="no video.avi"):
-        open_source("demo")
+        demo.open_demo()
     with pytest.raises(SourceError, match="only apply to a camera"):
         open_source(str(tmp_path), stall_timeout_s=1.0)
+    # "demo" is not a spec of the sources: the job set-up resolves it
+    with pytest.raises(SourceError, match="does not exist"):
+        open_source("demo")
 
 
 def test_open_camera_capture_tries_the_backend_and_reports_a_missing_camera():

@@ -9,23 +9,17 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("pytestqt")
-pytest.importorskip(
-    "app.core.vo.tracker", reason="the tracking engine (app/core/vo/tracker.py) is missing"
-)
-pytest.importorskip("app.core.jobs.session", reason="app/core/jobs/session.py (JobRun) is missing")
+import cv2
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
 
-import cv2  # noqa: E402
-import pyqtgraph as pg  # noqa: E402
-from PySide6.QtCore import Qt  # noqa: E402
-
-from app.core.camera import CameraModel  # noqa: E402
-from app.core.frames.sources import CameraSource  # noqa: E402
-from app.core.ground import ground_from_height_tilt  # noqa: E402
-from app.core.passmap import PassMapConfig, passmap_from_trajectory  # noqa: E402
-from app.core.settings import Settings  # noqa: E402
-from app.gui.context import AppContext  # noqa: E402
-from app.gui.job_setup import JobSetup  # noqa: E402
+from app.core.camera import CameraModel
+from app.core.frames.sources import CameraSource
+from app.core.ground import ground_from_height_tilt
+from app.core.passmap import PassMapConfig, passmap_from_trajectory
+from app.core.settings import Settings
+from app.gui.context import AppContext
+from app.gui.job_setup import JobSetup
 
 pg.setConfigOptions(imageAxisOrder="row-major")
 
@@ -268,9 +262,6 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
 
 
 def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
-    pytest.importorskip(
-        "app.core.frames.demo", reason="the demo scene (app/core/frames/demo.py) is missing"
-    )
     from app.gui.tracking_form import create
 
     form = create(ctx, max_frames=150, realtime=False)
@@ -304,7 +295,7 @@ def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
 
 def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):
     from app.core.passmap import load_passmap_csv
-    from app.gui.job_setup import FolderRecorder
+    from app.core.jobs.output import FolderRecorder
 
     @dataclasses.dataclass
     class R:
@@ -333,14 +324,28 @@ def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):
 
 
 def test_a_video_without_a_ground_plane_is_refused_with_directions(tmp_path):
-    from app.core.errors import RollerPathError
-    from app.gui.job_setup import SourceChoice, resolve_setup
+    from app.core.errors import RollerPathError, SourceError
+    from app.core.jobs.setup import open_job
+    from app.gui.job_setup import RunRequest, SourceChoice, job_plan
 
     video = tmp_path / "clip.avi"
-    video.write_bytes(b"not really a video")
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 15, (W, H), False)
+    for i in range(3):
+        writer.write(np.full((H, W), 40 * i, np.uint8))
+    writer.release()
+    request = RunRequest(
+        SourceChoice("video", str(video)),
+        Settings(),
+        PassMapConfig(),
+        "auto",
+        {},
+        None,
+        realtime=False,
+        record=False,
+    )
     with pytest.raises(RollerPathError, match="Ground Plane"):
-        resolve_setup(SourceChoice("video", str(video)), Settings())
-    with pytest.raises(RollerPathError, match="Choose a video file"):
+        open_job(job_plan(request))
+    with pytest.raises(SourceError, match="Choose a video file"):
         SourceChoice("video", "").spec()
 
 

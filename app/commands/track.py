@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
-import time
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -104,58 +107,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-frames", type=int, default=None, metavar="N", help="stop after N frames"
     )
+    parser.add_argument(
+        "--progress-every",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="when stderr is a file or pipe: a progress line every S seconds (default 30)",
+    )
+    for name, what in (
+        ("project", "project name"),
+        ("lot", "lot"),
+        ("lift", "lift (layer)"),
+        ("lane", "lane"),
+        ("mix", "asphalt mix"),
+        ("roller", "roller ID"),
+        ("operator", "operator"),
+    ):
+        parser.add_argument(f"--{name}", default="", help=f"{what}, recorded with the job")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-
-
-class _Progress:
-    """One updating line on stderr: frames, rate, distance."""
-
-    def __init__(self, stream=None) -> None:
-        self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-        self.interval = 0.2 if self.tty else 2.0
-        self.last = 0.0
-        self.width = 0
-
-    def show(
-        self,
-        done: int,
-        total: int | None,
-        fps: float,
-        distance_m: float,
-        note: str = "",
-        force: bool = False,
-    ) -> None:
-        now = time.monotonic()
-        if not force and now - self.last < self.interval:
-            return
-        self.last = now
-        if total:
-            frac = min(1.0, done / total)
-            bar = "#" * int(frac * 24)
-            head = f"[{bar:<24}] {100 * frac:5.1f}% {done}/{total} frames"
-        else:
-            head = f"{done} frames"
-        line = f"{head}  {fps:6.1f} frames/s  {distance_m:8.2f} m{('  ' + note) if note else ''}"
-        if self.tty:
-            pad = max(0, self.width - len(line))
-            self.stream.write("\r" + line + " " * pad)
-            self.width = len(line)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-    def message(self, text: str) -> None:
-        if self.tty and self.width:
-            self.stream.write("\n")
-            self.width = 0
-        self.stream.write(text + "\n")
-        self.stream.flush()
-
-    def end(self) -> None:
-        if self.tty and self.width:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
@@ -169,7 +138,12 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
     from app.core.camera import load_camera
     from app.core.errors import RollerPathError
 
-    recorded = str(ground.inputs.get("calibration_file") or "")
+    inputs = getattr(ground, "inputs", None)
+    recorded = str(
+        (inputs.get("calibration_file") if isinstance(inputs, dict) else None)
+        or getattr(inputs, "calibration_file", None)
+        or ""
+    )
     if not recorded:
         return None
     try:
@@ -183,201 +157,258 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
     return None if same else recorded
 
 
-def _resolve_inputs(args: argparse.Namespace, settings: Any):
-    from app.core import paths
-    from app.core.camera import load_camera
-    from app.core.errors import RollerPathError
-    from app.core.ground import load_ground
-    from app.core.jobs.output import find_setup, ground_from_setup, load_setup
+# ---------------------------------------------------------------------- termination signals
+class _Termination:
+    """SIGTERM, and on Windows Ctrl-Break and the console close / logoff / shutdown events,
+    stop the run like Ctrl-C: the run ends after the current frame, its outputs are written
+    and it is recorded as "stopped". A second signal interrupts at once."""
 
-    setup_path = find_setup(args.source)
-    setup = load_setup(setup_path) if setup_path else None
+    def __init__(self) -> None:
+        self.stop: Callable[[], None] | None = None
+        self.signalled: str | None = None
+        self.finished = threading.Event()
 
-    if args.calibration:
-        cal_path = Path(args.calibration)
-    elif setup_path and (setup_path.parent / "calibration.yaml").is_file():
-        cal_path = setup_path.parent / "calibration.yaml"
-    elif settings.last_calibration and Path(settings.last_calibration).is_file():
-        cal_path = Path(settings.last_calibration)
-    else:
-        cal_path = paths.default_calibration_file()
-    camera = load_camera(cal_path)
+    def request(self, what: str) -> None:
+        if self.signalled is not None or self.stop is None:
+            raise KeyboardInterrupt(what)
+        self.signalled = what
+        self.stop()
 
-    if args.homography:
-        hom_path: Path | None = Path(args.homography)
-        ground = load_ground(hom_path)
-        ground_source = str(hom_path)
-    elif setup is not None:
-        hom_path = None
-        ground = ground_from_setup(camera, setup, str(setup_path))
-        ground_source = f"built from {setup_path}"
-    else:
-        raise RollerPathError(
+
+@contextlib.contextmanager
+def _stop_on_termination() -> Iterator[_Termination]:
+    term = _Termination()
+    previous: list[tuple[int, Any]] = []
+    names = ["SIGTERM", "SIGBREAK", "SIGHUP"]
+    if threading.current_thread() is threading.main_thread():
+        for name in names:
+            number = getattr(signal, name, None)
+            if number is None:
+                continue
+            try:
+                previous.append(
+                    (number, signal.signal(number, lambda _n, _f, what=name: term.request(what)))
+                )
+            except (OSError, ValueError):
+                pass
+    console = _windows_console_handler(term)
+    try:
+        yield term
+    finally:
+        term.finished.set()
+        for number, handler in previous:
+            with contextlib.suppress(OSError, ValueError, TypeError):
+                signal.signal(number, handler)
+        if console is not None:
+            console(False)
+
+
+def _windows_console_handler(term: _Termination) -> Callable[[bool], None] | None:
+    """Windows: the console close, logoff and shutdown events stop the run and give it up to
+    4.5 s (Windows allows 5) to write its outputs. None elsewhere."""
+    if sys.platform != "win32":
+        return None
+    try:
+        import ctypes
+        from ctypes import wintypes
+
+        kernel32 = ctypes.WinDLL("kernel32", use_last_error=True)  # type: ignore[attr-defined]
+        handler_type = ctypes.WINFUNCTYPE(wintypes.BOOL, wintypes.DWORD)  # type: ignore[attr-defined]
+    except (ImportError, AttributeError, OSError):
+        return None
+    close_events = {2: "console closed", 5: "logoff", 6: "shutdown"}
+
+    def on_event(kind: int) -> bool:
+        what = close_events.get(int(kind))
+        if what is None:
+            return False  # Ctrl-C / Ctrl-Break: Python's own handlers
+        with contextlib.suppress(KeyboardInterrupt):
+            term.request(what)
+        term.finished.wait(4.5)
+        return True
+
+    callback = handler_type(on_event)
+    if not kernel32.SetConsoleCtrlHandler(callback, True):
+        return None
+
+    def remove(_add: bool) -> None:
+        kernel32.SetConsoleCtrlHandler(callback, False)
+        remove.keep = None  # type: ignore[attr-defined]
+
+    remove.keep = callback  # type: ignore[attr-defined]  # keep it alive while installed
+    return remove
+
+
+# ---------------------------------------------------------------------- the command
+def _plan(args: argparse.Namespace, settings: Any) -> Any:
+    from app.core.jobs.setup import JobPlan
+
+    details = {
+        k: getattr(args, k)
+        for k in ("project", "lot", "lift", "lane", "mix", "roller", "operator")
+        if getattr(args, k, "")
+    }
+    if args.site:
+        details["site"] = args.site
+    return JobPlan(
+        source=args.source,
+        settings=settings,
+        calibration=args.calibration,
+        homography=args.homography,
+        no_homography_hint=(
             "--homography is required: give the ground-plane file made with the homography "
             "form or `python -m app homography` (only a simulator folder with setup.json can "
             "do without)."
-        )
-    return camera, cal_path, ground, hom_path, ground_source, setup, setup_path
+        ),
+        preset=args.preset,
+        sky_row=args.sky_row,
+        ground_row=args.ground_row,
+        roller_width_m=args.roller_width,
+        required_passes=args.required_passes,
+        cell_size_m=args.cell_size,
+        reference_offset_m=args.reference_offset,
+        fps=args.fps,
+        backend=args.backend,
+        realtime=args.realtime,
+        archive=args.archive,
+        job_name=args.job,
+        details=details,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from app.core.errors import RollerPathError
-    from app.core.fileio import atomic_write_text
-    from app.core.frames.sources import open_source
-    from app.core.ground import save_ground
-    from app.core.jobs.output import MultiRecorder, TrajectoryCsvWriter, stats_dict
-    from app.core.jobs.session import JobRun, check_sizes
-    from app.core.passmap import PassMapConfig, save_passmap_csv, save_passmap_png
     from app.core.settings import load_settings_or_defaults
 
     settings, warning = load_settings_or_defaults()
-    progress = _Progress()
     if warning:
-        progress.message(f"warning: {warning}")
+        sys.stderr.write(f"warning: {warning}\n")
     if bool(args.archive) != bool(args.job):
         raise RollerPathError("--archive and --job go together: give both or neither.")
     if args.max_frames is not None and args.max_frames < 1:
         raise RollerPathError("--max-frames must be at least 1.")
+    if not (args.progress_every >= 0):
+        raise RollerPathError("--progress-every must be 0 seconds or more.")
+    with _stop_on_termination() as term:
+        return _track(args, settings, term)
 
-    backend = args.backend or settings.camera_backend
-    kw = {"fps": args.fps} if args.fps else {}
-    source = open_source(args.source, backend=backend, **kw)  # a bad source is named first
-    archive_recorder = None
+
+def _track(args: argparse.Namespace, settings: Any, term: _Termination) -> int:
+    from app.commands.progress import CliProgress
+    from app.core.ground import save_ground
+    from app.core.jobs.output import RunFolder, TrajectoryCsvWriter
+    from app.core.jobs.setup import open_job, resolve_job
+
+    plan = _plan(args, settings)
+    inputs = resolve_job(plan)  # the source first, then the inputs; closes what it opened
+    folder = None
     try:
-        camera, cal_path, ground, hom_path, ground_source, setup, setup_path = _resolve_inputs(
-            args, settings
+        made_with = (
+            _other_calibration(inputs.ground, inputs.camera, inputs.calibration_file)
+            if inputs.calibration_file is not None
+            else None
         )
-        made_with = _other_calibration(ground, camera, cal_path)
         if made_with:
-            progress.message(
-                f"warning: the homography was set up with the calibration {made_with}, "
-                f"not {cal_path}; distances are only right with the calibration it was made with."
+            inputs.warnings.append(
+                f"the homography was set up with the calibration {made_with}, "
+                f"not {inputs.calibration_file}; distances are only right with the calibration "
+                "it was made with."
             )
-        setup = setup or {}
-
-        def pick(value, setup_key, default):
-            if value is not None:
-                return value
-            if setup_key in setup:
-                return type(default)(setup[setup_key])
-            return default
-
-        passmap_config = PassMapConfig(
-            cell_size_m=pick(args.cell_size, "cell_size_m", float(settings.cell_size_m)),
-            roller_width_m=pick(
-                args.roller_width, "roller_width_m", float(settings.roller_width_m)
-            ),
-            required_passes=pick(
-                args.required_passes, "required_passes", int(settings.required_passes)
-            ),
-            reference_offset_m=pick(args.reference_offset, "reference_offset_m", 0.0),
-        )
-        try:
-            passmap_config.validate()
-        except RollerPathError:
-            raise
-        except ValueError as exc:
-            raise RollerPathError(str(exc)) from exc
-
-        try:
-            from app.core.vo.tracker import TrackerConfig
-        except ImportError as exc:
-            raise RollerPathError(
-                "The tracking engine (app.core.vo.tracker) is not available."
-            ) from exc
-
-        preset = args.preset or settings.preset
-        sky_row = args.sky_row if args.sky_row is not None else int(ground.sky_row)
-        ground_row = args.ground_row if args.ground_row is not None else int(ground.ground_row)
-        height = camera.image_height
-        if not (0 < sky_row <= ground_row < height):
-            raise RollerPathError(
-                f"Sky row {sky_row} and ground row {ground_row} must satisfy 0 < sky row <= ground "
-                f"row < {height} (the image height)."
-            )
-        tracker_config = TrackerConfig(preset=preset, sky_row=sky_row, ground_row=ground_row)
-
-        out = Path(args.out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise RollerPathError(
-                f"Cannot create the output folder {out}: {exc.strerror}."
-            ) from exc
-
-        check_sizes(camera, ground, source.size)
-        if hom_path is None:  # keep the homography that was used, beside the results
-            hom_path = save_ground(ground, out / "homography.yaml")
-        if args.archive:
-            archive_recorder = _start_archive_job(
-                args, camera, cal_path, ground, hom_path, passmap_config, preset, source, setup
-            )
-        trajectory = TrajectoryCsvWriter(out / "trajectory.csv")
-        recorder = MultiRecorder(trajectory, archive_recorder)
-        job = JobRun(
-            source,
-            camera,
-            ground,
-            tracker_config,
-            passmap_config,
-            recorder=recorder,
-            realtime=args.realtime,
-        )
-
+        folder = RunFolder(args.out)
+        if inputs.homography_file is None:  # keep the homography that was used, beside the results
+            save_ground(inputs.ground, folder.path("homography.yaml"))
+            inputs.homography_file = folder.path("homography.yaml")
+        plan.recorders = (TrajectoryCsvWriter(folder.path("trajectory.csv")),)
     except BaseException:
-        source.close()
-        if archive_recorder is not None:
-            archive_recorder.close("failed")
+        inputs.source.close()
+        if folder is not None:
+            folder.discard()
         raise
+    job = open_job(plan, inputs)  # closes the source and the recorders if it fails
+    term.stop = job.stop
 
-    progress.message(
-        f"tracking {source.description} ({source.size[0] if source.size else '?'}x"
-        f"{source.size[1] if source.size else '?'}, {source.fps:g} frames/s), preset {preset}, "
-        f"sky row {sky_row}, ground row {ground_row}"
+    source = inputs.source
+    bar = CliProgress(
+        "track", total=source.frame_count, unit="frames", log_every_s=args.progress_every
     )
-    last_update = None
+    for text in inputs.warnings:
+        bar.message(f"warning: {text}")
+    size = source.size
+    bar.message(
+        f"tracking {source.description} ({size[0] if size else '?'}x{size[1] if size else '?'}, "
+        f"{source.fps:g} frames/s), preset {inputs.preset}, sky row {inputs.sky_row}, "
+        f"ground row {inputs.ground_row}"
+    )
     last_result = None
+    last_event = None
     interrupted = False
+    failure: BaseException | None = None
     gen = job.updates()
     try:
         for update in gen:
-            last_update = update
             if update.result is not None:
                 last_result = update.result
             if update.event is not None:
-                progress.message(f"{update.event.kind}: {update.event.message}")
-            progress.show(
-                update.frames_done,
-                update.frames_total,
-                update.fps,
-                job.summary.distance_m,
-                force=update.final,
-            )
+                last_event = update.event
+                bar.message(f"{update.event.kind}: {update.event.message}")
+            bar.update_to(update.frames_done, postfix=f"{job.summary.distance_m:.2f} m")
             if args.max_frames and update.frames_done >= args.max_frames:
                 job.stop()
     except KeyboardInterrupt:
         interrupted = True
         gen.close()  # records the run as stopped and closes the source and files
+    except Exception as exc:  # the run failed: keep and label what was tracked, then report
+        failure = exc
+        gen.close()
     finally:
-        progress.end()
+        bar.close()
+    signalled = term.signalled
+    if signalled is not None:
+        interrupted = True
+    if interrupted or failure is not None:
+        job.summary.status = "failed" if failure is not None else "stopped"
+    as_asked = failure is None and not interrupted
+    result = _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked, failure)
+    if failure is not None:
+        sys.stderr.write(
+            f"The run failed at frame {result['stopped_at']['frame']}; what was tracked "
+            f"until then is in {result['folder']}.\n"
+        )
+        raise failure
+    _report(args, result, bar)
+    if signalled == "SIGTERM":
+        return 128 + 15
+    return 130 if interrupted else 0
+
+
+def _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked, failure) -> dict:
+    from app.core.fileio import atomic_write_text
+    from app.core.jobs.output import stats_dict
+    from app.core.passmap import save_passmap_csv, save_passmap_png
 
     summary = job.summary
+    pm = inputs.passmap_config
     grid = job.passmap.grid()
-    stats = job.passmap.statistics()
-    save_passmap_csv(grid, out / "passmap.csv")
+    save_passmap_csv(grid, folder.path("passmap.csv"))
     longest = max(grid.counts.shape) if grid.counts.size else 1
     save_passmap_png(
         grid,
-        out / "passmap.png",
-        passmap_config.required_passes,
-        passmap_config.over_margin,
+        folder.path("passmap.png"),
+        pm.required_passes,
+        pm.over_margin,
         scale=max(1, min(8, 800 // max(1, longest))),
     )
-    effective = getattr(last_result, "preset", preset) if last_result is not None else preset
+    folder.label(summary.status)
+    dest = folder.destination(replace=as_asked)
+    effective = getattr(last_result, "preset", inputs.preset) if last_result else inputs.preset
     media_s = float(last_result.time_s) if last_result is not None else 0.0
-    result = {
-        "status": "stopped" if interrupted else summary.status,
-        "source": source.description,
+    hom = inputs.homography_file
+    if hom is not None and Path(hom).parent == folder.staging:
+        hom = dest / Path(hom).name
+    tracker_stats = job.tracker.stats() if hasattr(job.tracker, "stats") else {}
+    result: dict[str, Any] = {
+        "status": summary.status,
+        "source": inputs.source.description,
         "frames": summary.frames,
         "frames_per_second": round(summary.frames_per_second, 1),
         "tracking_frames_per_second": round(
@@ -386,79 +417,85 @@ def run(args: argparse.Namespace) -> int:
         "duration_s": round(media_s, 3),
         "distance_m": round(summary.distance_m, 3),
         "low_confidence_frames": summary.low_confidence_frames,
-        "preset": preset,
+        "preset": inputs.preset,
         "effective_preset": str(effective),
-        "sky_row": sky_row,
-        "ground_row": ground_row,
+        "sky_row": inputs.sky_row,
+        "ground_row": inputs.ground_row,
         "zones": summary.zones,
-        "coverage": stats_dict(stats),
-        "roller_width_m": passmap_config.roller_width_m,
-        "cell_size_m": passmap_config.cell_size_m,
-        "reference_offset_m": passmap_config.reference_offset_m,
-        "calibration": str(cal_path),
-        "homography": str(hom_path) if hom_path else "",
-        "homography_source": ground_source,
+        "coverage": stats_dict(job.passmap.statistics()),
+        "tracking": _jsonable(tracker_stats),
+        "roller_width_m": pm.roller_width_m,
+        "cell_size_m": pm.cell_size_m,
+        "reference_offset_m": pm.reference_offset_m,
+        "calibration": str(inputs.calibration_file or ""),
+        "homography": str(hom) if hom else "",
+        "homography_source": inputs.ground_source,
         "events": [{"kind": k, "message": m} for k, m in summary.events],
+        "folder": str(dest),
         "files": {
-            name: str(out / name)
+            name: str(dest / name)
             for name in ("trajectory.csv", "passmap.csv", "passmap.png", "summary.json")
         },
     }
+    ended_early = last_event is not None and last_event.kind == "ended"
+    if summary.status != "complete" or ended_early:
+        reason = (
+            str(failure)
+            if failure is not None
+            else last_event.message
+            if ended_early
+            else "stopped as asked (--max-frames)"
+            if as_asked
+            else "stopped (Ctrl-C or a termination signal)"
+        )
+        result["stopped_at"] = {
+            "frame": int(last_result.index) if last_result is not None else -1,
+            "time_s": round(media_s, 3),
+            "reason": reason,
+        }
+    if dest != folder.out:
+        result["earlier_run_kept_in"] = str(folder.out)
     if args.archive:
         result["archive"] = str(args.archive)
         result["job"] = args.job
-    atomic_write_text(out / "summary.json", json.dumps(result, indent=2) + "\n")
-    del last_update
+    atomic_write_text(folder.path("summary.json"), json.dumps(result, indent=2) + "\n")
+    folder.commit(replace=as_asked)
+    return result
 
+
+def _jsonable(value: Any) -> Any:
+    """Tracker statistics as JSON values (numpy numbers as plain ones)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "item"):
+        return value.item()
+    return value
+
+
+def _report(args: argparse.Namespace, result: dict, bar: Any) -> None:
+    for text in result.get("tracking", {}).get("warnings", []) or []:
+        bar.message(f"warning: {text}")
+    if "earlier_run_kept_in" in result:
+        bar.message(
+            f"note: {result['folder']} holds this {result['status']} run; the earlier run in "
+            f"{result['earlier_run_kept_in']} is unchanged."
+        )
     if args.json:
         print(json.dumps(result))
-    else:
-        cov = result["coverage"]
-        print(f"frames            {result['frames']}  ({result['frames_per_second']} frames/s)")
-        print(f"distance          {result['distance_m']:.2f} m")
-        print(
-            f"area rolled       {cov['area_rolled_m2']:.1f} m2  (below {cov['pct_below']:.1f} %,"
-            f" at {cov['pct_at']:.1f} %, above {cov['pct_above']:.1f} % of "
-            f"{cov['required_passes']} passes)"
-        )
-        print(f"low confidence    {result['low_confidence_frames']} frames")
-        print(f"results in        {out}")
-    return 130 if interrupted else 0
-
-
-def _start_archive_job(
-    args, camera, cal_path, ground, hom_path, passmap_config, preset, source, setup
-):
-    from app.core.errors import RollerPathError
-
-    try:
-        from app.core.archive.store import Archive
-    except ImportError as exc:
-        raise RollerPathError(
-            "Recording to an archive is not available in this build (app.core.archive.store is "
-            "missing); run without --archive/--job."
-        ) from exc
-    try:
-        cal_text = Path(cal_path).read_text(encoding="utf-8")
-    except OSError:
-        cal_text = str(cal_path)
-    try:
-        hom_text = Path(hom_path).read_text(encoding="utf-8") if hom_path else ""
-    except OSError:
-        hom_text = str(hom_path)
-    lane = ground.inputs.get("lane_width_m") if isinstance(ground.inputs, dict) else None
-    metadata = {
-        "site": args.site or setup.get("scenario", ""),
-        "roller_width_m": passmap_config.roller_width_m,
-        "required_passes": passmap_config.required_passes,
-        "cell_size_m": passmap_config.cell_size_m,
-        "reference_offset_m": passmap_config.reference_offset_m,
-        "preset": preset,
-        "calibration": cal_text,
-        "homography": hom_text,
-        "source": source.description,
-    }
-    if lane is not None:
-        metadata["lane_width_m"] = float(lane)
-    with Archive.open(args.archive) as archive:
-        return archive.start_job(args.job, **metadata)
+        return
+    cov = result["coverage"]
+    print(f"status            {result['status']}")
+    print(f"frames            {result['frames']}  ({result['frames_per_second']} frames/s)")
+    print(f"distance          {result['distance_m']:.2f} m")
+    print(
+        f"area rolled       {cov['area_rolled_m2']:.1f} m2  (below {cov['pct_below']:.1f} %,"
+        f" at {cov['pct_at']:.1f} %, above {cov['pct_above']:.1f} % of "
+        f"{cov['required_passes']} passes)"
+    )
+    print(f"low confidence    {result['low_confidence_frames']} frames")
+    if "stopped_at" in result:
+        at = result["stopped_at"]
+        print(f"stopped at        frame {at['frame']} ({at['time_s']:.1f} s): {at['reason']}")
+    print(f"results in        {result['folder']}")

@@ -13,14 +13,15 @@ Source faults come as `SourceEvent`s: "lost" (camera unplugged; the source recon
 itself), "reconnected", "stalled" (nothing delivered for a while) — each turns the state banner
 into a clear message, and the run carries on when frames flow again.
 
-Every run is recorded: into the archive when `app.core.archive.store` is there, else into a job folder
-(see `job_setup.FolderRecorder`).
+Every run is recorded: into the settings' archive, or into a job folder when the archive
+cannot be opened (`app.core.jobs.output.FolderRecorder`). The run is started by the one job
+set-up (`app.core.jobs.setup.open_job`, the plan made in `job_setup`); the live state the form
+shows is a Qt-free `app.core.jobs.live.LiveRun`; the settings panel is `tracking_settings`.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -32,16 +33,14 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QCloseEvent, QFont, QGuiApplication
 from PySide6.QtWidgets import (
     QApplication,
-    QCheckBox,
     QComboBox,
-    QDoubleSpinBox,
     QFileDialog,
-    QFormLayout,
     QGridLayout,
     QGroupBox,
     QHBoxLayout,
     QLabel,
     QLineEdit,
+    QMessageBox,
     QPushButton,
     QSpinBox,
     QSplitter,
@@ -51,53 +50,26 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.core import units as U
 from app.core.errors import RollerPathError
-from app.core.passmap import PassGrid, PassMapConfig, PassMapStats, pass_colour
+from app.core.jobs.live import LiveChange, LiveRun
+from app.core.passmap import PassMapConfig, pass_colour
 from app.core.vo.features import PRESETS
 from app.gui.context import AppContext
 from app.gui.errors import show_exception
-from app.gui.job_setup import JobSetup, SourceChoice
-from app.gui.map_view import FT_PER_M, MapView
-from app.gui.tracking_run import JobReady, RunControl, RunRequest, UpdateBatch, run_tracking
+from app.gui.job_setup import JobSetup, RunRequest, SourceChoice
+from app.gui.map_view import MapView
+from app.gui.tracking_run import JobReady, RunControl, UpdateBatch, run_tracking
+from app.gui.tracking_settings import CAPTION_STYLE, TrackingSettingsPanel
 from app.gui.video_view import VideoView
 from app.gui.worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
-FT2_PER_M2 = FT_PER_M**2
 GIL_SWITCH_S = 0.001
 MAP_INTERVAL_S = 1 / 15
 
 
-class PoseTrack:
-    """x, y, heading per frame, in a growing numpy buffer (no list-to-array per redraw)."""
-
-    def __init__(self) -> None:
-        self._buf = np.zeros((1024, 3))
-        self._n = 0
-
-    def append(self, x_m: float, y_m: float, heading_deg: float) -> None:
-        if self._n == len(self._buf):
-            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
-        self._buf[self._n] = (x_m, y_m, heading_deg)
-        self._n += 1
-
-    def __len__(self) -> int:
-        return self._n
-
-    def array(self) -> np.ndarray:
-        return self._buf[: self._n]
-
-
-PARAMS = (  # field, label, kind, min, max, step/decimals, unit
-    ("block_size", "Harris block size", int, 2, 31, 1, "px"),
-    ("quality_level", "Quality level", float, 0.0001, 0.5, 4, ""),
-    ("min_distance", "Min distance", float, 0.0, 50.0, 1, "px"),
-    ("max_corners", "Max features", int, 10, 2000, 10, ""),
-    ("hough_max_lines", "Hough max lines", int, 1, 200, 1, ""),
-    ("hough_max_gap", "Hough max gap", float, 0.0, 200.0, 1, "px"),
-    ("hough_min_length", "Hough min length", float, 1.0, 300.0, 1, "px"),
-)
 BANNER_STYLES = {
     "idle": ("#e8e8e8", "#333"),
     "preparing": ("#dde8f7", "#123"),
@@ -110,27 +82,17 @@ BANNER_STYLES = {
 }
 
 
-def engine_presets() -> dict[str, dict]:
-    """The editable parameters of the engine's presets (dissertation table 4); `auto` shows
-    the parameters the tracker starts from before it adapts them."""
-    from app.core.vo.tracker import preset_for
-
-    presets = dict(PRESETS)
-    presets["auto"] = preset_for("auto")[1]
-    return {name: {f: getattr(p, f) for f, *_ in PARAMS} for name, p in presets.items()}
-
-
 # ---------------------------------------------------------------------- units
 def fmt_distance(m: float, units: str) -> str:
-    return f"{m * FT_PER_M:,.1f} ft" if units == "imperial" else f"{m:,.1f} m"
+    return U.format_length(m, units)
 
 
 def fmt_speed(m_s: float, units: str) -> str:
-    return f"{m_s * 2.236936:.1f} mph" if units == "imperial" else f"{m_s * 3.6:.1f} km/h"
+    return U.format_speed(m_s, units)
 
 
 def fmt_area(m2: float, units: str) -> str:
-    return f"{m2 * FT2_PER_M2:,.0f} ft²" if units == "imperial" else f"{m2:,.1f} m²"
+    return U.format_area(m2, units)
 
 
 # ---------------------------------------------------------------------- the form
@@ -164,7 +126,7 @@ class TrackingForm(QWidget):
         self.recorded_in = ""
         self.error: BaseException | None = None
         self._reset_run_data()
-        self._presets = engine_presets()
+        self._recorded_job: tuple[Any, str] | None = None  # (archive, job name) of the last run
         self._dirty = False
         self._grid_dirty = False
         self._rows_from_user: tuple[int, int] | None = None
@@ -211,12 +173,13 @@ class TrackingForm(QWidget):
         top.addWidget(self.source_kind)
         self.source_stack = QStackedWidget()
         demo_label = QLabel("a short night scene with ground truth")
-        demo_label.setStyleSheet("color: #555;")
+        demo_label.setStyleSheet(CAPTION_STYLE)
         self.camera_index = QSpinBox()
         self.camera_index.setRange(0, 16)
         self.camera_index.setPrefix("index ")
         self.path_edit = QLineEdit()
         self.path_edit.setPlaceholderText("file or folder")
+        self.path_edit.editingFinished.connect(self._source_path_set)
         path_box = QWidget()
         pl = QHBoxLayout(path_box)
         pl.setContentsMargins(0, 0, 0, 0)
@@ -316,7 +279,7 @@ class TrackingForm(QWidget):
         for i, (name, text) in enumerate(items):
             r, c = divmod(i, 4)
             cap = QLabel(text)
-            cap.setStyleSheet("color: #555;")
+            cap.setStyleSheet(CAPTION_STYLE)
             grid.addWidget(cap, 2 * r, c)
             self.readouts[name] = self._value_label(name)
             grid.addWidget(self.readouts[name], 2 * r + 1, c)
@@ -337,7 +300,7 @@ class TrackingForm(QWidget):
             )
         ):
             cap = QLabel(text)
-            cap.setStyleSheet("color: #555;")
+            cap.setStyleSheet(CAPTION_STYLE)
             form.addWidget(cap, 2 * (i // 2), i % 2)
             self.coverage[name] = self._value_label(f"coverage_{name}")
             form.addWidget(self.coverage[name], 2 * (i // 2) + 1, i % 2)
@@ -359,183 +322,51 @@ class TrackingForm(QWidget):
         return box
 
     def _build_settings(self, realtime: bool | None) -> QWidget:
-        panel = QWidget()
-        panel.setMaximumWidth(320)
-        lay = QVBoxLayout(panel)
-        lay.setContentsMargins(0, 0, 0, 0)
-        s = self.ctx.settings
-
-        job = QGroupBox("Job")
-        jf = QFormLayout(job)
-        self.units_box = QComboBox()
-        self.units_box.setObjectName("units")
-        self.units_box.addItem("Metric (m, km/h)", "metric")
-        self.units_box.addItem("Imperial (ft, mph)", "imperial")
-        self.units_box.setCurrentIndex(1 if self.units == "imperial" else 0)
-        self.units_box.currentIndexChanged.connect(
-            lambda _i: self.set_units(self.units_box.currentData())
+        panel = TrackingSettingsPanel(self.ctx.settings, realtime)
+        self.settings_panel = panel
+        # the panel's widgets, reachable from the form (tests, screenshots, shortcuts)
+        self.units_box = panel.units_box
+        self.roller_width = panel.roller_width
+        self.required = panel.required
+        self.over_margin = panel.over_margin
+        self.drum_offset = panel.drum_offset
+        self.realtime = panel.realtime
+        self.preset = panel.preset
+        self.params = panel.params
+        self.preset_note = panel.preset_note
+        self.where = panel.where
+        self.details = panel.details
+        self.recorded_at = panel.recorded_at
+        panel.unitsChanged.connect(self.set_units)
+        panel.rollerChanged.connect(
+            lambda: self.map.set_roller(panel.roller_width_m, panel.drum_offset_m)
         )
-        jf.addRow("Units", self.units_box)
-        self.roller_width = QDoubleSpinBox()
-        self.roller_width.setObjectName("roller_width")
-        self.roller_width.setDecimals(2)
-        self._roller_width_m = float(s.roller_width_m)
-        self.roller_width.valueChanged.connect(self._roller_width_edited)
-        jf.addRow("Roller width", self.roller_width)
-        self.required = QSpinBox()
-        self.required.setObjectName("required_passes")
-        self.required.setRange(1, 50)
-        self.required.setValue(int(s.required_passes))
-        self.required.setSuffix(" passes")
-        self.required.valueChanged.connect(self._targets_changed)
-        jf.addRow("Required", self.required)
-        self.over_margin = QSpinBox()
-        self.over_margin.setRange(0, 20)
-        self.over_margin.setValue(2)
-        self.over_margin.setPrefix("+")
-        self.over_margin.setToolTip("More passes than required + this margin show as over-rolled.")
-        self.over_margin.valueChanged.connect(self._targets_changed)
-        jf.addRow("Over-rolled above", self.over_margin)
-        self.drum_offset = QDoubleSpinBox()
-        self.drum_offset.setDecimals(2)
-        self._drum_offset_m = 0.0
-        self.drum_offset.setToolTip(
-            "How far the counted drum line is ahead (+) or behind (−) the camera."
-        )
-        self.drum_offset.valueChanged.connect(self._drum_offset_edited)
-        jf.addRow("Drum ahead of camera", self.drum_offset)
-        self.realtime = QCheckBox("Play files at recorded speed")
-        self.realtime.setObjectName("realtime")
-        self.realtime.setChecked(True if realtime is None else bool(realtime))
-        jf.addRow(self.realtime)
-        lay.addWidget(job)
-
-        tr = QGroupBox("Tracker")
-        tf = QFormLayout(tr)
-        self.preset = QComboBox()
-        self.preset.setObjectName("preset")
-        for name in ("auto", "low", "medium", "high"):
-            self.preset.addItem(name, name)
-        idx = self.preset.findData(s.preset)
-        self.preset.setCurrentIndex(max(0, idx))
-        self.preset.currentIndexChanged.connect(self._preset_chosen)
-        tf.addRow("Preset", self.preset)
-        self.params: dict[str, QSpinBox | QDoubleSpinBox] = {}
-        for field, text, kind, lo, hi, step, unit in PARAMS:
-            if kind is int:
-                w: QSpinBox | QDoubleSpinBox = QSpinBox()
-                w.setRange(int(lo), int(hi))
-                w.setSingleStep(int(step))
-            else:
-                w = QDoubleSpinBox()
-                w.setRange(lo, hi)
-                w.setDecimals(int(step))
-                w.setSingleStep(10 ** (1 - int(step)) if step > 1 else 1.0)
-            if unit:
-                w.setSuffix(f" {unit}")
-            w.setObjectName(f"param_{field}")
-            w.valueChanged.connect(self._param_edited)
-            self.params[field] = w
-            tf.addRow(text, w)
-        self.preset_note = QLabel()
-        self.preset_note.setWordWrap(True)
-        self.preset_note.setStyleSheet("color: #555;")
-        tf.addRow(self.preset_note)
-        lay.addWidget(tr)
-        self.where = QLabel()
-        self.where.setWordWrap(True)
-        self.where.setObjectName("recorded_in")
-        self.where.setStyleSheet("color: #555;")
-        lay.addWidget(self.where)
-        lay.addStretch(1)
-        self._show_units()
-        self._preset_chosen()
+        panel.targetsChanged.connect(self._targets_changed)
+        panel.presetEdited.connect(self._preset_edited)
+        panel.saveDetailsRequested.connect(self.save_job_details)
         self._targets_changed()
         return panel
 
     # ------------------------------------------------------------------ settings handling
-    def _len_scale(self) -> float:
-        return FT_PER_M if self.units == "imperial" else 1.0
-
-    def _show_units(self) -> None:
-        unit = "ft" if self.units == "imperial" else "m"
-        k = self._len_scale()
-        for box, metres, lo, hi in (
-            (self.roller_width, self._roller_width_m, 0.3, 6.0),
-            (self.drum_offset, self._drum_offset_m, -10.0, 10.0),
-        ):
-            box.blockSignals(True)
-            box.setRange(lo * k, hi * k)
-            box.setSingleStep(0.1 if unit == "m" else 0.25)
-            box.setSuffix(f" {unit}")
-            box.setValue(metres * k)
-            box.blockSignals(False)
-
     def set_units(self, units: str) -> None:
-        self.units = "imperial" if units == "imperial" else "metric"
-        self.units_box.blockSignals(True)
-        self.units_box.setCurrentIndex(1 if self.units == "imperial" else 0)
-        self.units_box.blockSignals(False)
+        self.units = U.IMPERIAL if units == U.IMPERIAL else U.METRIC
+        self.settings_panel.set_units(self.units)
         self.ctx.settings.units = self.units
-        self._show_units()
         self.map.set_units(self.units)
         self._dirty = True
         self._grid_dirty = True
         self._redraw()
 
-    def _roller_width_edited(self, value: float) -> None:
-        self._roller_width_m = value / self._len_scale()
-        self.map.set_roller(self._roller_width_m, self._drum_offset_m)
-
-    def _drum_offset_edited(self, value: float) -> None:
-        self._drum_offset_m = value / self._len_scale()
-        self.map.set_roller(self._roller_width_m, self._drum_offset_m)
-
     def _targets_changed(self, *_a) -> None:
         self.map.set_targets(self.required.value(), self.over_margin.value())
         self._grid_dirty = True
 
-    def _preset_chosen(self, *_a) -> None:
-        name = self.preset.currentData()
-        base = self._presets.get(name) or {}
-        for field, w in self.params.items():
-            w.blockSignals(True)
-            if field in base:
-                w.setValue(base[field])
-            w.setEnabled(name != "auto")
-            w.blockSignals(False)
-        self.preset_note.setText(
-            "The tracker starts from these and adapts them to the scene."
-            if name == "auto"
-            else f"Table 4 values of the {name} preset; edit to tune."
-        )
-        if self.job is not None:
-            self._preset_timer.start()
-
-    def _param_edited(self, *_a) -> None:
-        name = self.preset.currentData()
-        if self.overrides():
-            self.preset_note.setText(
-                f"{name} preset, modified: {', '.join(sorted(self.overrides()))}."
-            )
-        else:
-            self.preset_note.setText(f"Table 4 values of the {name} preset; edit to tune.")
+    def _preset_edited(self) -> None:
         if self.job is not None:
             self._preset_timer.start()
 
     def overrides(self) -> dict:
-        name = self.preset.currentData()
-        base = self._presets.get(name)
-        if name == "auto" or not base:
-            return {}
-        out = {}
-        for field, w in self.params.items():
-            value = w.value()
-            if field in base and not math.isclose(
-                float(value), float(base[field]), rel_tol=1e-9, abs_tol=1e-12
-            ):
-                out[field] = int(value) if isinstance(w, QSpinBox) else float(value)
-        return out
+        return self.settings_panel.overrides()
 
     def _send_preset(self) -> None:
         if self.job is None:
@@ -552,8 +383,8 @@ class TrackingForm(QWidget):
 
     def _rows_dragged(self, sky: int, ground: int) -> None:
         self._rows_from_user = (sky, ground)
-        if self.control is not None and self.running:
-            self.control.request_rows(sky, ground)
+        if self.job is not None and self.running:
+            self.job.set_regions(sky, ground)
 
     def _source_kind_changed(self, index: int) -> None:
         kind = self.source_kind.itemData(index)
@@ -562,6 +393,13 @@ class TrackingForm(QWidget):
         self.path_edit.setPlaceholderText(
             "a folder of images" if kind == "folder" else "a video file"
         )
+        self._source_path_set()
+
+    def _source_path_set(self) -> None:
+        """A video file as the source: ask when it was recorded (a guess to start from)."""
+        kind = self.source_kind.currentData()
+        path = self.path_edit.text().strip()
+        self.settings_panel.set_video(path if kind == "video" and path else None)
 
     def _browse(self) -> None:
         kind = self.source_kind.currentData()
@@ -576,6 +414,7 @@ class TrackingForm(QWidget):
             )
         if path:
             self.path_edit.setText(path)
+            self._source_path_set()
 
     def source_choice(self) -> SourceChoice:
         kind = self.source_kind.currentData()
@@ -583,13 +422,31 @@ class TrackingForm(QWidget):
         return SourceChoice(kind, value, self.max_frames)
 
     def passmap_config(self) -> PassMapConfig:
-        return PassMapConfig(
-            cell_size_m=float(self.ctx.settings.cell_size_m),
-            roller_width_m=self._roller_width_m,
-            required_passes=self.required.value(),
-            reference_offset_m=self._drum_offset_m,
-            over_margin=self.over_margin.value(),
-        )
+        return self.settings_panel.passmap_config(float(self.ctx.settings.cell_size_m))
+
+    def job_details(self) -> dict:
+        """Project, lot, lift, lane, mix, roller ID, operator (and a video's recording time)."""
+        return self.settings_panel.job_details()
+
+    def save_job_details(self) -> bool:
+        """Write the details to the job just recorded (after a run); True when saved."""
+        target = self._recorded_job
+        if target is None:
+            return False
+        from app.core.archive.store import Archive
+
+        path, name = target
+        details = {k: v for k, v in self.job_details().items() if k != "recorded_at_guessed"}
+        try:
+            with Archive.open(path) as archive:
+                archive.update_job(name, **details)
+        except RollerPathError as exc:
+            if not self.ctx.screenshot_mode:
+                QMessageBox.warning(self, "Job details", f"The details were not saved: {exc}")
+            log.warning("job details not saved: %s", exc)
+            return False
+        self.where.setText(f"Recorded to {self.recorded_in}; details saved.")
+        return True
 
     # ------------------------------------------------------------------ run control
     @property
@@ -597,28 +454,29 @@ class TrackingForm(QWidget):
         return self.worker is not None
 
     def _reset_run_data(self) -> None:
-        self.zone = 1
-        self.trajectories: dict[int, PoseTrack] = {1: PoseTrack()}
-        self.last_result: Any = None
-        self.last_frame_result: Any = None
-        self.last_stats: PassMapStats | None = None
-        self.last_grid: PassGrid | None = None
-        self.final_update: Any = None
-        self.frames_done = 0
-        self.frames_total: int | None = None
-        self.fps = 0.0
-        self.events: list[tuple[str, str]] = []
-        self.paused = False
+        self.live = LiveRun()
         self._path_reset = False
         self._force_next = True
         self._map_drawn_at = 0.0
         self._shown_frame: Any = None
 
+    # the live run's state, as the form shows it
+    zone = property(lambda self: self.live.zone)
+    last_result = property(lambda self: self.live.last_result)
+    last_stats = property(lambda self: self.live.last_stats)
+    last_grid = property(lambda self: self.live.last_grid)
+    final_update = property(lambda self: self.live.final_update)
+    frames_done = property(lambda self: self.live.frames_done)
+    frames_total = property(lambda self: self.live.frames_total)
+    fps = property(lambda self: self.live.fps)
+    paused = property(lambda self: self.live.paused)
+    events = property(lambda self: self.live.events)
+
     def start(self) -> None:
         if self.running:
             return
         s = self.ctx.settings
-        s.roller_width_m = round(self._roller_width_m, 3)
+        s.roller_width_m = round(self.settings_panel.roller_width_m, 3)
         s.required_passes = self.required.value()
         s.preset = self.preset.currentData()
         s.units = self.units
@@ -640,6 +498,7 @@ class TrackingForm(QWidget):
             rows=self._rows_from_user,
             realtime=self.realtime.isChecked(),
             record=self._record,
+            details=self.job_details(),
             source_factory=self._source_factory,
             setup=self._custom_setup,
             tracker_factory=self._tracker_factory,
@@ -721,54 +580,39 @@ class TrackingForm(QWidget):
             self.pm_config = msg.passmap_config
             self.recorded_in = msg.recorded_in
             self.where.setText(f"Recording to {msg.recorded_in}.")
-            if msg.passmap_config.reference_offset_m != self._drum_offset_m:
-                self._drum_offset_m = msg.passmap_config.reference_offset_m
-                self._show_units()
-                self.map.set_roller(self._roller_width_m, self._drum_offset_m)
+            rec = getattr(msg.job, "archive_recorder", None)
+            self._recorded_job = (rec.archive_path, rec.name) if rec is not None else None
+            panel = self.settings_panel
+            if msg.passmap_config.reference_offset_m != panel.drum_offset_m:
+                panel.set_drum_offset_m(msg.passmap_config.reference_offset_m)
+                self.map.set_roller(panel.roller_width_m, panel.drum_offset_m)
             self._set_state("running", f"Tracking {msg.job.source.description}.")
             self._update_buttons()
 
     def _take(self, u: Any) -> None:
-        if u.zone != self.zone:
-            self.zone = u.zone
-            self.trajectories.setdefault(u.zone, PoseTrack())
-            self.last_grid = None
+        change: LiveChange = self.live.apply(u)
+        if change.new_zone:
             self._grid_dirty = True
             self._path_reset = True
-        r = u.result
-        if r is not None:
-            self.trajectories[u.zone].append(r.x_m, r.y_m, r.heading_deg)
-            self.last_result = r
-            if getattr(r, "frame", None) is not None:
-                self.last_frame_result = r
-            if self.state in ("lost", "stalled", "preparing"):
-                self._set_state(
-                    "running",
-                    f"Tracking {self.job.source.description if self.job else ''}. Frames flow again.",
-                )
-        if u.event is not None:
-            self._source_event(u.event)
-        if u.paused != self.paused:
-            self.paused = u.paused
-            if self.paused:
+        if change.result and self.state in ("lost", "stalled", "preparing"):
+            self._set_state(
+                "running",
+                f"Tracking {self.job.source.description if self.job else ''}. Frames flow again.",
+            )
+        if change.event is not None:
+            self._source_event(change.event)
+        if change.paused is not None:
+            if change.paused:
                 self._set_state(
                     "paused", "Paused: the map keeps its counts. Press Resume to go on."
                 )
             else:
                 self._set_state("running", "Tracking resumed.")
             self._update_buttons()
-        self.last_stats = u.stats
-        if u.grid is not None:
-            self.last_grid = u.grid
+        if change.grid:
             self._grid_dirty = True
-        self.frames_done = u.frames_done
-        self.frames_total = u.frames_total
-        self.fps = u.fps
-        if u.final:
-            self.final_update = u
 
     def _source_event(self, event: Any) -> None:
-        self.events.append((event.kind, event.message))
         detail = f" ({event.message})" if event.message else ""
         if event.kind == "lost":
             self._set_state(
@@ -839,7 +683,7 @@ class TrackingForm(QWidget):
 
     def _draw(self) -> None:
         r = self.last_result
-        fr = self.last_frame_result
+        fr = self.live.last_frame_result
         if fr is not None and fr is not self._shown_frame:
             self._shown_frame = fr
             self.video.set_frame(fr.frame)
@@ -857,9 +701,8 @@ class TrackingForm(QWidget):
         if self._path_reset:
             self._path_reset = False
             self.map.clear()
-        track = self.trajectories.get(self.zone)
-        if track is not None and len(track):
-            arr = track.array()
+        arr = self.live.trajectory()
+        if len(arr):
             self.map.set_path(arr[:, 0], arr[:, 1])
         if r is not None:
             self.map.set_pose(r.x_m, r.y_m, r.heading_deg)
@@ -936,22 +779,17 @@ class TrackingForm(QWidget):
         self.buttons["new_zone"].setEnabled(active)
         self.buttons["pause"].setText("Resume" if self.paused else "Pause")
         self.buttons["pause"].setIcon(self._icons["start" if self.paused else "pause"])
-        for w in (
-            self.source_kind,
-            self.source_stack,
-            self.roller_width,
-            self.required,
-            self.over_margin,
-            self.drum_offset,
-            self.realtime,
-        ):
+        for w in (self.source_kind, self.source_stack):
             w.setEnabled(not running)
+        self.settings_panel.set_running(running)
+        self.settings_panel.save_details.setEnabled(
+            not running and getattr(self, "_recorded_job", None) is not None
+        )
 
     # ------------------------------------------------------------------ results for callers
     def trajectory(self, zone: int | None = None) -> np.ndarray:
         """(N, 3) x_m, y_m, heading_deg of the frames received for a zone (default: current)."""
-        track = self.trajectories.get(self.zone if zone is None else zone)
-        return track.array().copy() if track is not None else np.zeros((0, 3))
+        return self.live.trajectory(zone)
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
         self.shutdown()

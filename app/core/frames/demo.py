@@ -17,7 +17,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from app.core import paths
-from app.core.errors import RollerPathError
+from app.core.errors import RollerPathError, SourceError
+from app.core.frames.base import FrameSource
+from app.core.progress import Progress, scaled
 
 DEMO_SCENARIO = "demo-night"
 DEMO_SEED = 0
@@ -51,7 +53,7 @@ def _prune_old(parent: Path, keep: str) -> None:
 
 
 def demo_job(
-    progress: Callable[[float, str], None] | None = None,
+    progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> Path:
     """The folder of the demo scene, rendering it first if it is not cached yet.
@@ -73,7 +75,7 @@ def demo_job(
         write_scenario(
             scenario,
             tmp,
-            progress=(lambda f, m: progress(0.02 + 0.97 * f, m)) if progress else None,
+            progress=scaled(progress, 0.02, 0.97),
             should_stop=should_stop,
         )
         if _complete(folder):  # another process finished first: keep theirs
@@ -100,4 +102,46 @@ def demo_job(
     return folder
 
 
-__all__ = ["DEMO_SCENARIO", "DemoError", "demo_folder", "demo_job", "demo_key"]
+DEMO_SPEC = "demo"
+
+
+def is_demo(spec: object) -> bool:
+    """True for the source spec that names the built-in demo scene ("demo", any case)."""
+    return isinstance(spec, str) and spec.strip().lower() == DEMO_SPEC
+
+
+def demo_video(
+    progress: Progress | None = None, should_stop: Callable[[], bool] | None = None
+) -> Path:
+    """The built-in demo scene's video file (rendered and cached on first use)."""
+    folder = Path(demo_job(progress, should_stop))
+    video = folder / "video.avi"
+    if not video.is_file():
+        raise SourceError(f"The demo scene in {folder} has no video.avi; delete that folder.")
+    return video
+
+
+def open_demo(
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    fps: float | None = None,
+) -> FrameSource:
+    """The demo scene as a frame source (described as "demo")."""
+    from app.core.frames.files import VideoFileSource
+
+    source = VideoFileSource(demo_video(progress, should_stop), fps=fps)
+    source.description = DEMO_SPEC
+    return source
+
+
+__all__ = [
+    "DEMO_SCENARIO",
+    "DEMO_SPEC",
+    "DemoError",
+    "demo_folder",
+    "demo_job",
+    "demo_key",
+    "demo_video",
+    "is_demo",
+    "open_demo",
+]

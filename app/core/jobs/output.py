@@ -2,6 +2,9 @@
 
 * A simulator folder (`setup.json` beside `video.avi`) carries its own ground-plane picks;
   `ground_from_setup` builds the homography from them exactly as the homography form would.
+* `FolderRecorder` keeps a run without the archive (when it cannot be opened): trajectory CSV
+  and each zone's pass map (CSV + PNG) in `user_data_dir()/jobs/<timestamp>/`, written
+  atomically when the run ends.
 * `TrajectoryCsvWriter` is a `Recorder` that streams one CSV row per frame to a temporary file
   and renames it into place when the run ends, so the file is never half-written and the
   memory stays flat however long the run is. Columns: DESIGN.md's `frame,time_s,x_m,y_m,
@@ -12,14 +15,20 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
+import time
 from pathlib import Path
 from typing import Any
 
+from app.core import paths
 from app.core.camera import CameraModel
 from app.core.errors import RollerPathError
-from app.core.fileio import WriteError, atomic_path
+from app.core.fileio import WriteError, atomic_path, atomic_write_text
+from app.core.passmap import PassGrid, PassMapStats, save_passmap_csv, save_passmap_png
 from app.core.trajectory import trajectory_header, trajectory_row
+
+log = logging.getLogger(__name__)
 
 SETUP_FILE = "setup.json"
 
@@ -36,7 +45,7 @@ def find_setup(spec: Any) -> Path | None:
     if text.isdigit():
         return None
     if text.lower() == "demo":
-        from app.core.frames.sources import demo_video
+        from app.core.frames.demo import demo_video
 
         return _existing(demo_video().parent / SETUP_FILE)
     path = Path(text).expanduser()
@@ -156,3 +165,132 @@ def stats_dict(stats: Any) -> dict:
         "pct_above": round(float(stats.pct_above), 2),
         "histogram": {str(k): int(v) for k, v in sorted(stats.histogram.items())},
     }
+
+
+class FolderRecorder:
+    """The `Recorder` protocol without the archive: a folder per job, written at the end."""
+
+    def __init__(self, folder: Path | None = None, metadata: dict | None = None) -> None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.folder = Path(folder) if folder else paths.user_data_dir() / "jobs" / stamp
+        self.metadata = dict(metadata or {})
+        self.rows: list[str] = []
+        self.events: list[tuple[float, str, str]] = []
+        self.zones: dict[int, tuple[PassGrid, PassMapStats]] = {}
+        self.status = "recording"
+        self._zone = 1
+
+    def on_frame(self, result: Any) -> None:
+        self.rows.append(
+            f"{result.index},{result.time_s:.4f},{result.x_m:.4f},{result.y_m:.4f},"
+            f"{result.heading_deg:.3f},{self._zone},{result.n_features},{result.confidence:.3f}"
+        )
+
+    def on_event(self, kind: str, message: str = "") -> None:
+        self.events.append((time.time(), kind, message))
+        if kind == "new_zone":
+            self._zone += 1
+
+    def on_passmap(self, zone: int, grid: PassGrid, stats: PassMapStats) -> None:
+        self.zones[zone] = (grid, stats)
+
+    def close(self, status: str) -> None:
+        self.status = status
+        f = self.folder
+        header = "frame,time_s,x_m,y_m,heading_deg,zone,n_features,confidence"
+        atomic_write_text(f / "trajectory.csv", "\n".join([header, *self.rows]) + "\n")
+        required = int(self.metadata.get("required_passes", 4))
+        for zone, (grid, _stats) in self.zones.items():
+            save_passmap_csv(grid, f / f"passmap_zone{zone}.csv")
+            save_passmap_png(grid, f / f"passmap_zone{zone}.png", required, scale=4)
+        info = {
+            "status": status,
+            "metadata": self.metadata,
+            "events": [{"time": t, "kind": k, "message": m} for t, k, m in self.events],
+            "zones": {
+                str(z): s.__dict__ | {"histogram": {str(k): v for k, v in s.histogram.items()}}
+                for z, (_g, s) in self.zones.items()
+            },
+        }
+        atomic_write_text(f / "job.json", json.dumps(info, indent=2, default=str) + "\n")
+        log.info("job recorded in %s (%s)", f, status)
+
+
+# ---------------------------------------------------------------------- the output folder
+class RunFolder:
+    """A run's output folder, written as one consistent set.
+
+    The run writes into a hidden staging folder inside `out` (`.run-<pid>-<time>.partial`);
+    `commit` moves the set into place only when it is complete. A run that ended as asked
+    replaces the files of an earlier run in `out` (the earlier summary.json goes first and the
+    new one comes last, so `out` never holds a summary that describes other files). A run that
+    was interrupted or failed while `out` holds an earlier run is kept beside it, complete, in
+    `out/<status>-<time>/`, and the earlier run stays as it was.
+    """
+
+    SUMMARY = "summary.json"
+
+    def __init__(self, out: str | os.PathLike) -> None:
+        self.out = Path(out)
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RollerPathError(
+                f"Cannot create the output folder {self.out}: {exc.strerror or exc}."
+            ) from exc
+        self.stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.staging = self.out / f".run-{os.getpid()}-{self.stamp}.partial"
+        try:
+            self.staging.mkdir()
+        except OSError as exc:
+            raise RollerPathError(
+                f"Cannot write in the output folder {self.out}: {exc.strerror or exc}."
+            ) from exc
+        self.committed: Path | None = None
+
+    def path(self, name: str) -> Path:
+        """Where the run writes `name` now (inside the staging folder)."""
+        return self.staging / name
+
+    def holds_earlier_run(self) -> bool:
+        return (self.out / self.SUMMARY).is_file()
+
+    def destination(self, replace: bool) -> Path:
+        """Where the set will be after `commit(replace)`."""
+        if replace or not self.holds_earlier_run():
+            return self.out
+        return self.out / f"{self._label}-{self.stamp}"
+
+    _label = "stopped"
+
+    def label(self, status: str) -> None:
+        self._label = status if status in ("stopped", "failed", "interrupted") else "stopped"
+
+    def commit(self, replace: bool) -> Path:
+        """Move the staged files into place; returns the folder that now holds them."""
+        dest = self.destination(replace)
+        if dest != self.out:
+            n = 2
+            while dest.exists():
+                dest = self.out / f"{self._label}-{self.stamp}-{n}"
+                n += 1
+            os.replace(self.staging, dest)
+        else:
+            names = sorted(p.name for p in self.staging.iterdir() if p.is_file())
+            old_summary = self.out / self.SUMMARY
+            with contextlib.suppress(FileNotFoundError):
+                old_summary.unlink()  # from here on the folder claims nothing
+            for name in names:
+                if name != self.SUMMARY:
+                    os.replace(self.staging / name, self.out / name)
+            if self.SUMMARY in names:
+                os.replace(self.staging / self.SUMMARY, self.out / self.SUMMARY)
+            with contextlib.suppress(OSError):
+                self.staging.rmdir()
+        self.committed = dest
+        return dest
+
+    def discard(self) -> None:
+        import shutil
+
+        shutil.rmtree(self.staging, ignore_errors=True)

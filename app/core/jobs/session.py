@@ -8,7 +8,8 @@ an update about four times per second and to the last update; the coverage stati
 refreshed at the same moments (building them walks the whole grid, too slow for every frame at
 hundreds of frames per second).
 
-Requests from other threads (`new_zone`, `pause`, `resume`, `set_preset`, `stop`) are queued
+Requests from other threads (`new_zone`, `pause`, `resume`, `set_preset`, `set_regions`,
+`stop`) are queued
 under a lock and applied between frames, and each is recorded as an event. The recorder (the
 archive) sees every frame result, every event, the final grid of each zone, and `close()` with
 "complete", "stopped" or "failed". Nothing per frame is kept unless `keep_results=True`, so the
@@ -93,7 +94,7 @@ def check_sizes(camera: CameraModel, ground: GroundPlane, size: tuple[int, int] 
 
 def _without_image(result: Any) -> Any:
     """The result without its frame image (what keeping many results costs least)."""
-    if dataclasses.is_dataclass(result):
+    if dataclasses.is_dataclass(result) and not isinstance(result, type):
         return dataclasses.replace(result, frame=None)
     clone = copy.copy(result)
     clone.frame = None
@@ -179,6 +180,9 @@ class JobRun:
         self._stop_requested = threading.Event()
         self._paused = False
         self._started = False
+        self.inputs: Any = None  # set by app.core.jobs.setup.open_job: what was found
+        self.recorded_in = "not recorded"  # where the run is recorded, in words
+        self.archive_recorder: Any = None  # the archive's recorder, when recording there
         try:
             check_sizes(camera, ground, source.size)  # fail before anything is recorded
         except CameraError:
@@ -201,6 +205,10 @@ class JobRun:
     def set_preset(self, name: Any) -> None:
         self._request("preset", name)
 
+    def set_regions(self, sky_row: int, ground_row: int) -> None:
+        """Move the sky / ground rows of the running tracker (applied between frames)."""
+        self._request("regions", (int(sky_row), int(ground_row)))
+
     def stop(self) -> None:
         """Ask the run to end after the current frame (status "stopped")."""
         self._stop_requested.set()
@@ -212,6 +220,23 @@ class JobRun:
     @property
     def paused(self) -> bool:
         return self._paused
+
+    @property
+    def started(self) -> bool:
+        return self._started
+
+    def discard(self, status: str = "stopped") -> None:
+        """Close a run that never started: its recorder (as `status`) and its source."""
+        if self._started:
+            return
+        self._started = True
+        self.summary.status = status
+        try:
+            if self.recorder is not None:
+                self.recorder.close(status)
+        finally:
+            if self.close_source:
+                self.source.close()
 
     # ------------------------------------------------------------ the run
     def _make_tracker(self) -> Any:
@@ -251,6 +276,9 @@ class JobRun:
                 self.tracker.set_preset(value)
                 name = getattr(value, "name", value)
                 self._record_event("preset", str(name))
+            elif kind == "regions":
+                self.tracker.set_regions(*value)
+                self._record_event("regions", f"sky row {value[0]}, ground row {value[1]}")
 
     def updates(self, should_stop: Callable[[], bool] | None = None) -> Iterator[JobUpdate]:
         """Run the job, yielding updates; the source is closed at the end."""
@@ -261,8 +289,10 @@ class JobRun:
         try:
             yield from self._run(should_stop)
             status = self.summary.status
-        except GeneratorExit:
-            status = "stopped"  # the consumer stopped iterating (GUI worker quit)
+        except (GeneratorExit, KeyboardInterrupt):
+            # the consumer stopped iterating (GUI worker quit), or Ctrl-C / a termination
+            # signal arrived while a frame was tracked: a stop, not a failure
+            status = "stopped"
             raise
         finally:
             self.summary.status = status
