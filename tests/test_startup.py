@@ -28,7 +28,7 @@ def window(qtbot):
 
 def test_title_and_five_entries(window):
     assert window.windowTitle() == "Path Count Mapping"
-    labels = [window.buttons[n].text() for n in ENTRIES]
+    labels = [window.buttons[n].text().replace("&", "") for n in ENTRIES]  # Alt+letter marks
     assert labels == [
         "Calibrate the Camera",
         "Ground Plane (homography)",

@@ -19,6 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--units", choices=("metric", "imperial"), default=None, help="unit system to show"
     )
+    parser.add_argument("--night", action="store_true", help="render in night mode")
+    parser.add_argument(
+        "--palette",
+        choices=("standard", "colour-blind"),
+        default=None,
+        help="pass-count colours to show",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -26,6 +33,14 @@ def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("QT_LOGGING_RULES", "qt.qpa.*=false")
     from app.gui.screenshot import render_form
 
-    path = render_form(args.form, args.out, width=args.width, height=args.height, units=args.units)
+    path = render_form(
+        args.form,
+        args.out,
+        width=args.width,
+        height=args.height,
+        units=args.units,
+        night=args.night,
+        palette=args.palette,
+    )
     print(f"wrote {path}")
     return 0

@@ -6,6 +6,10 @@ a second, from the `PassGrid` the engine sends); the path is one curve, the foot
 rectangle across the reference line, and a triangle at the camera pointing along the heading) a
 few points. Follow mode keeps the roller centred at the current zoom; panning by hand turns it
 off. Imperial units scale the axes' labels to feet; the data stays in metres.
+
+Colours follow night mode and the chosen pass palette (`app.gui.theme`, `app.gui.pass_palette`);
+the legend writes each class's pass count in its swatch and the share of the rolled area it
+covers, so the map can be read without telling the colours apart.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import math
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF
+from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QPolygonF
 from PySide6.QtWidgets import (
     QCheckBox,
@@ -27,7 +31,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.core.passmap import PassGrid, colour_table, pass_colour
+from app.core.passmap import PassGrid
+from app.gui import theme
+from app.gui.pass_palette import colour_table, pass_colour
 
 FT_PER_M = 3.280839895
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
@@ -35,20 +41,34 @@ MAX_DISPLAY_CELLS = 600_000
 FOLLOW_SLACK = 0.4  # follow mode re-centres when the roller is this far (of half the view) out  # beyond this the picture is reduced (keeps a redraw ~ms)
 
 
-def legend_entries(
-    required_passes: int, over_margin: int
-) -> list[tuple[tuple[int, int, int], str]]:
-    entries = [(pass_colour(0, required_passes, over_margin), "not rolled")]
+def legend_classes(required_passes: int, over_margin: int) -> list[tuple[int, int | None, str]]:
+    """(first count, last count or None for open-ended, label) of each legend entry."""
+    classes: list[tuple[int, int | None, str]] = [(0, 0, "not rolled")]
     below = list(range(1, required_passes))
     if len(below) > 6:  # keep the legend short: first, a few between, last
         below = sorted({below[0], *below[1 : -1 : max(1, len(below) // 4)], below[-1]})
     for k in below:
-        entries.append((pass_colour(k, required_passes, over_margin), f"{k}"))
+        classes.append((k, k, f"{k}"))
     top = required_passes + over_margin
     at = f"{required_passes}" if over_margin == 0 else f"{required_passes}–{top}"
-    entries.append((pass_colour(required_passes, required_passes, over_margin), f"{at} target"))
-    entries.append((pass_colour(top + 1, required_passes, over_margin), f"> {top} over-rolled"))
-    return entries
+    classes.append((required_passes, top, f"{at} target"))
+    classes.append((top + 1, None, f"> {top} over-rolled"))
+    return classes
+
+
+def legend_entries(
+    required_passes: int, over_margin: int
+) -> list[tuple[tuple[int, int, int], str]]:
+    return [
+        (pass_colour(first, required_passes, over_margin), text)
+        for first, _last, text in legend_classes(required_passes, over_margin)
+    ]
+
+
+def swatch_text(first: int, last: int | None) -> str:
+    if last is None:
+        return f">{first - 1}"
+    return f"{first}" if first == last else f"{first}–{last}"
 
 
 def _polygon(points) -> QPolygonF:
@@ -71,7 +91,7 @@ class MapView(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(4)
 
-        self.plot = pg.PlotWidget(background="w")
+        self.plot = pg.PlotWidget(background=theme.plot_colours().background)
         self.plot.setObjectName("pass_map_plot")
         self.plot.setAspectLocked(True, ratio=1.0)
         # no showGrid: its lines belong to the axes, which then repaint (text and all) on every
@@ -124,7 +144,8 @@ class MapView(QWidget):
         layout.addLayout(controls)
 
         self.legend = QHBoxLayout()
-        self.legend.setSpacing(8)
+        self.legend.setSpacing(6)
+        self.legend_labels: list[QLabel] = []  # one per class: its label and share of the area
         self._legend_widget = QWidget()
         self._legend_widget.setLayout(self.legend)
         self._legend_widget.setObjectName("legend")
@@ -132,6 +153,24 @@ class MapView(QWidget):
         self.set_units("metric")
         self.set_targets(4, 2)
         self.plot.setRange(xRange=(-6, 6), yRange=(-3, 12), padding=0)
+        self.apply_theme()
+        theme.notifier().changed.connect(self.apply_theme)
+
+    def apply_theme(self, *_a) -> None:
+        """Night or day colours, and the pass palette now chosen (also after a switch)."""
+        c = theme.plot_colours()
+        self.plot.setBackground(c.background)
+        self.grid_lines.setPen(pg.mkPen(c.grid))
+        for name in ("left", "bottom"):
+            axis = self.plot.getAxis(name)
+            axis.setPen(pg.mkPen(c.axis))
+            axis.setTextPen(pg.mkPen(c.text))
+        self.path.setPen(pg.mkPen(c.path, width=1.5))
+        self.drum.setPen(pg.mkPen(c.drum_pen, width=2))
+        self.drum.setBrush(pg.mkBrush(*c.drum_brush))
+        self.marker.setPen(pg.mkPen(c.marker_pen, width=1.5))
+        self.marker.setBrush(pg.mkBrush(*c.marker_brush))
+        self.set_targets(self.required_passes, self.over_margin, force=True)
 
     # ------------------------------------------------------------------ settings
     def set_units(self, units: str) -> None:
@@ -150,8 +189,11 @@ class MapView(QWidget):
         if self._pose is not None:
             self.set_pose(*self._pose)
 
-    def set_targets(self, required_passes: int, over_margin: int = 2) -> None:
-        changed = (required_passes, over_margin) != (self.required_passes, self.over_margin)
+    def set_targets(self, required_passes: int, over_margin: int = 2, force: bool = False) -> None:
+        changed = force or (required_passes, over_margin) != (
+            self.required_passes,
+            self.over_margin,
+        )
         self.required_passes = int(required_passes)
         self.over_margin = int(over_margin)
         while self.legend.count():
@@ -163,13 +205,26 @@ class MapView(QWidget):
         title = QLabel("Passes:")
         title.setStyleSheet("font-weight: bold;")
         self.legend.addWidget(title)
-        for (r, g, b), text in legend_entries(self.required_passes, self.over_margin):
-            swatch = QLabel()
-            swatch.setFixedSize(14, 14)
-            swatch.setStyleSheet(f"background: rgb({r},{g},{b}); border: 1px solid #777;")
+        self.legend_labels = []
+        self._legend_classes = legend_classes(self.required_passes, self.over_margin)
+        border = theme.plot_colours().axis
+        for first, last, text in self._legend_classes:
+            r, g, b = pass_colour(first, self.required_passes, self.over_margin)
+            ink = "#000000" if 0.299 * r + 0.587 * g + 0.114 * b > 140 else "#ffffff"
+            swatch = QLabel(swatch_text(first, last) if first > 0 else "")
+            swatch.setObjectName(f"swatch_{first}")
+            swatch.setMinimumSize(22, 16)
+            swatch.setAlignment(Qt.AlignmentFlag.AlignCenter)
+            swatch.setStyleSheet(
+                f"background: rgb({r},{g},{b}); color: {ink}; font-size: 8pt; font-weight: bold;"
+                f" border: 1px solid rgb{border}; padding: 0 2px;"
+            )
             self.legend.addWidget(swatch)
-            self.legend.addWidget(QLabel(text))
+            label = QLabel(text)
+            self.legend_labels.append(label)
+            self.legend.addWidget(label)
         self.legend.addStretch(1)
+        self._show_shares()
         if changed and self._grid is not None:
             self.set_grid(self._grid)
 
@@ -185,6 +240,7 @@ class MapView(QWidget):
 
     def set_grid(self, grid: PassGrid | None) -> None:
         self._grid = grid
+        self._show_shares()
         if grid is None or grid.counts.size == 0:
             self.cells.clear()
             return
@@ -200,6 +256,29 @@ class MapView(QWidget):
             y1 = y0 + counts.shape[0] * step * grid.cell_size_m
         self.cells.setImage(rgb, autoLevels=False, levels=(0, 255))
         self.cells.setRect(x0, y0, x1 - x0, y1 - y0)
+
+    def class_shares(self) -> list[float]:
+        """Share of the rolled cells in each legend class (0 for "not rolled")."""
+        classes = getattr(self, "_legend_classes", [])
+        if self._grid is None or self._grid.counts.size == 0:
+            return [0.0] * len(classes)
+        top = self.required_passes + self.over_margin + 1
+        hist = np.bincount(np.clip(self._grid.counts.ravel(), 0, top), minlength=top + 1)
+        rolled = int(hist[1:].sum())
+        shares = []
+        for first, last, _text in classes:
+            if first == 0 or rolled == 0:
+                shares.append(0.0)
+                continue
+            end = top if last is None else last
+            shares.append(float(hist[first : end + 1].sum()) / rolled)
+        return shares
+
+    def _show_shares(self) -> None:
+        classes = getattr(self, "_legend_classes", [])
+        shares = self.class_shares()
+        for label, (first, _last, text), share in zip(self.legend_labels, classes, shares):
+            label.setText(text if first == 0 or self._grid is None else f"{text} · {share:.0%}")
 
     def set_path(self, xs: np.ndarray, ys: np.ndarray) -> None:
         n = len(xs)

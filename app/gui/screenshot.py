@@ -9,11 +9,23 @@ from app.gui.forms import FORMS, FormUnavailable, load_form_module
 
 
 def render_form(
-    name: str, out: str | Path, width: int = 0, height: int = 0, units: str | None = None
+    name: str,
+    out: str | Path,
+    width: int = 0,
+    height: int = 0,
+    units: str | None = None,
+    night: bool = False,
+    palette: str | None = None,
 ) -> Path:
+    """Render form `name` to `out`, in night mode if asked and in the given pass palette."""
+    from app.gui import form_setup, theme
     from app.gui.application import ensure_qapp, make_context
+    from app.gui.prefs import UiPrefs
 
     app = ensure_qapp()
+    # the picture shows what was asked for, never this computer's own look preferences
+    theme.set_prefs(UiPrefs(pass_palette=palette or "standard"), save=False)
+    theme.set_night_mode(night)
     if name not in FORMS:
         raise RollerPathError(f"Unknown form {name!r}. Forms: {', '.join(FORMS)}.")
     try:
@@ -24,6 +36,8 @@ def render_form(
     if units:
         ctx.settings.units = units
     widget = module.create(ctx)
+    if name != "startup":  # the start window installs these itself
+        form_setup.install(widget, name, ctx)
     if width and height:
         widget.resize(width, height)
     widget.show()

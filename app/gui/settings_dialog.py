@@ -1,10 +1,12 @@
-"""The Settings dialog: units, job defaults, tracking preset, camera backend, archive location."""
+"""The Settings dialog: units, job defaults, tracking preset, camera backend, archive location,
+and how the program looks here (night mode, large controls, pass colours; `app.gui.theme`)."""
 
 from __future__ import annotations
 
 import dataclasses
 
 from PySide6.QtWidgets import (
+    QCheckBox,
     QComboBox,
     QDialog,
     QDialogButtonBox,
@@ -21,8 +23,10 @@ from PySide6.QtWidgets import (
 
 from app.core.errors import SettingsError
 from app.core.settings import ARCHIVE_SUFFIX, CAMERA_BACKENDS, PRESETS, UNITS, Settings
+from app.gui import theme
 from app.gui.context import AppContext
 from app.gui.errors import show_error
+from app.gui.prefs import UiPrefs
 
 BACKEND_LABELS = {
     "auto": "Automatic (OpenCV's choice)",
@@ -79,7 +83,39 @@ class SettingsDialog(QDialog):
         row.addWidget(self.archive, 1)
         row.addWidget(browse)
         form.addRow("Job archive", row)
-        form.addRow("", QLabel("Leave the archive empty for the default in your data folder."))
+        note = "Leave the archive empty for the default in your data folder."
+        if ctx.is_session_only("archive_path"):
+            note = (
+                "This archive was opened for this session only; the saved default stays "
+                f"{ctx.session_only['archive_path'][0] or 'the one in your data folder'}."
+            )
+        self.archive_note = QLabel(note)
+        self.archive_note.setWordWrap(True)
+        theme.caption(self.archive_note)
+        form.addRow("", self.archive_note)
+
+        ui = theme.prefs()
+        self.theme = QComboBox()
+        self.theme.setObjectName("theme")
+        for key, text in (
+            ("auto", "Follow the system"),
+            ("light", "Light"),
+            ("night", "Night (dark)"),
+        ):
+            self.theme.addItem(text, key)
+        self.theme.setCurrentIndex(max(0, self.theme.findData(ui.theme)))
+        self.theme.setToolTip("Night mode: dark windows, map and plots for the cab at night.")
+        form.addRow("Night mode", self.theme)
+        self.large_controls = QCheckBox("Large controls (touch screen, gloves)")
+        self.large_controls.setObjectName("large_controls")
+        self.large_controls.setChecked(ui.large_controls)
+        form.addRow("", self.large_controls)
+        self.pass_palette = QComboBox()
+        self.pass_palette.setObjectName("pass_palette")
+        self.pass_palette.addItem("Standard (red → green)", "standard")
+        self.pass_palette.addItem("Colour-blind safe (orange → blue)", "colour-blind")
+        self.pass_palette.setCurrentIndex(max(0, self.pass_palette.findData(ui.pass_palette)))
+        form.addRow("Pass colours", self.pass_palette)
 
         buttons = QDialogButtonBox(
             QDialogButtonBox.StandardButton.Save | QDialogButtonBox.StandardButton.Cancel
@@ -125,4 +161,12 @@ class SettingsDialog(QDialog):
             self.ctx.settings = old
             show_error(self, "Settings not saved", problem)
             return
+        theme.set_prefs(self.edited_prefs())
         super().accept()
+
+    def edited_prefs(self) -> UiPrefs:
+        return UiPrefs(
+            theme=self.theme.currentData(),
+            large_controls=self.large_controls.isChecked(),
+            pass_palette=self.pass_palette.currentData(),
+        )

@@ -1,23 +1,35 @@
-"""The start window, "Path Count Mapping": one entry per task, each opening its own form."""
+"""The start window, "Path Count Mapping": one entry per task, each opening its own form.
+
+Above the entries a first-run checklist (camera calibrated? ground plane set? archive chosen?)
+links each open item to its form; below them the recent videos, archives and calibrations, the
+night-mode switch and the settings. Every form opened from here gets the application's
+shortcuts, drop target, plot colours and remembered geometry (`app.gui.form_setup`).
+"""
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
+from pathlib import Path
 
-from PySide6.QtCore import QSettings, Qt
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QCloseEvent, QFont
 from PySide6.QtWidgets import (
     QFrame,
+    QGroupBox,
     QHBoxLayout,
     QLabel,
     QMainWindow,
+    QMenu,
     QMessageBox,
     QPushButton,
+    QToolButton,
     QVBoxLayout,
     QWidget,
 )
 
 from app import __version__
+from app.gui import form_setup, recent, theme
 from app.gui.context import AppContext
 from app.gui.errors import show_exception
 from app.gui.forms import FORMS, FormUnavailable, load_form_module
@@ -26,6 +38,53 @@ from app.gui.style import app_icon, icon_path
 log = logging.getLogger(__name__)
 
 ENTRIES = ("calibration", "homography", "tracking", "archive", "help")
+
+
+@dataclass(frozen=True)
+class ChecklistItem:
+    key: str  # calibration, ground_plane, archive
+    done: bool
+    text: str  # what is the case now
+    form: str  # the form that settles it
+    action: str  # the link's words
+
+
+def checklist(ctx: AppContext) -> list[ChecklistItem]:
+    """The first-run checks: camera calibrated, ground plane set, archive chosen."""
+    s = ctx.settings
+    cal = Path(s.last_calibration) if s.last_calibration else None
+    plane = Path(s.last_homography) if s.last_homography else None
+    archive = s.archive_file()
+    chosen = bool(s.archive_path) or archive.exists()
+    return [
+        ChecklistItem(
+            "calibration",
+            cal is not None and cal.is_file(),
+            f"Camera calibrated: {cal.name}"
+            if cal is not None and cal.is_file()
+            else "Camera not calibrated yet (the shipped nominal model is used)",
+            "calibration",
+            "Calibrate the camera",
+        ),
+        ChecklistItem(
+            "ground_plane",
+            plane is not None and plane.is_file(),
+            f"Ground plane set: {plane.name}"
+            if plane is not None and plane.is_file()
+            else "Ground plane not set yet",
+            "homography",
+            "Set the ground plane",
+        ),
+        ChecklistItem(
+            "archive",
+            chosen,
+            f"Job archive: {archive}"
+            if chosen
+            else f"No job archive yet (new jobs go to {archive})",
+            "archive",
+            "Open the archive",
+        ),
+    ]
 
 
 class StartupWindow(QMainWindow):
@@ -64,6 +123,20 @@ class StartupWindow(QMainWindow):
         line.setFrameShape(QFrame.Shape.HLine)
         outer.addWidget(line)
 
+        self.checklist_box = QGroupBox("Before the first job")
+        self.checklist_box.setObjectName("checklist")
+        self.checklist_layout = QVBoxLayout(self.checklist_box)
+        self.checklist_layout.setSpacing(2)
+        self.checklist_labels: dict[str, QLabel] = {}
+        for key in ("calibration", "ground_plane", "archive"):
+            label = QLabel()
+            label.setObjectName(f"check_{key}")
+            label.setTextFormat(Qt.TextFormat.RichText)
+            label.linkActivated.connect(lambda form: self.open_form(form))
+            self.checklist_labels[key] = label
+            self.checklist_layout.addWidget(label)
+        outer.addWidget(self.checklist_box)
+
         for step, name in enumerate(ENTRIES, start=1):
             info = FORMS[name]
             row = QHBoxLayout()
@@ -85,6 +158,16 @@ class StartupWindow(QMainWindow):
 
         outer.addStretch(1)
         settings_row = QHBoxLayout()
+        self.recent_button = QToolButton()
+        self.recent_button.setObjectName("recent")
+        self.recent_button.setText("Recent")
+        self.recent_button.setToolTip("Recent videos, archives and calibrations")
+        self.recent_button.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)
+        self.recent_menu = QMenu(self.recent_button)
+        self.recent_menu.aboutToShow.connect(self.fill_recent_menu)
+        self.recent_button.setMenu(self.recent_menu)
+        settings_row.addWidget(self.recent_button)
+        settings_row.addWidget(theme.night_mode_button(self))
         settings_row.addStretch(1)
         self.settings_button = QPushButton("Settings…")
         self.settings_button.setObjectName("open_settings")
@@ -94,16 +177,71 @@ class StartupWindow(QMainWindow):
         self.notice = QLabel()
         self.notice.setWordWrap(True)
         self.notice.setObjectName("notice")
-        self.notice.setStyleSheet("color: #a05a00;")
+        theme.set_tone(self.notice, "warning")
         outer.addWidget(self.notice)
         self.setCentralWidget(central)
         self._show_settings_summary()
         warnings = [w for w in (ctx.settings_warning, ctx.log_warning) if w]
         self.notice.setText("\n".join(warnings))
         self.notice.setVisible(bool(warnings))
-        self.resize(640, 420)
-        self._restore_geometry()
+        self.resize(640, 520)
+        self.refresh_checklist()
+        form_setup.install(self, "startup", ctx)
         _ = icon_path  # icons are plain files under resources/icons
+
+    # ------------------------------------------------------------------ checklist, recent
+    def refresh_checklist(self) -> list[ChecklistItem]:
+        items = checklist(self.ctx)
+        ok, todo = theme.tone("ok"), theme.tone("warning")
+        for item in items:
+            mark = (
+                f"<span style='color:{ok}'>✔</span>"
+                if item.done
+                else (f"<span style='color:{todo}'>✗</span>")
+            )
+            link = "" if item.done else f" — <a href='{item.form}'>{item.action}</a>"
+            self.checklist_labels[item.key].setText(f"{mark} {item.text}{link}")
+        # once everything is set the list is only a reminder of where things are
+        self.checklist_box.setTitle(
+            "Set up" if all(i.done for i in items) else "Before the first job"
+        )
+        return items
+
+    def fill_recent_menu(self) -> None:
+        from app.gui.dragdrop import open_paths
+
+        menu = self.recent_menu
+        menu.clear()
+        if (
+            self.ctx.settings.last_calibration
+            and Path(self.ctx.settings.last_calibration).is_file()
+        ):
+            if self.ctx.settings.last_calibration not in recent.recent_files("calibration"):
+                recent.add_recent("calibration", self.ctx.settings.last_calibration)
+        any_item = False
+        for kind, title in (
+            ("video", "Videos"),
+            ("archive", "Archives"),
+            ("calibration", "Calibrations"),
+        ):
+            files = recent.recent_files(kind)
+            if not files:
+                continue
+            menu.addSection(title)
+            for path in files:
+                action = menu.addAction(Path(path).name)
+                action.setToolTip(path)
+                action.triggered.connect(
+                    lambda _=False, p=path: open_paths(self.ctx, [p], target=None)
+                )
+                any_item = True
+        if not any_item:
+            menu.addAction("(nothing opened yet)").setEnabled(False)
+
+    def changeEvent(self, event) -> None:  # noqa: N802 (Qt name)
+        super().changeEvent(event)
+        if event.type() == event.Type.PaletteChange and hasattr(self, "checklist_labels"):
+            self.refresh_checklist()
 
     def _show_settings_summary(self) -> None:
         s = self.ctx.settings
@@ -126,7 +264,14 @@ class StartupWindow(QMainWindow):
     def open_form(self, name: str, **kwargs) -> QWidget | None:
         """Open (or raise) a form; tell the user politely if it does not exist yet."""
         existing = self.forms.get(name)
-        if existing is not None and not kwargs:
+        reuse = existing is not None and (
+            not kwargs or (set(kwargs) == {"archive_path"} and hasattr(existing, "set_archive"))
+        )
+        if existing is not None and reuse:
+            if kwargs:  # the archive viewer is open: show the other archive in it
+                existing.set_archive(kwargs["archive_path"])
+            if existing.isMinimized():
+                existing.showNormal()
             existing.show()
             existing.raise_()
             existing.activateWindow()
@@ -142,10 +287,18 @@ class StartupWindow(QMainWindow):
             return None
         widget.setWindowIcon(app_icon())
         widget.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, True)
-        widget.destroyed.connect(lambda *_a, n=name: self.forms.pop(n, None))
+        widget.destroyed.connect(lambda *_a, n=name: self._form_closed(n))
         self.forms[name] = widget
+        form_setup.install(widget, name, self.ctx)
         widget.show()
         return widget
+
+    def _form_closed(self, name: str) -> None:
+        self.forms.pop(name, None)
+        try:
+            self.refresh_checklist()  # a calibration or ground plane may have been saved
+        except RuntimeError:  # the start window itself is going away
+            pass
 
     def _polite(self, text: str) -> None:
         self.statusBar().showMessage(text, 8000)
@@ -154,17 +307,7 @@ class StartupWindow(QMainWindow):
         box.setModal(False)
         box.show()
 
-    # ------------------------------------------------------------------ geometry
-    def _restore_geometry(self) -> None:
-        if self.ctx.screenshot_mode:
-            return
-        geometry = QSettings("RollerPath", "RollerPath").value("startup/geometry")
-        if geometry is not None:
-            self.restoreGeometry(geometry)
-
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
-        if not self.ctx.screenshot_mode:
-            QSettings("RollerPath", "RollerPath").setValue("startup/geometry", self.saveGeometry())
         for widget in list(self.forms.values()):
             widget.close()
         super().closeEvent(event)

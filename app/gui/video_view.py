@@ -4,7 +4,8 @@ Cheap to redraw: the frame goes to one `ImageItem` (row-major, fixed levels, no 
 features to three scatter items (one per maturity colour, so no per-point brushes), edge
 segments to one line item drawn as pairs. The sky and ground rows are horizontal
 `InfiniteLine`s the operator can drag; `rowsChanged(sky_row, ground_row)` reports a drag.
-Coordinates are image pixels, row 0 at the top.
+Coordinates are image pixels, row 0 at the top. At night (`app.gui.theme`) the surround goes
+black and the frame is dimmed a little, so the screen does not dazzle a driver in the dark.
 """
 
 from __future__ import annotations
@@ -14,11 +15,13 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import QSizePolicy
 
+from app.gui import theme
 from app.gui.style import MATURITY_COLOURS
 
 SKY_COLOUR = (80, 170, 255)
 GROUND_COLOUR = (255, 140, 0)
 EDGE_COLOUR = (0, 230, 255)
+NIGHT_FRAME_OPACITY = 0.8  # the frame over a black surround at night
 
 
 class VideoView(pg.GraphicsLayoutWidget):
@@ -26,7 +29,7 @@ class VideoView(pg.GraphicsLayoutWidget):
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
-        self.setBackground((20, 20, 24))
+        self.setBackground(theme.plot_colours().video_background)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(320, 240)
         self.view = self.addViewBox(lockAspect=True, invertY=True, enableMenu=False)
@@ -49,6 +52,14 @@ class VideoView(pg.GraphicsLayoutWidget):
         self._size: tuple[int, int] | None = None
         self._rows = (0, 0)
         self.show_message("No video yet: choose a source and press Start.")
+        self.apply_theme()
+        theme.notifier().changed.connect(self.apply_theme)
+
+    def apply_theme(self, *_a) -> None:
+        c = theme.plot_colours()
+        self.setBackground(c.video_background)
+        self.message.setColor(c.video_text)
+        self.image.setOpacity(NIGHT_FRAME_OPACITY if theme.is_night() else 1.0)
 
     def _region_line(self, colour, label) -> pg.InfiniteLine:
         line = pg.InfiniteLine(
