@@ -6,11 +6,10 @@ import dataclasses
 import threading
 import time
 
-import numpy as np
-import pytest
-
 import cv2
+import numpy as np
 import pyqtgraph as pg
+import pytest
 from PySide6.QtCore import Qt
 
 from app.core.camera import CameraModel
@@ -294,8 +293,8 @@ def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
 
 
 def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):
-    from app.core.passmap import load_passmap_csv
     from app.core.jobs.output import FolderRecorder
+    from app.core.passmap import load_passmap_csv
 
     @dataclasses.dataclass
     class R:
