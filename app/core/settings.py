@@ -178,7 +178,10 @@ def _from_dict(data: Any, path: Path) -> Settings:
         values[key] = value
     values["schema_version"] = SCHEMA_VERSION
     settings = Settings(**values)
-    settings.validate()
+    try:
+        settings.validate()
+    except SettingsError as exc:
+        raise SettingsError(f"The settings file {path}: {exc} Using the defaults.") from exc
     return settings
 
 
