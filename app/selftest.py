@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -45,9 +44,11 @@ def _check_calibration() -> str:
 
 
 def _check_tracking(results: list, seconds: float = 8.0) -> str:
+    """A few seconds of the demo scene through the one job set-up, as the app tracks."""
+    from app.core.frames.base import ImageIteratorSource
     from app.core.ground import ground_from_picks
+    from app.core.jobs.setup import JobPlan, open_job
     from app.core.simulate import make_scenario
-    from app.core.vo.tracker import Tracker
 
     scenario = make_scenario("demo-night", seconds=seconds)
     setup = scenario.setup
@@ -59,14 +60,16 @@ def _check_tracking(results: list, seconds: float = 8.0) -> str:
         setup["d2_m"],
         setup["d3_m"],
     )
-    tracker = Tracker(scenario.camera, ground)
-    result = None
-    started = time.perf_counter()
-    frames = 0
-    for frames, image in enumerate(scenario.iter_frames(), start=1):
-        result = tracker.process(image, (frames - 1) / scenario.fps)
-        results.append(result)
-    elapsed = time.perf_counter() - started
+    source = ImageIteratorSource(scenario.iter_frames(), scenario.fps, "self-test scene")
+    job = open_job(
+        JobPlan(
+            source=source, camera=scenario.camera, ground=ground, scene=setup, keep_results=True
+        )
+    )
+    summary = job.run()
+    results.extend(job.results)
+    frames = summary.frames
+    result = results[-1] if results else None
     truth = scenario.truth
     n = frames
     true_len = float(np.sum(np.hypot(np.diff(truth.x_m[:n]), np.diff(truth.y_m[:n]))))
@@ -77,7 +80,7 @@ def _check_tracking(results: list, seconds: float = 8.0) -> str:
             f"tracked distance {result.distance_m:.2f} m against {true_len:.2f} m of truth"
         )
     return (
-        f"tracked {frames} demo frames at {frames / max(elapsed, 1e-6):.0f} frames/s: "
+        f"tracked {frames} demo frames at {summary.frames_per_second:.0f} frames/s: "
         f"{result.distance_m:.2f} m against {true_len:.2f} m"
     )
 

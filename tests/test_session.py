@@ -260,10 +260,7 @@ def test_keep_results_drops_images():
 
 # ----------------------------------------------------------------- the real engine
 def test_real_tracker_on_a_short_simulated_clip(tmp_path):
-    pytest.importorskip("app.core.vo.tracker")
-    simulate = pytest.importorskip("app.core.simulate")
-    if not hasattr(simulate, "make_scenario"):
-        pytest.skip("simulator not ready")
+    from app.core import simulate
     from app.core.evaluation.bench import load_job_inputs
     from app.core.evaluation.metrics import load_trajectory
     from app.core.frames.sources import open_source

@@ -44,7 +44,6 @@ def test_homography_required_without_setup(tmp_path, capsys):
 
 
 def test_size_mismatch_names_both_sizes(tmp_path, capsys, homography_320):
-    pytest.importorskip("app.core.vo.tracker")
     video = tiny_video(tmp_path / "clip.avi", size=(64, 48))
     out = tmp_path / "out"
     rc = main(["track", str(video), "--homography", str(homography_320), "--out", str(out)])
@@ -73,10 +72,8 @@ def test_archive_needs_job(tmp_path, capsys, homography_320):
 
 @pytest.fixture(scope="module")
 def demo_clip(tmp_path_factory):
-    pytest.importorskip("app.core.vo.tracker")
-    simulate = pytest.importorskip("app.core.simulate")
-    if not hasattr(simulate, "make_scenario"):
-        pytest.skip("simulator not ready")
+    from app.core import simulate
+
     folder = tmp_path_factory.mktemp("sim") / "clip"
     scenario = simulate.make_scenario("demo-night", seconds=6)
     return simulate.write_scenario(scenario, folder)
@@ -140,7 +137,8 @@ def test_track_simulated_clip_end_to_end(demo_clip, tmp_path, capsys):
 
 
 def test_track_records_into_archive(demo_clip, tmp_path, capsys):
-    archive = pytest.importorskip("app.core.archive.store")
+    from app.core.archive import store as archive
+
     db = tmp_path / "jobs.sqlite"
     rc = main(
         [

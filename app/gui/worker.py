@@ -16,16 +16,9 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from PySide6.QtCore import QObject, QThread, Signal
+from PySide6.QtCore import QThread, Signal
 
 log = logging.getLogger(__name__)
-
-
-class _Runner(QObject):
-    yielded = Signal(object)
-    returned = Signal(object)
-    errored = Signal(object)
-    finished = Signal()
 
 
 class GeneratorWorker(QThread):

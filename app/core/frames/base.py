@@ -10,7 +10,7 @@ scene (`demo`); `sources.open_source(spec)` picks one from what the user typed.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,3 +182,38 @@ class LimitedSource(FrameSource):
 def limit_frames(source: FrameSource, max_frames: int | None) -> FrameSource:
     """`source`, ending after `max_frames` frames (None or 0: unchanged)."""
     return LimitedSource(source, max_frames) if max_frames else source
+
+
+class ImageIteratorSource(FrameSource):
+    """Frames from images made in memory (a rendered scene, tests), at a nominal frame rate."""
+
+    def __init__(
+        self,
+        images: Iterable[np.ndarray],
+        fps: float = DEFAULT_FPS,
+        description: str = "images",
+        frame_count: int | None = None,
+    ) -> None:
+        super().__init__()
+        self._images = iter(images)
+        self.fps = float(fps) if fps and fps > 0 else DEFAULT_FPS
+        self.description = description
+        self.frame_count = frame_count
+        self._index = 0
+        self._pending: np.ndarray | None = self._next()
+        if self._pending is not None:
+            self.size = (self._pending.shape[1], self._pending.shape[0])
+
+    def _next(self) -> np.ndarray | None:
+        image = next(self._images, None)
+        return None if image is None else to_grey_u8(image)
+
+    def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
+        image, self._pending = self._pending, None
+        if image is None:
+            image = self._next()
+        if image is None:
+            return None
+        frame = Frame(self._index, self._index / self.fps, image)
+        self._index += 1
+        return frame
