@@ -129,3 +129,44 @@ def test_qt_binding_keeps_none_alive(qapp):
     for _ in range(5000):
         label.setText("x")
     assert sys.getrefcount(None) - before > -100
+
+
+def test_start_menu_self_test_shows_its_result_in_a_dialog(qapp, qtbot):
+    """The Windows Start-menu entry runs `--self-test-dialog`: a window, not a closing console."""
+    from PySide6.QtCore import QTimer
+
+    from app.gui.application import run_self_test_dialog
+
+    seen: dict[str, str] = {}
+
+    def close_when_shown() -> None:
+        for w in QApplication.topLevelWidgets():
+            if w.objectName() == "self_test_result" and w.isVisible():
+                seen["text"], seen["details"] = w.text(), w.detailedText()
+                w.done(0)
+                timer.stop()
+
+    timer = QTimer()
+    timer.timeout.connect(close_when_shown)
+    timer.start(50)
+    status = run_self_test_dialog()
+    timer.stop()
+    assert status == 0
+    assert seen["text"] == "This installation works."
+    assert "self-test passed" in seen["details"] and "ok    tracking" in seen["details"]
+
+
+def test_first_run_checklist_links_each_open_item_to_its_form(window, qtbot, tmp_path):
+    from app.gui.startup import checklist
+
+    items = {i.key: i for i in checklist(window.ctx)}
+    assert not items["calibration"].done and not items["ground_plane"].done
+    label = window.checklist_labels["calibration"]
+    assert "href='calibration'" in label.text()
+    label.linkActivated.emit("calibration")
+    assert "calibration" in window.forms
+    cal = tmp_path / "mine.yaml"
+    cal.write_text("camera_matrix: []\n", encoding="utf-8")
+    window.ctx.settings.last_calibration = str(cal)
+    window.refresh_checklist()
+    assert "✔" in label.text() and "mine.yaml" in label.text() and "href" not in label.text()

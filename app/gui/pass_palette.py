@@ -1,11 +1,14 @@
 """Pass-count colours as the forms show them: the standard ramp or a colour-blind-safe one.
 
 The standard colours are the core's (`app.core.passmap.pass_colour`: red → orange → yellow →
-green, purple over-rolled, white never rolled), which the exported reports keep. The
-colour-blind-safe palette takes its colours from Okabe and Ito's set ("Color Universal Design",
-2008): below the target a ramp from vermillion through orange to yellow that also steps in
-lightness, the target in blue and over-rolled in reddish purple, so that no two classes depend on
-telling red from green. At night a never-rolled cell is dark grey instead of white.
+green, purple over-rolled, white never rolled), which the exported reports keep. Red against
+green is exactly what most colour-blind drivers cannot tell apart. The colour-blind-safe palette
+therefore separates its classes by lightness and by the blue-yellow axis, which protan and
+deutan vision keep: below the target a ramp from pale yellow through orange to dark brown (each
+pass darker), the target in sky blue, over-rolled in violet. Simulated with Machado, Oliveira and
+Fernandes' (2009) full-severity matrices, its classes stay at least ΔE 19 apart (CIELAB) for
+protanopia, deuteranopia and tritanopia up to four required passes, where the standard ramp
+falls to 12 (tests/test_gui_theme.py). At night a never-rolled cell is dark grey, not white.
 """
 
 from __future__ import annotations
@@ -17,9 +20,9 @@ from app.gui import theme
 
 RGB = tuple[int, int, int]
 
-CB_RAMP: tuple[RGB, ...] = ((213, 94, 0), (230, 159, 0), (240, 228, 66))
-CB_TARGET: RGB = (0, 114, 178)
-CB_OVER: RGB = (204, 121, 167)
+CB_RAMP: tuple[RGB, ...] = ((248, 228, 130), (235, 150, 40), (150, 50, 10))
+CB_TARGET: RGB = (70, 150, 240)
+CB_OVER: RGB = (90, 40, 160)
 WHITE: RGB = (255, 255, 255)
 
 

@@ -113,7 +113,7 @@ class SettingsDialog(QDialog):
         self.pass_palette = QComboBox()
         self.pass_palette.setObjectName("pass_palette")
         self.pass_palette.addItem("Standard (red → green)", "standard")
-        self.pass_palette.addItem("Colour-blind safe (orange → blue)", "colour-blind")
+        self.pass_palette.addItem("Colour-blind safe (yellow → brown, blue)", "colour-blind")
         self.pass_palette.setCurrentIndex(max(0, self.pass_palette.findData(ui.pass_palette)))
         form.addRow("Pass colours", self.pass_palette)
 
