@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
+from enum import StrEnum
 
 import cv2
 import numpy as np
@@ -34,6 +35,15 @@ MATURITY_YELLOW = 1
 MATURITY_GREEN = 2
 YELLOW_AGE = 3
 GREEN_AGE = 5
+
+
+class PresetName(StrEnum):
+    """The presets' names (each member is its own string: files and settings read the same)."""
+
+    AUTO = "auto"  # starts from `high` and adapts the quality level to the scene
+    LOW = "low"
+    MEDIUM = "medium"
+    HIGH = "high"
 
 
 @dataclass(frozen=True)
@@ -103,8 +113,8 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     # with 50-100 corners few survive 0.6 m of travel: re-measure against the keyframe sooner
     # its 20 px Harris block averages faint night road grain away: a 5 px block where starved
-    "low": Preset(
-        "low",
+    PresetName.LOW: Preset(
+        PresetName.LOW,
         50,
         20,
         0.1,
@@ -116,8 +126,10 @@ PRESETS: dict[str, Preset] = {
         starved_block_size=5,
         starved_min_distance=5,
     ),
-    "medium": Preset("medium", 100, 10, 0.01, 5, 20, 40, 10, keyframe_travel_m=0.3),
-    "high": Preset("high", 200, 5, 0.001, 1, 40, 40, 15),
+    PresetName.MEDIUM: Preset(
+        PresetName.MEDIUM, 100, 10, 0.01, 5, 20, 40, 10, keyframe_travel_m=0.3
+    ),
+    PresetName.HIGH: Preset(PresetName.HIGH, 200, 5, 0.001, 1, 40, 40, 15),
 }
 
 
@@ -171,7 +183,9 @@ class FeatureTracker:
         # per feature: sums for its parallax (inverse distance) fit, kept by the tracker
         self.parallax = np.zeros((0, 2), np.float64)
         self._prev_pyr: np.ndarray | None = None
-        self._sky_supply = None  # corners the sky gave at the last detection (None = unknown)
+        self._sky_supply: int | None = (
+            None  # corners the sky gave at the last detection (None = unknown)
+        )
         # most ground cells needed the small Harris block at the last detection (weak texture)
         self.ground_starved = False
         self._cells = self._make_cells()
@@ -203,7 +217,7 @@ class FeatureTracker:
     def _make_cells(self) -> list[tuple[int, int, int, int, int, int]]:
         """Grid cells (region, x0, y0, x1, y1, index) over sky and ground."""
         p = self.preset
-        cells = []
+        cells: list[tuple[int, int, int, int, int, int]] = []
         for region, y0, y1, rows in (
             (REGION_SKY, 0, self.sky_row, p.grid_rows_sky),
             (REGION_GROUND, self.ground_row, self.height, p.grid_rows_ground),
@@ -309,22 +323,8 @@ class FeatureTracker:
     def _detect(self, grey: np.ndarray) -> None:
         """Top up each grid cell that has fewer corners than its budget."""
         p = self.preset
-        sky_budget, ground_budget = self.budgets()
-        n_cells = {REGION_SKY: 0, REGION_GROUND: 0}
-        for cell in self._cells:
-            n_cells[cell[0]] += 1
-        per_cell = {
-            REGION_SKY: sky_budget / max(n_cells[REGION_SKY], 1),
-            REGION_GROUND: ground_budget / max(n_cells[REGION_GROUND], 1),
-        }
-        counts = self._cell_counts()
-        todo = []
-        for cell in self._cells:
-            want = per_cell[cell[0]]
-            have = counts[cell[5]]
-            # Top up when the cell has lost a real share of its budget (saves detector calls).
-            if want - have >= max(1.0, 0.25 * want):
-                todo.append((cell, int(np.ceil(want - have))))
+        _, ground_budget = self.budgets()
+        todo = self._cells_to_top_up()
         if not todo:
             return
         mask = cv2.bitwise_and(self._gap_mask(), self._texture_mask(grey))
@@ -336,43 +336,14 @@ class FeatureTracker:
         sky_tried = False
         quality = min(max(float(p.quality_level * self.quality_scale), 1e-5), 0.5)
         for (region, x0, y0, x1, y1, _), n in todo:
-            found = cv2.goodFeaturesToTrack(
-                grey[y0:y1, x0:x1],
-                maxCorners=n,
-                qualityLevel=quality,
-                minDistance=max(p.min_distance, 1.0),
-                mask=mask[y0:y1, x0:x1],
-                blockSize=p.block_size,
-                useHarrisDetector=True,
-                k=0.04,
+            found, retried = self._cell_corners(
+                grey[y0:y1, x0:x1], mask[y0:y1, x0:x1], region, n, quality
             )
             if region == REGION_SKY:
                 sky_tried = True
             else:
                 ground_tried += 1
-            small = p.starved_block_size
-            if (
-                region == REGION_GROUND
-                and 0 < small < p.block_size
-                and (found is None or 2 * len(found) < n)
-            ):
-                ground_small += 1
-                # Starved ground (weak night texture): the dissertation's large Harris block
-                # averages the faint road grain away (low: 3-8 ground corners instead of 45).
-                # A small block finds the corners that are there; they are tracked, aged and
-                # checked forward-backward like any other.
-                retry = cv2.goodFeaturesToTrack(
-                    grey[y0:y1, x0:x1],
-                    maxCorners=n,
-                    qualityLevel=quality,
-                    minDistance=max(p.starved_min_distance or p.min_distance, 1.0),
-                    mask=mask[y0:y1, x0:x1],
-                    blockSize=small,
-                    useHarrisDetector=True,
-                    k=0.04,
-                )
-                if retry is not None and (found is None or len(retry) > len(found)):
-                    found = retry
+            ground_small += int(retried)
             if found is None:
                 continue
             found = found.reshape(-1, 2)
@@ -391,15 +362,77 @@ class FeatureTracker:
             n_sky_live = int(np.count_nonzero(self.region == REGION_SKY))
             self._sky_supply = n_sky_live + sky_found
         if new_pts:
-            pts = np.concatenate(new_pts).astype(np.float32)
-            reg = np.concatenate(new_region)
-            self.pts = np.concatenate([self.pts, pts])
-            if self.undistort is not None:
-                self.und = np.concatenate([self.und, self.undistort(pts)])
-            self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
-            self.region = np.concatenate([self.region, reg])
-            self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
-            self.parallax = np.concatenate([self.parallax, np.zeros((len(pts), 2))])
+            self._append(np.concatenate(new_pts).astype(np.float32), np.concatenate(new_region))
+
+    def _cells_to_top_up(self) -> list[tuple[tuple[int, int, int, int, int, int], int]]:
+        """(cell, corners wanted) of the cells that have lost a real share of their budget
+        (topping up only those saves detector calls)."""
+        sky_budget, ground_budget = self.budgets()
+        n_cells = {REGION_SKY: 0, REGION_GROUND: 0}
+        for cell in self._cells:
+            n_cells[cell[0]] += 1
+        per_cell = {
+            REGION_SKY: sky_budget / max(n_cells[REGION_SKY], 1),
+            REGION_GROUND: ground_budget / max(n_cells[REGION_GROUND], 1),
+        }
+        counts = self._cell_counts()
+        todo = []
+        for cell in self._cells:
+            want = per_cell[cell[0]]
+            have = counts[cell[5]]
+            if want - have >= max(1.0, 0.25 * want):
+                todo.append((cell, int(np.ceil(want - have))))
+        return todo
+
+    def _cell_corners(
+        self, roi: np.ndarray, mask: np.ndarray, region: int, n: int, quality: float
+    ) -> tuple[np.ndarray | None, bool]:
+        """Harris corners of one cell, and whether the small-block retry was made."""
+        p = self.preset
+        found = cv2.goodFeaturesToTrack(
+            roi,
+            maxCorners=n,
+            qualityLevel=quality,
+            minDistance=max(p.min_distance, 1.0),
+            mask=mask,
+            blockSize=p.block_size,
+            useHarrisDetector=True,
+            k=0.04,
+        )
+        small = p.starved_block_size
+        if not (
+            region == REGION_GROUND
+            and 0 < small < p.block_size
+            and (found is None or 2 * len(found) < n)
+        ):
+            return found, False
+        # Starved ground (weak night texture): the dissertation's large Harris block averages
+        # the faint road grain away (low: 3-8 ground corners instead of 45). A small block
+        # finds the corners that are there; they are tracked, aged and checked
+        # forward-backward like any other.
+        retry = cv2.goodFeaturesToTrack(
+            roi,
+            maxCorners=n,
+            qualityLevel=quality,
+            minDistance=max(p.starved_min_distance or p.min_distance, 1.0),
+            mask=mask,
+            blockSize=small,
+            useHarrisDetector=True,
+            k=0.04,
+        )
+        if retry is not None and (found is None or len(retry) > len(found)):
+            found = retry
+        return found, True
+
+    def _append(self, pts: np.ndarray, reg: np.ndarray) -> None:
+        """Add newly detected features (age 0, not in the keyframe)."""
+        self.pts = np.concatenate([self.pts, pts])
+        if self.undistort is not None:
+            self.und = np.concatenate([self.und, self.undistort(pts)])
+        self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
+        self.region = np.concatenate([self.region, reg])
+        self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
+        self.parallax = np.concatenate([self.parallax, np.zeros((len(pts), 2))])
 
     def _cell_counts(self) -> np.ndarray:
         n = len(self._cells)
@@ -453,7 +486,7 @@ class FeatureTracker:
             if self.ground_starved and p.starved_min_distance > 0:
                 dist = min(dist, p.starved_min_distance)
             r = int(max(p.gap_radius_px, dist))
-            mask = cv2.erode(
+            mask = cv2.erode(  # type: ignore[assignment]
                 mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
             )
         return mask

@@ -26,7 +26,7 @@ def camera_rotation(camera: CameraModel, homography: np.ndarray) -> tuple[np.nda
     """(R, height_m): R maps level ground-frame vectors to camera vectors (OpenCV axes)."""
     g = np.linalg.inv(np.asarray(homography, np.float64))
     m = np.linalg.inv(camera.camera_matrix) @ g
-    n1, n2 = np.linalg.norm(m[:, 0]), np.linalg.norm(m[:, 1])
+    n1, n2 = float(np.linalg.norm(m[:, 0])), float(np.linalg.norm(m[:, 1]))
     m = m / math.sqrt(max(n1 * n2, 1e-300))
     r1, r2, t = m[:, 0], m[:, 1], m[:, 2]
     rot = np.column_stack([r1, r2, np.cross(r1, r2)])

@@ -252,6 +252,7 @@ def solve_motion(
         )
         g = np.array([float(wjx @ rx) + float(wjy @ ry), -float(wx @ rx), -float(wy @ ry)])
         if use_sky:
+            assert sky is not None
             w = 1.0 / sky[1] ** 2
             n[0, 0] += w
             g[0] += w * (sky[0] - a)

@@ -96,6 +96,7 @@ def trimmed_lstsq(
         if np.count_nonzero(keep) < need:
             return None
         ak, dk = at[:, keep], d[keep]
+    assert inv is not None
     rk = res[keep]
     dof = max(int(np.count_nonzero(keep)) - m, 1)
     var = float(rk @ rk) / dof

@@ -1,0 +1,121 @@
+"""The tracker's configuration, its per-frame result, and the first step: checking a frame.
+
+`TrackerConfig` and `FrameResult` are what callers hand the tracker and read back;
+`preset_for` resolves a preset name. `to_grey` brings any frame to 8-bit grey of the calibrated
+size, and `FrameChecker` flags frames with nothing to track (black, featureless, frozen).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from app.core.errors import RollerPathError
+from app.core.vo.features import PRESETS, Preset, PresetName
+from app.core.vo.status import FrameStatus
+
+
+class TrackerError(RollerPathError):
+    """The tracker cannot work with these inputs; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    preset: str = PresetName.AUTO
+    sky_row: int | None = None
+    ground_row: int | None = None
+    overrides: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    index: int
+    time_s: float
+    x_m: float
+    y_m: float
+    heading_deg: float
+    dx_m: float
+    dy_m: float
+    dheading_deg: float
+    speed_m_s: float
+    distance_m: float
+    points: np.ndarray
+    region: np.ndarray
+    maturity: np.ndarray
+    edge_lines: np.ndarray
+    heading_pool_deg: np.ndarray
+    n_features: int
+    n_green_sky: int
+    n_green_ground: int
+    confidence: float
+    low_confidence: bool
+    status: FrameStatus
+    processing_ms: float
+    sky_row: int
+    ground_row: int
+    preset: str
+    frame: np.ndarray | None = None
+
+
+def preset_for(name_or_preset: str | Preset) -> tuple[str, Preset]:
+    """(name, base parameters) for a preset name or object; `auto` starts from `high`."""
+    if isinstance(name_or_preset, Preset):
+        return name_or_preset.name, name_or_preset
+    name = str(name_or_preset).strip().lower()
+    if name == PresetName.AUTO:
+        return PresetName.AUTO, PRESETS[PresetName.HIGH]
+    if name not in PRESETS:
+        raise TrackerError(
+            f"Unknown preset {name_or_preset!r}; choose one of auto, {', '.join(PRESETS)}."
+        )
+    return PresetName(name), PRESETS[name]
+
+
+def to_grey(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The frame as contiguous 8-bit grey; an error names a wrong shape or size."""
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    elif img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)
+    elif img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    if img.ndim != 2:
+        raise TrackerError(f"A frame must be a grey or colour image; got shape {img.shape}.")
+    if img.dtype != np.uint8:
+        if img.dtype == np.uint16:
+            img = (img >> 8).astype(np.uint8)
+        else:
+            img = np.clip(img, 0, 255).astype(np.uint8)
+    h, w = img.shape
+    if (w, h) != (width, height):
+        raise TrackerError(
+            f"The frames are {w}x{h} pixels but the calibration is for "
+            f"{width}x{height}. Load the calibration and ground plane "
+            "of this camera."
+        )
+    return np.ascontiguousarray(img)
+
+
+class FrameChecker:
+    """Flags frames that show nothing to track: black, featureless, or identical to the last."""
+
+    def __init__(self) -> None:
+        self._prev_small: np.ndarray | None = None
+
+    def status(self, grey: np.ndarray) -> FrameStatus:
+        small = grey[::4, ::4]
+        mean, std = cv2.meanStdDev(small)
+        prev = self._prev_small
+        self._prev_small = small.copy()
+        if float(std[0, 0]) < 2.0:
+            return FrameStatus.BLACK if float(mean[0, 0]) < 16 else FrameStatus.FEATURELESS
+        if (
+            prev is not None
+            and prev.shape == small.shape
+            and cv2.norm(small, prev, cv2.NORM_INF) == 0
+        ):
+            return FrameStatus.FROZEN
+        return FrameStatus.OK

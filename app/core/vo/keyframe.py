@@ -1,0 +1,181 @@
+"""Keyframes: the along-road travel re-measured over several frames.
+
+Frame-to-frame Lucas-Kanade is pulled towards zero motion by anything fixed to the image (the
+sensor's pattern that is left, compression blocks): each step comes out a little short, and the
+shortfall adds up (1-5 % on the simulator, worst at night). Tracking the same features from a
+keyframe a few frames back, starting from where the frame-to-frame chain put them, the true
+match is pixels away from "no motion", out of that pull's reach. The along-road part of the
+difference corrects the pose (across the road the mat edges are the better reference).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from app.core.vo.features import REGION_GROUND, FeatureTracker, Preset
+from app.core.vo.geometry import ViewGeometry
+from app.core.vo.jitter import JitterEstimator, JitterSnapshot
+from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
+from app.core.vo.status import FrameStatus
+
+MAX_KEY_FRAMES = 15  # frames between re-measurements at the latest (a second at 15 frames/s)
+MIN_PAIRS = 10  # keyframe features needed for a re-measurement
+MAX_REFINE_PX = 1.5  # the re-tracked match may move this far from the chain's prediction
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    """The image and the pose state a re-measurement starts from."""
+
+    image: np.ndarray  # the tracking image (after the fixed-pattern filter)
+    x: float
+    y: float
+    heading: float
+    jitter: JitterSnapshot
+
+
+class KeyframeCorrector:
+    """Keeps a keyframe and corrects the pose's along-road position against it."""
+
+    def __init__(self, geometry: ViewGeometry):
+        self.geometry = geometry
+        self.key: Keyframe | None = None
+        self.frames = 0  # frames since the keyframe
+        self._last_status = ""
+
+    def step(
+        self,
+        lk_img: np.ndarray,
+        status: str,
+        pose: PoseIntegrator,
+        features: FeatureTracker,
+        jitter: JitterEstimator,
+        preset: Preset,
+    ) -> None:
+        """After the frame's motion is applied: re-measure when due, then maybe a new key."""
+        key = self.key
+        if status not in (FrameStatus.OK, FrameStatus.STANDSTILL) or key is None:
+            self._last_status = status
+            self._set(lk_img, pose, features, jitter)
+            return
+        self.frames += 1
+        moved = math.hypot(pose.x - key.x, pose.y - key.y)
+        # also after a second of creeping: motion too slow for the frame-to-frame chain
+        # (snapped to standstill) still shows against the keyframe
+        travel = preset.keyframe_travel_m
+        if features.ground_starved:
+            travel = min(travel, preset.starved_keyframe_travel_m)
+        # and at once when the roller stops: the last metres are settled before it stands,
+        # rather than moving the standing roller a second later
+        stopping = (
+            status == FrameStatus.STANDSTILL
+            and self._last_status != FrameStatus.STANDSTILL
+            and moved > 0.02
+        )
+        self._last_status = status
+        if moved < travel and self.frames < MAX_KEY_FRAMES and not stopping:
+            return
+        corr = self.correction(lk_img, key, pose, features, jitter, preset)
+        if corr is not None:
+            pose.x += corr[0]
+            pose.y += corr[1]
+        self._set(lk_img, pose, features, jitter)
+
+    def _set(
+        self,
+        lk_img: np.ndarray,
+        pose: PoseIntegrator,
+        features: FeatureTracker,
+        jitter: JitterEstimator,
+    ) -> None:
+        features.set_keyframe()
+        self.key = Keyframe(lk_img, pose.x, pose.y, pose.heading, jitter.snapshot())
+        self.frames = 0
+
+    def _retrack(
+        self, lk_img: np.ndarray, key: Keyframe, features: FeatureTracker
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Keyframe px and their re-tracked px now, of the ground features seen in both."""
+        ft = features
+        sel = (ft.region == REGION_GROUND) & np.isfinite(ft.key_px[:, 0])
+        if np.count_nonzero(sel) < MIN_PAIRS:
+            return None
+        pk = ft.key_px[sel].reshape(-1, 1, 2)
+        pc = ft.pts[sel].reshape(-1, 1, 2)
+        win = (ft.lk_window, ft.lk_window)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        pn, st, _ = cv2.calcOpticalFlowPyrLK(
+            key.image,
+            lk_img,
+            pk,
+            pc.copy(),
+            winSize=win,
+            maxLevel=1,
+            criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        pn = pn.reshape(-1, 2)
+        ok = (st.ravel() == 1) & (np.abs(pn - pc.reshape(-1, 2)).max(axis=1) < MAX_REFINE_PX)
+        if np.count_nonzero(ok) < MIN_PAIRS:
+            return None
+        return pk.reshape(-1, 2)[ok], pn[ok]
+
+    def correction(
+        self,
+        lk_img: np.ndarray,
+        key: Keyframe,
+        pose: PoseIntegrator,
+        features: FeatureTracker,
+        jitter: JitterEstimator,
+        preset: Preset,
+    ) -> tuple[float, float] | None:
+        """The (dx, dy) that moves the pose to the keyframe's measurement along the road, or
+        None when the re-measurement is not trustworthy."""
+        pairs = self._retrack(lk_img, key, features)
+        if pairs is None:
+            return None
+        geo = self.geometry
+        # the keyframe seen at today's jitter level minus the changes measured since
+        key_pitch, key_roll = jitter.level_at(key.jitter)
+        g0 = geo.to_ground(geo.undistort(pairs[0]), geo.jitter_homography(key_pitch, key_roll))
+        g1 = geo.to_ground(geo.undistort(pairs[1]), jitter.current_homography())
+        fin = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)
+        g0, g1 = g0[fin], g1[fin]
+        if len(g0) < MIN_PAIRS:
+            return None
+        r2 = np.maximum((g1 * g1).sum(1), 0.01) + geo.height_m**2
+        scale = r2 / (geo.fy * geo.height_m)
+        dh_chain = pose.heading - key.heading
+        m = ground_motion(g0, g1, scale, dh_chain)
+        if not math.isfinite(m.dheading_rad) or m.n_inliers < 8:
+            return None
+        sig_px = preset.lk_sigma_px
+        inl = m.inliers
+        joint = solve_motion(
+            g0[inl],
+            g1[inl],
+            np.sqrt(r2[inl]) / geo.fx * sig_px,
+            scale[inl] * sig_px,
+            (dh_chain, m.shift_m),
+            (dh_chain, math.radians(0.05)),
+            preset.slip_sigma_m * max(self.frames, 1),
+        )
+        c, s = math.cos(key.heading), math.sin(key.heading)
+        d = joint.shift_m
+        end_x = key.x + c * d[0] - s * d[1]
+        end_y = key.y + s * d[0] + c * d[1]
+        ex, ey = end_x - pose.x, end_y - pose.y
+        # along the road only
+        hx, hy = -math.sin(pose.heading), math.cos(pose.heading)
+        along = ex * hx + ey * hy
+        travel = math.hypot(d[0], d[1])
+        if abs(along) > 0.1 * travel + 0.03:
+            return None  # implausible: keep the chain
+        chain = math.hypot(pose.x - key.x, pose.y - key.y)
+        if chain < 0.05 and abs(along) < 0.01:
+            return None  # standing: the keyframe sees only its own noise
+        return along * hx, along * hy

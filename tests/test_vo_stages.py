@@ -1,0 +1,243 @@
+"""The tracker's stages on their own: frame check, jitter, motion gate, keyframes, mat edges."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from app.core.ground import ground_from_picks
+from app.core.vo.edgefix import EdgeFixer, reference_edges
+from app.core.vo.features import PRESETS, PresetName
+from app.core.vo.frame import FrameChecker, preset_for
+from app.core.vo.gate import MotionGate
+from app.core.vo.geometry import ViewGeometry
+from app.core.vo.heading import SkyRotation
+from app.core.vo.jitter import JitterEstimator
+from app.core.vo.keyframe import Keyframe
+from app.core.vo.odometry import PoseIntegrator
+from app.core.vo.status import FrameStatus
+from app.core.vo.tracker import Tracker, TrackerConfig, TrackerError
+
+FPS = 15.0
+HIGH = PRESETS[PresetName.HIGH]
+
+
+@pytest.fixture(scope="module")
+def scene():
+    from app.core.simulate.scenarios import make_scenario
+
+    sc = make_scenario("freeway-day-a", seconds=1)
+    s = sc.setup
+    ground = ground_from_picks(
+        sc.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
+    )
+    return sc, ground
+
+
+def _geometry(scene) -> ViewGeometry:
+    sc, ground = scene
+    return ViewGeometry(sc.camera, ground.homography)
+
+
+# ------------------------------------------------------------------ enums
+def test_statuses_and_presets_read_as_their_old_strings():
+    assert FrameStatus.JUMP_HELD == "jump held" and FrameStatus.WARMING_UP == "warming up"
+    assert {s.value for s in FrameStatus} == {
+        "ok",
+        "warming up",
+        "standstill",
+        "no ground features",
+        "jump held",
+        "black",
+        "featureless",
+        "frozen",
+    }
+    # what CSV, JSON and f-strings write is the plain string
+    buf = io.StringIO()
+    csv.writer(buf).writerow([FrameStatus.NO_GROUND, PresetName.HIGH])
+    assert buf.getvalue().strip() == "no ground features,high"
+    assert json.dumps({"s": FrameStatus.STANDSTILL}) == '{"s": "standstill"}'
+    assert f"{FrameStatus.OK}/{PresetName.AUTO}" == "ok/auto"
+    assert list(PRESETS) == ["low", "medium", "high"] and PRESETS["high"] is HIGH
+    assert preset_for(" High ") == ("high", HIGH)
+    assert preset_for("auto") == ("auto", HIGH)
+    with pytest.raises(TrackerError, match="auto, low, medium, high"):
+        preset_for("ultra")
+
+
+# ------------------------------------------------------------------ frame check
+def test_frame_checker_flags_black_featureless_and_frozen_frames():
+    rng = np.random.default_rng(1)
+    check = FrameChecker()
+    assert check.status(np.zeros((240, 320), np.uint8)) is FrameStatus.BLACK
+    assert check.status(np.full((240, 320), 120, np.uint8)) is FrameStatus.FEATURELESS
+    img = rng.integers(0, 255, (240, 320), dtype=np.uint8)
+    assert check.status(img) is FrameStatus.OK
+    assert check.status(img.copy()) is FrameStatus.FROZEN
+    img2 = img.copy()
+    img2[0, 0] ^= 1
+    assert check.status(img2) is FrameStatus.OK
+
+
+# ------------------------------------------------------------------ jitter
+def _sky(dpitch: float, n: int = 20, sigma: float = 2e-5) -> SkyRotation:
+    return SkyRotation(0.0, np.zeros(n), 1e-5, dpitch, 0.0, n, sigma, sigma)
+
+
+def test_jitter_stays_off_on_a_steady_camera(scene):
+    jit = JitterEstimator(_geometry(scene), 0.1 / scene[0].camera.fx)
+    rng = np.random.default_rng(0)
+    for _ in range(60):  # measurement noise of 0.002 deg: far below the 0.08 deg threshold
+        jit.update(_sky(math.radians(rng.normal(0, 0.002))), None, None, HIGH)
+    assert jit.gain == 0.0 and jit.pitch == 0.0 and not jit.active
+
+
+def test_jitter_follows_a_shaking_camera_and_leaks_to_rest(scene):
+    jit = JitterEstimator(_geometry(scene), 0.1 / scene[0].camera.fx)
+    rng = np.random.default_rng(0)
+    true = 0.0
+    errs = []
+    for i in range(90):
+        new = math.radians(rng.normal(0, 0.3))  # 0.3 deg RMS about the rest position
+        jit.update(_sky(new - true), None, None, HIGH)
+        true = new
+        if i > 10:
+            errs.append(jit.pitch - true)
+    assert jit.active
+    # the level tracks the true pitch (the leak pulls it a little towards rest)
+    assert math.sqrt(np.mean(np.square(errs))) < 0.5 * math.radians(0.3)
+    # without measurements it leaks back to the rest position
+    for _ in range(60):
+        jit.update(None, None, None, HIGH)
+    assert abs(jit.pitch) < 0.01 * abs(true) + 1e-9
+
+
+def test_jitter_step_is_the_measured_change(scene):
+    jit = JitterEstimator(_geometry(scene), 0.1 / scene[0].camera.fx)
+    for k in range(40):
+        jit.update(_sky(math.radians(0.3 if k % 2 else -0.3)), None, None, HIGH)
+    assert jit.active
+    jit.update(_sky(math.radians(0.2)), None, None, HIGH)
+    assert jit.pitch - jit.prev_pitch == pytest.approx(math.radians(0.2), rel=1e-9)
+
+
+def test_vanishing_point_fix_pulls_the_level_and_ignores_outliers(scene):
+    jit = JitterEstimator(_geometry(scene), 0.1 / scene[0].camera.fx)
+    for k in range(40):
+        jit.update(_sky(math.radians(0.3 if k % 2 else -0.3)), None, None, HIGH)
+    before = jit.pitch
+    target = before + 0.5 * math.sqrt(jit.pitch_var)
+    jit.fix_pitch(target, math.sqrt(jit.pitch_var))  # equal errors: halfway
+    assert jit.pitch == pytest.approx(0.5 * (before + target), rel=1e-6)
+    level = jit.pitch
+    jit.fix_pitch(level + 1.0, 1e-4)  # far beyond 4 standard errors: skipped
+    assert jit.pitch == level
+
+
+def test_jitter_snapshot_measures_the_change_since(scene):
+    jit = JitterEstimator(_geometry(scene), 0.1 / scene[0].camera.fx)
+    for k in range(40):
+        jit.update(_sky(math.radians(0.3 if k % 2 else -0.3)), None, None, HIGH)
+    snap = jit.snapshot()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        snap.pitch = 0.0  # type: ignore[misc]
+    p0 = jit.pitch
+    for d in (0.1, 0.05, -0.02):
+        jit.update(_sky(math.radians(d)), None, None, HIGH)
+    key_pitch, _ = jit.level_at(snap)
+    # the change since the keyframe: the summed changes and the levels' difference, weighted
+    rel = jit.pitch - key_pitch
+    by_sum, by_level = math.radians(0.13), jit.pitch - p0
+    assert min(by_sum, by_level) - 1e-12 <= rel <= max(by_sum, by_level) + 1e-12
+    assert abs(by_sum - by_level) > 1e-4  # (the two differ: the leak moved the level)
+
+
+# ------------------------------------------------------------------ motion gate
+def test_gate_standstill_and_moving():
+    gate = MotionGate()
+    dt = 1 / FPS
+    assert gate.standstill(np.array([0.001, 0.002]), 0.01, 0.0, dt)
+    assert not gate.standstill(np.array([0.0, 0.08]), 1.5, 0.0, dt)  # 1.2 m/s
+    assert not gate.standstill(np.array([0.0, 0.002]), 0.3, 0.0, dt)  # the image flows
+    # under vibration one near-zero step while moving is noise, not a stop
+    gate.smooth(np.array([0.0, 0.08]), False, 1.0, HIGH.vibration_smoothing)
+    assert not gate.standstill(np.array([0.0, 0.002]), 0.3, 1.0, dt)
+
+
+def test_gate_smooths_only_while_vibrating():
+    gate = MotionGate()
+    s = gate.smooth(np.array([0.0, 0.1]), False, 0.0, 0.35)
+    assert s.tolist() == [0.0, 0.1]
+    s = gate.smooth(np.array([0.0, 0.2]), False, 1.0, 0.35)
+    assert s[1] == pytest.approx(0.65 * 0.1 + 0.35 * 0.2)
+    assert gate.smooth(np.array([0.0, 0.2]), True, 1.0, 0.35).tolist() == [0.0, 0.0]
+
+
+# ------------------------------------------------------------------ keyframes
+def test_keyframe_is_frozen_and_corrects_a_short_chain(scene):
+    from app.core.simulate.render import Pose
+
+    sc, ground = scene
+    tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high"))
+    tracker.process(sc.renderer.render(Pose(0.0, 0.0, 0.0), 0.0, None), 0.0)
+    key = tracker.keyframes.key
+    assert isinstance(key, Keyframe) and (key.x, key.y, key.heading) == (0.0, 0.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        key.x = 1.0  # type: ignore[misc]
+    # the next frame 0.5 m on, tracked frame to frame; the chain says 0.46 m
+    img = tracker._work_image(sc.renderer.render(Pose(0.0, 0.5, 0.0), 1 / FPS, None))
+    lk = tracker._tracking_image(img)
+    tracker.features.step(lk)
+    pose = PoseIntegrator()
+    pose.y = 0.46
+    corr = tracker.keyframes.correction(
+        lk, key, pose, tracker.features, tracker.jitter, tracker.preset
+    )
+    assert corr is not None
+    assert corr[1] == pytest.approx(0.04, abs=0.01) and abs(corr[0]) < 1e-3
+    # a bad frame starts a new keyframe where the pose is
+    tracker.keyframes.step(lk, FrameStatus.JUMP_HELD, pose, tracker.features, tracker.jitter, HIGH)
+    assert tracker.keyframes.key.y == 0.46 and tracker.keyframes.frames == 0
+
+
+# ------------------------------------------------------------------ mat edges
+def test_reference_edges_from_dict_or_object():
+    class Plane:
+        inputs = {"lane_width_m": 3.66, "d1_m": 1.2}
+
+    assert reference_edges(Plane()) == pytest.approx([-1.2, 2.46])
+
+    class Typed:
+        lane_width_m, d1_m = 4.0, 1.0
+
+    class Plane2:
+        inputs = Typed()
+
+    assert reference_edges(Plane2()) == pytest.approx([-1.0, 3.0])
+    assert reference_edges(object()) == []
+
+
+def test_edge_fixer_finds_both_edges_and_pulls_the_pose(scene):
+    from app.core.simulate.render import Pose
+
+    sc, ground = scene
+    geo = _geometry(scene)
+    edges = reference_edges(ground)
+    fixer = EdgeFixer(geo, edges, sc.camera.image_width, sc.camera.image_height, ground.ground_row)
+    img = sc.renderer.render(Pose(0.0, 0.0, 0.0), 0.0, None)
+    grey = img if img.ndim == 2 else img[..., 0]
+    pose = PoseIntegrator()
+    pose.x, pose.heading = 0.1, math.radians(0.5)  # a drifted pose
+    jit = JitterEstimator(geo, 0.1 / sc.camera.fx)
+    fixes, segments = fixer.measure(grey, 0, 1 / FPS, ground.ground_row, pose, jit, HIGH, False)
+    assert len(fixes) == 2 and len(segments) >= 2
+    for f in fixes:
+        assert abs(f.camera_x_m) < 0.03 and abs(math.degrees(f.heading_rad)) < 0.2
+    fixer.correct(pose, fixes, moving=True)
+    assert 0.07 < pose.x < 0.1 and 0.0 < pose.heading < math.radians(0.5)
