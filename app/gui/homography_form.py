@@ -59,6 +59,7 @@ from app.core.ground import (
     top_down_view,
 )
 from app.core.paths import calibration_dir, default_calibration_file
+from app.gui import theme
 from app.gui.context import AppContext
 from app.gui.errors import show_error
 from app.gui.ground_diagram import GroundDiagram
@@ -331,14 +332,14 @@ class HomographyForm(QWidget):
     # ------------------------------------------------------------------ messages
     def _fail(self, title: str, message: str, modal: bool = True) -> None:
         self.last_error = message
-        self.status.setStyleSheet("color: #c02020;")
+        theme.set_tone(self.status, "error")
         self.status.setText(message)
         if modal and self.interactive_errors:
             show_error(self, title, message)
 
     def _ok(self, message: str) -> None:
         self.last_error = None
-        self.status.setStyleSheet("color: #207020;")
+        theme.set_tone(self.status, "ok")
         self.status.setText(message)
 
     # ------------------------------------------------------------------ calibration
@@ -698,7 +699,7 @@ class HomographyForm(QWidget):
                     f"{round(inp.get('implied_pan_deg', 0.0), 1) + 0.0:.1f}° (check these against the roller)."
                 )
             for warning in plane_warnings(plane):
-                lines.append(f"<span style='color:#b05a00'>⚠ {warning}</span>")
+                lines.append(f"<span style='color:{theme.tone('warning')}'>⚠ {warning}</span>")
         elif inp.get("mode") == "geometric":
             lines.append(
                 f"Camera {self._length(inp['height_m'])} high, tilt {inp['tilt_deg']:.2f}°."
