@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import cv2
 import numpy as np
@@ -13,6 +14,8 @@ from app.cli import main
 from app.core.camera import load_camera
 from app.core.ground import ground_from_height_tilt, save_ground
 from app.core.paths import default_calibration_file
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -225,3 +228,115 @@ def test_homography_made_with_another_calibration_warns(demo_clip, tmp_path, cap
     assert main([*args, "--calibration", other, "--out", str(tmp_path / "b")]) == 0
     err = capsys.readouterr().err
     assert "set up with the calibration" in err and str(sim_cal) in err
+
+
+# ---------------------------------------------------------------- issue 17: lose nothing
+def _noise_frames(folder, n=12, seed=0):
+    folder.mkdir()
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        img = cv2.GaussianBlur((rng.random((240, 320)) * 255).astype(np.uint8), (0, 0), 2)
+        cv2.imwrite(str(folder / f"f{i:03d}.png"), img)
+    return folder
+
+
+def test_a_failed_run_never_half_replaces_an_earlier_good_run(tmp_path, capsys, homography_320):
+    """Regression: a failed track replaced trajectory.csv while summary.json and passmap.* still
+    described the earlier run."""
+    frames = _noise_frames(tmp_path / "frames")
+    out = tmp_path / "out"
+    args = ["track", str(frames), "--homography", str(homography_320), "--out", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert {"trajectory.csv", "passmap.csv", "passmap.png", "summary.json"} <= set(before)
+
+    (frames / "f007.png").write_bytes(b"not an image")  # the run fails at frame 7
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "f007.png" in err
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert after == before  # the earlier run is untouched
+    (kept,) = [p for p in out.iterdir() if p.is_dir() and p.name.startswith("failed-")]
+    summary = json.loads((kept / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert summary["frames"] == 7 and summary["stopped_at"]["frame"] == 6
+    assert "f007.png" in summary["stopped_at"]["reason"]
+    assert summary["earlier_run_kept_in"] == str(out)
+    with open(kept / "trajectory.csv", newline="") as fh:
+        assert len(list(csv.reader(fh))) == 1 + 7
+    assert (kept / "passmap.csv").is_file() and (kept / "passmap.png").is_file()
+    assert not [p for p in out.iterdir() if p.name.endswith(".partial")]  # no staging left
+
+
+def test_a_complete_run_replaces_the_earlier_one_as_a_whole(tmp_path, capsys, homography_320):
+    frames = _noise_frames(tmp_path / "frames", n=6)
+    out = tmp_path / "out"
+    args = ["track", str(frames), "--homography", str(homography_320), "--out", str(out)]
+    assert main(args) == 0
+    assert main([*args, "--max-frames", "4"]) == 0  # stopped as asked: replaces
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 4 and summary["status"] == "stopped"
+    assert "--max-frames" in summary["stopped_at"]["reason"]
+    with open(out / "trajectory.csv", newline="") as fh:
+        assert len(list(csv.reader(fh))) == 1 + 4
+    assert not [p for p in out.iterdir() if p.is_dir()]
+    capsys.readouterr()
+
+
+def test_a_truncated_video_keeps_its_good_frames_and_says_where_it_stopped(
+    demo_clip, tmp_path, capsys
+):
+    """Regression: a cut-off video either failed without outputs or said nothing."""
+    from app.core.passmap import load_passmap_csv
+
+    clip = tmp_path / "clip"
+    clip.mkdir()
+    for name in ("setup.json", "calibration.yaml"):
+        (clip / name).write_bytes((demo_clip / name).read_bytes())
+    data = (demo_clip / "video.avi").read_bytes()
+    (clip / "video.avi").write_bytes(data[: int(len(data) * 0.55)])
+    out = tmp_path / "out"
+    rc = main(["track", str(clip / "video.avi"), "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    summary = json.loads(captured.out)
+    at = summary["stopped_at"]
+    assert 10 < summary["frames"] < 90 and at["frame"] == summary["frames"] - 1
+    assert "truncated" in at["reason"]
+    grid = load_passmap_csv(out / "passmap.csv")
+    assert summary["coverage"]["cells_rolled"] == int(np.count_nonzero(grid.counts)) > 0
+
+
+def test_progress_into_a_log_file_has_no_carriage_returns(demo_clip, tmp_path):
+    """`python -m app track ... > log.txt 2>&1` leaves no '\\r' in log.txt (issue 19)."""
+    import subprocess
+    import sys
+
+    log = tmp_path / "log.txt"
+    with open(log, "wb") as fh:
+        rc = subprocess.call(
+            [
+                sys.executable,
+                "-m",
+                "app",
+                "track",
+                str(demo_clip),
+                "--out",
+                str(tmp_path / "o"),
+                "--max-frames",
+                "40",
+                "--progress-every",
+                "0.05",
+            ],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            cwd=str(REPO),
+        )
+    text = log.read_bytes()
+    assert rc == 0, text.decode(errors="replace")
+    assert b"\r" not in text
+    lines = text.decode().splitlines()
+    progress = [ln for ln in lines if ln.startswith("track: ")]
+    assert progress and re.match(r"track: 40/\d+ frames \(", progress[-1])
+    assert "frames/s" in progress[-1] and "left" in progress[-1]
+    assert any(ln.startswith("results in") for ln in lines)

@@ -8,7 +8,7 @@ import json
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -157,86 +157,49 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
     return None if same else recorded
 
 
-# ---------------------------------------------------------------------- termination signals
-class _Termination:
-    """SIGTERM, and on Windows Ctrl-Break and the console close / logoff / shutdown events,
-    stop the run like Ctrl-C: the run ends after the current frame, its outputs are written
-    and it is recorded as "stopped". A second signal interrupts at once."""
+# ---------------------------------------------------------------------- stopping
+class _GracefulStop:
+    """While frames are tracked, Ctrl-C and SIGTERM (SIGHUP, Ctrl-Break) end the run after the
+    current frame instead of interrupting it wherever it is: the trajectory, the pass map and
+    the archive then get every frame tracked, and the run is recorded as "stopped". A second
+    request interrupts at once. Outside the loop `app.cli`'s handlers apply (they also turn
+    the Windows console close and logoff events into a stop)."""
 
-    def __init__(self) -> None:
-        self.stop: Callable[[], None] | None = None
-        self.signalled: str | None = None
-        self.finished = threading.Event()
+    NAMES = ("SIGINT", "SIGTERM", "SIGHUP", "SIGBREAK")
 
-    def request(self, what: str) -> None:
-        if self.signalled is not None or self.stop is None:
-            raise KeyboardInterrupt(what)
-        self.signalled = what
+    def __init__(self, stop: Callable[[], None]) -> None:
+        self.stop = stop
+        self.received: str | None = None
+        self._previous: list[tuple[int, Any]] = []
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        if self.received is not None:
+            raise KeyboardInterrupt
+        self.received = signal.Signals(signum).name
         self.stop()
 
+    def __enter__(self) -> _GracefulStop:
+        if threading.current_thread() is threading.main_thread():
+            for name in self.NAMES:
+                number = getattr(signal, name, None)
+                if number is None:
+                    continue
+                try:
+                    self._previous.append((number, signal.signal(number, self._on_signal)))
+                except (OSError, ValueError):
+                    pass
+        return self
 
-@contextlib.contextmanager
-def _stop_on_termination() -> Iterator[_Termination]:
-    term = _Termination()
-    previous: list[tuple[int, Any]] = []
-    names = ["SIGTERM", "SIGBREAK", "SIGHUP"]
-    if threading.current_thread() is threading.main_thread():
-        for name in names:
-            number = getattr(signal, name, None)
-            if number is None:
-                continue
-            try:
-                previous.append(
-                    (number, signal.signal(number, lambda _n, _f, what=name: term.request(what)))
-                )
-            except (OSError, ValueError):
-                pass
-    console = _windows_console_handler(term)
-    try:
-        yield term
-    finally:
-        term.finished.set()
-        for number, handler in previous:
+    def __exit__(self, *exc: object) -> None:
+        for number, handler in self._previous:
             with contextlib.suppress(OSError, ValueError, TypeError):
                 signal.signal(number, handler)
-        if console is not None:
-            console(False)
+        self._previous.clear()
 
-
-def _windows_console_handler(term: _Termination) -> Callable[[bool], None] | None:
-    """Windows: the console close, logoff and shutdown events stop the run and give it up to
-    4.5 s (Windows allows 5) to write its outputs. None elsewhere."""
-    if sys.platform != "win32":
-        return None
-    try:
-        import ctypes
-        from ctypes import wintypes
-
-        kernel32 = ctypes.WinDLL("kernel32", use_last_error=True)  # type: ignore[attr-defined]
-        handler_type = ctypes.WINFUNCTYPE(wintypes.BOOL, wintypes.DWORD)  # type: ignore[attr-defined]
-    except (ImportError, AttributeError, OSError):
-        return None
-    close_events = {2: "console closed", 5: "logoff", 6: "shutdown"}
-
-    def on_event(kind: int) -> bool:
-        what = close_events.get(int(kind))
-        if what is None:
-            return False  # Ctrl-C / Ctrl-Break: Python's own handlers
-        with contextlib.suppress(KeyboardInterrupt):
-            term.request(what)
-        term.finished.wait(4.5)
-        return True
-
-    callback = handler_type(on_event)
-    if not kernel32.SetConsoleCtrlHandler(callback, True):
-        return None
-
-    def remove(_add: bool) -> None:
-        kernel32.SetConsoleCtrlHandler(callback, False)
-        remove.keep = None  # type: ignore[attr-defined]
-
-    remove.keep = callback  # type: ignore[attr-defined]  # keep it alive while installed
-    return remove
+    @property
+    def exit_code(self) -> int:
+        number = getattr(signal, self.received or "", None)
+        return 130 if number is None or self.received == "SIGINT" else 128 + int(number)
 
 
 # ---------------------------------------------------------------------- the command
@@ -289,12 +252,10 @@ def run(args: argparse.Namespace) -> int:
         raise RollerPathError("--max-frames must be at least 1.")
     if not (args.progress_every >= 0):
         raise RollerPathError("--progress-every must be 0 seconds or more.")
-    with _stop_on_termination() as term:
-        return _track(args, settings, term)
+    return _track(args, settings)
 
 
-def _track(args: argparse.Namespace, settings: Any, term: _Termination) -> int:
-    from app.commands.progress import CliProgress
+def _track(args: argparse.Namespace, settings: Any) -> int:
     from app.core.ground import save_ground
     from app.core.jobs.output import RunFolder, TrajectoryCsvWriter
     from app.core.jobs.setup import open_job, resolve_job
@@ -325,7 +286,15 @@ def _track(args: argparse.Namespace, settings: Any, term: _Termination) -> int:
             folder.discard()
         raise
     job = open_job(plan, inputs)  # closes the source and the recorders if it fails
-    term.stop = job.stop
+    try:
+        return _run_job(args, job, inputs, folder)
+    except BaseException:
+        job.discard("stopped")  # only when it never started: it then closes what it opened
+        raise
+
+
+def _run_job(args: argparse.Namespace, job: Any, inputs: Any, folder: Any) -> int:
+    from app.commands.progress import CliProgress
 
     source = inputs.source
     bar = CliProgress(
@@ -344,31 +313,34 @@ def _track(args: argparse.Namespace, settings: Any, term: _Termination) -> int:
     interrupted = False
     failure: BaseException | None = None
     gen = job.updates()
-    try:
-        for update in gen:
-            if update.result is not None:
-                last_result = update.result
-            if update.event is not None:
-                last_event = update.event
-                bar.message(f"{update.event.kind}: {update.event.message}")
-            bar.update_to(update.frames_done, postfix=f"{job.summary.distance_m:.2f} m")
-            if args.max_frames and update.frames_done >= args.max_frames:
-                job.stop()
-    except KeyboardInterrupt:
-        interrupted = True
-        gen.close()  # records the run as stopped and closes the source and files
-    except Exception as exc:  # the run failed: keep and label what was tracked, then report
-        failure = exc
-        gen.close()
-    finally:
-        bar.close()
-    signalled = term.signalled
-    if signalled is not None:
-        interrupted = True
-    if interrupted or failure is not None:
-        job.summary.status = "failed" if failure is not None else "stopped"
-    as_asked = failure is None and not interrupted
-    result = _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked, failure)
+    with _GracefulStop(job.stop) as graceful:  # also while the outputs are written
+        try:
+            for update in gen:
+                if update.result is not None:
+                    last_result = update.result
+                if update.event is not None:
+                    last_event = update.event
+                    bar.message(f"{update.event.kind}: {update.event.message}")
+                bar.update_to(update.frames_done, postfix=f"{job.summary.distance_m:.2f} m")
+                if args.max_frames and update.frames_done >= args.max_frames:
+                    job.stop()
+        except KeyboardInterrupt:
+            interrupted = True
+            gen.close()  # records the run as stopped and closes the source and files
+        except Exception as exc:  # the run failed: keep and label what was tracked, then report
+            failure = exc
+            gen.close()
+        finally:
+            bar.close()
+        signalled = graceful.received
+        if signalled is not None:
+            interrupted = True
+        if interrupted or failure is not None:
+            job.summary.status = "failed" if failure is not None else "stopped"
+        as_asked = failure is None and not interrupted
+        result = _write_outputs(
+            args, job, inputs, folder, last_result, last_event, as_asked, failure
+        )
     if failure is not None:
         sys.stderr.write(
             f"The run failed at frame {result['stopped_at']['frame']}; what was tracked "
@@ -376,8 +348,9 @@ def _track(args: argparse.Namespace, settings: Any, term: _Termination) -> int:
         )
         raise failure
     _report(args, result, bar)
-    if signalled == "SIGTERM":
-        return 128 + 15
+    if signalled is not None:
+        sys.stderr.write(f"stopped: {signalled}; the outputs are complete.\n")
+        return graceful.exit_code
     return 130 if interrupted else 0
 
 
