@@ -10,9 +10,11 @@ import time
 NAME = "simulate"
 HELP = "render a synthetic IR roller scene (video, calibration, setup, truth, true pass map)"
 DESCRIPTION = (
-    "Render a synthetic roof-camera (LWIR) scene of a roller compacting a lane, with exact "
-    "ground truth. Writes video.avi, calibration.yaml, setup.json (rectangle picks and region "
-    "rows), truth.csv and truth_passmap.csv/.png into the output folder. Use --benchmark to "
+    "Render a synthetic roof-camera (LWIR) scene of a roller compacting a lane, or a street "
+    "scene seen by a car-like camera (city-*), with exact ground truth in the homography's "
+    "frame (y along the picked mat/lane edges; the first frame's heading is the start yaw). "
+    "Writes video.avi, calibration.yaml, setup.json (rectangle picks and region rows), "
+    "truth.csv and truth_passmap.csv/.png into the output folder. Use --benchmark to "
     "measure rendering speed on one core without writing anything."
 )
 
@@ -73,6 +75,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override the number of strips the lane is rolled in",
     )
     parser.add_argument(
+        "--start-yaw",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="the roller's (vehicle's) heading against the mat (lane) at the first frame, "
+        "degrees, CCW positive (default: a seeded value of 0.4-2 degrees either way)",
+    )
+    parser.add_argument(
+        "--mount-yaw",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="the camera's yaw against the roller's axis, degrees, CCW positive (default 0)",
+    )
+    parser.add_argument(
         "--benchmark",
         action="store_true",
         help="only measure rendering speed (frames/s, one core); writes nothing",
@@ -91,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.list:
         for name, spec in SCENARIOS.items():
-            print(f"{name:15s} {spec.description}")
+            print(f"{name:18s} {spec.description}")
         return 0
     if not args.scenario:
         raise RollerPathError(
@@ -104,13 +121,16 @@ def run(args: argparse.Namespace) -> int:
         "lane_width_m": args.lane_width,
         "roller_width_m": args.roller_width,
         "strips": args.strips,
+        "start_yaw_deg": args.start_yaw,
+        "mount_yaw_deg": args.mount_yaw,
     }
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if not args.benchmark and not args.out:
         raise RollerPathError("Give an output folder with --out DIR (or use --benchmark).")
     seconds = args.seconds
     if args.benchmark and seconds is None:
-        seconds = (max(2, args.frames) + 1) / 15.0
+        spec = SCENARIOS.get(args.scenario)
+        seconds = (max(2, args.frames) + 1) / float(getattr(spec, "fps", 15.0))
     t0 = time.perf_counter()
     scenario = make_scenario(
         args.scenario,
@@ -181,6 +201,8 @@ def run(args: argparse.Namespace) -> int:
         "frames": scenario.frame_count,
         "duration_s": scenario.setup["duration_s"],
         "coverage_length_m": scenario.setup["coverage_length_m"],
+        "start_yaw_deg": scenario.setup["start_yaw_deg"],
+        "mount_yaw_deg": scenario.setup["mount_yaw_deg"],
         "render_fps": round(fps, 1),
     }
     if args.json:
@@ -188,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(
             f"wrote {out}: {scenario.frame_count} frames ({scenario.setup['duration_s']:.1f} s), "
-            f"{scenario.setup['coverage_length_m']:.1f} m of rolling; rendered at {fps:.0f} "
-            "frames/s"
+            f"{scenario.setup['coverage_length_m']:.1f} m of rolling, start yaw "
+            f"{scenario.setup['start_yaw_deg']:+.2f} deg; rendered at {fps:.0f} frames/s"
         )
     return 0

@@ -242,7 +242,7 @@ def _sample_grain(b: _GrainBand, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     v0 = y * (1.0 / b.res_v)
     coarse_u = u0 * 0.5 - 0.25
     coarse_v = v0 * 0.5 - 0.25
-    parts = {}
+    parts: dict[tuple[int, int], np.ndarray | None] = {}
     for (du, dv), (img, period) in b.imgs.items():
         if img is None:
             parts[(du, dv)] = None
@@ -441,18 +441,19 @@ class Renderer:
             mu = (xb - mx0) * (1.0 / b.res_u) - 0.5
             mv = (yb - my0) * (1.0 / b.res_v) - 0.5
             m = cv2.remap(b.img0, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
-            if b.img1 is not None:
+            if b.img1 is not None and b.weight is not None:
                 m1 = cv2.remap(
                     b.img1, mu, mv * 0.5 - 0.25, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101
                 )
                 m = _blend_rows(m, m1, b.weight)
             mac[b.r0 - g0 : b.r1 - g0] = m
         grain = np.zeros(X.shape, np.float32)
-        for b in self.grain_a_bands:
-            grain[b.r0 - g0 : b.r1 - g0] = _sample_grain(b, gx[b.r0 : b.r1], gy[b.r0 : b.r1])
+        for gb in self.grain_a_bands:
+            grain[gb.r0 - g0 : gb.r1 - g0] = _sample_grain(gb, gx[gb.r0 : gb.r1], gy[gb.r0 : gb.r1])
         base = prof[..., 0]
         amp = prof[..., 1]
         mat_prof = prof[..., 2]
+        mat: np.ndarray
         if mat_end_y < 1e8:
             ends = np.clip((mat_end_y - Y) / self._end_blur[g0:] + 0.5, 0.0, 1.0)
             mat = mat_prof * ends
@@ -630,7 +631,7 @@ class Renderer:
         )
         centre = mean + 0.3 * (ref_mean - mean)
         offset = 5.0 * math.sin(2 * math.pi * t_s / 67.0 + p[2])
-        cv2.randn(self._noise, 0.0, float(self.world.look.noise))
+        cv2.randn(self._noise, np.zeros(1), np.full(1, float(self.world.look.noise)))
         img = (img - centre) * gain + (centre + offset) + self._fpn + self._noise
         return np.clip(img, 0, 255).astype(np.uint8)
 

@@ -23,23 +23,34 @@ import cv2
 import numpy as np
 
 from app.core.camera import CameraModel, save_camera
-from app.core.errors import RollerPathError
 from app.core.evaluation.metrics import Trajectory, save_trajectory
 from app.core.fileio import WriteError, atomic_path, atomic_write_text
 from app.core.simulate import textures as tx
+from app.core.simulate.city import CITY_SCENARIOS, CityScenario, CitySpec
+from app.core.simulate.common import (
+    RENDERER_VERSION,
+    SimulationCancelled,
+    SimulationError,
+    check_yaws,
+    jitter,
+    seeded_start_yaw,
+)
 from app.core.simulate.render import Box, Pose, Renderer, project_world
 from app.core.simulate.trajectory import RollingPattern, rolling_trajectory
 
-# Bump when the rendering or the scenes change: cached renders (the demo) are then redone.
-RENDERER_VERSION = 6
-
-
-class SimulationError(RollerPathError):
-    """A synthetic scene cannot be made or written (bad option, disk problem)."""
-
-
-class SimulationCancelled(SimulationError):
-    """Writing a scene was stopped on request; nothing was left behind."""
+__all__ = [
+    "RENDERER_VERSION",
+    "SCENARIOS",
+    "CityScenario",
+    "CitySpec",
+    "Scenario",
+    "ScenarioSpec",
+    "SimulationCancelled",
+    "SimulationError",
+    "make_scenario",
+    "scenario_names",
+    "write_scenario",
+]
 
 
 @dataclass(frozen=True)
@@ -69,9 +80,15 @@ class ScenarioSpec:
     d2_m: float = 12.0  # rectangle for the homography picks: distance ahead ...
     d3_m: float = 10.0  # ... and length
     world_seed: int = 0
+    # heading of the roller against the mat at frame 0 (degrees, CCW positive); None: a seeded
+    # random value of 0.4-2 degrees either way (real rollers never start exactly parallel)
+    start_yaw_deg: float | None = None
+    # the camera's yaw against the roller's axis (degrees, CCW positive): its pan at frame 0
+    # is start yaw + mount yaw
+    mount_yaw_deg: float = 0.0
 
 
-SCENARIOS: dict[str, ScenarioSpec] = {
+SCENARIOS: dict[str, ScenarioSpec | CitySpec] = {
     s.name: s
     for s in (
         ScenarioSpec(
@@ -125,6 +142,7 @@ SCENARIOS: dict[str, ScenarioSpec] = {
         ),
     )
 }
+SCENARIOS.update(CITY_SCENARIOS)
 
 
 def scenario_names() -> list[str]:
@@ -144,20 +162,6 @@ def _camera(spec: ScenarioSpec, width: int, height: int) -> CameraModel:
         camera_name=f"simulated LWIR camera ({spec.name})",
         extra={"simulated": 1},
     )
-
-
-def _jitter(n: int, rms_deg: float, rng: np.random.Generator) -> np.ndarray:
-    """Per-frame angle jitter: an AR(1) process (correlated over a few frames), given RMS."""
-    if rms_deg <= 0 or n == 0:
-        return np.zeros(n)
-    a = 0.55
-    e = rng.standard_normal(n) * math.sqrt(1 - a * a)
-    out = np.empty(n)
-    out[0] = rng.standard_normal()
-    for i in range(1, n):
-        out[i] = a * out[i - 1] + e[i]
-    out *= rms_deg / max(float(np.sqrt(np.mean(out**2))), 1e-9)
-    return out
 
 
 class Scenario:
@@ -192,6 +196,13 @@ class Scenario:
         horizon_v = spec.horizon_fraction * height
         self.tilt_deg = math.degrees(math.atan((self.camera.cy - horizon_v) / self.camera.fy))
         self.height_m = float(spec.camera_height_m)
+        check_yaws(spec.start_yaw_deg, spec.mount_yaw_deg)
+        self.start_yaw_deg = (
+            float(spec.start_yaw_deg)
+            if spec.start_yaw_deg is not None
+            else seeded_start_yaw(spec.world_seed, self.seed)
+        )
+        self.mount_yaw_deg = float(spec.mount_yaw_deg)
 
         pattern = RollingPattern(
             lane_width_m=spec.lane_width_m,
@@ -203,6 +214,7 @@ class Scenario:
             speed_kmh=spec.speed_kmh,
             pause_s=spec.pause_s,
             coverage_length_m=spec.coverage_length_m,
+            start_yaw_deg=self.start_yaw_deg,
         )
         self.pattern = pattern
         self.d1_m = pattern.d1_m
@@ -212,8 +224,8 @@ class Scenario:
             truth = truth.slice(0, n)
         rng = np.random.default_rng([self.seed, 555])
         n = len(truth)
-        truth.extra["pitch_jitter_deg"] = _jitter(n, self.vibration_deg, rng)
-        truth.extra["roll_jitter_deg"] = _jitter(n, self.vibration_deg, rng)
+        truth.extra["pitch_jitter_deg"] = jitter(n, self.vibration_deg, rng)
+        truth.extra["roll_jitter_deg"] = jitter(n, self.vibration_deg, rng)
         # frame 0 is the reference (the user's picks): no jitter there
         truth.extra["pitch_jitter_deg"][0] = 0.0
         truth.extra["roll_jitter_deg"][0] = 0.0
@@ -242,7 +254,7 @@ class Scenario:
         )
         # the camera's automatic gain settles on the first view (deterministic frames in any
         # order: the reference does not depend on which frame is rendered first)
-        self.renderer.set_agc_reference(Pose(0.0, 0.0, 0.0))
+        self.renderer.set_agc_reference(self.pose(0))
         self._paver_y0 = spec.pass_length_m + 45.0
         self._paver_speed = 0.06  # m/s, a typical paving speed (3.6 m/min)
         self._cars = self._plan_traffic()
@@ -250,11 +262,13 @@ class Scenario:
 
     # ------------------------------------------------------------------ truth helpers
     def pose(self, i: int) -> Pose:
+        """The camera's pose at frame i: the roller's position, its heading plus the mount yaw
+        (the truth's heading is the roller's), the vibration."""
         tr = self.truth
         return Pose(
             float(tr.x_m[i]),
             float(tr.y_m[i]),
-            float(tr.heading_deg[i]),
+            float(tr.heading_deg[i]) + self.mount_yaw_deg,
             float(tr.extra["pitch_jitter_deg"][i]),
             float(tr.extra["roll_jitter_deg"][i]),
         )
@@ -371,12 +385,12 @@ class Scenario:
         duration = float(self.truth.time_s[-1]) + 60.0
         out = []
         for lane_x, direction, (v_lo, v_hi), mean_gap in lanes:
-            times = []
+            passing: list[float] = []
             t = -30.0 + rng.exponential(mean_gap)
             while t < duration:
-                times.append(t)
+                passing.append(t)
                 t += 2.0 + rng.exponential(mean_gap)
-            times = np.array(times)
+            times = np.array(passing)
             out.append((lane_x, direction, times, rng.uniform(v_lo, v_hi, len(times))))
         return out
 
@@ -400,7 +414,9 @@ class Scenario:
         spec = self.spec
         w = spec.lane_width_m
         d1, d3 = self.d1_m, spec.d3_m
-        nominal = Pose(0.0, 0.0, 0.0)
+        # the picks are the mat rectangle seen by the frame-0 camera, panned by the start yaw
+        # and the mount yaw: the homography they give is the mat's frame
+        nominal = self.pose(0)
         iw, ih = self.camera.image_width, self.camera.image_height
         margin = 4.0  # pixels: picks a user can see and click
         # the nearest rectangle whose corners are all in view (a wide lane needs it further)
@@ -459,6 +475,11 @@ class Scenario:
             "vibration_deg": self.vibration_deg,
             "moving_objects": self.moving_objects,
             "seed": self.seed,
+            "start_yaw_deg": round(self.start_yaw_deg, 6),
+            "mount_yaw_deg": self.mount_yaw_deg,
+            "camera_pan_deg": round(self.start_yaw_deg + self.mount_yaw_deg, 6),
+            "ground_frame": "homography: y along the picked mat edges, x right, origin at the "
+            "camera foot point at frame 0; heading CCW from +y, the roller's",
             "renderer_version": RENDERER_VERSION,
         }
 
@@ -480,15 +501,30 @@ def make_scenario(
     moving_objects: bool = False,
     seed: int = 0,
     seconds: float | None = None,
-    width: int = 320,
-    height: int = 240,
+    width: int | None = None,
+    height: int | None = None,
     **overrides,
-) -> Scenario:
-    """A named scenario; keyword overrides change ScenarioSpec fields (pass_length_m, passes,
-    lane_width_m, roller_width_m, strips, ...)."""
+) -> Scenario | CityScenario:
+    """A named scenario; keyword overrides change ScenarioSpec (or CitySpec) fields
+    (pass_length_m, passes, lane_width_m, roller_width_m, strips, start_yaw_deg,
+    mount_yaw_deg, ...). width/height None: the scenario's own image size."""
     spec = SCENARIOS.get(name)
     if spec is None:
         raise SimulationError(f"Unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}.")
+    if isinstance(spec, CitySpec):
+        if overrides:
+            fields = {f.name for f in dataclasses.fields(CitySpec)}
+            bad = sorted(set(overrides) - fields)
+            if bad:
+                raise SimulationError(
+                    f"Unknown option(s) for the street scene {name}: {', '.join(bad)}."
+                )
+            spec = dataclasses.replace(
+                spec, **{k: v for k, v in overrides.items() if v is not None}
+            )
+        return CityScenario(spec, vibration_deg, moving_objects, seed, seconds, width, height)
+    width = 320 if width is None else width
+    height = 240 if height is None else height
     if overrides:
         fields = {f.name for f in dataclasses.fields(ScenarioSpec)}
         bad = sorted(set(overrides) - fields)
@@ -532,7 +568,7 @@ def _open_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWrit
 
 
 def write_scenario(
-    scenario: Scenario,
+    scenario: Scenario | CityScenario,
     out_dir: str | os.PathLike,
     progress: Callable[[float, str], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -575,17 +611,12 @@ def write_scenario(
     save_trajectory(scenario.truth, out / "truth.csv")
     save_camera(scenario.camera, out / "calibration.yaml")
     atomic_write_text(out / "setup.json", json.dumps(scenario.setup, indent=2) + "\n")
-    try:
-        from app.core.passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
-    except ImportError:  # the pass map module is not there yet: the rest is still useful
-        passmap_from_trajectory = None
-    if passmap_from_trajectory is not None:
-        tr = scenario.truth
-        grid = passmap_from_trajectory(
-            tr.x_m, tr.y_m, tr.heading_deg, scenario.passmap_config()
-        ).grid()
-        save_passmap_csv(grid, out / "truth_passmap.csv")
-        save_passmap_png(grid, out / "truth_passmap.png", scenario.spec.required_passes)
+    from app.core.passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
+
+    tr = scenario.truth
+    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, scenario.passmap_config()).grid()
+    save_passmap_csv(grid, out / "truth_passmap.csv")
+    save_passmap_png(grid, out / "truth_passmap.png", scenario.spec.required_passes)
     if progress is not None:
         progress(1.0, f"wrote {n} frames to {out}")
     if stats is not None:

@@ -287,7 +287,7 @@ class World:
     poles: np.ndarray  # (N, 2) world x, y of pole bases
     # lateral raggedness of the edges and lines along y: (1, n, 2) metres, left / right of the
     # mat's centre line, sampled every RAGGED_RES_M from y_range_m[0]
-    ragged: np.ndarray = None
+    ragged: np.ndarray = None  # type: ignore[assignment]  # set by build_world
     _levels: dict = field(default_factory=dict, repr=False)
 
     def level(self, layer: str, lx: int, ly: int = 0) -> np.ndarray:
@@ -374,7 +374,7 @@ def _build_macro(site: Site, look: Look, mat_left: float, lane_width: float, y0,
     def row(yw):
         return (yw - y0) / res
 
-    kinds = {}
+    kinds: dict[str, list[tuple[float, float]]] = {}
     for a, b, kind in site.stripes:
         kinds.setdefault(kind, []).append((mat_left + a, mat_left + b))
 
@@ -487,14 +487,14 @@ def _build_macro(site: Site, look: Look, mat_left: float, lane_width: float, y0,
             matd, (cx, cy), axes, rng.uniform(-10, 10), 0, 360, float(look.mat_cold_spot), -1
         )
         y += rng.uniform(35, 70)
-    matd = cv2.GaussianBlur(matd, (0, 0), 3.0)
+    matd = np.asarray(cv2.GaussianBlur(matd, (0, 0), 3.0), np.float32)
     # the tapered edge of the mat is thinner and cools faster, unevenly along the edge
     xcol = x0 + (np.arange(cols) + 0.5) * res
     dist_edge = np.minimum(np.abs(xcol - ma), np.abs(xcol - mb))
     zone = np.exp(-dist_edge / 0.12).astype(np.float32)[None, :]
     edge_noise = smooth_noise((rows, cols), rng, 1.5) * 0.6 + smooth_noise((rows, cols), rng, 5.0)
     matd += zone * (look.mat_edge_cooling * (1.0 + 0.5 * edge_noise))
-    pav = cv2.GaussianBlur(pav, (0, 0), 0.6)
+    pav = np.asarray(cv2.GaussianBlur(pav, (0, 0), 0.6), np.float32)
     return np.ascontiguousarray(np.dstack([pav, matd]), dtype=np.float32)
 
 

@@ -4,16 +4,22 @@ A roller works a lane in strips as wide as its drum: forward and back on one str
 keeps the heading, the machine drives backwards along the same line), then, on a forward pass,
 a smooth steer over to the next strip. It pauses at each reversal, drives 3-6 km/h with a
 limited acceleration, staggers its reversal points a little and wobbles a few centimetres.
-The roller always faces +y (the paving direction); heading follows the tangent of the path.
+The roller faces +y (the paving direction); heading follows the tangent of the path. A real
+roller never starts exactly parallel to the mat: `start_yaw_deg` makes the first pass leave the
+origin at that heading and steer back onto its strip line within `start_yaw_length_m` (the
+path's lateral offset is -tan(yaw) * s * (1 - s/L)^3, so the start heading is exactly the yaw
+and the roller is back on its line, parallel to the mat, after L metres).
 
-Ground frame of DESIGN.md: x right, y forward, heading 0 = +y, positive counter-clockwise, the
-origin at the camera's foot point at frame 0.
+Ground frame of DESIGN.md (the homography's: y along the mat edges, x right, heading 0 = +y,
+positive counter-clockwise, the origin at the camera's foot point at frame 0). The first
+frame's heading is the start yaw, not zero.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +44,8 @@ class RollingPattern:
     stagger_m: float = 0.5
     steer_length_m: float = 16.0
     coverage_length_m: float | None = None  # make the total path length exactly this
+    start_yaw_deg: float = 0.0  # heading against the mat at frame 0 (CCW positive)
+    start_yaw_length_m: float = 20.0  # distance over which the roller steers back to its line
 
     def strip_centres(self) -> np.ndarray:
         """Strip centre lines, x relative to the lane's left edge (x = 0 there)."""
@@ -62,6 +70,7 @@ class _Pass:
     x1: float  # lateral end (a steer if different from x0)
     speed_m_s: float
     wobble: tuple[float, float, float, float]  # amplitude a1, wavelength l1, phase1, phase2
+    start_yaw_deg: float = 0.0  # heading at y0 (the first pass only)
 
     def x_of_y(self, y: np.ndarray, pattern: RollingPattern) -> np.ndarray:
         lo, hi = min(self.y0, self.y1), max(self.y0, self.y1)
@@ -76,6 +85,10 @@ class _Pass:
             s = np.clip((u * span - start) / steer, 0.0, 1.0)
             smooth = s * s * s * (10 - 15 * s + 6 * s * s)  # zero slope and curvature at ends
             x = self.x0 + (self.x1 - self.x0) * smooth
+        if self.start_yaw_deg:
+            length = min(pattern.start_yaw_length_m, 0.6 * span)
+            d = np.clip(np.abs(y - self.y0), 0.0, length)
+            x = x - math.tan(math.radians(self.start_yaw_deg)) * d * (1.0 - d / length) ** 3
         a, wavelength, p1, p2 = self.wobble
         window = np.sin(np.pi * u) ** 2  # zero value and slope at the reversals
         x = x + window * a * (
@@ -132,7 +145,8 @@ def _plan(pattern: RollingPattern, rng: np.random.Generator) -> list[_Pass]:
             rng.uniform(0, 2 * np.pi),
             rng.uniform(0, 2 * np.pi),
         )
-        passes.append(_Pass(direction, y, y1, x, x_target, speed, wobble))
+        yaw = pattern.start_yaw_deg if k == 0 else 0.0
+        passes.append(_Pass(direction, y, y1, x, x_target, speed, wobble, yaw))
         y, x = y1, x_target
     return passes
 
@@ -143,8 +157,10 @@ def _pass_geometry(p: _Pass, pattern: RollingPattern, step: float = 0.02):
     ys = np.linspace(p.y0, p.y1, n)
     xs = p.x_of_y(ys, pattern)
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xs), np.diff(ys)))])
-    dxdy = np.gradient(xs, ys)
+    dxdy = np.gradient(xs, ys, edge_order=2)
     heading = -np.degrees(np.arctan(dxdy))
+    if p.start_yaw_deg:
+        heading[0] = p.start_yaw_deg  # exact (the wobble has zero slope at a pass's ends)
     return ys, xs, heading, s
 
 
@@ -163,10 +179,12 @@ def rolling_trajectory(pattern: RollingPattern, fps: float, seed: int = 0) -> Tr
                 break
             last.y1 = new_y1
 
-    segments = []  # (t0, t1, kind, data)
+    segments: list[tuple[float, float, str, tuple[Any, ...]]] = []  # (t0, t1, kind, data)
     t = 0.0
     if pattern.start_still_s > 0:
-        segments.append((t, t + pattern.start_still_s, "still", (0.0, 0.0, 0.0, 0)))
+        segments.append(
+            (t, t + pattern.start_still_s, "still", (0.0, 0.0, float(pattern.start_yaw_deg), 0))
+        )
         t += pattern.start_still_s
     last_pose = (0.0, 0.0, 0.0, 0)
     for k, p in enumerate(passes, start=1):
