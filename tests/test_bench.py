@@ -13,6 +13,7 @@ from app.core.evaluation.bench import (
     PingPongSource,
     _scaled_inputs,
     format_table,
+    held_frames,
     meets_target,
     rss_mb,
 )
@@ -67,12 +68,14 @@ def test_scaled_inputs_keep_the_ground_geometry(tmp_path):
 
 def test_table_has_a_row_per_case_and_names_failures():
     metrics = {
-        "pass_length_error_pct_mean": 0.5,
-        "pass_length_error_pct_max": 0.9,
-        "cumulative_error_pct": 0.7,
-        "max_lateral_error_m": 0.12,
-        "passmap_exact_pct": 93.0,
+        "pass_length_error_pct_mean": 0.3,
+        "pass_length_error_pct_max": 0.45,
+        "cumulative_error_pct": 0.2,
+        "max_lateral_error_m": 0.08,
+        "passmap_exact_pct": 96.0,
         "passmap_within1_pct": 99.5,
+        "first_heading_error_deg": -0.05,
+        "final_heading_error_deg": 0.31,
     }
     good = CaseResult(
         "county-day",
@@ -86,25 +89,56 @@ def test_table_has_a_row_per_case_and_names_failures():
     bad = CaseResult("freeway-night", "moving", "low", error="tracker lost")
     table = format_table([good, bad]).splitlines()
     assert len(table) == 4
-    row = "| county-day | base | high | 0.50 | 0.90 | 0.70 | 0.120 | 93.0 | 99.5 | 512 | yes |"
+    assert table[0].count("|") == table[1].count("|") == table[2].count("|")
+    assert table[3].count("|") == table[0].count("|")
+    row = (
+        "| county-day | base | high | 0.30 | 0.45 | 0.20 | 0.080 | 96.0 | 99.5 | -0.050 | 0.31 "
+        "| 0 | 512 | yes |"
+    )
     assert row in table
     assert "failed: tracker lost" in table[3]
 
 
-def test_target_verdicts():
-    metrics = {
-        "pass_length_error_pct_mean": 1.2,
-        "pass_length_error_pct_max": 1.8,
-        "cumulative_error_pct": 2.0,
-        "max_lateral_error_m": 0.3,
-        "passmap_exact_pct": 85.0,
+def test_target_verdicts_follow_issue_15():
+    roller = {
+        "pass_length_error_pct_mean": 0.3,
+        "pass_length_error_pct_max": 0.45,
+        "cumulative_error_pct": 0.3,
+        "max_lateral_error_m": 0.09,
+        "passmap_exact_pct": 95.5,
         "passmap_within1_pct": 99.0,
+        "first_heading_error_deg": 0.05,
+        "final_heading_error_deg": 0.2,
     }
-    assert meets_target(CaseResult("county-day", "base", "auto", metrics=metrics)) is False
-    # the same figures are within twice the margin for a vibration or moving-object variant
-    assert meets_target(CaseResult("county-day", "vibration", "high", metrics=metrics)) is True
-    assert meets_target(CaseResult("county-day", "base", "low", metrics=metrics)) is None
+    assert meets_target(CaseResult("county-day", "base", "auto", metrics=roller)) is True
+    # the first-frame heading must be within 0.1 degree of the truth (the start yaw)
+    off = dict(roller, first_heading_error_deg=-1.2)
+    assert meets_target(CaseResult("county-day", "base", "auto", metrics=off)) is False
+    # a variant needs lateral <= 0.15 m and map >= 90 %
+    shaky = dict(
+        roller, max_lateral_error_m=0.14, passmap_exact_pct=91.0, first_heading_error_deg=1
+    )
+    assert meets_target(CaseResult("county-day", "vibration", "high", metrics=shaky)) is True
+    assert meets_target(CaseResult("county-day", "base", "high", metrics=shaky)) is False
+    assert meets_target(CaseResult("county-day", "base", "low", metrics=roller)) is None
     assert meets_target(CaseResult("county-day", "base", "auto", error="x")) is False
+    # the car: distance <= 5 %, heading after the turns <= 2 degrees, nothing held
+    car = dict(roller, cumulative_error_pct=4.0, final_heading_error_deg=-1.5)
+    assert meets_target(CaseResult("city-car", "base", "auto", metrics=car)) is True
+    held = CaseResult("city-car", "base", "auto", metrics=car, held_frames=3)
+    assert meets_target(held) is False
+    far = dict(car, final_heading_error_deg=3.6)
+    assert meets_target(CaseResult("city-car", "base", "high", metrics=far)) is False
+
+
+def test_held_frames_from_the_tracker_stats_or_the_statuses():
+    class Run:  # a finished run whose tracker reports its statistics
+        def __init__(self, stats):
+            self.tracker = type("T", (), {"stats": lambda _self: stats})()
+
+    assert held_frames(Run({"held_frames": 7, "longest_hold": 2}), 3) == 7
+    assert held_frames(Run(None), 3) == 3
+    assert held_frames(object(), 5) == 5  # no tracker stats: the statuses' count
 
 
 def test_rss_is_measured():

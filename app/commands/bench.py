@@ -11,22 +11,28 @@ NAME = "bench"
 HELP = "benchmark every preset on the simulated site scenarios (accuracy, speed, memory)"
 DESCRIPTION = """\
 Render (once; cached in the user data folder under bench/) the simulator's four site
-scenarios freeway-day-a, freeway-day-b, county-day and freeway-night, each also with 0.3 deg
-RMS camera vibration and with moving objects, run every preset through the tracking pipeline
-on the video file (decoding included, one core) and print one table: per-pass distance error
-(mean, max), cumulative error, max lateral error, pass-map agreement and frames per second.
+scenarios freeway-day-a, freeway-day-b, county-day and freeway-night (each roller starting a
+little off the mat direction, a seeded start yaw of 0.4-2 degrees) and the car-like street
+scenes city-car (up to 10 m/s, two 90-degree turns at 30 deg/s, 1226x370) and city-roller (the
+same street at 3-12 km/h), each also with 0.3 deg RMS camera vibration and with moving
+objects, run every preset through the tracking pipeline on the video file (decoding
+included, one core) and print one table: per-pass distance error (mean, max), cumulative
+error, max lateral error, pass-map agreement, heading error at the first frame and at the
+last (after the turns), held frames and frames per second. Everything is scored in the
+homography's frame; "target" is issue 15's figures.
 Frames per second are counted per CPU-second of the one thread that decodes, tracks and
 maps (OpenCV single-threaded), so they measure one core even on a busy machine; the speed
 section also gives the wall-clock rate.
 Then a speed section (high preset at 320x240 and 1280x720) and, with --memory, a two-hour
 memory check (108,000 frames; takes several minutes).
 
---quick runs a short subset (two scenarios, 30 s each, base and vibration, auto and high).
+--quick runs a short subset (freeway-day-a, freeway-night and city-car, 30 s each, base and
+vibration, auto and high).
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from app.core.evaluation.bench import PRESET_NAMES, SITE_SCENARIOS, VARIANTS
+    from app.core.evaluation.bench import DEFAULT_SCENARIOS, PRESET_NAMES, VARIANTS
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--quick", action="store_true", help="a short subset (~1-2 minutes)")
@@ -35,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scenarios",
         nargs="+",
         default=None,
-        help=f"scenarios (default: {' '.join(SITE_SCENARIOS)})",
+        help=f"scenarios (default: {' '.join(DEFAULT_SCENARIOS)})",
     )
     parser.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=None)
     parser.add_argument(
@@ -69,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         seconds = args.seconds or bench.QUICK_SECONDS
         speed_seconds = 10.0
     else:
-        scenarios = args.scenarios or list(bench.SITE_SCENARIOS)
+        scenarios = args.scenarios or list(bench.DEFAULT_SCENARIOS)
         variants = args.variants or list(bench.VARIANTS)
         presets = args.presets or list(bench.PRESET_NAMES)
         seconds = args.seconds

@@ -1,5 +1,14 @@
 """The benchmark: simulated site scenarios through every preset, scored against the truth.
 
+The cases: the four roller sites (each starting off the mat direction: the simulator's seeded
+start yaw of 0.4-2 degrees), by day and night, as rendered and with vibration or moving
+objects, and the car-like street scenes (city-car: up to 10 m/s and two 90-degree turns at
+30 deg/s; city-roller: the same street at roller speeds). Every case reports the per-pass and
+cumulative distance errors, the largest lateral error, the pass-map agreement, the heading
+error at the first frame (the camera's pan against the picked rectangle) and at the last (after
+the turns), the frames the tracker held, and frames per CPU-second. All in the homography's
+frame (DESIGN.md, Conventions).
+
 Each case renders a simulator scenario once (cached in user_data_dir()/bench/, keyed by the
 scenario, its options and a hash of the simulator's source, so a changed simulator renders
 afresh), then runs the real pipeline on its video file, decoding included, exactly as the
@@ -44,6 +53,8 @@ from app.core.passmap import PassMapConfig
 log = logging.getLogger(__name__)
 
 SITE_SCENARIOS = ("freeway-day-a", "freeway-day-b", "county-day", "freeway-night")
+CAR_SCENARIOS = ("city-car", "city-roller")
+DEFAULT_SCENARIOS = SITE_SCENARIOS + CAR_SCENARIOS
 VARIANTS: dict[str, dict[str, Any]] = {
     "base": {},
     "vibration": {"vibration_deg": 0.3},
@@ -51,7 +62,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 PRESET_NAMES = ("auto", "low", "medium", "high")
 
-QUICK_SCENARIOS = ("freeway-day-a", "freeway-night")
+QUICK_SCENARIOS = ("freeway-day-a", "freeway-night", "city-car")
 QUICK_VARIANTS = ("base", "vibration")
 QUICK_PRESETS = ("auto", "high")
 QUICK_SECONDS = 30.0
@@ -101,12 +112,19 @@ def scenario_key(name: str, options: dict[str, Any]) -> str:
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
 
 
+def native_size(name: str) -> tuple[int, int]:
+    """The image size a scenario is rendered at by default (320x240, a street scene its own)."""
+    spec = _simulate().SCENARIOS.get(name)
+    size = getattr(spec, "image_size", None)
+    return (int(size[0]), int(size[1])) if size else (320, 240)
+
+
 def scenario_folder(
     name: str,
     variant: str = "base",
     seconds: float | None = None,
-    width: int = 320,
-    height: int = 240,
+    width: int | None = None,
+    height: int | None = None,
     seed: int = 0,
     progress: Progress | None = None,
 ) -> Path:
@@ -114,6 +132,8 @@ def scenario_folder(
     sim = _simulate()
     if name not in sim.SCENARIOS:
         raise BenchError(f"Unknown scenario {name!r}; known: {', '.join(sorted(sim.SCENARIOS))}.")
+    if width is None or height is None:
+        width, height = native_size(name)
     if variant not in VARIANTS:
         raise BenchError(f"Unknown variant {variant!r}; known: {', '.join(VARIANTS)}.")
     seconds = float(seconds) if seconds else None  # 120 and 120.0 are the same render
@@ -163,6 +183,8 @@ class CaseResult:
     frames_per_cpu_second: float = 0.0  # this thread's CPU time: one core, whatever the load
     metrics: dict[str, Any] = field(default_factory=dict)
     low_confidence_frames: int = 0
+    held_frames: int = 0  # frames whose motion the tracker held (Tracker.stats() or status)
+    start_yaw_deg: float = float("nan")  # the truth's heading at frame 0
     error: str = ""
 
     def as_dict(self) -> dict:
@@ -174,6 +196,8 @@ class CaseResult:
             "frames_per_second": round(self.frames_per_second, 1),
             "frames_per_cpu_second": round(self.frames_per_cpu_second, 1),
             "low_confidence_frames": self.low_confidence_frames,
+            "held_frames": self.held_frames,
+            "start_yaw_deg": None if not math.isfinite(self.start_yaw_deg) else self.start_yaw_deg,
             "error": self.error,
             "meets_target": meets_target(self),
             **{k: v for k, v in self.metrics.items() if k != "per_pass"},
@@ -213,21 +237,44 @@ def track_source(
     )
     job = JobRun(source, camera, ground, config, passmap_config)
     cols: dict[str, list[float]] = {k: [] for k in ("frame", "time_s", "x_m", "y_m", "heading_deg")}
+    held = 0
     started = time.perf_counter()
     cpu_started = time.thread_time()
     for update in job.updates(should_stop):
         r = update.result
-        if r is not None and collect:
-            cols["frame"].append(r.index)
-            cols["time_s"].append(r.time_s)
-            cols["x_m"].append(r.x_m)
-            cols["y_m"].append(r.y_m)
-            cols["heading_deg"].append(r.heading_deg)
+        if r is not None:
+            status = str(getattr(r, "status", "")).lower()
+            held += "held" in status or "jump" in status
+            if collect:
+                cols["frame"].append(r.index)
+                cols["time_s"].append(r.time_s)
+                cols["x_m"].append(r.x_m)
+                cols["y_m"].append(r.y_m)
+                cols["heading_deg"].append(r.heading_deg)
         if on_update is not None:
             on_update(update)
     wall = time.perf_counter() - started
     cpu = time.thread_time() - cpu_started
-    return {k: np.asarray(v) for k, v in cols.items()}, job, (wall, cpu)
+    out = {k: np.asarray(v) for k, v in cols.items()}
+    out["held_by_status"] = np.asarray(held)
+    return out, job, (wall, cpu)
+
+
+def held_frames(job: Any, counted_from_status: int) -> int:
+    """Frames the tracker held: its stats() (held_frames) where it has one, else the frames
+    whose status said held or jump."""
+    stats_fn = getattr(getattr(job, "tracker", None), "stats", None)
+    if callable(stats_fn):
+        try:
+            stats = stats_fn()
+        except Exception:  # noqa: BLE001 - a tracker without usable stats: count statuses
+            stats = None
+        value = stats.get("held_frames") if isinstance(stats, dict) else None
+        if value is None and stats is not None:
+            value = getattr(stats, "held_frames", None)
+        if value is not None:
+            return int(value)
+    return int(counted_from_status)
 
 
 def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResult:
@@ -243,6 +290,8 @@ def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResu
         case.frames_per_second = case.frames / wall if wall > 0 else 0.0
         case.frames_per_cpu_second = case.frames / cpu if cpu > 0 else 0.0
         case.low_confidence_frames = job.summary.low_confidence_frames
+        case.held_frames = held_frames(job, int(est["held_by_status"]))
+        case.start_yaw_deg = float(truth.heading_deg[0])
         estimate = Trajectory(
             est["frame"], est["time_s"], est["x_m"], est["y_m"], est["heading_deg"]
         )
@@ -287,6 +336,9 @@ def run_accuracy(
                             + (
                                 f"cum {_f(m.get('cumulative_error_pct'))} %  "
                                 f"lat {_f(m.get('max_lateral_error_m'), 3)} m  "
+                                f"hdg0 {_f(m.get('first_heading_error_deg'), 3)}  "
+                                f"hdgN {_f(m.get('final_heading_error_deg'))}  "
+                                f"held {case.held_frames}  "
                                 f"{case.frames_per_cpu_second:.0f} frames/CPU-s"
                                 if not case.error
                                 else f"FAILED: {case.error}"
@@ -331,7 +383,7 @@ def _scaled_inputs(folder: Path, width: int, height: int, out: Path) -> Path:
     src = cv2.VideoCapture(str(folder / "video.avi"))
     fps = src.get(cv2.CAP_PROP_FPS) or 15.0
     writer = cv2.VideoWriter(
-        str(tmp / "video.avi"), cv2.VideoWriter_fourcc(*"MJPG"), fps, (width, height), False
+        str(tmp / "video.avi"), cv2.VideoWriter.fourcc(*"MJPG"), fps, (width, height), False
     )
     while True:
         ok, frame = src.read()
@@ -482,13 +534,30 @@ def _f(value: Any, digits: int = 2) -> str:
 
 TABLE_HEADER = (
     "| scenario | variant | preset | per-pass err mean % | max % | cumulative % | "
-    "max lateral m | map exact % | within-1 % | frames/s (1 core) | target |"
+    "max lateral m | map exact % | within-1 % | heading err first frame deg | "
+    "heading err last frame deg | held frames | frames/s (1 core) | target |"
 )
+TABLE_COLUMNS = 14
 
 
-# Issue 6's figures for auto and high on the base scenarios; variants may be twice as bad
-# (the pass-map agreement may lose twice the margin to 100 %).
-TARGETS = {"pass_max_pct": 1.0, "cumulative_pct": 1.5, "lateral_m": 0.25, "exact_pct": 90.0}
+# Issue 15's figures for auto and high. Roller sites: per pass <= 0.5 %, lateral <= 0.10 m,
+# map >= 95 % exact, first-frame heading within 0.1 deg; with vibration or moving objects:
+# lateral <= 0.15 m and map >= 90 %. Car-like street scenes: distance error <= 5 %, heading
+# <= 2 deg after the turns, no frame held (the simulator puts no jump there).
+TARGETS = {
+    "pass_max_pct": 0.5,
+    "lateral_m": 0.10,
+    "exact_pct": 95.0,
+    "first_heading_deg": 0.1,
+    "variant_lateral_m": 0.15,
+    "variant_exact_pct": 90.0,
+    "car_distance_pct": 5.0,
+    "car_heading_deg": 2.0,
+}
+
+
+def is_car_case(scenario: str) -> bool:
+    return scenario.startswith("city-")
 
 
 def meets_target(case: CaseResult) -> bool | None:
@@ -498,26 +567,38 @@ def meets_target(case: CaseResult) -> bool | None:
     if case.error:
         return False
     m = case.metrics
-    k = 1.0 if case.variant == "base" else 2.0
+    t = TARGETS
     try:
+        if is_car_case(case.scenario):
+            return bool(
+                m["cumulative_error_pct"] <= t["car_distance_pct"]
+                and abs(m["final_heading_error_deg"]) <= t["car_heading_deg"]
+                and case.held_frames == 0
+            )
+        if case.variant == "base":
+            return bool(
+                m["pass_length_error_pct_max"] <= t["pass_max_pct"]
+                and m["max_lateral_error_m"] <= t["lateral_m"]
+                and m["passmap_exact_pct"] >= t["exact_pct"]
+                and abs(m["first_heading_error_deg"]) <= t["first_heading_deg"]
+            )
         return bool(
-            m["pass_length_error_pct_max"] <= k * TARGETS["pass_max_pct"]
-            and m["cumulative_error_pct"] <= k * TARGETS["cumulative_pct"]
-            and m["max_lateral_error_m"] <= k * TARGETS["lateral_m"]
-            and m["passmap_exact_pct"] >= 100.0 - k * (100.0 - TARGETS["exact_pct"])
+            m["max_lateral_error_m"] <= t["variant_lateral_m"]
+            and m["passmap_exact_pct"] >= t["variant_exact_pct"]
         )
     except (KeyError, TypeError):  # a metric is missing or None (e.g. no complete pass)
         return False
 
 
 def format_table(cases: Iterable[CaseResult]) -> str:
-    lines = [TABLE_HEADER, "|" + "---|" * 11]
+    lines = [TABLE_HEADER, "|" + "---|" * TABLE_COLUMNS]
     for c in cases:
         m = c.metrics
         if c.error:
             lines.append(
                 f"| {c.scenario} | {c.variant} | {c.preset} | failed: {c.error[:60]} "
-                "| | | | | | | no |"
+                + "| " * (TABLE_COLUMNS - 5)
+                + "| no |"
             )
             continue
         verdict = {True: "yes", False: "no", None: ""}[meets_target(c)]
@@ -526,6 +607,8 @@ def format_table(cases: Iterable[CaseResult]) -> str:
             f"| {_f(m.get('pass_length_error_pct_mean'))} | {_f(m.get('pass_length_error_pct_max'))} "
             f"| {_f(m.get('cumulative_error_pct'))} | {_f(m.get('max_lateral_error_m'), 3)} "
             f"| {_f(m.get('passmap_exact_pct'), 1)} | {_f(m.get('passmap_within1_pct'), 1)} "
+            f"| {_f(m.get('first_heading_error_deg'), 3)} "
+            f"| {_f(m.get('final_heading_error_deg'), 2)} | {c.held_frames} "
             f"| {c.frames_per_cpu_second:.0f} | {verdict} |"
         )
     return "\n".join(lines)

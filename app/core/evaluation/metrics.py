@@ -8,7 +8,10 @@ The metrics follow DESIGN.md ("Metrics"):
 - ATE = RMS of the position error over all matched frames, without any re-alignment (both
   trajectories start at the origin of the ground frame);
 - max lateral error = the largest |x_est - x_true|;
-- final heading error = heading_est - heading_true at the last matched frame, wrapped to +-180;
+- heading errors = heading_est - heading_true, wrapped to +-180, at the first matched frame
+  (the camera's pan against the picked rectangle: the truth's is the start yaw, not zero), at
+  the last one (after the turns), and the largest over all frames; both headings are in the
+  homography's frame (DESIGN.md, Conventions);
 - pass-map agreement = share of the cells the truth rolled where the estimated count equals the
   true count (exact) or differs by at most one (within 1), via `passmap.compare_grids`.
 Estimate and truth are matched by frame number.
@@ -256,6 +259,8 @@ class Metrics:
     final_heading_error_deg: float
     passmap_exact_pct: float
     passmap_within1_pct: float
+    first_heading_error_deg: float = float("nan")
+    max_heading_error_deg: float = float("nan")
 
     def as_dict(self) -> dict:
         out = {
@@ -264,7 +269,9 @@ class Metrics:
             "cumulative_error_pct": self.cumulative_error_pct,
             "ate_m": self.ate_m,
             "max_lateral_error_m": self.max_lateral_error_m,
+            "first_heading_error_deg": self.first_heading_error_deg,
             "final_heading_error_deg": self.final_heading_error_deg,
+            "max_heading_error_deg": self.max_heading_error_deg,
             "final_position_error_m": self.final_position_error_m,
             "passmap_exact_pct": self.passmap_exact_pct,
             "passmap_within1_pct": self.passmap_within1_pct,
@@ -301,7 +308,9 @@ class Metrics:
             f"ATE (RMS position)      {self.ate_m:.3f} m",
             f"max lateral error       {self.max_lateral_error_m:.3f} m",
             f"final position error    {self.final_position_error_m:.3f} m",
-            f"final heading error     {self.final_heading_error_deg:+.2f} deg",
+            f"heading error           first frame {self.first_heading_error_deg:+.3f} deg, "
+            f"last {self.final_heading_error_deg:+.2f} deg, largest "
+            f"{self.max_heading_error_deg:.2f} deg",
             f"pass map agreement      {self.passmap_exact_pct:.1f} % exact, "
             f"{self.passmap_within1_pct:.1f} % within +-1 pass",
         ]
@@ -372,6 +381,7 @@ def evaluate(estimate: Trajectory, truth: Trajectory, passmap_config=None) -> Me
     grid_t = passmap_from_trajectory(tru.x_m, tru.y_m, tru.heading_deg, passmap_config).grid()
     grid_e = passmap_from_trajectory(est.x_m, est.y_m, est.heading_deg, passmap_config).grid()
     exact, within1 = compare_grids(grid_t, grid_e)
+    dh = np.asarray(wrap_deg(est.heading_deg - tru.heading_deg), dtype=float)
     return Metrics(
         frames_matched=len(tru),
         frames_truth=len(truth),
@@ -387,9 +397,11 @@ def evaluate(estimate: Trajectory, truth: Trajectory, passmap_config=None) -> Me
         ate_m=ate,
         max_lateral_error_m=float(np.max(np.abs(ex))),
         final_position_error_m=float(math.hypot(ex[-1], ey[-1])),
-        final_heading_error_deg=float(wrap_deg(est.heading_deg[-1] - tru.heading_deg[-1])),
+        final_heading_error_deg=float(dh[-1]),
         passmap_exact_pct=float(exact),
         passmap_within1_pct=float(within1),
+        first_heading_error_deg=float(dh[0]),
+        max_heading_error_deg=float(np.max(np.abs(dh))),
     )
 
 
