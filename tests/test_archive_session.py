@@ -5,6 +5,7 @@ from __future__ import annotations
 import types
 
 import numpy as np
+import pytest
 
 from app.core.archive.store import Archive
 from app.core.camera import CameraModel
@@ -95,3 +96,36 @@ def test_jobrun_records_zones_events_and_maps(tmp_path):
         assert grids[1].counts.max() == 1  # one forward pass
         stats = archive.load_stats(info)
         assert stats[2]["cells_rolled"] == int(np.count_nonzero(final_grid.counts))
+
+
+class CtrlC(Scripted):
+    """Ctrl-C arrives while the 11th frame is read (or a realtime run waits for it)."""
+
+    def _read(self, timeout_s):
+        if len(self.items) == self.frame_count - 10:
+            raise KeyboardInterrupt
+        return super()._read(timeout_s)
+
+
+def test_ctrl_c_in_a_run_records_the_job_as_stopped_not_failed(tmp_path):
+    cam = CameraModel.nominal(W, H, 36.0, 27.0)
+    db = tmp_path / "jobs.sqlite"
+    with Archive.open(db) as archive:
+        rec = archive.start_job("run")
+    job = JobRun(
+        CtrlC([30]),
+        cam,
+        ground_from_height_tilt(cam, 2.5, 20.0),
+        None,
+        PassMapConfig(),
+        recorder=rec,
+        tracker_factory=Straight,
+    )
+    with pytest.raises(KeyboardInterrupt):
+        for _u in job.updates():
+            pass
+    assert job.summary.status == "stopped"
+    with Archive.open(db) as archive:
+        info = archive.get_job("run")
+        assert info.status == "stopped" and info.frames == 10
+        assert [e.kind for e in archive.load_events(info)][-1] == "stop"

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import os
 import socket
 import sqlite3
@@ -24,16 +25,28 @@ from typing import Any
 import numpy as np
 
 from app.core.archive.db import (
+    BUSY_TIMEOUT_S,
     ArchiveError,
     LiveJobs,
     connect,
     db_error,
+    is_busy,
     pid_alive,
     transaction,
 )
 from app.core.archive.records import FINAL_STATUSES, finite_or, to_json
 
+log = logging.getLogger(__name__)
+
 DEFAULT_COMMIT_INTERVAL_S = 0.5
+# the recorder writes the job's heartbeat at least this often, frames or not
+HEARTBEAT_S = 2.0
+# a recording job of this host whose heartbeat is older than this is interrupted even when a
+# process with its writer's id runs (the id was reused after a crash); well above any lock wait
+STALE_HEARTBEAT_S = 60.0
+QUICK_LOCK_WAIT_S = 0.05  # a frame's commit waits this long for another program's write lock
+CLOSE_LOCK_WAIT_S = 60.0  # closing (or a full buffer) waits this long
+MAX_BUFFERED_SAMPLES = 200_000  # ~3.7 h at 15 frames/s held while the lock is taken
 # A recording job of another host whose writer has not committed for this long is interrupted.
 STALE_OTHER_HOST_S = 120.0
 
@@ -87,13 +100,18 @@ def job_columns(metadata: dict[str, Any]) -> dict[str, Any]:
     return columns
 
 
+class _LockBusy(Exception):
+    """Another connection holds the write lock: the commit is put off, nothing is lost."""
+
+
 def _writer_alive(
     path: Path, job_id: int, pid: int | None, host: str | None, heartbeat: float | None
 ) -> bool:
     if host == socket.gethostname() or not host:
         if pid == os.getpid():
             return LiveJobs.contains(LiveJobs.key(path, job_id))
-        return pid_alive(pid)
+        fresh = (time.time() - (heartbeat or 0)) < STALE_HEARTBEAT_S
+        return fresh and pid_alive(pid)
     return (time.time() - (heartbeat or 0)) < STALE_OTHER_HOST_S
 
 
@@ -135,7 +153,7 @@ def mark_orphaned_jobs(conn: sqlite3.Connection, path: Path) -> list[tuple[str, 
     return marked
 
 
-def _encode_grid(grid: Any) -> tuple:
+def encode_grid(grid: Any) -> tuple:
     counts = np.asarray(grid.counts)
     top = int(counts.max()) if counts.size else 0
     low = int(counts.min()) if counts.size else 0
@@ -157,7 +175,7 @@ def _encode_grid(grid: Any) -> tuple:
     )
 
 
-def _stats_dict(stats: Any) -> dict:
+def stats_dict(stats: Any) -> dict:
     if stats is None:
         return {}
     if dataclasses.is_dataclass(stats):
@@ -178,6 +196,12 @@ class ArchiveRecorder:
     Rows are buffered and committed when `commit_interval_s` has passed since the last commit
     (checked on every frame), at every event, and at `close`. It has its own connection, so a
     worker thread can record while the GUI reads the same archive.
+
+    A background thread commits what is buffered and the job's heartbeat every `HEARTBEAT_S`
+    when no frame did (a paused run stays alive). When another program holds the archive's write
+    lock, a commit waits at most `QUICK_LOCK_WAIT_S` and the rows stay buffered: the run goes on,
+    and the recorder catches up once the lock is free. Only when `MAX_BUFFERED_SAMPLES` rows are
+    waiting does a frame wait for the lock (up to `CLOSE_LOCK_WAIT_S`), and `close` waits as long.
     """
 
     def __init__(
@@ -192,7 +216,7 @@ class ArchiveRecorder:
         self.name = name
         self.commit_interval_s = float(commit_interval_s)
         self._key = LiveJobs.key(self.archive_path, job_id)
-        self._conn = connect(self.archive_path)
+        self._conn = connect(self.archive_path, timeout_s=QUICK_LOCK_WAIT_S)
         self._lock = threading.RLock()
         self._samples: list[tuple] = []
         self._events: list[tuple] = []
@@ -204,11 +228,18 @@ class ArchiveRecorder:
         self._last_time_s = 0.0
         self._first_time_s: float | None = None
         self._last_frame = -1
-        self._last_commit = time.monotonic()
+        self._last_commit = time.monotonic()  # last commit attempt
+        self._last_written = time.monotonic()  # last successful commit
         self._closed = False
         self.commits = 0
+        self.deferred_commits = 0  # commits put off because another program held the lock
         self.status: str = "recording"
         LiveJobs.add(self._key)
+        self._stop_beat = threading.Event()
+        self._beat = threading.Thread(
+            target=self._heartbeat_loop, name=f"archive heartbeat {job_id}", daemon=True
+        )
+        self._beat.start()
 
     # ------------------------------------------------------------ protocol
     def on_frame(self, result: Any) -> None:
@@ -245,7 +276,7 @@ class ArchiveRecorder:
             if distance is not None:
                 self._distance_m = distance
             if time.monotonic() - self._last_commit >= self.commit_interval_s:
-                self.flush()
+                self._commit_soon()
 
     def on_event(self, kind: str, message: str = "") -> None:
         if self._closed:
@@ -263,7 +294,7 @@ class ArchiveRecorder:
             )
             if kind == "new_zone":
                 self._zone += 1
-            self.flush()  # events are rare and matter (camera lost, stop ...): commit now
+            self._commit_soon()  # events are rare and matter (camera lost, stop ...): commit now
 
     def on_passmap(self, zone: int, grid: Any, stats: Any) -> None:
         if self._closed or grid is None:
@@ -275,10 +306,14 @@ class ArchiveRecorder:
     def close(self, status: str = "complete") -> None:
         if status not in FINAL_STATUSES:
             raise ArchiveError(f"A job ends as one of {', '.join(FINAL_STATUSES)}, not {status!r}.")
+        self._stop_beat.set()
+        if self._beat is not threading.current_thread():
+            self._beat.join(timeout=5.0)
         with self._lock:
             if self._closed:
                 return
             try:
+                self._set_lock_wait(CLOSE_LOCK_WAIT_S)
                 self._commit(final_status=status)
             finally:
                 self._closed = True
@@ -308,42 +343,66 @@ class ArchiveRecorder:
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def waiting_for_lock(self) -> bool:
+        """Rows are buffered because another program holds the archive's write lock."""
+        return self._last_written < self._last_commit and bool(self._samples or self._events)
+
+    @property
+    def buffered_frames(self) -> int:
+        return len(self._samples)
+
     def flush(self) -> None:
-        """Commit what is buffered now (the recorder also does this by itself)."""
+        """Commit what is buffered now, waiting for the write lock if another program holds
+        it (the recorder also commits by itself)."""
         with self._lock:
             if not self._closed:
-                self._commit()
+                self._set_lock_wait(BUSY_TIMEOUT_S)
+                try:
+                    self._commit()
+                finally:
+                    self._set_lock_wait(QUICK_LOCK_WAIT_S)
 
-    def _commit(self, final_status: str | None = None) -> None:
+    def _set_lock_wait(self, seconds: float) -> None:
+        with contextlib.suppress(sqlite3.Error):
+            self._conn.execute(f"PRAGMA busy_timeout = {int(seconds * 1000)}")
+
+    def _commit_soon(self) -> None:
+        """Commit now unless another program holds the lock: then keep the rows for later."""
+        try:
+            self._commit(defer_if_busy=True)
+        except _LockBusy:
+            self.deferred_commits += 1
+            if len(self._samples) >= MAX_BUFFERED_SAMPLES:
+                log.warning(
+                    "archive %s: %d rows wait for the lock", self.archive_path, MAX_BUFFERED_SAMPLES
+                )
+                self._set_lock_wait(CLOSE_LOCK_WAIT_S)
+                try:
+                    self._commit()
+                finally:
+                    self._set_lock_wait(QUICK_LOCK_WAIT_S)
+
+    def _heartbeat_loop(self) -> None:
+        while not self._stop_beat.wait(HEARTBEAT_S / 2):
+            with self._lock:
+                if self._closed:
+                    return
+                if time.monotonic() - self._last_written < HEARTBEAT_S:
+                    continue
+                try:
+                    self._commit_soon()
+                except Exception as exc:  # noqa: BLE001 - a frame's commit reports it too
+                    log.warning("archive %s: heartbeat failed: %s", self.archive_path, exc)
+
+    def _commit(self, final_status: str | None = None, defer_if_busy: bool = False) -> None:
         samples, events, grids = self._samples, self._events, self._grids
         now = time.time()
         duration = self._last_time_s - self._first_time_s if self._first_time_s is not None else 0.0
+        self._last_commit = time.monotonic()
         try:
             with transaction(self._conn) as conn:
-                if samples:
-                    conn.executemany(
-                        "INSERT INTO samples (job_id, frame, zone, time_s, x_m, y_m, "
-                        "heading_deg, speed_m_s, distance_m, n_features, confidence, "
-                        "low_confidence, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        samples,
-                    )
-                if events:
-                    conn.executemany(
-                        "INSERT INTO events (job_id, time_s, frame, kind, message, wall_time) "
-                        "VALUES (?, ?, ?, ?, ?, ?)",
-                        events,
-                    )
-                for zone, (grid, stats) in grids.items():
-                    conn.execute(
-                        "INSERT OR REPLACE INTO passmaps (job_id, zone, rows, cols, x0_m, y0_m, "
-                        "cell_size_m, dtype, counts, updated_at) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        (self.job_id, zone, *_encode_grid(grid), now),
-                    )
-                    conn.execute(
-                        "INSERT OR REPLACE INTO stats (job_id, zone, data) VALUES (?, ?, ?)",
-                        (self.job_id, zone, to_json(_stats_dict(stats))),
-                    )
+                self._write_rows(conn, samples, events, grids, now)
                 conn.execute(
                     "UPDATE jobs SET frames = frames + ?, distance_m = ?, duration_s = ?, "
                     "heartbeat_at = ? WHERE id = ?",
@@ -356,9 +415,38 @@ class ArchiveRecorder:
                     )
         except sqlite3.Error as exc:
             # the buffers are kept: the next commit tries again, nothing is dropped
-            self._last_commit = time.monotonic()
+            if is_busy(exc) and defer_if_busy:
+                raise _LockBusy(str(exc)) from exc
             raise db_error(self.archive_path, exc, f"recording the job {self.name!r}") from exc
         self._committed_frames += len(samples)
         self._samples, self._events, self._grids = [], [], {}
-        self._last_commit = time.monotonic()
+        self._last_written = time.monotonic()
         self.commits += 1
+
+    def _write_rows(
+        self, conn: sqlite3.Connection, samples: list, events: list, grids: dict, now: float
+    ) -> None:
+        if samples:
+            conn.executemany(
+                "INSERT INTO samples (job_id, frame, zone, time_s, x_m, y_m, "
+                "heading_deg, speed_m_s, distance_m, n_features, confidence, "
+                "low_confidence, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                samples,
+            )
+        if events:
+            conn.executemany(
+                "INSERT INTO events (job_id, time_s, frame, kind, message, wall_time) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                events,
+            )
+        for zone, (grid, stats) in grids.items():
+            conn.execute(
+                "INSERT OR REPLACE INTO passmaps (job_id, zone, rows, cols, x0_m, y0_m, "
+                "cell_size_m, dtype, counts, updated_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (self.job_id, zone, *encode_grid(grid), now),
+            )
+            conn.execute(
+                "INSERT OR REPLACE INTO stats (job_id, zone, data) VALUES (?, ?, ?)",
+                (self.job_id, zone, to_json(stats_dict(stats))),
+            )

@@ -31,13 +31,11 @@ import socket
 import sqlite3
 import threading
 import time
-import zlib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app import __version__
+from app.core.archive import rows
 from app.core.archive.db import (
     APPLICATION_ID,
     ArchiveError,
@@ -65,6 +63,7 @@ from app.core.archive.records import (
 )
 from app.core.archive.schema import JOB_COLUMNS, JOB_TABLES, SCHEMA_VERSION, prepare
 from app.core.archive.trajectories import record_trajectory, synthetic_pattern
+from app.core.passmap import PassGrid, PassMapConfig, passmap_from_trajectory
 
 log = logging.getLogger(__name__)
 
@@ -170,15 +169,7 @@ class Archive:
 
     # ---------------------------------------------------------------- jobs
     def _row_to_job(self, row: tuple) -> JobInfo:
-        values = dict(zip(JOB_COLUMNS, row))
-        values["extra"] = maybe_json(values.get("extra") or "{}")
-        if not isinstance(values["extra"], dict):
-            values["extra"] = {}
-        for key in ("site", "roller", "operator", "notes", "calibration", "homography"):
-            values[key] = values[key] or ""
-        for key in ("preset", "software_version", "source"):
-            values[key] = values[key] or ""
-        return JobInfo(**values)
+        return rows.job_from_row(row, self.path)
 
     def list_jobs(
         self, search: str = "", sort: str = "started", descending: bool = True
@@ -371,43 +362,21 @@ class Archive:
     # ---------------------------------------------------------------- job data
     def load_samples(self, name_or_id: str | int | JobInfo) -> Samples:
         job = self.get_job(name_or_id)
-        rows = self._query(
+        found = self._query(
             f"SELECT {', '.join(SAMPLE_FIELDS)}, status FROM samples WHERE job_id = ? "
             "ORDER BY frame, rowid",
             (job.id,),
         )
-        floats = ("time_s", "x_m", "y_m", "heading_deg", "speed_m_s", "distance_m", "confidence")
-        columns: dict[str, Any] = {}
-        for i, key in enumerate(SAMPLE_FIELDS):
-            values = [r[i] for r in rows]
-            if key in floats:
-                columns[key] = np.array(
-                    [np.nan if v is None else v for v in values], dtype=np.float64
-                )
-            elif key == "low_confidence":
-                columns[key] = np.array([bool(v) for v in values], dtype=bool)
-            else:
-                columns[key] = np.array([v or 0 for v in values], dtype=np.int64)
-        columns["status"] = tuple(r[-1] or "" for r in rows)
-        return Samples(**columns)
+        return rows.samples_from_rows(found, job, self.path)
 
     def load_events(self, name_or_id: str | int | JobInfo) -> list[Event]:
         job = self.get_job(name_or_id)
-        rows = self._query(
+        found = self._query(
             "SELECT time_s, frame, kind, message, wall_time FROM events WHERE job_id = ? "
             "ORDER BY id",
             (job.id,),
         )
-        return [
-            Event(
-                float(t) if t is not None else 0.0,
-                int(f) if f is not None else -1,
-                k,
-                m or "",
-                w,
-            )
-            for t, f, k, m, w in rows
-        ]
+        return rows.events_from_rows(found, job, self.path)
 
     def zones(self, name_or_id: str | int | JobInfo) -> list[int]:
         job = self.get_job(name_or_id)
@@ -418,49 +387,23 @@ class Archive:
             )
         ]
 
-    def load_grids(self, name_or_id: str | int | JobInfo) -> dict:
+    def load_grids(self, name_or_id: str | int | JobInfo) -> dict[int, PassGrid]:
         """{zone: PassGrid} of the latest pass-map snapshot of every zone."""
-        from app.core.passmap import PassGrid
-
         job = self.get_job(name_or_id)
-        rows = self._query(
+        found = self._query(
             "SELECT zone, rows, cols, x0_m, y0_m, cell_size_m, dtype, counts FROM passmaps "
             "WHERE job_id = ? ORDER BY zone",
             (job.id,),
         )
-        grids = {}
-        for zone, n_rows, n_cols, x0, y0, cell, dtype, blob in rows:
-            try:
-                counts = np.frombuffer(zlib.decompress(blob), dtype=np.dtype(dtype))
-                counts = counts.reshape(n_rows, n_cols).astype(np.int32)
-            except (zlib.error, ValueError, TypeError) as exc:
-                raise ArchiveError(
-                    f"The pass map of zone {zone} of job {job.name!r} is damaged ({exc})."
-                ) from exc
-            grids[int(zone)] = PassGrid(
-                counts=counts, x0_m=float(x0), y0_m=float(y0), cell_size_m=float(cell)
-            )
-        return grids
+        return dict(rows.grid_from_row(row, job, self.path) for row in found)
 
-    def passmap_config(self, name_or_id: str | int | JobInfo):
+    def passmap_config(self, name_or_id: str | int | JobInfo) -> PassMapConfig:
         """The job's pass-map settings (defaults where the job did not record them)."""
-        from app.core.passmap import PassMapConfig
+        return rows.passmap_config(self.get_job(name_or_id), self.path)
 
-        job = self.get_job(name_or_id)
-        base = PassMapConfig()
-        return PassMapConfig(
-            cell_size_m=job.cell_size_m or base.cell_size_m,
-            roller_width_m=job.roller_width_m or base.roller_width_m,
-            required_passes=int(job.required_passes or base.required_passes),
-            reference_offset_m=job.reference_offset_m or 0.0,
-            over_margin=int(job.extra.get("over_margin", base.over_margin)),
-        )
-
-    def job_grids(self, name_or_id: str | int | JobInfo) -> dict:
+    def job_grids(self, name_or_id: str | int | JobInfo) -> dict[int, PassGrid]:
         """{zone: PassGrid} for every zone with data: the stored snapshot, or, where none was
         stored (a run killed before its zone closed), the pass map rebuilt from the samples."""
-        from app.core.passmap import passmap_from_trajectory
-
         job = self.get_job(name_or_id)
         grids = self.load_grids(job)
         samples = self.load_samples(job)
@@ -471,6 +414,7 @@ class Archive:
                 continue
             config = config or self.passmap_config(job)
             sel = samples.zone == zone
+            rows.check_rebuild_size(samples.x_m[sel], samples.y_m[sel], config)
             pm = passmap_from_trajectory(
                 samples.x_m[sel], samples.y_m[sel], samples.heading_deg[sel], config
             )
@@ -480,14 +424,8 @@ class Archive:
     def load_stats(self, name_or_id: str | int | JobInfo) -> dict[int, dict]:
         """{zone: statistics dict} (histogram keys as ints)."""
         job = self.get_job(name_or_id)
-        out = {}
-        for zone, text in self._query(
+        found = self._query(
             "SELECT zone, data FROM stats WHERE job_id = ? ORDER BY zone", (job.id,)
-        ):
-            data = maybe_json(text)
-            if isinstance(data, dict):
-                hist = data.get("histogram")
-                if isinstance(hist, dict):
-                    data["histogram"] = {int(k): int(v) for k, v in hist.items()}
-                out[int(zone)] = data
-        return out
+        )
+        decoded = (rows.stats_from_row(zone, text, job, self.path) for zone, text in found)
+        return dict(item for item in decoded if item is not None)
