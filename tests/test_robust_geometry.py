@@ -230,3 +230,31 @@ def test_nearly_collinear_picks_never_give_a_singular_plane(camera):
             continue
         assert normalised_condition(plane.homography, 320, 240) <= MAX_HOMOGRAPHY_CONDITION
         assert np.all(np.isfinite(plane.to_ground([[160.0, 239.0]])))
+
+
+# ------------------------------------------------------------------ encodings and paths
+@pytest.mark.parametrize("encoding", ["utf-16", "cp1252", "utf-8-sig"])
+def test_calibration_saved_by_notepad_still_loads(tmp_path, encoding):
+    """Re-saved in Notepad (UTF-16, a code page, a BOM): the values and the name survive."""
+    path = save_camera(
+        CameraModel(320, 240, GOOD_K, np.zeros(5), camera_name="x"), tmp_path / "c.yaml"
+    )
+    text = path.read_text(encoding="utf-8").replace("camera_name: x", 'camera_name: "Straße 5"')
+    path.write_bytes(text.encode(encoding))
+    cam = load_camera(path)
+    assert cam.camera_name == "Straße 5"
+    assert np.array_equal(cam.camera_matrix, GOOD_K)
+
+
+def test_calibration_path_that_is_a_folder(tmp_path):
+    with pytest.raises(CameraError, match="is a folder"):
+        load_camera(tmp_path)
+
+
+def test_homography_out_that_is_a_folder_is_refused(tmp_path, capsys):
+    cal = save_camera(CameraModel(320, 240, GOOD_K, np.zeros(5)), tmp_path / "c.yaml")
+    (tmp_path / "run").mkdir()
+    code = main(["homography", "--calibration", str(cal), "--height", "2.8", "--tilt", "9",
+                 "--out", str(tmp_path / "run")])  # fmt: skip
+    assert code == 2 and "is a folder" in capsys.readouterr().err
+    assert not (tmp_path / "run.yaml").exists()

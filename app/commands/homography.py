@@ -144,6 +144,11 @@ def run(args: argparse.Namespace) -> int:
 
     calib_path = Path(args.calibration) if args.calibration else default_calibration_file()
     # the output must not replace what this command reads (e.g. --out cal.yaml)
+    if Path(args.out).is_dir():
+        raise GroundPlaneError(
+            f"--out {args.out} is a folder; give a file name such as "
+            f"{Path(args.out) / 'homography.yaml'}."
+        )
     refuse_overwrite(ground_file_path(args.out), calib_path, args.frame)
     camera = load_camera(calib_path)
     size = _parse_size(args.image_size)

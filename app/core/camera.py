@@ -316,13 +316,51 @@ def read_node(node: cv2.FileNode) -> Any:
     return mat
 
 
+#: larger than any calibration or homography file (they are a few kB)
+MAX_STORAGE_BYTES = 50_000_000
+
+
+def _storage_text(raw: bytes) -> str | None:
+    """The text of a file that OpenCV cannot read as it is: a byte-order mark, or a Windows
+    code page (a camera name typed in Notepad). None for plain UTF-8, read from the file."""
+    if raw[:3] == b"\xef\xbb\xbf":
+        return raw[3:].decode("utf-8", errors="replace")
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return raw.decode("utf-16", errors="replace")
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("cp1252", errors="replace")
+    return None
+
+
 def open_storage(path: str | Path, what: str) -> cv2.FileStorage:
-    """Open a FileStorage file for reading, with clear errors for missing or corrupt files."""
+    """Open a FileStorage file for reading, with clear errors for missing or corrupt files.
+
+    UTF-8 files are read by OpenCV directly; a file saved as UTF-16 or in a Windows code page
+    (Notepad) is decoded here and read from memory, so its text values survive.
+    """
     path = Path(path)
+    if path.is_dir():
+        raise CameraError(f"The {what} file {path} is a folder, not a file.")
     if not path.is_file():
         raise CameraError(f"The {what} file {path} does not exist.")
     try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        size = path.stat().st_size
+        if size > MAX_STORAGE_BYTES:
+            raise CameraError(
+                f"The {what} file {path} is {size / 1e6:.0f} MB: far too large to be a {what} file."
+            )
+        text = _storage_text(path.read_bytes())
+    except OSError as exc:
+        raise CameraError(f"The {what} file {path} cannot be read: {exc.strerror or exc}.") from exc
+    try:
+        if text is None:
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        else:
+            fs = cv2.FileStorage(
+                text.replace("\x00", ""), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY
+            )
     except (cv2.error, SystemError) as exc:  # OpenCV raises SystemError on some parse errors
         raise CameraError(
             f"The {what} file {path} is corrupt or not an OpenCV YAML/XML file."
