@@ -13,7 +13,8 @@ from pyproj import Transformer
 
 from app.core.archive.exports import GEOREF_KEY, ReportError, load_job_data
 from app.core.archive.gis import export_geojson, export_kml, merge_cells
-from app.core.archive.store import Archive, record_trajectory, synthetic_pattern
+from app.core.archive.store import Archive
+from app.core.archive.trajectories import record_trajectory, synthetic_pattern
 from app.core.georef import ControlPoint, fit_georeference
 
 UTM15 = "EPSG:32615"

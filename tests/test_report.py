@@ -14,18 +14,20 @@ import pytest
 
 from app.cli import main
 from app.core.archive.exports import (
+    GEOREF_KEY,
+    STATIONING_KEY,
     VETA_COLUMNS,
     Georef,
     ReportError,
     export_cells_csv,
-    export_geojson,
     export_png,
     export_trajectory_csv,
     job_map,
     load_job_data,
-    validate_geojson,
 )
-from app.core.archive.store import Archive, record_trajectory, synthetic_pattern
+from app.core.archive.gis import export_geojson, validate_geojson
+from app.core.archive.store import Archive
+from app.core.archive.trajectories import record_trajectory, synthetic_pattern
 from app.core.passmap import grid_to_rgb, pass_colour
 
 
@@ -147,32 +149,26 @@ def test_geojson_structure_and_values(archived, tmp_path):
     assert validate_geojson(doc) == []
     assert doc["type"] == "FeatureCollection"
     paths = [f for f in doc["features"] if f["properties"]["kind"] == "path"]
-    cells = [f for f in doc["features"] if f["properties"]["kind"] == "cell"]
+    cells = [f for f in doc["features"] if f["properties"]["kind"] == "cells"]
     assert [p["properties"]["zone"] for p in paths] == [1, 2]
     assert all(p["geometry"]["type"] == "LineString" for p in paths)
     assert sum(len(p["geometry"]["coordinates"]) for p in paths) == len(data.samples)
-    assert len(cells) == sum(int(np.count_nonzero(g.counts)) for g in data.grids.values())
-    assert sum(c["properties"]["pass_count"] for c in cells) == sum(
-        int(g.counts.sum()) for g in data.grids.values()
-    )
-    ring = cells[0]["geometry"]["coordinates"][0]
-    assert len(ring) == 5 and ring[0] == ring[-1]
-    side = math.dist(ring[0], ring[1])
-    assert side == pytest.approx(data.config.cell_size_m, abs=1e-3)
-    # a cell polygon's centre carries the grid's count there
-    c = cells[len(cells) // 2]
-    cx = sum(p[0] for p in c["geometry"]["coordinates"][0][:4]) / 4
-    cy = sum(p[1] for p in c["geometry"]["coordinates"][0][:4]) / 4
-    grid = data.grids[c["properties"]["zone"]]
-    assert grid.count_at(cx, cy) == c["properties"]["pass_count"]
-
-    geo = export_geojson(data, tmp_path / "geo.geojson", Georef(500000, 4000000, 90, epsg=32615))
-    gdoc = json.loads(geo.read_text())
-    assert validate_geojson(gdoc) == []  # rotation keeps rings counter-clockwise
-    assert gdoc["crs"]["properties"]["name"].endswith("32615")
-    first = gdoc["features"][0]["geometry"]["coordinates"][0]
-    x0, y0 = data.samples.x_m[0], data.samples.y_m[0]
-    assert first == pytest.approx([500000 + y0, 4000000 - x0], abs=1e-3)
+    # one merged MultiPolygon per zone and pass count, covering every rolled cell once
+    for zone, grid in data.grids.items():
+        mine = [c for c in cells if c["properties"]["zone"] == zone]
+        counts = sorted(np.unique(grid.counts[grid.counts > 0]).tolist())
+        assert sorted(c["properties"]["pass_count"] for c in mine) == counts
+        for c in mine:
+            k = c["properties"]["pass_count"]
+            area = 0.0
+            for poly in c["geometry"]["coordinates"]:
+                for ring in poly:
+                    area += sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(ring, ring[1:])) / 2
+            assert area == pytest.approx(int((grid.counts == k).sum()) * 0.01, rel=1e-6)
+    # local coordinates, and the file says so
+    assert "NOT longitude/latitude" in doc["rollerpath"]["coordinates"]
+    first = paths[0]["geometry"]["coordinates"][0]
+    assert first == pytest.approx([data.samples.x_m[0], data.samples.y_m[0]], abs=1e-3)
 
 
 def test_validator_catches_bad_geojson():
@@ -194,6 +190,18 @@ def test_validator_catches_bad_geojson():
     problems = validate_geojson(bad)
     assert any("two or more" in p for p in problems)
     assert any("counter-clockwise" in p for p in problems)
+    far = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {"type": "Point", "coordinates": [500000, 10]},
+            }
+        ],
+    }
+    assert validate_geojson(far) == []
+    assert "not longitude/latitude" in validate_geojson(far, lonlat=True)[0]
 
 
 def test_png_has_map_legend_and_expected_size(archived, tmp_path):
@@ -223,13 +231,96 @@ def test_pdf_report_is_one_page(archived, tmp_path):
     from app.gui.report_pdf import render_report_image, write_pdf_report
 
     _, data = archived
-    out = write_pdf_report(data, tmp_path / "report.pdf")
+    out = write_pdf_report(data, tmp_path / "report.pdf", paper="a4")
     raw = out.read_bytes()
     assert raw.startswith(b"%PDF") and raw.rstrip().endswith(b"%%EOF")
     assert len(re.findall(rb"/Type\s*/Page[^s]", raw)) == 1
-    assert len(raw) > 20_000  # the map image is in it
+    assert re.search(rb"/MediaBox\s*\[\s*0\s+0\s+595(\.\d+)?\s+842", raw)
     image = render_report_image(data, scale=1.0)
     assert (image.width(), image.height()) == (595, 842)
+    letter = write_pdf_report(data, tmp_path / "letter.pdf", paper="letter").read_bytes()
+    assert re.search(rb"/MediaBox\s*\[\s*0\s+0\s+612(\.\d+)?\s+792", letter)
+
+
+def test_paper_follows_the_locale():
+    from PySide6.QtCore import QLocale
+
+    from app.gui.report_pdf import default_paper
+
+    assert (
+        default_paper(QLocale(QLocale.Language.English, QLocale.Country.UnitedStates)) == "letter"
+    )
+    assert default_paper(QLocale(QLocale.Language.French, QLocale.Country.Canada)) == "letter"
+    assert default_paper(QLocale(QLocale.Language.German, QLocale.Country.Germany)) == "a4"
+
+
+def _straight_job(tmp_path, length_m=30.0):
+    n = int(length_m / 0.05)
+    y = np.arange(n) * 0.05
+    with Archive.open(tmp_path / "straight.sqlite") as archive:
+        record_trajectory(
+            archive, "Straight", y / 1.4, np.zeros(n), y, np.zeros(n), required_passes=1
+        )
+        return load_job_data(archive, "Straight")
+
+
+@pytest.mark.parametrize("length_m", [30.0, 47.3])
+def test_printed_map_shows_every_rolled_cell(tmp_path, length_m):
+    """The white-stripes bug: the printed map must show each rolled cell in its colour."""
+    from app.gui.report_pdf import render_report
+
+    data = _straight_job(tmp_path, length_m)
+    grid = data.grid()
+    scale = 4.0
+    image, tf = render_report(data, scale=scale)
+    rr, cc = np.nonzero(grid.counts >= 0)
+    u, v = tf.to_page(grid.x0_m + cc * grid.cell_size_m, grid.y0_m + rr * grid.cell_size_m)
+    # the cells are drawn as vector areas: sample each cell centre in the rendered page
+    w, h = image.width(), image.height()
+    ptr = image.constBits()
+    rgb = np.frombuffer(ptr, np.uint8).reshape(h, image.bytesPerLine() // 4, 4)[:, :w, 2::-1]
+    px = rgb[np.round(v * scale).astype(int), np.round(u * scale).astype(int)]
+    expected = np.array([pass_colour(int(k), 1) for k in grid.counts[rr, cc]])
+    # cells under the drawn roller path (0.7 pt line) or its start dot (2 pt radius) are
+    # covered by those on purpose; every other cell must show its own colour
+    x = grid.x0_m + cc * grid.cell_size_m
+    y = grid.y0_m + rr * grid.cell_size_m
+    s = data.samples
+    px_m = 1.0 / (tf.scale * scale)  # one image pixel in metres
+    near_path = np.abs(x - 0.0) < (0.35 / tf.scale + 2 * px_m)  # the path runs along x = 0
+    near_dot = np.hypot(x - s.x_m[0], y - s.y_m[0]) < (2.35 / tf.scale + 2 * px_m)
+    ok = np.all(np.abs(px.astype(int) - expected) <= 2, axis=1) | near_path | near_dot
+    assert near_path.mean() < 0.2
+    rows_missing = sorted(set(rr[~ok].tolist()))
+    assert rows_missing == [], f"grid rows not printed: {rows_missing[:10]}"
+
+
+def test_printed_pdf_has_no_white_rows(tmp_path):
+    """The PDF itself, rasterised by poppler (when installed), has no white row in the strip."""
+    import shutil
+    import subprocess
+
+    from app.gui.report_pdf import render_report, write_pdf_report
+
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("pdftoppm (poppler-utils) not installed")
+    data = _straight_job(tmp_path, 60.0)
+    _, tf = render_report(data, scale=1.0)
+    pdf = write_pdf_report(data, tmp_path / "s.pdf", paper="a4")
+    subprocess.run(
+        ["pdftoppm", "-r", "144", "-png", "-singlefile", str(pdf), str(tmp_path / "s")], check=True
+    )
+    img = cv2.imread(str(tmp_path / "s.png"))[:, :, ::-1]
+    k = 144 / 72
+    grid = data.grid()
+    # a column a quarter of the strip in from its left edge, over the strip's whole length
+    x = grid.x0_m + grid.counts.shape[1] * grid.cell_size_m * 0.25 - grid.cell_size_m / 2
+    top_u, top_v = tf.to_page(x, grid.y0_m + (grid.counts.shape[0] - 1) * grid.cell_size_m)
+    _, bot_v = tf.to_page(x, grid.y0_m)
+    col = int(round(float(top_u) * k))
+    rows = img[int(round(float(top_v) * k)) + 1 : int(round(float(bot_v) * k)) - 1, col]
+    white = np.all(rows > 245, axis=1)
+    assert not white.any(), f"{int(white.sum())} white pixel rows across the strip"
 
 
 def test_cli_list_show_export(archived, tmp_path, capsys):
@@ -245,50 +336,93 @@ def test_cli_list_show_export(archived, tmp_path, capsys):
     shown = json.loads(capsys.readouterr().out)
     assert set(shown["zones"]) == {"1", "2"} and shown["events"][0]["kind"] == "start"
 
+    base = ["--archive", str(db)]
+    # georeference with two control points, then every export format
+    rc = main(
+        ["archive", "georeference", "Demo job", *base, "--crs", "EPSG:32615"]
+        + ["--point", "0,0,500000,4100000", "--point", "0,8,500000,4100008.05"]
+    )
+    assert rc == 0
+    printed = capsys.readouterr()
+    assert "EPSG:32615" in printed.out and "0.025 m" in printed.out  # 5 cm shared by two points
+    with Archive.open(db) as archive:
+        assert GEOREF_KEY in archive.job_meta("Demo job")
+    assert main(["archive", "stationing", "Demo job", *base, "--start-station", "1+200"]) == 0
+    assert "1+200.000" in capsys.readouterr().out
     for fmt, name in (
+        ("veta", "v.csv"),
+        ("veta-all", "va.csv"),
         ("csv", "c.csv"),
         ("geojson", "g.geojson"),
+        ("kml", "k.kmz"),
+        ("trajectory", "t.csv"),
         ("png", "m.png"),
         ("pdf", "r.pdf"),
     ):
         out = tmp_path / name
-        rc = main(
-            [
-                "archive",
-                "export",
-                "Demo job",
-                "--archive",
-                str(db),
-                "--format",
-                fmt,
-                "--out",
-                str(out),
-            ]
-            + ["--easting", "500000", "--northing", "4000000", "--bearing", "10"]
-        )
+        rc = main(["archive", "export", "Demo job", *base, "--format", fmt, "--out", str(out)])
         assert rc == 0, capsys.readouterr().err
         assert out.stat().st_size > 0
+    side = (tmp_path / "v.rollerpath.csv").read_text()
+    assert "Station_m" in side and "EPSG:32615" in side
+    station = float(side.splitlines()[4].split(",")[6])
+    assert 1199.0 < station < 1210.0
+    gdoc = json.loads((tmp_path / "g.geojson").read_text())
+    assert validate_geojson(gdoc, lonlat=True) == []
     capsys.readouterr()
 
-    assert (
-        main(
-            [
-                "archive",
-                "export",
-                "nope",
-                "--archive",
-                str(db),
-                "--format",
-                "csv",
-                "--out",
-                str(tmp_path / "x.csv"),
-            ]
-        )
-        == 2
+    def fails(args, words):
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and all(w in err for w in words), err
+
+    fails(
+        ["archive", "export", "nope", *base, "--format", "csv", "--out", str(tmp_path / "x.csv")],
+        ["no job 'nope'", "Demo job"],
     )
-    err = capsys.readouterr().err
-    assert "no job 'nope'" in err and "Demo job" in err
     assert not (tmp_path / "x.csv").exists()
+    fails(
+        ["archive", "export", "Demo job", *base, "--format", "veta", "--out", str(db)], ["inputs"]
+    )
+    fails(
+        [
+            "archive",
+            "georeference",
+            "Demo job",
+            *base,
+            "--crs",
+            "EPSG:99999",
+            "--point",
+            "0,0,1,1",
+            "--point",
+            "0,5,1,6",
+        ],
+        ["EPSG:99999"],
+    )
+    fails(
+        ["archive", "georeference", "Demo job", *base, "--crs", "EPSG:32615", "--point", "0,0,1,1"],
+        ["at least two"],
+    )
+    fails(
+        [
+            "archive",
+            "georeference",
+            "Demo job",
+            *base,
+            "--crs",
+            "EPSG:32615",
+            "--point",
+            "0,0,1,1",
+            "--point",
+            "0,0,1,9",
+        ],
+        ["coincident"],
+    )
+    empty = tmp_path / "empty.xml"
+    empty.write_text("<LandXML><Surfaces/></LandXML>")
+    fails(["archive", "stationing", "Demo job", *base, "--landxml", str(empty)], ["no alignment"])
+    with Archive.open(db) as archive:  # the failed commands changed nothing
+        assert archive.job_meta("Demo job")[STATIONING_KEY]["start_station_m"] == 1200.0
 
     assert main(["archive", "delete", "Demo job", "--archive", str(db)]) == 2
     assert "--yes" in capsys.readouterr().err
@@ -297,6 +431,70 @@ def test_cli_list_show_export(archived, tmp_path, capsys):
     capsys.readouterr()
     assert main(["archive", "list", "--archive", str(db)]) == 0
     assert "no jobs" in capsys.readouterr().out
+
+
+def test_locked_file_is_named_and_nothing_written(archived, tmp_path, monkeypatch):
+    """Excel keeps a CSV it shows locked (PermissionError on Windows): say so, write nothing."""
+    import builtins
+
+    from app.core.archive.veta import export_veta, side_file_path
+
+    _, data = archived
+    target = tmp_path / "held.csv"
+    target.write_text("old")
+    real_open = builtins.open
+
+    def locked(file, mode="r", *args, **kwargs):
+        if str(file) == str(target) and mode != "r":
+            raise PermissionError(13, "The process cannot access the file", str(file))
+        return real_open(file, mode, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", locked)
+    with pytest.raises(ReportError, match="open in another program"):
+        export_veta(data, target)
+    monkeypatch.undo()
+    assert target.read_text() == "old" and not side_file_path(target).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["jobs.sqlite", "held.csv"] or sorted(
+        p.name for p in tmp_path.iterdir()
+    ) == ["held.csv", "jobs.sqlite"]
+
+
+def test_daily_summary_pdf(tmp_path):
+    from app.gui.report_pdf import daily_jobs, lot_coverage, write_daily_report
+
+    p = synthetic_pattern(pass_length_m=6.0, lanes=1, passes_per_lane=4)
+    june3 = datetime(2026, 6, 3, 14, 0, tzinfo=UTC).timestamp()
+    with Archive.open(tmp_path / "day.sqlite") as archive:
+        for i, (lot, when) in enumerate(
+            (("7", june3), ("7", june3 + 3600), ("8", june3 + 7200), ("7", june3 + 86400))
+        ):
+            record_trajectory(
+                archive,
+                f"Run {i}",
+                p["time_s"],
+                p["x_m"],
+                p["y_m"],
+                p["heading_deg"],
+                site="I-90 km 12",
+                lot=lot,
+                required_passes=4,
+                time_zone="America/Chicago",
+                recorded_at=when,
+            )
+        datas = daily_jobs(archive, "I-90 km 12", datetime(2026, 6, 3).date())
+        assert [d.job.name for d in datas] == ["Run 0", "Run 1", "Run 2"]  # not the next day
+        lots = lot_coverage(datas)
+        assert [(lot, n) for lot, n, *_ in lots] == [("7", 2), ("8", 1)]
+        one = datas[0].zone_stats()
+        assert lots[0][2] == pytest.approx(2 * one.area_rolled_m2)
+        assert lots[0][3] == pytest.approx(one.pct_at)
+        out, n = write_daily_report(
+            archive, "I-90 km 12", datetime(2026, 6, 3).date(), tmp_path / "day.pdf"
+        )
+        assert n == 3 and out.read_bytes().startswith(b"%PDF")
+        with pytest.raises(ReportError, match="No jobs of site 'Nowhere'"):
+            write_daily_report(archive, "Nowhere", datetime(2026, 6, 3).date(), tmp_path / "x.pdf")
+    assert not (tmp_path / "x.pdf").exists()
 
 
 def test_empty_job_exports_explain(tmp_path):

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from app.core.archive.exports import ReportError, load_job_data
-from app.core.archive.store import Archive, record_trajectory, synthetic_pattern
+from app.core.archive.store import Archive
+from app.core.archive.trajectories import record_trajectory, synthetic_pattern
 from app.core.archive.veta import (
     export_veta,
     format_speed,

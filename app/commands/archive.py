@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -51,32 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_archive_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    p = sub.add_parser("export", help="write a report file of one job")
-    p.add_argument("name", help="job name (or id)")
-    _add_archive_option(p)
-    p.add_argument(
-        "--format", required=True, choices=("png", "csv", "trajectory", "geojson", "pdf")
-    )
-    p.add_argument("--out", required=True, help="file to write")
-    p.add_argument("--zone", type=int, default=None, help="zone for png/pdf (default: largest)")
-    p.add_argument("--easting", type=float, default=None, help="easting of the start point, m")
-    p.add_argument("--northing", type=float, default=None, help="northing of the start point, m")
-    p.add_argument(
-        "--bearing",
-        type=float,
-        default=None,
-        help="compass bearing of the first forward direction, degrees clockwise from north",
-    )
-    p.add_argument("--epsg", type=int, default=None, help="EPSG code of the grid (GeoJSON crs)")
-    p.add_argument(
-        "--cells",
-        choices=("polygons", "points", "none"),
-        default="polygons",
-        help="GeoJSON: rolled cells as squares, centre points, or left out",
-    )
-    p.add_argument("--machine", default=None, help="cell CSV Machine column (default: roller)")
-    p.add_argument("--design", default=None, help="cell CSV DesignName column (default: site)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    from app.commands import archive_qc  # export, georeference, stationing, daily-report
+
+    archive_qc.add_subcommands(sub, _add_archive_option)
 
     p = sub.add_parser("rename", help="give a job a new (unique) name")
     p.add_argument("old")
@@ -116,26 +92,6 @@ def _open(args: argparse.Namespace):
     return archive
 
 
-def _georef(args: argparse.Namespace):
-    from app.core.archive.exports import Georef
-
-    values = (args.easting, args.northing, args.bearing)
-    if all(v is None for v in values):
-        if args.epsg is not None:
-            from app.core.archive.exports import ReportError
-
-            raise ReportError(
-                "--epsg needs the georeference too: --easting, --northing, --bearing."
-            )
-        return None
-    return Georef(
-        easting_m=args.easting or 0.0,
-        northing_m=args.northing or 0.0,
-        bearing_deg=args.bearing or 0.0,
-        epsg=args.epsg,
-    )
-
-
 def run(args: argparse.Namespace) -> int:
     action = args.archive_command
     if action == "delete" and not args.yes:
@@ -146,11 +102,17 @@ def run(args: argparse.Namespace) -> int:
         return {
             "list": _list,
             "show": _show,
-            "export": _export,
             "rename": _rename,
             "delete": _delete,
             "check": _check,
+            **_qc_handlers(),
         }[action](archive, args)
+
+
+def _qc_handlers() -> dict:
+    from app.commands.archive_qc import HANDLERS
+
+    return HANDLERS
 
 
 def _list(archive, args) -> int:
@@ -210,39 +172,6 @@ def _show(archive, args) -> int:
         print("events:")
         for e in data.events:
             print(f"  {e.time_s:8.2f} s  {e.kind:<12} {e.message}")
-    return 0
-
-
-def _export(archive, args) -> int:
-    from app.core.archive.exports import export_cells_csv, export_geojson, export_job, load_job_data
-
-    georef = _georef(args)
-    data = load_job_data(archive, args.name)
-    out = Path(args.out)
-    if args.format == "pdf":
-        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        from app.gui.report_pdf import write_pdf_report
-
-        path = write_pdf_report(data, out, zone=args.zone, georef=georef)
-    elif args.format == "geojson":
-        path = export_geojson(data, out, georef, cells=args.cells)
-    elif args.format == "csv":
-        path = export_cells_csv(data, out, georef, machine=args.machine, design=args.design)
-    else:
-        path = export_job(data, args.format, out, georef=georef, zone=args.zone)
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "job": data.job.name,
-                    "format": args.format,
-                    "out": str(path),
-                    "bytes": path.stat().st_size,
-                }
-            )
-        )
-    else:
-        print(f"wrote {path}")
     return 0
 
 

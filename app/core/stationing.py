@@ -70,9 +70,8 @@ class StationLine:
 
     def describe(self) -> str:
         return (
-            f"stations from {self.start_station_m:g} m at local ({self.origin_x_m:g}, "
-            f"{self.origin_y_m:g}), growing {self.direction_deg:g} deg from the first forward "
-            "direction"
+            f"{self.start_station_m:g} m at local ({self.origin_x_m:g}, {self.origin_y_m:g}), "
+            f"growing at {self.direction_deg:g} deg"
         )
 
     def to_dict(self) -> dict:

@@ -1,20 +1,44 @@
-"""The one-page PDF report of a job (details, map, statistics, pass histogram), drawn with Qt.
+"""PDF reports drawn with Qt: the one-page job report and the daily summary of a site.
 
-Qt is not allowed in app/core, so the PDF lives here; the CLI imports it (headless, with
-QT_QPA_PLATFORM=offscreen) and the archive form calls it from a worker thread. The page is laid
-out in a fixed 595 x 842 window (A4 in points), so one painting routine serves the PDF and a
-PNG preview (`render_report_image`) alike.
+Qt is not allowed in app/core, so the PDFs live here; the CLI imports this module (headless,
+QT_QPA_PLATFORM=offscreen) and the archive form calls it from a worker thread.
+
+Page. A4 or US Letter: by default from the locale (Letter where the system measures in US
+units or the territory uses Letter), else as asked. The painter's window is the page in points
+(595 x 842 or 612 x 792), so one painting routine serves the PDF and a raster preview
+(`render_report_image`) alike.
+
+The map is vector, not a picture. Earlier the map was a bitmap of one pixel per cell, scaled by
+the PDF viewer; scaling by a non-integer factor with nearest-neighbour sampling drops whole
+rows of cells, and a single straight pass printed with white stripes across it. Now each pass
+count is one filled path of the merged cell outlines (app.core.archive.gis.merge_cells), so
+every rolled cell is printed whatever the zoom, and the file stays small. `map_transform` is the
+one mapping of local metres to page points; tests use it to compare the printed map with the
+data cell by cell.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from PySide6.QtCore import QMarginsF, QPointF, QRect, QRectF, Qt
+from PySide6.QtCore import (
+    QBuffer,
+    QByteArray,
+    QIODevice,
+    QLocale,
+    QMarginsF,
+    QPointF,
+    QRect,
+    QRectF,
+    Qt,
+)
 from PySide6.QtGui import (
     QColor,
     QFont,
@@ -23,32 +47,78 @@ from PySide6.QtGui import (
     QPageLayout,
     QPageSize,
     QPainter,
+    QPainterPath,
     QPdfWriter,
     QPen,
+    QPolygonF,
 )
 
 from app import __version__
-from app.core.archive.exports import Georef, JobData, ReportError, details_table, job_map
-from app.core.fileio import WriteError, atomic_path
-from app.core.passmap import pass_colour
+from app.core.archive.exports import (
+    AnyGeoref,
+    Georef,
+    JobData,
+    ReportError,
+    details_table,
+    job_detail,
+    legend_entries,
+    load_job_data,
+    local_time_text,
+    write_files,
+)
+from app.core.archive.gis import merge_cells
+from app.core.passmap import PassGrid, pass_colour
+from app.core.stationing import format_station
+from app.core.units import format_area, format_length
 
-PAGE_W, PAGE_H = 595, 842  # A4 in points: the painter's window
+PAPERS = {
+    "a4": (595, 842, QPageSize.PageSizeId.A4),
+    "letter": (612, 792, QPageSize.PageSizeId.Letter),
+}
+PAGE_W, PAGE_H = 595, 842  # A4, the default window (kept for callers)
 MARGIN = 36
-_app = None  # a QGuiApplication made here when none exists (command line)
+_LETTER_TERRITORIES = {
+    "UnitedStates",
+    "Canada",
+    "Mexico",
+    "Chile",
+    "Colombia",
+    "Venezuela",
+    "Philippines",
+    "CostaRica",
+    "Guatemala",
+    "PuertoRico",
+    "Panama",
+}
+_INK = QColor(30, 30, 30)
+_GREY = QColor(110, 110, 110)
+_PATH = QColor(40, 60, 160)
+_app = None  # a QApplication made here when none exists (command line)
 
 
 def _ensure_gui_app() -> None:
-    """QPdfWriter needs fonts, hence an application object; make a headless one if needed.
-
-    A full QApplication (not a QGuiApplication), so that widgets made later in the same
-    process (tests, the GUI) still work.
-    """
+    """QPdfWriter needs fonts, hence an application object; make a headless one if needed."""
     global _app
     if QGuiApplication.instance() is None:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
         from app.gui.application import ensure_qapp
 
         _app = ensure_qapp()
+
+
+def default_paper(locale: QLocale | None = None) -> str:
+    """'letter' where the locale measures in US units or its territory uses Letter, else 'a4'."""
+    loc = locale or QLocale.system()
+    if loc.measurementSystem() == QLocale.MeasurementSystem.ImperialUSSystem:
+        return "letter"
+    return "letter" if loc.territory().name in _LETTER_TERRITORIES else "a4"
+
+
+def _paper(paper: str | None) -> tuple[int, int, QPageSize.PageSizeId]:
+    key = (paper or default_paper()).lower()
+    if key not in PAPERS:
+        raise ReportError(f"Paper must be a4 or letter (got {paper!r}).")
+    return PAPERS[key]
 
 
 def numpy_to_qimage(rgb: np.ndarray) -> QImage:
@@ -64,65 +134,278 @@ def _font(size: float, bold: bool = False) -> QFont:
     return font
 
 
-def paint_report(
-    painter: QPainter, data: JobData, zone: int | None = None, georef: Georef | None = None
+def _fitted(data: JobData, georef: AnyGeoref | None) -> Any:
+    if georef is None:
+        return data.georeference
+    return georef.as_georeference() or georef if isinstance(georef, Georef) else georef
+
+
+# ------------------------------------------------------------------------------------ the map
+@dataclass(frozen=True)
+class MapTransform:
+    """Local metres -> page points: u = left + (x - x_min) * s, v = top + (y_max - y) * s."""
+
+    left: float
+    top: float
+    x_min: float
+    y_max: float
+    scale: float  # points per metre
+
+    def to_page(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        return self.left + (x - self.x_min) * self.scale, self.top + (self.y_max - y) * self.scale
+
+
+def map_transform(grid: PassGrid, box: QRectF) -> MapTransform:
+    rows, cols = grid.counts.shape
+    c = grid.cell_size_m
+    w_m, h_m = max(cols, 1) * c, max(rows, 1) * c
+    s = min(box.width() / w_m, box.height() / h_m)
+    left = box.left() + (box.width() - w_m * s) / 2
+    x_min = grid.x0_m - c / 2
+    y_max = grid.y0_m + (rows - 0.5) * c
+    return MapTransform(left, box.top(), x_min, y_max, s)
+
+
+def _cell_paths(grid: PassGrid, tf: MapTransform) -> dict[int, QPainterPath]:
+    counts = np.asarray(grid.counts)
+    c = grid.cell_size_m
+    paths: dict[int, QPainterPath] = {}
+    for k in np.unique(counts[counts > 0]).tolist():
+        path = QPainterPath()
+        path.setFillRule(Qt.FillRule.WindingFill)
+        for poly in merge_cells(counts == k):
+            for ring in (poly.outer, *poly.holes):
+                a = np.asarray(ring, dtype=np.float64)
+                u, v = tf.to_page(grid.x0_m + (a[:, 0] - 0.5) * c, grid.y0_m + (a[:, 1] - 0.5) * c)
+                path.addPolygon(QPolygonF([QPointF(p, q) for p, q in zip(u, v)]))
+        paths[int(k)] = path
+    return paths
+
+
+def paint_map(
+    painter: QPainter,
+    box: QRectF,
+    data: JobData,
+    zone: int | None,
+    georef: Any = None,
+    units: str = "metric",
+    draw_path: bool = True,
+) -> MapTransform | None:
+    """Cells, path, legend, north (or forward) arrow, scale bar and station ticks in `box`."""
+    grid = data.grid(zone)
+    required, margin = data.config.required_passes, data.config.over_margin
+    legend_w = 118.0
+    map_box = QRectF(box.left() + 30, box.top(), box.width() - legend_w - 40, box.height() - 30)
+    painter.setFont(_font(7.5))
+    # legend
+    lx, ly = box.right() - legend_w, box.top()
+    painter.setPen(_INK)
+    painter.drawText(QRectF(lx, ly, legend_w, 12), Qt.AlignmentFlag.AlignLeft, "Pass count")
+    for i, (label, colour) in enumerate(legend_entries(required, margin)):
+        r = QRectF(lx, ly + 16 + 13 * i, 14, 9)
+        painter.fillRect(r, QColor(*colour))
+        painter.setPen(QPen(_GREY, 0.4))
+        painter.drawRect(r)
+        painter.setPen(_INK)
+        painter.drawText(
+            QRectF(lx + 18, r.top() - 1.5, legend_w - 18, 12), Qt.AlignmentFlag.AlignLeft, label
+        )
+    if grid.counts.size == 0 or not grid.counts.any():
+        painter.drawText(map_box, Qt.AlignmentFlag.AlignCenter, "nothing rolled")
+        return None
+    tf = map_transform(grid, map_box)
+    rows, cols = grid.counts.shape
+    frame = QRectF(
+        tf.left, tf.top, cols * grid.cell_size_m * tf.scale, rows * grid.cell_size_m * tf.scale
+    )
+    painter.setPen(QPen(QColor(150, 150, 150), 0.5))
+    painter.drawRect(frame)
+    painter.save()
+    painter.setRenderHint(QPainter.RenderHint.Antialiasing, False)  # no hairline seams
+    for k, path in _cell_paths(grid, tf).items():
+        painter.fillPath(path, QColor(*pass_colour(k, required, margin)))
+    painter.restore()
+    s = data.samples
+    mask = data.zone_samples(zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
+    if draw_path and mask.sum() >= 2:
+        u, v = tf.to_page(s.x_m[mask], s.y_m[mask])
+        painter.setPen(QPen(_PATH, 0.7))
+        painter.drawPolyline(QPolygonF([QPointF(a, b) for a, b in zip(u, v)]))
+        painter.setBrush(QColor(0, 0, 0))
+        painter.drawEllipse(QPointF(u[0], v[0]), 2.0, 2.0)
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        ly2 = ly + 16 + 13 * len(legend_entries(required, margin)) + 4
+        painter.drawLine(QPointF(lx, ly2 + 4), QPointF(lx + 14, ly2 + 4))
+        painter.setPen(_INK)
+        painter.drawText(
+            QRectF(lx + 18, ly2 - 2, legend_w, 12), Qt.AlignmentFlag.AlignLeft, "roller path"
+        )
+        _station_ticks(painter, data, mask, tf, units)
+    # north (or forward) arrow left of the map
+    nx, ny = georef.north_in_local() if georef is not None else (0.0, 1.0)
+    ax, ay, half = box.left() + 12, box.top() + 24, 10.0
+    painter.setPen(QPen(_INK, 1.2))
+    tip = QPointF(ax + nx * half, ay - ny * half)
+    painter.drawLine(QPointF(ax - nx * half, ay + ny * half), tip)
+    for turn in (150, -150):
+        t = math.atan2(-ny, nx) + math.radians(turn)
+        painter.drawLine(tip, QPointF(tip.x() + 4 * math.cos(t), tip.y() + 4 * math.sin(t)))
+    painter.setFont(_font(8, True))
+    painter.drawText(
+        QRectF(ax - 15, ay + half + 2, 30, 10),
+        Qt.AlignmentFlag.AlignCenter,
+        "N" if georef else "Fwd",
+    )
+    # scale bar
+    imperial = units == "imperial"
+    unit_m = 0.3048 if imperial else 1.0
+    bar_units = _nice(frame.width() * 0.4 / tf.scale / unit_m)
+    bar = bar_units * unit_m * tf.scale
+    by = frame.bottom() + 8
+    painter.fillRect(QRectF(frame.left(), by, bar / 2, 4), _INK)
+    painter.setPen(QPen(_INK, 0.5))
+    painter.drawRect(QRectF(frame.left(), by, bar, 4))
+    painter.setFont(_font(7))
+    painter.drawText(
+        QRectF(frame.left() + bar + 4, by - 3, 160, 10),
+        Qt.AlignmentFlag.AlignLeft,
+        f"{bar_units:g} {'ft' if imperial else 'm'}; cell {format_length(grid.cell_size_m, units, 2)}",
+    )
+    return tf
+
+
+def _station_ticks(
+    painter: QPainter, data: JobData, mask: np.ndarray, tf: MapTransform, units: str
 ) -> None:
-    """Draw the page into the 595 x 842 window of `painter`."""
+    try:
+        st = data.stationing
+    except Exception:  # a damaged stationing is reported in the details table
+        st = None
+    if st is None:
+        return
+    s = data.samples
+    station, _off = st.station_offset(s.x_m[mask], s.y_m[mask])
+    if not np.isfinite(station).any():
+        return
+    imperial = units == "imperial"
+    unit = 1200 / 3937 if imperial else 1.0  # stations in US survey feet or metres
+    span = float(np.nanmax(station) - np.nanmin(station))
+    if not span > 0:
+        return
+    step = _nice(span / unit / 6) * unit
+    u, v = tf.to_page(s.x_m[mask], s.y_m[mask])
+    painter.setFont(_font(6.5))
+    painter.setPen(QPen(QColor(90, 20, 20), 0.6))
+    done: set[int] = set()
+    for i in range(1, station.size):
+        a, b = station[i - 1], station[i]
+        if not (np.isfinite(a) and np.isfinite(b)):
+            continue
+        for k in range(int(math.ceil(min(a, b) / step)), int(math.floor(max(a, b) / step)) + 1):
+            if k in done or a == b:
+                continue
+            done.add(k)
+            painter.drawLine(QPointF(u[i] - 3, v[i]), QPointF(u[i] + 3, v[i]))
+            painter.drawText(QPointF(u[i] + 4, v[i] + 2), format_station(k * step, imperial, 1))
+
+
+def _nice(raw: float) -> float:
+    if not raw > 0:
+        return 1.0
+    exp = math.floor(math.log10(raw))
+    best = 10.0**exp
+    for m in (1, 2, 5, 10):
+        if m * 10**exp <= raw:
+            best = m * 10**exp
+    return best
+
+
+# ------------------------------------------------------------------------------------ the page
+def lift_station_range(data: JobData, zone: int | None = None) -> tuple[float, float] | None:
+    """Station range (m) of the rolled cells of the job (its lift), or None without stationing."""
+    try:
+        st = data.stationing
+    except Exception:
+        return None
+    if st is None:
+        return None
+    lo, hi = math.inf, -math.inf
+    for z in data.zones if zone is None else [zone]:
+        g = data.grids[z]
+        rr, cc = np.nonzero(np.asarray(g.counts) > 0)
+        if rr.size:
+            station, _ = st.station_offset(g.x0_m + cc * g.cell_size_m, g.y0_m + rr * g.cell_size_m)
+            lo, hi = min(lo, float(np.nanmin(station))), max(hi, float(np.nanmax(station)))
+    return (lo, hi) if lo <= hi else None
+
+
+def paint_report(
+    painter: QPainter,
+    data: JobData,
+    zone: int | None = None,
+    georef: AnyGeoref | None = None,
+    units: str = "metric",
+    page: tuple[int, int] = (PAGE_W, PAGE_H),
+) -> MapTransform | None:
+    """Draw the page into the page-sized window of `painter`; returns the map's transform."""
+    page_w, page_h = page
+    geo = _fitted(data, georef)
     painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
-    painter.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, True)
-    painter.fillRect(QRectF(0, 0, PAGE_W, PAGE_H), QColor("white"))
-    ink = QColor(30, 30, 30)
-    grey = QColor(110, 110, 110)
+    painter.fillRect(QRectF(0, 0, page_w, page_h), QColor("white"))
     zone = data.main_zone() if zone is None else zone
     stats = data.zone_stats(zone)
-    x0, width = MARGIN, PAGE_W - 2 * MARGIN
+    x0, width = MARGIN, page_w - 2 * MARGIN
+    imperial = units == "imperial"
 
-    # header
-    painter.setPen(ink)
+    painter.setPen(_INK)
     painter.setFont(_font(17, True))
     painter.drawText(
         QRectF(x0, 30, width, 24), Qt.AlignmentFlag.AlignLeft, "Compaction pass report"
     )
-    painter.setFont(_font(11))
-    painter.setPen(grey)
+    painter.setFont(_font(10))
+    painter.setPen(_GREY)
     stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     painter.drawText(
         QRectF(x0, 34, width, 20),
         Qt.AlignmentFlag.AlignRight,
         f"RollerPath {__version__} · {stamp}",
     )
-    painter.setPen(ink)
+    painter.setPen(_INK)
     painter.setFont(_font(13, True))
     title = data.job.name + (f" — zone {zone}" if len(data.zones) > 1 else "")
     painter.drawText(QRectF(x0, 56, width, 20), Qt.AlignmentFlag.AlignLeft, title)
-    painter.setPen(QPen(grey, 0.6))
+    painter.setPen(QPen(_GREY, 0.6))
     painter.drawLine(QPointF(x0, 80), QPointF(x0 + width, 80))
 
-    # left column: job details
-    top = 92
-    col_w = 230
+    top, col_w = 90, 250
     painter.setFont(_font(11, True))
-    painter.setPen(ink)
+    painter.setPen(_INK)
     painter.drawText(QRectF(x0, top, col_w, 16), Qt.AlignmentFlag.AlignLeft, "Job")
-    y = top + 20
-    for label, value in details_table(data):
-        painter.setFont(_font(9))
-        painter.setPen(grey)
-        painter.drawText(QRectF(x0, y, 92, 13), Qt.AlignmentFlag.AlignLeft, label)
-        painter.setPen(ink)
-        elided = painter.fontMetrics().elidedText(value, Qt.TextElideMode.ElideMiddle, col_w - 96)
-        painter.drawText(QRectF(x0 + 94, y, col_w - 94, 13), Qt.AlignmentFlag.AlignLeft, elided)
-        y += 13.5
+    y = top + 18
+    details = details_table(data, units)
+    for label, value in details:
+        painter.setFont(_font(8.5))
+        painter.setPen(_GREY)
+        painter.drawText(QRectF(x0, y, 84, 12), Qt.AlignmentFlag.AlignLeft, label)
+        painter.setPen(QColor(170, 20, 20) if value.startswith("LOCAL") else _INK)
+        elided = painter.fontMetrics().elidedText(value, Qt.TextElideMode.ElideMiddle, col_w - 86)
+        painter.drawText(QRectF(x0 + 86, y, col_w - 86, 12), Qt.AlignmentFlag.AlignLeft, elided)
+        y += 12
+    details_bottom = y
 
-    # right column: coverage statistics
-    sx = x0 + col_w + 20
-    sw = width - col_w - 20
+    sx, sw = x0 + col_w + 16, width - col_w - 16
     painter.setFont(_font(11, True))
+    painter.setPen(_INK)
     painter.drawText(QRectF(sx, top, sw, 16), Qt.AlignmentFlag.AlignLeft, "Coverage")
     required = data.config.required_passes
     over = required + data.config.over_margin
     lines = [
-        ("Rolled area", f"{stats.area_rolled_m2:.1f} m²  ({stats.cells_rolled} cells)"),
+        (
+            "Rolled area",
+            f"{format_area(stats.area_rolled_m2, units)}  ({stats.cells_rolled} cells)",
+        ),
         ("At target", f"{stats.pct_at:.1f} %  ({required}–{over} passes)"),
         (
             "Below target",
@@ -130,16 +413,24 @@ def paint_report(
         ),
         ("Over-rolled", f"{stats.pct_above:.1f} %  (more than {over} passes)"),
     ]
-    y = top + 20
+    rng = lift_station_range(data, zone)
+    lift = job_detail(data.job, "lift")
+    if rng is not None:
+        lines.append(
+            (
+                f"Lift {lift if lift is not None else '-'}",
+                f"stations {format_station(rng[0], imperial, 1)} – {format_station(rng[1], imperial, 1)}",
+            )
+        )
+    y = top + 18
     for label, value in lines:
-        painter.setFont(_font(10))
-        painter.setPen(grey)
-        painter.drawText(QRectF(sx, y, 90, 15), Qt.AlignmentFlag.AlignLeft, label)
-        painter.setPen(ink)
-        painter.drawText(QRectF(sx + 90, y, sw - 90, 15), Qt.AlignmentFlag.AlignLeft, value)
-        y += 16
-    # stacked share bar
-    bar = QRectF(sx, y + 4, sw, 14)
+        painter.setFont(_font(9.5))
+        painter.setPen(_GREY)
+        painter.drawText(QRectF(sx, y, 80, 14), Qt.AlignmentFlag.AlignLeft, label)
+        painter.setPen(_INK)
+        painter.drawText(QRectF(sx + 80, y, sw - 80, 14), Qt.AlignmentFlag.AlignLeft, value)
+        y += 15
+    bar = QRectF(sx, y + 4, sw, 12)
     x = bar.left()
     for pct, count in ((stats.pct_below, 1), (stats.pct_at, required), (stats.pct_above, over + 1)):
         w = bar.width() * pct / 100.0
@@ -148,60 +439,61 @@ def paint_report(
             QColor(*pass_colour(count, required, data.config.over_margin)),
         )
         x += w
-    painter.setPen(QPen(grey, 0.6))
+    painter.setPen(QPen(_GREY, 0.6))
     painter.drawRect(bar)
-
-    # histogram of pass counts (area per count)
-    hy = bar.bottom() + 22
-    painter.setFont(_font(11, True))
-    painter.setPen(ink)
+    hy = bar.bottom() + 16
+    painter.setFont(_font(10, True))
+    painter.setPen(_INK)
     painter.drawText(
         QRectF(sx, hy, sw, 16), Qt.AlignmentFlag.AlignLeft, "Pass histogram (area per pass count)"
     )
-    _paint_histogram(painter, QRectF(sx, hy + 20, sw, 150), stats, data)
+    _paint_histogram(painter, QRectF(sx, hy + 18, sw, 130), stats, data, units)
 
-    # map
-    map_top = max(top + 20 + 13.5 * len(details_table(data)), hy + 190) + 14
+    map_top = max(details_bottom, hy + 160) + 10
     painter.setFont(_font(11, True))
-    painter.setPen(ink)
+    painter.setPen(_INK)
     painter.drawText(QRectF(x0, map_top, width, 16), Qt.AlignmentFlag.AlignLeft, "Pass-count map")
-    picture = job_map(data, zone, georef, with_title=False, target_px=420)
-    image = numpy_to_qimage(picture.image)
-    box = QRectF(x0, map_top + 20, width, PAGE_H - 60 - (map_top + 20))
-    scale = min(box.width() / image.width(), box.height() / image.height())
-    target = QRectF(box.left(), box.top(), image.width() * scale, image.height() * scale)
-    target.moveLeft(box.left() + (box.width() - target.width()) / 2)
-    painter.drawImage(target, image)
+    box = QRectF(x0, map_top + 20, width, page_h - 64 - (map_top + 20))
+    tf = paint_map(painter, box, data, zone, geo, units)
 
-    # footer
-    painter.setPen(QPen(grey, 0.6))
-    painter.drawLine(QPointF(x0, PAGE_H - 44), QPointF(x0 + width, PAGE_H - 44))
-    painter.setFont(_font(8))
-    coords = (
-        f"grid coordinates from E {georef.easting_m:.2f} m, N {georef.northing_m:.2f} m, "
-        f"bearing {georef.bearing_deg:.2f}°"
-        if georef
-        else "local coordinates: x right, y forward of the first frame (metres)"
-    )
+    painter.setPen(QPen(_GREY, 0.6))
+    painter.drawLine(QPointF(x0, page_h - 44), QPointF(x0 + width, page_h - 44))
+    painter.setFont(_font(7.5))
+    if geo is not None and hasattr(geo, "describe"):
+        coords = f"Coordinates: {geo.describe()}"
+    elif geo is not None:
+        coords = f"Grid coordinates from E {geo.easting_m:.2f}, N {geo.northing_m:.2f}, bearing {geo.bearing_deg:.2f}°"
+    else:
+        coords = (
+            "LOCAL COORDINATES (the job has no georeference): x right, y forward of the first frame"
+        )
+    painter.setPen(QColor(170, 20, 20) if geo is None else _INK)
     painter.drawText(
-        QRectF(x0, PAGE_H - 40, width, 12),
+        QRectF(x0, page_h - 40, width, 11),
         Qt.AlignmentFlag.AlignLeft,
-        f"Pass counts from one roof camera (no GNSS). {coords}.",
+        painter.fontMetrics().elidedText(
+            f"Pass counts from one roof camera (no GNSS). {coords}.",
+            Qt.TextElideMode.ElideRight,
+            int(width),
+        ),
     )
+    painter.setPen(_INK)
     painter.drawText(
-        QRectF(x0, PAGE_H - 28, width, 12),
+        QRectF(x0, page_h - 28, width, 11),
         Qt.AlignmentFlag.AlignLeft,
         painter.fontMetrics().elidedText(
             f"Archive: {data.archive_path}", Qt.TextElideMode.ElideMiddle, int(width - 40)
         ),
     )
-    painter.drawText(QRectF(x0, PAGE_H - 28, width, 12), Qt.AlignmentFlag.AlignRight, "page 1 of 1")
+    painter.drawText(QRectF(x0, page_h - 28, width, 11), Qt.AlignmentFlag.AlignRight, "page 1 of 1")
+    return tf
 
 
-def _paint_histogram(painter: QPainter, rect: QRectF, stats, data: JobData) -> None:
+def _paint_histogram(
+    painter: QPainter, rect: QRectF, stats: Any, data: JobData, units: str
+) -> None:
     hist = {int(k): int(v) for k, v in stats.histogram.items() if int(k) > 0}
-    grey = QColor(110, 110, 110)
-    painter.setPen(QPen(grey, 0.6))
+    painter.setPen(QPen(_GREY, 0.6))
     plot = QRectF(rect.left() + 34, rect.top() + 4, rect.width() - 40, rect.height() - 26)
     painter.drawLine(plot.bottomLeft(), plot.bottomRight())
     painter.drawLine(plot.bottomLeft(), plot.topLeft())
@@ -209,37 +501,40 @@ def _paint_histogram(painter: QPainter, rect: QRectF, stats, data: JobData) -> N
         painter.setFont(_font(9))
         painter.drawText(plot, Qt.AlignmentFlag.AlignCenter, "nothing rolled")
         return
-    area = {k: v * data.config.cell_size_m**2 for k, v in hist.items()}
+    factor = (1 / 0.3048) ** 2 if units == "imperial" else 1.0
+    area = {k: v * data.config.cell_size_m**2 * factor for k, v in hist.items()}
     top = max(area.values())
     step = _nice_step(top / 4)
     ymax = step * math.ceil(top / step)
     kmax = max(hist)
-    n = kmax
-    slot = plot.width() / n
+    slot = plot.width() / kmax
     painter.setFont(_font(8))
     for i in range(0, int(round(ymax / step)) + 1):
         value = i * step
         yy = plot.bottom() - plot.height() * value / ymax
         painter.setPen(QPen(QColor(220, 220, 220), 0.4))
         painter.drawLine(QPointF(plot.left(), yy), QPointF(plot.right(), yy))
-        painter.setPen(grey)
+        painter.setPen(_GREY)
         painter.drawText(
             QRectF(rect.left(), yy - 6, 30, 12), Qt.AlignmentFlag.AlignRight, f"{value:g}"
         )
     painter.save()
     painter.translate(rect.left() - 2, plot.center().y())
     painter.rotate(-90)
-    painter.drawText(QRectF(-40, -10, 80, 10), Qt.AlignmentFlag.AlignCenter, "m²")
+    painter.drawText(
+        QRectF(-40, -10, 80, 10),
+        Qt.AlignmentFlag.AlignCenter,
+        "ft²" if units == "imperial" else "m²",
+    )
     painter.restore()
     required = data.config.required_passes
     for k in range(1, kmax + 1):
-        v = area.get(k, 0.0)
-        h = plot.height() * v / ymax
+        h = plot.height() * area.get(k, 0.0) / ymax
         bar = QRectF(plot.left() + (k - 1) * slot + slot * 0.15, plot.bottom() - h, slot * 0.7, h)
         painter.fillRect(bar, QColor(*pass_colour(k, required, data.config.over_margin)))
-        painter.setPen(QPen(grey, 0.4))
+        painter.setPen(QPen(_GREY, 0.4))
         painter.drawRect(bar)
-        painter.setPen(QColor(30, 30, 30))
+        painter.setPen(_INK)
         painter.drawText(
             QRectF(plot.left() + (k - 1) * slot, plot.bottom() + 2, slot, 12),
             Qt.AlignmentFlag.AlignCenter,
@@ -262,45 +557,300 @@ def _nice_step(raw: float) -> float:
     return 10 ** (exp + 1)
 
 
-def write_pdf_report(
-    data: JobData, path: str | os.PathLike, zone: int | None = None, georef: Georef | None = None
-) -> Path:
-    """Write the one-page A4 PDF report atomically."""
+# ------------------------------------------------------------------------------------ writing
+def _pdf_bytes(title: str, paper: str | None, pages: list[Any]) -> bytes:
+    """Paint `pages` (callables painter, (w, h) -> None) into a PDF held in memory."""
     _ensure_gui_app()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        writer = QPdfWriter(str(tmp))
-        writer.setPageSize(QPageSize(QPageSize.PageSizeId.A4))
-        writer.setPageMargins(QMarginsF(0, 0, 0, 0), QPageLayout.Unit.Point)
-        writer.setResolution(300)
-        writer.setTitle(f"RollerPath report: {data.job.name}")
-        writer.setCreator(f"RollerPath {__version__}")
-        painter = QPainter()
-        if not painter.begin(writer):
-            raise WriteError(f"Could not start the PDF {path}: is the folder writable?")
-        try:
+    w, h, size_id = _paper(paper)
+    array = QByteArray()
+    buf = QBuffer(array)
+    buf.open(QIODevice.OpenModeFlag.WriteOnly)
+    writer = QPdfWriter(buf)
+    writer.setPageSize(QPageSize(size_id))
+    writer.setPageMargins(QMarginsF(0, 0, 0, 0), QPageLayout.Unit.Point)
+    writer.setResolution(300)
+    writer.setTitle(title)
+    writer.setCreator(f"RollerPath {__version__}")
+    painter = QPainter()
+    if not painter.begin(writer):
+        raise ReportError("Could not start the PDF (Qt's PDF writer refused).")
+    try:
+        for i, paint in enumerate(pages):
+            if i:
+                writer.newPage()
             painter.setViewport(QRect(0, 0, writer.width(), writer.height()))
-            painter.setWindow(QRect(0, 0, PAGE_W, PAGE_H))
-            paint_report(painter, data, zone, georef)
-        finally:
-            painter.end()
-    if path.stat().st_size == 0:
-        raise ReportError(f"The PDF {path} came out empty.")
+            painter.setWindow(QRect(0, 0, w, h))
+            paint(painter, (w, h))
+    finally:
+        painter.end()
+        buf.close()
+    data = bytes(array.data())
+    if not data.startswith(b"%PDF"):
+        raise ReportError("The PDF came out empty.")
+    return data
+
+
+def write_pdf_report(
+    data: JobData,
+    path: str | os.PathLike,
+    zone: int | None = None,
+    georef: AnyGeoref | None = None,
+    units: str = "metric",
+    paper: str | None = None,
+) -> Path:
+    """Write the one-page PDF report (A4 or Letter); nothing is written on an error."""
+    path = Path(path)
+    pdf = _pdf_bytes(
+        f"RollerPath report: {data.job.name}",
+        paper,
+        [lambda p, page: paint_report(p, data, zone, georef, units, page)],
+    )
+    write_files([(path, pdf)], protect=(data.archive_path,))
     return path
 
 
 def render_report_image(
-    data: JobData, zone: int | None = None, georef: Georef | None = None, scale: float = 2.0
+    data: JobData,
+    zone: int | None = None,
+    georef: AnyGeoref | None = None,
+    scale: float = 2.0,
+    units: str = "metric",
+    paper: str = "a4",
 ) -> QImage:
     """The same page as a QImage (a preview, and how tests and developers look at it)."""
+    image, _tf = render_report(data, zone, georef, scale, units, paper)
+    return image
+
+
+def render_report(
+    data: JobData,
+    zone: int | None = None,
+    georef: AnyGeoref | None = None,
+    scale: float = 2.0,
+    units: str = "metric",
+    paper: str = "a4",
+) -> tuple[QImage, MapTransform | None]:
     _ensure_gui_app()
-    image = QImage(int(PAGE_W * scale), int(PAGE_H * scale), QImage.Format.Format_RGB32)
+    w, h, _ = _paper(paper)
+    image = QImage(int(w * scale), int(h * scale), QImage.Format.Format_RGB32)
     image.fill(QColor("white"))
     painter = QPainter(image)
     try:
         painter.setViewport(QRect(0, 0, image.width(), image.height()))
-        painter.setWindow(QRect(0, 0, PAGE_W, PAGE_H))
-        paint_report(painter, data, zone, georef)
+        painter.setWindow(QRect(0, 0, w, h))
+        tf = paint_report(painter, data, zone, georef, units, (w, h))
     finally:
         painter.end()
-    return image
+    return image, tf
+
+
+# ------------------------------------------------------------------------------------ daily
+def _local_day(job: Any) -> dt.date | None:
+    from app.core.archive.exports import site_timezone
+
+    when = job_detail(job, "recorded_at") or job.started_at or job.created_at
+    if not when:
+        return None
+    try:
+        tz = site_timezone(str(job_detail(job, "time_zone") or ""))
+    except ReportError:
+        tz = dt.UTC
+    return dt.datetime.fromtimestamp(float(when), tz).date()
+
+
+def daily_jobs(archive: Any, site: str, day: dt.date) -> list[JobData]:
+    jobs = [j for j in archive.list_jobs() if (j.site or "") == site and _local_day(j) == day]
+    return [load_job_data(archive, j) for j in sorted(jobs, key=lambda j: j.started_at or 0)]
+
+
+def write_daily_report(
+    archive: Any,
+    site: str,
+    day: dt.date,
+    path: str | os.PathLike,
+    units: str = "metric",
+    paper: str | None = None,
+) -> tuple[Path, int]:
+    """PDF of all jobs of a site and day: one table row per job, each lot's coverage summed."""
+    datas = daily_jobs(archive, site, day)
+    if not datas:
+        sites = sorted({j.site for j in archive.list_jobs() if j.site})
+        raise ReportError(
+            f"No jobs of site {site!r} on {day.isoformat()} in {archive.path}"
+            + (f"; sites: {', '.join(sites)}." if sites else ".")
+        )
+    per_page = 24
+    chunks = [datas[i : i + per_page] for i in range(0, len(datas), per_page)]
+    pages = [
+        (
+            lambda p, page, chunk=chunk, i=i: _paint_daily(
+                p, page, site, day, datas, chunk, i, len(chunks), units
+            )
+        )
+        for i, chunk in enumerate(chunks)
+    ]
+    pdf = _pdf_bytes(f"RollerPath daily summary: {site} {day.isoformat()}", paper, pages)
+    path = Path(path)
+    write_files([(path, pdf)], protect=(str(archive.path),))
+    return path, len(datas)
+
+
+def lot_coverage(datas: list[JobData]) -> list[tuple[str, int, float, float, float, float]]:
+    """(lot, jobs, rolled m², % at, % below, % over) per lot, area-weighted over its jobs."""
+    lots: dict[str, list[float]] = {}
+    for d in datas:
+        lot = str(job_detail(d.job, "lot") or "-")
+        acc = lots.setdefault(lot, [0, 0.0, 0.0, 0.0, 0.0])
+        acc[0] += 1
+        for z in d.zones:
+            st = d.zone_stats(z)
+            a = st.area_rolled_m2
+            acc[1] += a
+            acc[2] += a * st.pct_at
+            acc[3] += a * st.pct_below
+            acc[4] += a * st.pct_above
+    out = []
+    for lot, (n, area, at, below, above) in sorted(lots.items()):
+        k = 1.0 / area if area > 0 else 0.0
+        out.append((lot, int(n), area, at * k, below * k, above * k))
+    return out
+
+
+def _paint_daily(
+    painter: QPainter,
+    page: tuple[int, int],
+    site: str,
+    day: dt.date,
+    datas: list[JobData],
+    chunk: list[JobData],
+    index: int,
+    n_pages: int,
+    units: str,
+) -> None:
+    w, h = page
+    x0, width = MARGIN, w - 2 * MARGIN
+    painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+    painter.fillRect(QRectF(0, 0, w, h), QColor("white"))
+    painter.setPen(_INK)
+    painter.setFont(_font(17, True))
+    painter.drawText(
+        QRectF(x0, 30, width, 24), Qt.AlignmentFlag.AlignLeft, "Daily compaction summary"
+    )
+    painter.setFont(_font(12, True))
+    painter.drawText(
+        QRectF(x0, 56, width, 18), Qt.AlignmentFlag.AlignLeft, f"{site} — {day.isoformat()}"
+    )
+    painter.setFont(_font(9))
+    painter.setPen(_GREY)
+    painter.drawText(
+        QRectF(x0, 58, width, 18),
+        Qt.AlignmentFlag.AlignRight,
+        f"{len(datas)} jobs · RollerPath {__version__}",
+    )
+    y = 86.0
+    if index == 0:
+        painter.setFont(_font(11, True))
+        painter.setPen(_INK)
+        painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Coverage per lot")
+        y += 18
+        cols = [
+            ("Lot", 0),
+            ("Jobs", 110),
+            ("Rolled area", 150),
+            ("At target", 250),
+            ("Below", 320),
+            ("Over-rolled", 380),
+        ]
+        y = _row(painter, x0, y, cols, [c for c, _ in cols], bold=True)
+        for lot, n, area, at, below, above in lot_coverage(datas):
+            y = _row(
+                painter,
+                x0,
+                y,
+                cols,
+                [
+                    lot,
+                    str(n),
+                    format_area(area, units),
+                    f"{at:.1f} %",
+                    f"{below:.1f} %",
+                    f"{above:.1f} %",
+                ],
+            )
+        y += 14
+    painter.setFont(_font(11, True))
+    painter.setPen(_INK)
+    painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Jobs")
+    y += 18
+    cols = [
+        ("Job", 0),
+        ("Lot", 120),
+        ("Lift", 170),
+        ("Lane", 200),
+        ("Roller", 240),
+        ("Operator", 295),
+        ("Start", 360),
+        ("Area", 410),
+        ("At", 470),
+    ]
+    y = _row(painter, x0, y, cols, [c for c, _ in cols], bold=True)
+    for d in chunk:
+        j = d.job
+        tz = str(job_detail(j, "time_zone") or "")
+        start = local_time_text(job_detail(j, "recorded_at") or j.started_at, tz)[11:16]
+        area = sum(d.zone_stats(z).area_rolled_m2 for z in d.zones)
+        at = (
+            (sum(d.zone_stats(z).area_rolled_m2 * d.zone_stats(z).pct_at for z in d.zones) / area)
+            if area
+            else 0.0
+        )
+        y = _row(
+            painter,
+            x0,
+            y,
+            cols,
+            [
+                j.name,
+                str(job_detail(j, "lot") or "-"),
+                str(job_detail(j, "lift") or "-"),
+                str(job_detail(j, "lane") or "-"),
+                j.roller or "-",
+                j.operator or "-",
+                start,
+                format_area(area, units),
+                f"{at:.1f} %",
+            ],
+        )
+    painter.setPen(QPen(_GREY, 0.6))
+    painter.drawLine(QPointF(x0, h - 44), QPointF(x0 + width, h - 44))
+    painter.setFont(_font(7.5))
+    painter.setPen(_INK)
+    painter.drawText(
+        QRectF(x0, h - 40, width, 11),
+        Qt.AlignmentFlag.AlignLeft,
+        "Pass counts from one roof camera (no GNSS); coverage is the share of each lot's rolled area.",
+    )
+    painter.drawText(
+        QRectF(x0, h - 28, width, 11), Qt.AlignmentFlag.AlignRight, f"page {index + 1} of {n_pages}"
+    )
+
+
+def _row(
+    painter: QPainter,
+    x0: float,
+    y: float,
+    cols: list[tuple[str, int]],
+    values: list[str],
+    bold: bool = False,
+) -> float:
+    painter.setFont(_font(8.5, bold))
+    painter.setPen(_INK)
+    for i, ((_name, x), value) in enumerate(zip(cols, values)):
+        nxt = cols[i + 1][1] if i + 1 < len(cols) else x + 80
+        text = painter.fontMetrics().elidedText(
+            value, Qt.TextElideMode.ElideRight, int(nxt - x - 4)
+        )
+        painter.drawText(QRectF(x0 + x, y, nxt - x, 12), Qt.AlignmentFlag.AlignLeft, text)
+    painter.setPen(QPen(QColor(220, 220, 220), 0.4))
+    painter.drawLine(QPointF(x0, y + 13), QPointF(x0 + cols[-1][1] + 80, y + 13))
+    return y + 14

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import datetime as dt
 import io
-import json
 import math
 import os
 import time
@@ -37,9 +37,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from app.core.archive.store import Archive, Event, JobInfo, Samples
+from app.core.archive.records import Event, JobInfo, Samples
+from app.core.archive.store import Archive
 from app.core.errors import RollerPathError
-from app.core.fileio import atomic_write_bytes, atomic_write_text
 from app.core.georef import Georeference
 from app.core.passmap import (
     PassGrid,
@@ -49,6 +49,7 @@ from app.core.passmap import (
     grid_to_rgb,
     pass_colour,
 )
+from app.core.stationing import Stationing, stationing_from_dict
 
 VETA_COLUMNS = (
     "Time",
@@ -80,12 +81,15 @@ TRAJECTORY_COLUMNS = (
     "status",
 )
 GEOREF_TRAJECTORY_COLUMNS = ("easting_m", "northing_m", "bearing_deg")
-FORMATS = ("png", "csv", "trajectory", "geojson", "pdf")
+FORMATS = ("veta", "veta-all", "geojson", "kml", "csv", "trajectory", "png", "pdf")
 FORMAT_SUFFIX = {
-    "png": ".png",
+    "veta": ".csv",
+    "veta-all": ".csv",
+    "geojson": ".geojson",
+    "kml": ".kml",
     "csv": ".csv",
     "trajectory": ".csv",
-    "geojson": ".geojson",
+    "png": ".png",
     "pdf": ".pdf",
 }
 
@@ -124,6 +128,13 @@ class Georef:
         north = self.northing_m - x * math.sin(b) + y * math.cos(b)
         return east, north
 
+    def to_crs(self, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same interface as app.core.georef.Georeference (either can be passed)."""
+        return self.apply(x_m, y_m)
+
+    def grid_bearing(self, heading_deg: np.ndarray) -> np.ndarray:
+        return self.compass_bearing(heading_deg)
+
     def compass_bearing(self, heading_deg: np.ndarray) -> np.ndarray:
         """Roller heading (counter-clockwise from the first forward) -> compass bearing."""
         return np.mod(self.bearing_deg - np.asarray(heading_deg, dtype=np.float64), 360.0)
@@ -133,11 +144,28 @@ class Georef:
         b = math.radians(self.bearing_deg)
         return -math.sin(b), math.cos(b)
 
+    def as_georeference(self) -> Georeference | None:
+        """The same transform as a Georeference (None without an EPSG code: no lon/lat)."""
+        if not self.epsg:
+            return None
+        return Georeference(
+            crs=f"EPSG:{int(self.epsg)}",
+            rotation_deg=-self.bearing_deg,
+            scale=1.0,
+            easting0=self.easting_m,
+            northing0=self.northing_m,
+        )
 
-def _coords(georef: Georef | None, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+
+AnyGeoref = Georef | Georeference  # the old bearing form or a fitted georeference
+
+
+def _coords(
+    georef: AnyGeoref | None, x: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     if georef is None:
         return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    return georef.apply(x, y)
+    return georef.to_crs(x, y)
 
 
 # --------------------------------------------------------------------------------- job data
@@ -160,6 +188,12 @@ class JobData:
         """The job's stored georeference (app.core.georef), or None."""
         stored = self.meta.get(GEOREF_KEY)
         return Georeference.from_dict(stored) if stored else None
+
+    @property
+    def stationing(self) -> Stationing | None:
+        """The job's stored stationing (app.core.stationing), or None."""
+        stored = self.meta.get(STATIONING_KEY)
+        return stationing_from_dict(stored, self.georeference) if stored else None
 
     @property
     def zones(self) -> list[int]:
@@ -277,7 +311,7 @@ def render_map(
     required_passes: int,
     over_margin: int = 2,
     path_xy: np.ndarray | None = None,
-    georef: Georef | None = None,
+    georef: AnyGeoref | None = None,
     title: str = "",
     subtitle: str = "",
     target_px: int = 900,
@@ -381,7 +415,7 @@ def render_map(
 def job_map(
     data: JobData,
     zone: int | None = None,
-    georef: Georef | None = None,
+    georef: AnyGeoref | None = None,
     with_title: bool = True,
     target_px: int = 900,
 ) -> MapPicture:
@@ -422,12 +456,12 @@ def _imencode_png(rgb: np.ndarray) -> bytes:
 
 
 def export_png(
-    data: JobData, path: str | os.PathLike, zone: int | None = None, georef: Georef | None = None
+    data: JobData, path: str | os.PathLike, zone: int | None = None, georef: AnyGeoref | None = None
 ) -> Path:
     path = Path(path)
     picture = job_map(data, zone, georef)
 
-    atomic_write_bytes(path, _imencode_png(picture.image))
+    write_files([(path, _imencode_png(picture.image))], protect=(data.archive_path,))
     return path
 
 
@@ -513,7 +547,7 @@ def _utc_stamp(epoch: float) -> str:
 # --------------------------------------------------------------------------------- cell CSV
 def cell_rows(
     data: JobData,
-    georef: Georef | None = None,
+    georef: AnyGeoref | None = None,
     machine: str | None = None,
     design: str | None = None,
 ) -> list[dict]:
@@ -557,39 +591,39 @@ def cell_rows(
     return rows_out
 
 
-def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict]) -> Path:
+def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict], protect: str = "") -> Path:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
+    write_files([(path, buf.getvalue().encode("utf-8"))], protect=(protect,))
     return path
 
 
 def export_cells_csv(
     data: JobData,
     path: str | os.PathLike,
-    georef: Georef | None = None,
+    georef: AnyGeoref | None = None,
     machine: str | None = None,
     design: str | None = None,
 ) -> Path:
     rows = cell_rows(data, georef, machine, design)
     if not rows:
         raise ReportError(f"Job {data.job.name!r} has no rolled cells to export.")
-    return _write_csv(Path(path), VETA_COLUMNS, rows)
+    return _write_csv(Path(path), VETA_COLUMNS, rows, data.archive_path)
 
 
 # --------------------------------------------------------------------------------- trajectory CSV
 def export_trajectory_csv(
-    data: JobData, path: str | os.PathLike, georef: Georef | None = None
+    data: JobData, path: str | os.PathLike, georef: AnyGeoref | None = None
 ) -> Path:
     s = data.samples
     if len(s) == 0:
         raise ReportError(f"Job {data.job.name!r} has no trajectory samples to export.")
     columns = TRAJECTORY_COLUMNS + (GEOREF_TRAJECTORY_COLUMNS if georef else ())
     if georef:
-        east, north = georef.apply(s.x_m, s.y_m)
-        bearing = georef.compass_bearing(s.heading_deg)
+        east, north = georef.to_crs(s.x_m, s.y_m)
+        bearing = georef.grid_bearing(s.heading_deg)
 
     def num(v: float, fmt: str) -> str:
         return format(v, fmt) if np.isfinite(v) else ""
@@ -617,177 +651,7 @@ def export_trajectory_csv(
                 bearing_deg=f"{bearing[i]:.3f}",
             )
         rows.append(row)
-    return _write_csv(Path(path), columns, rows)
-
-
-# --------------------------------------------------------------------------------- GeoJSON
-def _r(v: float) -> float:
-    return round(float(v), 3)
-
-
-def geojson_dict(data: JobData, georef: Georef | None = None, cells: str = "polygons") -> dict:
-    """A GeoJSON FeatureCollection (RFC 7946 structure): one LineString path per zone, one
-    Polygon (or Point) per rolled cell with its pass_count. Coordinates are local metres or
-    grid easting/northing (see `rollerpath.coordinates`), not longitude/latitude."""
-    if cells not in ("polygons", "points", "none"):
-        raise ReportError(f"GeoJSON cells must be polygons, points or none (got {cells!r}).")
-    features: list[dict] = []
-    s = data.samples
-    zones = sorted(set(s.zone.tolist()) | set(data.zones))
-    required = data.config.required_passes
-    top = required + data.config.over_margin
-    for zone in zones:
-        mask = s.zone == zone
-        if mask.any():
-            ok = mask & np.isfinite(s.x_m) & np.isfinite(s.y_m)
-            east, north = _coords(georef, s.x_m[ok], s.y_m[ok])
-            coords = [[_r(e), _r(n)] for e, n in zip(east, north)]
-            dist = s.distance_m[mask]
-            props = {
-                "kind": "path",
-                "job": data.job.name,
-                "zone": int(zone),
-                "frames": int(mask.sum()),
-                "start_time_s": _r(s.time_s[mask][0]),
-                "end_time_s": _r(s.time_s[mask][-1]),
-                "distance_m": _r(np.nanmax(dist) - np.nanmin(dist))
-                if np.isfinite(dist).any()
-                else None,
-            }
-            geometry = (
-                {"type": "LineString", "coordinates": coords}
-                if len(coords) >= 2
-                else {"type": "Point", "coordinates": coords[0]}
-            )
-            if coords:
-                features.append({"type": "Feature", "geometry": geometry, "properties": props})
-        grid = data.grids.get(zone)
-        if grid is None or cells == "none" or grid.counts.size == 0:
-            continue
-        counts = np.asarray(grid.counts)
-        rr, cc = np.nonzero(counts > 0)
-        x = grid.x0_m + cc * grid.cell_size_m
-        y = grid.y0_m + rr * grid.cell_size_m
-        h = grid.cell_size_m / 2
-        if cells == "points":
-            east, north = _coords(georef, x, y)
-            corners = None
-        else:
-            # counter-clockwise exterior rings (RFC 7946 right-hand rule); a rotation keeps it
-            cx = np.stack([x - h, x + h, x + h, x - h, x - h], axis=1)
-            cy = np.stack([y - h, y - h, y + h, y + h, y - h], axis=1)
-            corners = _coords(georef, cx, cy)
-        for i in range(rr.size):
-            n = int(counts[rr[i], cc[i]])
-            props = {
-                "kind": "cell",
-                "zone": int(zone),
-                "pass_count": n,
-                "target_pass_count": required,
-                "coverage": "below" if n < required else ("over" if n > top else "at"),
-            }
-            if corners is None:
-                geometry = {"type": "Point", "coordinates": [_r(east[i]), _r(north[i])]}
-            else:
-                ring = [[_r(e), _r(nn)] for e, nn in zip(corners[0][i], corners[1][i])]
-                geometry = {"type": "Polygon", "coordinates": [ring]}
-            features.append({"type": "Feature", "geometry": geometry, "properties": props})
-    out: dict[str, Any] = {
-        "type": "FeatureCollection",
-        "name": data.job.name,
-        "features": features,
-        "rollerpath": {
-            "job": data.job.name,
-            "status": data.job.status,
-            "started": data.job.started_iso,
-            "units": "m",
-            "coordinates": (
-                "grid easting/northing in metres" if georef else "local metres: x right, y forward"
-            ),
-            "easting_m": georef.easting_m if georef else None,
-            "northing_m": georef.northing_m if georef else None,
-            "bearing_deg": georef.bearing_deg if georef else None,
-            "required_passes": required,
-            "cell_size_m": data.config.cell_size_m,
-            "roller_width_m": data.config.roller_width_m,
-        },
-    }
-    if georef is not None and georef.epsg:
-        # the pre-RFC 7946 crs member: ignored by strict readers, honoured by GIS desktop tools
-        out["crs"] = {
-            "type": "name",
-            "properties": {"name": f"urn:ogc:def:crs:EPSG::{int(georef.epsg)}"},
-        }
-    return out
-
-
-def export_geojson(
-    data: JobData, path: str | os.PathLike, georef: Georef | None = None, cells: str = "polygons"
-) -> Path:
-    doc = geojson_dict(data, georef, cells)
-    if not doc["features"]:
-        raise ReportError(f"Job {data.job.name!r} has no trajectory or pass map to export.")
-    path = Path(path)
-    atomic_write_text(path, json.dumps(doc, separators=(",", ":")) + "\n")
-    return path
-
-
-def validate_geojson(doc: Any) -> list[str]:
-    """Problems with the structure of a GeoJSON FeatureCollection (empty list: valid)."""
-    problems: list[str] = []
-
-    def position(p: Any, where: str) -> None:
-        if not (
-            isinstance(p, list)
-            and len(p) >= 2
-            and all(isinstance(v, int | float) and math.isfinite(v) for v in p)
-        ):
-            problems.append(f"{where}: bad position {p!r}")
-
-    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
-        return ["not a FeatureCollection"]
-    feats = doc.get("features")
-    if not isinstance(feats, list):
-        return ["features is not a list"]
-    for i, f in enumerate(feats):
-        where = f"feature {i}"
-        if not isinstance(f, dict) or f.get("type") != "Feature":
-            problems.append(f"{where}: not a Feature")
-            continue
-        if "properties" not in f or not (
-            f["properties"] is None or isinstance(f["properties"], dict)
-        ):
-            problems.append(f"{where}: properties missing")
-        g = f.get("geometry")
-        if g is None:
-            continue
-        kind, coords = g.get("type"), g.get("coordinates")
-        if kind == "Point":
-            position(coords, where)
-        elif kind == "LineString":
-            if not isinstance(coords, list) or len(coords) < 2:
-                problems.append(f"{where}: a LineString needs two or more positions")
-            else:
-                for p in coords:
-                    position(p, where)
-        elif kind == "Polygon":
-            if not isinstance(coords, list) or not coords:
-                problems.append(f"{where}: a Polygon needs rings")
-                continue
-            for ring in coords:
-                if not isinstance(ring, list) or len(ring) < 4 or ring[0] != ring[-1]:
-                    problems.append(f"{where}: a ring needs 4+ positions, first = last")
-                    continue
-                for p in ring:
-                    position(p, where)
-            ring = coords[0]
-            if isinstance(ring, list) and len(ring) >= 4:
-                area2 = sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(ring, ring[1:]))
-                if area2 <= 0:
-                    problems.append(f"{where}: exterior ring is not counter-clockwise")
-        else:
-            problems.append(f"{where}: unexpected geometry {kind!r}")
-    return problems
+    return _write_csv(Path(path), columns, rows, data.archive_path)
 
 
 # --------------------------------------------------------------------------------- dispatch
@@ -795,47 +659,124 @@ def export_job(
     data: JobData,
     fmt: str,
     path: str | os.PathLike,
-    georef: Georef | None = None,
+    georef: AnyGeoref | None = None,
     zone: int | None = None,
+    feet: bool = False,
 ) -> Path:
-    """Write one export (all but the PDF, which needs Qt: app.gui.report_pdf)."""
+    """Write one export (all but the PDF, which needs Qt: app.gui.report_pdf).
+
+    georef: None uses the job's stored georeference (local coordinates when it has none).
+    feet: the Veta files in US survey feet.
+    """
+    if georef is None:
+        georef = data.georeference
+    fitted = georef.as_georeference() if isinstance(georef, Georef) else georef
     if fmt == "png":
         return export_png(data, path, zone, georef)
     if fmt == "csv":
         return export_cells_csv(data, path, georef)
     if fmt == "trajectory":
         return export_trajectory_csv(data, path, georef)
+    if fmt in ("veta", "veta-all"):
+        from app.core.archive.veta import export_veta
+
+        return export_veta(
+            data, path, fitted, all_passes=fmt == "veta-all", feet=feet, stationing=data.stationing
+        )[0]
     if fmt == "geojson":
-        return export_geojson(data, path, georef)
+        from app.core.archive.gis import export_geojson
+
+        return export_geojson(data, path, fitted)
+    if fmt == "kml":
+        from app.core.archive.gis import export_kml
+
+        return export_kml(data, path, fitted)
     if fmt == "pdf":
         raise ReportError("The PDF report is drawn by app.gui.report_pdf.write_pdf_report.")
     raise ReportError(f"Unknown export format {fmt!r}; use one of {', '.join(FORMATS)}.")
 
 
-def details_table(data: JobData) -> list[tuple[str, str]]:
+def job_detail(job: Any, key: str) -> Any:
+    """A job detail (lift, time_zone, recorded_at ...): the JobInfo field, else its `extra`."""
+    value = getattr(job, key, None)
+    if value in (None, ""):
+        value = (getattr(job, "extra", None) or {}).get(key)
+    return value
+
+
+def site_timezone(name: str) -> dt.tzinfo:
+    """The job's time zone: an IANA name ("America/Chicago") or "" for UTC."""
+    if not name:
+        return dt.UTC
+    try:
+        from zoneinfo import ZoneInfo
+
+        return ZoneInfo(name)
+    except Exception as exc:  # ZoneInfoNotFoundError, ValueError for odd names
+        raise ReportError(
+            f"Unknown time zone {name!r} for the job's site; use an IANA name such as "
+            "America/Chicago (on Windows the tzdata package provides them)."
+        ) from exc
+
+
+def local_time_text(epoch_s: float | None, tz_name: str) -> str:
+    """'2026-06-03 09:30:02 CDT' in the site's zone ('... UTC' without one); '-' for None."""
+    if not epoch_s:
+        return "-"
+    when = dt.datetime.fromtimestamp(float(epoch_s), site_timezone(tz_name))
+    return when.strftime("%Y-%m-%d %H:%M:%S ") + (when.tzname() or "UTC")
+
+
+def details_table(data: JobData, units: str = "metric") -> list[tuple[str, str]]:
     """Label / value pairs describing the job, with units (used by the PDF and the form)."""
+    from app.core.units import format_length
+
     j = data.job
     end_time = data.samples.time_s[-1] if len(data.samples) else 0.0
+    tz = str(job_detail(j, "time_zone") or "")
 
-    def f(v: Any, unit: str = "", fmt: str = "g") -> str:
-        return "-" if v in (None, "") else f"{format(v, fmt)}{(' ' + unit) if unit else ''}"
+    def text(key: str) -> str:
+        value = job_detail(j, key)
+        return "-" if value in (None, "") else str(value)
 
+    def length(v: float | None, decimals: int = 1) -> str:
+        return "-" if v is None else format_length(float(v), units, decimals)
+
+    recorded = job_detail(j, "recorded_at")
+    geo = data.georeference
+    try:
+        st = data.stationing
+    except RollerPathError as exc:
+        st, st_text = None, f"unusable: {exc}"
+    else:
+        st_text = st.describe() if st is not None else "-"
     rows = [
         ("Job", j.name),
-        ("Status", j.status),
+        ("Project", text("project")),
+        ("Lot", text("lot")),
+        ("Lift", text("lift")),
+        ("Lane", text("lane")),
+        ("Mix", text("mix")),
         ("Site", j.site or "-"),
         ("Roller", j.roller or "-"),
         ("Operator", j.operator or "-"),
-        ("Started (UTC)", j.started_iso.replace("T", " ").rstrip("Z") or "-"),
-        ("Frames", str(j.frames)),
-        ("Duration", f(j.duration_s or end_time, "s", ".1f")),
-        ("Distance", f(j.distance_m, "m", ".1f")),
-        ("Roller width", f(data.config.roller_width_m, "m")),
-        ("Lane width", f(j.lane_width_m, "m")),
+        ("Recorded", local_time_text(recorded, tz) if recorded else "- (not given)"),
+        ("Processed (UTC)", j.started_iso.replace("T", " ").rstrip("Z") or "-"),
+        ("Time zone", tz or "- (times in UTC)"),
+        ("Duration", f"{(j.duration_s or end_time):.1f} s"),
+        ("Distance", length(j.distance_m)),
+        ("Roller width", length(data.config.roller_width_m, 2)),
+        ("Lane width", length(j.lane_width_m, 2)),
         ("Required passes", str(data.config.required_passes)),
-        ("Cell size", f(data.config.cell_size_m, "m")),
-        ("Preset", j.preset or "-"),
-        ("Zones", str(len(data.zones))),
+        ("Cell size", length(data.config.cell_size_m, 2)),
+        (
+            "Coordinates",
+            f"{geo.crs} ({geo.unit_name}), max residual {geo.max_residual_m:.3f} m"
+            if geo
+            else "LOCAL (no georeference)",
+        ),
+        ("Stationing", st_text),
+        ("Status", j.status),
         ("Source", j.source or "-"),
         ("Software", j.software_version or "-"),
     ]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import zipfile
 from collections import defaultdict
@@ -273,6 +274,76 @@ def export_geojson(
         protect=(data.archive_path,),
     )
     return path
+
+
+def validate_geojson(doc: Any, lonlat: bool = False) -> list[str]:
+    """Problems with the structure of a GeoJSON FeatureCollection (empty list: valid):
+    RFC 7946 geometry shapes, closed rings, exterior rings counter-clockwise, holes clockwise,
+    and (when `lonlat`) positions within longitude/latitude ranges."""
+    problems: list[str] = []
+
+    def position(p: Any, where: str) -> None:
+        if not (
+            isinstance(p, list)
+            and len(p) >= 2
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in p)
+        ):
+            problems.append(f"{where}: bad position {p!r}")
+        elif lonlat and not (-180 <= p[0] <= 180 and -90 <= p[1] <= 90):
+            problems.append(f"{where}: {p!r} is not longitude/latitude")
+
+    def polygon(rings: Any, where: str) -> None:
+        if not isinstance(rings, list) or not rings:
+            problems.append(f"{where}: a Polygon needs rings")
+            return
+        for i, ring in enumerate(rings):
+            if not isinstance(ring, list) or len(ring) < 4 or ring[0] != ring[-1]:
+                problems.append(f"{where}: a ring needs 4+ positions, first = last")
+                continue
+            for p in ring:
+                position(p, where)
+            area2 = sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(ring, ring[1:]))
+            if i == 0 and area2 <= 0:
+                problems.append(f"{where}: exterior ring is not counter-clockwise")
+            if i > 0 and area2 >= 0:
+                problems.append(f"{where}: a hole is not clockwise")
+
+    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
+        return ["not a FeatureCollection"]
+    feats = doc.get("features")
+    if not isinstance(feats, list):
+        return ["features is not a list"]
+    for i, f in enumerate(feats):
+        where = f"feature {i}"
+        if not isinstance(f, dict) or f.get("type") != "Feature":
+            problems.append(f"{where}: not a Feature")
+            continue
+        if "properties" not in f or not (
+            f["properties"] is None or isinstance(f["properties"], dict)
+        ):
+            problems.append(f"{where}: properties missing")
+        g = f.get("geometry")
+        if g is None:
+            continue
+        kind, coords = g.get("type"), g.get("coordinates")
+        if kind == "Point":
+            position(coords, where)
+        elif kind == "LineString":
+            if not isinstance(coords, list) or len(coords) < 2:
+                problems.append(f"{where}: a LineString needs two or more positions")
+            else:
+                for p in coords:
+                    position(p, where)
+        elif kind in ("Polygon", "MultiPolygon"):
+            polys = [coords] if kind == "Polygon" else coords
+            if not isinstance(polys, list) or not polys:
+                problems.append(f"{where}: a {kind} needs polygons")
+                continue
+            for poly in polys:
+                polygon(poly, where)
+        else:
+            problems.append(f"{where}: unexpected geometry {kind!r}")
+    return problems
 
 
 # ------------------------------------------------------------------------------- KML / KMZ

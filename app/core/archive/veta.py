@@ -44,7 +44,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.core.archive.exports import JobData, ReportError, write_files
+from app.core.archive.exports import JobData, ReportError, job_detail, site_timezone, write_files
 from app.core.georef import US_FOOT_M, Georeference
 from app.core.passmap import PassMap
 from app.core.units import KMH_PER_MPS, MPH_PER_MPS
@@ -128,21 +128,6 @@ class Stationing(Protocol):
 
 
 # ------------------------------------------------------------------------------------ values
-def site_timezone(name: str) -> dt.tzinfo:
-    """The job's time zone: an IANA name ("America/Chicago") or "" for UTC."""
-    if not name:
-        return dt.UTC
-    try:
-        from zoneinfo import ZoneInfo
-
-        return ZoneInfo(name)
-    except Exception as exc:  # ZoneInfoNotFoundError, ValueError for odd names
-        raise ReportError(
-            f"Unknown time zone {name!r} for the job's site; use an IANA name such as "
-            "America/Chicago (on Windows the tzdata package provides them)."
-        ) from exc
-
-
 def format_time(epoch_s: float, tz: dt.tzinfo) -> str:
     """`yyyy/MMM/dd HH:mm:ss.fff` in the given zone, English month names, milliseconds rounded."""
     ms_total = int(round(epoch_s * 1000.0))
@@ -253,14 +238,6 @@ def _speed(data: JobData) -> np.ndarray:
         steps = np.hypot(np.gradient(s.x_m), np.gradient(s.y_m))
         v = steps / np.maximum(np.gradient(s.time_s), 1e-6)
     return v
-
-
-def job_detail(job: Any, key: str) -> Any:
-    """A job detail (lift, time_zone, recorded_at ...): the JobInfo field, else its `extra`."""
-    value = getattr(job, key, None)
-    if value in (None, ""):
-        value = (getattr(job, "extra", None) or {}).get(key)
-    return value
 
 
 def job_epoch0(data: JobData) -> float:
