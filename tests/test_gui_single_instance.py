@@ -13,13 +13,13 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _wait_for(predicate, what: str, timeout_s: float = 120.0) -> None:
+def _wait_for(predicate, what: str, home: Path, timeout_s: float = 180.0) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
             return
         time.sleep(0.2)
-    pytest.fail(f"gave up waiting for {what}")
+    pytest.fail(f"gave up waiting for {what}; the log ends:\n{_log(home)[-3000:]}")
 
 
 def _log(home: Path) -> str:
@@ -39,7 +39,11 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
         stderr=subprocess.DEVNULL,
     )
     try:
-        _wait_for(lambda: "single instance: listening" in _log(private_home), "the first window")
+        _wait_for(
+            lambda: "single instance: listening" in _log(private_home),
+            "the first window",
+            private_home,
+        )
         archive = tmp_path / "usb stick" / "colleague.rollerpath"
         archive.parent.mkdir()
         Archive.open(archive, create=True).close()
@@ -52,7 +56,7 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
             text=True,
             timeout=120,
         )
-        assert second.returncode == 0, second.stderr
+        assert second.returncode == 0, second.stderr + _log(private_home)[-3000:]
         assert first.poll() is None  # the first one is still running ...
         # ... and opened the archive in its archive viewer
         _wait_for(
@@ -61,6 +65,7 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
                 in _log(private_home)
             ),
             "the archive to open in the first instance",
+            private_home,
         )
         assert "handed" in _log(private_home)
 
@@ -75,13 +80,14 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
             text=True,
             timeout=120,
         )
-        assert again.returncode == 0, again.stderr
+        assert again.returncode == 0, again.stderr + _log(private_home)[-3000:]
         _wait_for(
             lambda: (
                 f"opened [{str(video.resolve())!r}] from another launch in ['tracking']"
                 in _log(private_home)
             ),
             "the video to reach the tracking form",
+            private_home,
         )
         # no second program stayed up: one process listens, all launches wrote one log
         assert _log(private_home).count("single instance: listening") == 1

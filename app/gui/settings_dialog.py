@@ -27,6 +27,7 @@ from app.gui import theme
 from app.gui.context import AppContext
 from app.gui.errors import show_error
 from app.gui.prefs import UiPrefs
+from app.gui.shortcuts import add_mnemonics
 
 BACKEND_LABELS = {
     "auto": "Automatic (OpenCV's choice)",
@@ -123,6 +124,7 @@ class SettingsDialog(QDialog):
         buttons.accepted.connect(self.accept)
         buttons.rejected.connect(self.reject)
         form.addRow(buttons)
+        add_mnemonics(self)
 
     def _browse_archive(self) -> None:
         path, _ = QFileDialog.getSaveFileName(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -23,8 +24,8 @@ from app.core import paths as app_paths
 
 log = logging.getLogger(__name__)
 
-CONNECT_MS = 500
-REPLY_MS = 5000
+CONNECT_MS = 2000
+REPLY_MS = 30000  # a first instance busy with a job may take a while to answer
 
 
 def server_name() -> str:
@@ -34,19 +35,38 @@ def server_name() -> str:
 
 
 def hand_over(paths: Sequence[str | Path], name: str | None = None) -> bool:
-    """Give `paths` to a running instance; False when none answers (then we are the first)."""
+    """Give `paths` to a running instance; False when none is listening (we are the first).
+
+    Once connected the files are handed over even if the answer is slow: a running instance
+    exists, and a second one must not start beside it.
+    """
     socket = QLocalSocket()
     socket.connectToServer(name or server_name())
     if not socket.waitForConnected(CONNECT_MS):
         return False
+    _allow_foreground()
     message = json.dumps({"open": [str(Path(p).resolve()) for p in paths]}) + "\n"
     socket.write(message.encode("utf-8"))
-    if not socket.waitForBytesWritten(REPLY_MS):
-        return False
+    socket.waitForBytesWritten(REPLY_MS)
     answered = socket.waitForReadyRead(REPLY_MS)
     reply = bytes(socket.readAll().data()).decode("utf-8", "replace").strip() if answered else ""
+    if reply != "ok":
+        log.warning("single instance: the running RollerPath answered %r", reply or "nothing")
     socket.disconnectFromServer()
-    return reply == "ok"
+    return True
+
+
+def _allow_foreground() -> None:
+    """On Windows only the program the user just started may bring a window to the front; the
+    second launch passes that right on, or the first one's window would only flash."""
+    if sys.platform != "win32":
+        return
+    try:
+        import ctypes
+
+        ctypes.windll.user32.AllowSetForegroundWindow(-1)  # ASFW_ANY
+    except (AttributeError, OSError):
+        pass
 
 
 class InstanceServer(QObject):

@@ -196,6 +196,7 @@ def _style_sheet(night: bool, large: bool) -> str:
         sheet += [
             "QPushButton, QToolButton { min-height: 40px; padding: 4px 14px; }",
             "QComboBox, QSpinBox, QDoubleSpinBox, QLineEdit { min-height: 34px; }",
+            "QAbstractSpinBox::up-button, QAbstractSpinBox::down-button { width: 30px; }",
             "QCheckBox::indicator, QRadioButton::indicator { width: 26px; height: 26px; }",
             "QTabBar::tab { min-height: 36px; padding: 4px 16px; }",
             "QScrollBar:vertical { width: 24px; } QScrollBar:horizontal { height: 24px; }",
