@@ -378,7 +378,7 @@ def _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked,
     hom = inputs.homography_file
     if hom is not None and Path(hom).parent == folder.staging:
         hom = dest / Path(hom).name
-    tracker_stats = job.tracker.stats() if hasattr(job.tracker, "stats") else {}
+    tracker_stats = job.tracker.stats() if job.tracker is not None else {}
     result: dict[str, Any] = {
         "status": summary.status,
         "source": inputs.source.description,
@@ -410,22 +410,9 @@ def _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked,
             for name in ("trajectory.csv", "passmap.csv", "passmap.png", "summary.json")
         },
     }
-    ended_early = last_event is not None and last_event.kind == "ended"
-    if summary.status != "complete" or ended_early:
-        reason = (
-            str(failure)
-            if failure is not None
-            else last_event.message
-            if ended_early
-            else "stopped as asked (--max-frames)"
-            if as_asked
-            else "stopped (Ctrl-C or a termination signal)"
-        )
-        result["stopped_at"] = {
-            "frame": int(last_result.index) if last_result is not None else -1,
-            "time_s": round(media_s, 3),
-            "reason": reason,
-        }
+    stopped_at = _stopped_at(summary.status, last_result, last_event, as_asked, failure)
+    if stopped_at is not None:
+        result["stopped_at"] = stopped_at
     if dest != folder.out:
         result["earlier_run_kept_in"] = str(folder.out)
     if args.archive:
@@ -434,6 +421,26 @@ def _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked,
     atomic_write_text(folder.path("summary.json"), json.dumps(result, indent=2) + "\n")
     folder.commit(replace=as_asked)
     return result
+
+
+def _stopped_at(status, last_result, last_event, as_asked, failure) -> dict | None:
+    """Where and why a run ended before its source did (None: it tracked it all)."""
+    ended_early = last_event is not None and last_event.kind == "ended"
+    if status == "complete" and not ended_early:
+        return None
+    if failure is not None:
+        reason = str(failure)
+    elif ended_early:
+        reason = last_event.message
+    elif as_asked:
+        reason = "stopped as asked (--max-frames)"
+    else:
+        reason = "stopped (Ctrl-C or a termination signal)"
+    return {
+        "frame": int(last_result.index) if last_result is not None else -1,
+        "time_s": round(float(last_result.time_s), 3) if last_result is not None else 0.0,
+        "reason": reason,
+    }
 
 
 def _jsonable(value: Any) -> Any:

@@ -142,6 +142,22 @@ class JobSummary:
         return self.frames / self.elapsed_s if self.elapsed_s > 0 else 0.0
 
 
+@dataclass
+class _Loop:
+    """The running loop's book-keeping (one per run)."""
+
+    total: int | None
+    meter: _RateMeter = dataclasses.field(default_factory=_RateMeter)
+    stats: Any = None
+    grid: Any = None
+    last_grid_at: float = dataclasses.field(default_factory=time.monotonic)
+    size_checked: bool = False
+    pace_wall0: float | None = None  # realtime pacing: wall clock and media time of a frame
+    pace_media0: float = 0.0
+    clock0: float = dataclasses.field(default_factory=time.perf_counter)
+    paused_s: float = 0.0
+
+
 class JobRun:
     """One tracking run. Iterate `updates()` once; control it from any thread."""
 
@@ -319,111 +335,120 @@ class JobRun:
 
     def _run(self, should_stop: Callable[[], bool] | None) -> Iterator[JobUpdate]:
         source = self.source
-        summary = self.summary
         self.tracker = self._make_tracker()
         self._record_event("start", source.description)
-        meter = _RateMeter()
-        stats, grid = self._stats_and_grid()
-        last_grid_at = time.monotonic()
-        total = source.frame_count
-        size_checked = False
-        pace_wall0: float | None = None  # realtime pacing: wall clock and media time of a frame
-        pace_media0 = 0.0
-        run_clock0 = time.perf_counter()
-        paused_s = 0.0
-
-        def update(result=None, event=None, with_grid=False, final=False) -> JobUpdate:
-            return JobUpdate(
-                result=result,
-                event=event,
-                stats=stats,
-                grid=grid if with_grid else None,
-                zone=self.zone,
-                frames_done=summary.frames,
-                frames_total=total,
-                fps=meter.fps,
-                paused=self._paused,
-                final=final,
-            )
-
-        summary.status = "complete"
+        loop = _Loop(total=source.frame_count)
+        loop.stats, loop.grid = self._stats_and_grid()
+        self.summary.status = "complete"
         while True:
             if self._stop_requested.is_set() or (should_stop is not None and should_stop()):
-                summary.status = "stopped"
+                self.summary.status = "stopped"
                 break
             zone_before = self.zone
             self._apply_requests()
             if self.zone != zone_before:
-                stats, grid = self._stats_and_grid()
-                last_grid_at = time.monotonic()
-                yield update(with_grid=True)
+                loop.stats, loop.grid = self._stats_and_grid()
+                loop.last_grid_at = time.monotonic()
+                yield self._update(loop, with_grid=True)
             if self._paused:
-                pause_start = time.perf_counter()
-                time.sleep(HEARTBEAT_S if not source.is_live else 0.0)
-                if source.is_live:
-                    item = source.read(timeout_s=HEARTBEAT_S)  # drain, so the view stays live
-                    if isinstance(item, SourceEvent) and item.kind != "idle":
-                        self._record_event(RECORDER_EVENT.get(item.kind, item.kind), item.message)
-                        yield update(event=item)
-                        continue
-                    if item is None:
-                        break
-                paused_s += time.perf_counter() - pause_start
-                pace_wall0 = None  # pacing restarts after a pause
-                meter.reset()
-                yield update()
+                update = self._paused_tick(loop)
+                if update is None:
+                    break
+                yield update
                 continue
-
             item = source.read(timeout_s=HEARTBEAT_S) if source.is_live else source.read()
             if item is None:
                 break
             if isinstance(item, SourceEvent):
-                if item.kind == "idle":
-                    yield update()
-                    continue
-                self._record_event(RECORDER_EVENT.get(item.kind, item.kind), item.message)
-                yield update(event=item)
+                if item.kind != "idle":
+                    self._record_event(RECORDER_EVENT.get(item.kind, item.kind), item.message)
+                yield self._update(loop, event=item if item.kind != "idle" else None)
                 continue
-            frame: Frame = item
-            if not size_checked:
-                h, w = frame.image.shape[:2]
-                check_sizes(self.camera, self.ground, (w, h))
-                size_checked = True
-            if self.realtime and not source.is_live:
-                now = time.perf_counter()
-                if pace_wall0 is None:
-                    pace_wall0, pace_media0 = now, frame.time_s
-                else:
-                    due = pace_wall0 + (frame.time_s - pace_media0)
-                    if due > now:
-                        time.sleep(due - now)
+            yield self._track(loop, item)
+        self.summary.elapsed_s = time.perf_counter() - loop.clock0 - loop.paused_s
+        loop.stats, loop.grid = self._stats_and_grid()
+        yield self._update(loop, with_grid=True, final=True)
 
-            t0 = time.perf_counter()
-            result = self.tracker.process(frame.image, frame.time_s)
-            summary.processing_s += time.perf_counter() - t0
-            self.passmap.update(result.x_m, result.y_m, result.heading_deg)
+    def _update(
+        self,
+        loop: _Loop,
+        result: Any = None,
+        event: SourceEvent | None = None,
+        with_grid: bool = False,
+        final: bool = False,
+    ) -> JobUpdate:
+        return JobUpdate(
+            result=result,
+            event=event,
+            stats=loop.stats,
+            grid=loop.grid if with_grid else None,
+            zone=self.zone,
+            frames_done=self.summary.frames,
+            frames_total=loop.total,
+            fps=loop.meter.fps,
+            paused=self._paused,
+            final=final,
+        )
+
+    def _paused_tick(self, loop: _Loop) -> JobUpdate | None:
+        """One heartbeat while paused (a live source is drained so its view stays live);
+        None when the source ended meanwhile."""
+        source = self.source
+        pause_start = time.perf_counter()
+        time.sleep(HEARTBEAT_S if not source.is_live else 0.0)
+        if source.is_live:
+            item = source.read(timeout_s=HEARTBEAT_S)
+            if isinstance(item, SourceEvent) and item.kind != "idle":
+                self._record_event(RECORDER_EVENT.get(item.kind, item.kind), item.message)
+                return self._update(loop, event=item)
+            if item is None:
+                return None
+        loop.paused_s += time.perf_counter() - pause_start
+        loop.pace_wall0 = None  # pacing restarts after a pause
+        loop.meter.reset()
+        return self._update(loop)
+
+    def _pace(self, loop: _Loop, frame: Frame) -> None:
+        """Real-time pacing of a file source: wait until the frame is due."""
+        now = time.perf_counter()
+        if loop.pace_wall0 is None:
+            loop.pace_wall0, loop.pace_media0 = now, frame.time_s
+            return
+        due = loop.pace_wall0 + (frame.time_s - loop.pace_media0)
+        if due > now:
+            time.sleep(due - now)
+
+    def _track(self, loop: _Loop, frame: Frame) -> JobUpdate:
+        """One frame through the tracker, the pass map and the recorder."""
+        summary = self.summary
+        if not loop.size_checked:
+            h, w = frame.image.shape[:2]
+            check_sizes(self.camera, self.ground, (w, h))
+            loop.size_checked = True
+        if self.realtime and not self.source.is_live:
+            self._pace(loop, frame)
+        t0 = time.perf_counter()
+        result = self.tracker.process(frame.image, frame.time_s)
+        summary.processing_s += time.perf_counter() - t0
+        self.passmap.update(result.x_m, result.y_m, result.heading_deg)
+        if self.recorder is not None:
+            self.recorder.on_frame(result)
+        summary.frames += 1
+        summary.distance_m = float(result.distance_m)
+        if result.low_confidence:
+            summary.low_confidence_frames += 1
+        if self.keep_results:
+            self.results.append(_without_image(result))
+        now = time.monotonic()
+        loop.meter.tick(now)
+        with_grid = now - loop.last_grid_at >= self.grid_interval_s
+        if with_grid:
+            loop.stats, loop.grid = self._stats_and_grid()
+            loop.last_grid_at = now
             if self.recorder is not None:
-                self.recorder.on_frame(result)
-            summary.frames += 1
-            summary.distance_m = float(result.distance_m)
-            if result.low_confidence:
-                summary.low_confidence_frames += 1
-            if self.keep_results:
-                self.results.append(_without_image(result))
-            now = time.monotonic()
-            meter.tick(now)
-            with_grid = now - last_grid_at >= self.grid_interval_s
-            if with_grid:
-                stats, grid = self._stats_and_grid()
-                last_grid_at = now
-                if self.recorder is not None:
-                    self.recorder.on_passmap(self.zone, grid, stats)
-            summary.elapsed_s = time.perf_counter() - run_clock0 - paused_s
-            yield update(result=result, with_grid=with_grid)
-
-        summary.elapsed_s = time.perf_counter() - run_clock0 - paused_s
-        stats, grid = self._stats_and_grid()
-        yield update(with_grid=True, final=True)
+                self.recorder.on_passmap(self.zone, loop.grid, loop.stats)
+        summary.elapsed_s = time.perf_counter() - loop.clock0 - loop.paused_s
+        return self._update(loop, result=result, with_grid=with_grid)
 
     # ------------------------------------------------------------ convenience
     def run(self, should_stop: Callable[[], bool] | None = None) -> JobSummary:

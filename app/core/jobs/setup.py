@@ -220,15 +220,14 @@ def tracker_config_for(plan: JobPlan, camera: CameraModel, ground: GroundPlane) 
             f"row < {height} (the image height)."
         )
     extra: dict[str, Any] = {}
-    names = {f.name for f in dataclasses.fields(TrackerConfig)}
     s = plan.settings
-    speed_kmh = getattr(s, "roller_max_speed_kmh", None)
-    if "max_speed_mps" in names and speed_kmh is not None:
+    speed_kmh = getattr(s, "roller_max_speed_kmh", None)  # until the settings carry them
+    if speed_kmh is not None:
         from app.core.units import kmh_to_mps
 
         extra["max_speed_mps"] = kmh_to_mps(float(speed_kmh))
     turn = getattr(s, "roller_max_turn_rate_dps", None)
-    if "max_turn_rate_dps" in names and turn is not None:
+    if turn is not None:
         extra["max_turn_rate_dps"] = float(turn)
     return TrackerConfig(preset=preset, sky_row=sky_row, ground_row=ground_row, **extra)
 
