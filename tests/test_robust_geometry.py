@@ -37,6 +37,15 @@ def _write_storage(path, **values):
     return path
 
 
+def _frames(folder):
+    """A tiny image-folder source (the demo would be rendered first: slow)."""
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    for i in range(3):
+        cv2.imwrite(str(folder / f"f{i:03d}.png"), rng.integers(0, 255, (240, 320), np.uint8))
+    return folder
+
+
 def _calibration(path, k, dist=None, width=320, height=240):
     dist = np.zeros((1, 5)) if dist is None else dist
     return _write_storage(
@@ -109,7 +118,8 @@ def test_singular_camera_is_refused_by_track_with_exit_2(tmp_path, capsys):
     good = save_camera(CameraModel(320, 240, GOOD_K, np.zeros(5)), tmp_path / "good.yaml")
     hom = save_ground(ground_from_height_tilt(load_camera(good), 2.8, 10.0), tmp_path / "h.yaml")
     out = tmp_path / "run"
-    code = main(["track", "demo", "--calibration", str(cal), "--homography", str(hom),
+    code = main(["track", str(_frames(tmp_path / "frames")), "--calibration", str(cal),
+                 "--homography", str(hom),
                  "--out", str(out), "--max-frames", "5"])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2, err
@@ -133,7 +143,7 @@ def test_real_planes_are_well_conditioned(camera):
     assert normalised_condition(plane.homography, 1920, 1080) < 100
 
 
-def test_near_singular_homography_refused(camera, tmp_path):
+def test_near_singular_homography_refused(camera, tmp_path, capsys):
     """det 7e-18 passed the old `|det| < 1e-300` test; the run then reported 0.00 m."""
     good = ground_from_height_tilt(camera, 2.8, 9.0)
     bad = _near_singular(good, 1e-14)
@@ -148,9 +158,10 @@ def test_near_singular_homography_refused(camera, tmp_path):
     assert str(path) in str(exc.value)
     # and `track` stops with a clean error instead of tracking 0 m
     cal = save_camera(camera, tmp_path / "cal.yaml")
-    code = main(["track", "demo", "--calibration", str(cal), "--homography", str(path),
+    code = main(["track", str(_frames(tmp_path / "frames")), "--calibration", str(cal),
+                 "--homography", str(path),
                  "--out", str(tmp_path / "run"), "--max-frames", "5"])  # fmt: skip
-    assert code == 2
+    assert code == 2 and "singular" in capsys.readouterr().err
     assert not (tmp_path / "run" / "trajectory.csv").exists()
 
 
