@@ -184,3 +184,48 @@ def test_picker_lists_state_plane_and_utm_in_metres_and_feet():
         assert (unit == pytest.approx(US_FOOT_M)) == ("(ftUS)" in name)
     with pytest.raises(GeorefError):
         list_projected_crs("mercator")
+
+
+# ------------------------------------------------------------------------------ the dialog
+def test_dialog_fits_shows_residuals_and_stores(qtbot, tmp_path):
+    from app.core.archive.exports import GEOREF_KEY
+    from app.core.archive.store import Archive
+    from app.core.archive.trajectories import record_trajectory, synthetic_pattern
+    from app.gui.georef_dialog import GeorefDialog
+
+    dialog = GeorefDialog(None, None, "Demo")
+    qtbot.addWidget(dialog)
+    assert dialog.points_table.rowCount() == 2 and not dialog.ok_button.isEnabled()
+    dialog.crs_filter.setText("Texas Central ftUS")
+    names = [dialog.crs_list.item(i).text() for i in range(dialog.crs_list.count())]
+    assert any("EPSG:2277" in n for n in names) and all("Texas" in n and "Central" in n and "ftUS" in n for n in names)
+    dialog.crs_filter.setText("32615")
+    dialog.crs_list.setCurrentRow(0)
+    assert dialog.crs() == UTM15 and "metre" not in dialog.crs_label.text()
+    for r, values in enumerate(((0, 0, 500000, 4100000), (0, 50, 500000, 4100050.3))):
+        for c, v in enumerate(values):
+            dialog.points_table.item(r, c).setText(str(v))
+    geo = dialog.fit()
+    assert geo is not None and dialog.ok_button.isEnabled()
+    assert dialog.points_table.item(0, 4).text().startswith("0.150")
+    assert "over 0.10" in dialog.points_table.item(0, 4).text()
+    assert "Warning" in dialog.result_label.text()
+    dialog.fit_scale.setChecked(True)  # an edit invalidates the fit
+    assert not dialog.ok_button.isEnabled()
+    assert dialog.fit().scale_fitted and dialog.points_table.item(0, 4).text() == "0.000"
+    dialog.grab().save(str(tmp_path / "dialog.png"))
+    # unknown codes and coincident points are shown, not raised
+    dialog.crs_list.clearSelection()
+    dialog.crs_list.setCurrentItem(None)
+    dialog.crs_filter.setText("EPSG:99999")
+    assert dialog.fit() is None and "no such EPSG code" in dialog.result_label.text()
+    assert not dialog.ok_button.isEnabled()
+
+    p = synthetic_pattern(pass_length_m=5.0, lanes=1, passes_per_lane=2)
+    with Archive.open(tmp_path / "a.sqlite") as archive:
+        record_trajectory(archive, "Demo", p["time_s"], p["x_m"], p["y_m"], p["heading_deg"])
+        archive.set_job_meta("Demo", GEOREF_KEY, geo.to_dict())
+        again = GeorefDialog(None, Georeference.from_dict(archive.job_meta("Demo")[GEOREF_KEY]))
+        qtbot.addWidget(again)
+        assert again.crs() == UTM15 and again.ok_button.isEnabled()
+        assert again.result_georeference == geo
