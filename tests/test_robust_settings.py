@@ -72,3 +72,23 @@ def test_nan_huge_and_deep_values_are_refused(tmp_path, content):
     path.write_bytes(content)
     loaded, warning = settings.load_settings_or_defaults(path)
     assert loaded == settings.Settings() and warning and str(path) in warning
+
+
+def test_gui_startup_shows_and_logs_the_utf16_warning(qtbot, private_home):
+    """The issue: the GUI printed nothing at all and did not start."""
+    from app.core.logs import current_log_path, setup_logging
+    from app.gui.application import make_context
+    from app.gui.startup import StartupWindow
+
+    setup_logging()
+    path = settings.settings_file()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = json.dumps(GOOD).encode("utf-16")
+    path.write_bytes(raw)
+    ctx = make_context(screenshot_mode=True)
+    win = StartupWindow(ctx)
+    qtbot.addWidget(win)
+    assert ctx.settings == settings.Settings()
+    assert "UTF-16" in win.notice.text() and win.notice.isVisibleTo(win)
+    assert "UTF-16" in current_log_path().read_text(encoding="utf-8")
+    assert path.read_bytes() == raw
