@@ -170,3 +170,30 @@ def test_first_run_checklist_links_each_open_item_to_its_form(window, qtbot, tmp
     window.ctx.settings.last_calibration = str(cal)
     window.refresh_checklist()
     assert "✔" in label.text() and "mine.yaml" in label.text() and "href" not in label.text()
+
+
+def test_screenshot_command_renders_night_mode(tmp_path):
+    """`python -m app screenshot FORM OUT.png --night`, as a process, as the checks run it."""
+    import os
+    import subprocess
+    import sys
+
+    import cv2
+
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    pictures = {}
+    for mode in ("day", "night"):
+        out = tmp_path / f"help-{mode}.png"
+        args = [sys.executable, "-m", "app", "screenshot", "help", str(out)]
+        result = subprocess.run(
+            [*args, *(["--night"] if mode == "night" else [])],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+        assert result.returncode == 0, result.stderr
+        pictures[mode] = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
+    assert pictures["day"].mean() > 180  # white pages
+    assert pictures["night"].mean() < 70  # dark pages, light text
+    assert pictures["night"].std() > 5
