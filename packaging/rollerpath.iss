@@ -29,7 +29,8 @@ Source: "..\dist\RollerPath\*"; DestDir: "{app}"; Flags: recursesubdirs createal
 
 [Icons]
 Name: "{group}\RollerPath"; Filename: "{app}\RollerPath.exe"
-Name: "{group}\RollerPath self-test"; Filename: "{app}\rollerpath-cli.exe"; Parameters: "--self-test"
+; the GUI executable shows the self-test's result in a window (a console would close at once)
+Name: "{group}\RollerPath self-test"; Filename: "{app}\RollerPath.exe"; Parameters: "--self-test-dialog"
 Name: "{group}\Uninstall RollerPath"; Filename: "{uninstallexe}"
 Name: "{autodesktop}\RollerPath"; Filename: "{app}\RollerPath.exe"; Tasks: desktopicon
 
