@@ -188,7 +188,7 @@ def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
     qtbot.waitUntil(lambda: form.frames_done > frames_at_stall + 5, timeout=60_000)
     qtbot.waitUntil(lambda: form.state == "running", timeout=10_000)
     form.set_units("imperial")
-    form._redraw(force=True)
+    form.refresh()
     assert form.readouts["distance"].text().endswith(" ft")
     assert form.readouts["speed"].text().endswith(" mph")
     assert form.coverage["area"].text().endswith(" ft²")
@@ -224,7 +224,7 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
     # dragging the region lines moves the running tracker's regions
     form.video.sky_line.setValue(70)
     form.video.ground_line.setValue(150)
-    form.video._line_moved()
+    form.video.ground_line.sigPositionChangeFinished.emit(form.video.ground_line)  # drag ends
     qtbot.waitUntil(
         lambda: (
             form.last_result is not None
@@ -247,7 +247,7 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
     qtbot.mouseClick(form.buttons["new_zone"], Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: form.zone == 2 and len(form.trajectory(2)) >= 5, timeout=30_000)
     assert len(form.trajectory(1)) >= zone1_frames
-    form._redraw(force=True)
+    form.refresh()
     assert form.readouts["zone"].text() == "2"
     assert form.running
     form.close()  # waits for the worker: when close() returns, the run is over
@@ -415,7 +415,7 @@ def test_video_view_shows_features_by_maturity_and_keeps_the_sky_above_the_groun
     got = []
     view.rowsChanged.connect(lambda s, g: got.append((s, g)))
     view.sky_line.setValue(150)  # dragged below the ground line: the two swap
-    view._line_moved()
+    view.sky_line.sigPositionChangeFinished.emit(view.sky_line)
     assert got == [(110, 150)] and view.rows() == (110, 150)
 
 
@@ -450,3 +450,68 @@ def test_tuned_preset_parameters_reach_the_tracker_before_and_during_the_run(qtb
     )
     assert form.recorded_in == "not recorded"
     form.close()
+
+
+def test_job_details_go_to_the_archive_before_and_after_a_run(qtbot, ctx):
+    from app.core.archive.store import Archive
+    from app.gui.tracking_form import create
+
+    tex = _texture(5)
+    opened = []
+
+    def factory(index, api):
+        if opened:
+            return _Dead()
+        opened.append(ScriptedCapture(tex, 0, 12, "unplug"))
+        return opened[-1]
+
+    def source():
+        return CameraSource(
+            0, capture_factory=factory, reconnect_delays_s=(0.05,), give_up_after_s=0.3
+        )
+
+    form = create(ctx, source_factory=source, setup=_setup(), realtime=False)
+    qtbot.addWidget(form)
+    form.show()
+    form.details["operator"].setText("Ann")
+    form.details["roller"].setText("CB-2")
+    assert not form.recorded_at.isVisible()  # a camera: no recording time to ask
+    assert not form.settings_panel.save_details.isEnabled()  # nothing recorded yet
+    form.start()
+    _wait_finished(qtbot, form)
+    with Archive.open(ctx.settings.archive_file()) as arc:
+        (job,) = arc.list_jobs()
+        assert (job.operator, job.roller) == ("Ann", "CB-2")
+    # corrected after the run
+    form.details["operator"].setText("Bea")
+    assert form.settings_panel.save_details.isEnabled()
+    assert form.save_job_details()
+    with Archive.open(ctx.settings.archive_file()) as arc:
+        assert arc.get_job(job.name).operator == "Bea"
+
+
+def test_a_video_source_asks_when_it_was_recorded_with_a_guess(qtbot, tmp_path):
+    import os
+
+    from app.gui.tracking_settings import TrackingSettingsPanel
+
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48), False)
+    for i in range(30):  # 3 s of video
+        writer.write(np.full((48, 64), i, np.uint8))
+    writer.release()
+    os.utime(video, (1_700_000_000, 1_700_000_000))
+    panel = TrackingSettingsPanel(Settings())
+    qtbot.addWidget(panel)
+    panel.show()
+    panel.set_video(str(video))
+    assert panel.recorded_at.isVisible() and "guess" in panel.recorded_note.text().lower()
+    details = panel.job_details()
+    assert details["recorded_at"] == 1_700_000_000 - 3  # modification time minus its length
+    assert details["recorded_at_guessed"] is True
+    panel.recorded_at.setDateTime(panel.recorded_at.dateTime().addSecs(-3600))
+    details = panel.job_details()
+    assert details["recorded_at"] == 1_700_000_000 - 3 - 3600
+    assert details["recorded_at_guessed"] is False
+    panel.set_video(None)
+    assert "recorded_at" not in panel.job_details()

@@ -630,19 +630,12 @@ class TrackingForm(QWidget):
             self._set_state("finished", f"The source ended{detail}.")
 
     def _on_error(self, exc: object) -> None:
-        self.error = exc  # type: ignore[assignment]
-        if isinstance(exc, ModuleNotFoundError):
-            text = f"The tracking engine is not available in this build ({exc.name} is missing)."
-        else:
-            from app.core.logs import user_message
+        from app.core.logs import user_message
 
-            text = user_message(exc) if isinstance(exc, BaseException) else str(exc)
+        self.error = exc  # type: ignore[assignment]
+        text = user_message(exc) if isinstance(exc, BaseException) else str(exc)
         self._set_state("failed", f"Tracking stopped: {text}")
-        if (
-            not self.ctx.screenshot_mode
-            and isinstance(exc, BaseException)
-            and not isinstance(exc, ModuleNotFoundError)
-        ):
+        if not self.ctx.screenshot_mode and isinstance(exc, BaseException):
             show_exception(self, "Tracking", exc)
 
     def _on_done(self) -> None:
@@ -668,6 +661,10 @@ class TrackingForm(QWidget):
         self._update_buttons()
 
     # ------------------------------------------------------------------ drawing (screen rate)
+    def refresh(self) -> None:
+        """Draw everything received so far now (not at the next screen tick)."""
+        self._redraw(force=True)
+
     def _redraw(self, force: bool = False) -> None:
         if self.control is not None and self.state == "preparing" and self.control.progress_text:
             self.banner.setText(self.control.progress_text)
@@ -817,5 +814,5 @@ def prepare_for_screenshot(widget: TrackingForm, frames: int = 540, limit_s: flo
     while time.monotonic() - t0 < limit_s and widget.running and widget.frames_done < frames:
         app.processEvents()
         time.sleep(0.005)
-    widget._redraw(force=True)
+    widget.refresh()
     app.processEvents()
