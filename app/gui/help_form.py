@@ -14,6 +14,7 @@ TOPICS = (
     ("ground-plane.md", "2. Set up the ground plane"),
     ("tracking.md", "3. Track a job"),
     ("archive.md", "4. Review and export"),
+    ("inspector.md", "5. QC records for the inspector"),
     ("working-day.md", "Keys, night mode, opening files"),
     ("troubleshooting.md", "Troubleshooting"),
 )
