@@ -174,3 +174,34 @@ def test_true_pass_map_matches_an_independent_count():
     # strip 1 (x = 0) centre, mid-pass: forward, back, and the steering pass 3 leaves it
     i = int(np.argmin(np.hypot(centres[:, 0] - 0.0, centres[:, 1] - 4.0)))
     assert brute[i] == mine[i] >= 2
+
+
+def test_true_pass_map_follows_the_start_yaw():
+    # a roller starting 2 degrees off the mat: the drum footprint is oriented by the heading
+    # of the homography frame, and the true map agrees with the brute-force count
+    pattern = RollingPattern(
+        pass_length_m=9.0,
+        passes=2,
+        strips=1,
+        wobble_m=0.0,
+        stagger_m=0.0,
+        start_yaw_deg=2.0,
+        start_yaw_length_m=6.0,
+    )
+    tr = rolling_trajectory(pattern, 15.0, seed=3)
+    assert tr.heading_deg[0] == 2.0
+    config = PassMapConfig(cell_size_m=0.1, roller_width_m=1.95)
+    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, config).grid()
+    rows, cols = grid.counts.shape
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    centres = np.stack(
+        [grid.x0_m + xx.ravel() * grid.cell_size_m, grid.y0_m + yy.ravel() * grid.cell_size_m],
+        axis=1,
+    )
+    brute = _brute_force_counts(tr.x_m, tr.y_m, tr.heading_deg, centres, 1.95)
+    mine = grid.counts.ravel()
+    rolled = (brute > 0) | (mine > 0)
+    assert np.mean(brute[rolled] == mine[rolled]) > 0.995
+    # the same path with a zero heading paints a different (unrotated) footprint at the start
+    flat = passmap_from_trajectory(tr.x_m, tr.y_m, np.zeros(len(tr)), config).grid()
+    assert not np.array_equal(flat.counts, grid.counts)
