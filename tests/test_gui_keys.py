@@ -133,7 +133,7 @@ def test_f1_opens_help_and_the_night_key_switches_every_view(window, qtbot):
         button = form.findChild(type(form.buttons["start"]).__mro__[1], "night_mode")
         assert button is not None and button.isChecked() == night
     finally:
-        theme.set_night_mode(was_night)
+        theme.restore_defaults()
 
 
 def test_space_pauses_and_n_starts_a_zone_on_a_running_job(window, qtbot):

@@ -86,9 +86,8 @@ def _contrast(a, b) -> float:
 
 @pytest.fixture
 def restore_mode(qapp):
-    was = theme.is_night()
     yield
-    theme.set_night_mode(was)
+    theme.restore_defaults()
 
 
 def _rendered_text_contrast(label: QLabel) -> float:

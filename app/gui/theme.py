@@ -95,6 +95,8 @@ class _State:
     notifier: ThemeNotifier | None = None
     base_style: str | None = None
     base_font_pt: float | None = None
+    base_palette: QPalette | None = None
+    told_platform: bool = False  # we set the platform's colour scheme (an explicit choice)
     watching_system: bool = False
 
 
@@ -182,8 +184,13 @@ def night_palette() -> QPalette:
 
 
 def light_palette() -> QPalette:
-    app = QApplication.instance()
-    return app.style().standardPalette() if isinstance(app, QApplication) else QPalette()
+    base = _state.base_palette
+    if base is not None and base.color(QPalette.ColorRole.Window).lightness() >= 128:
+        return QPalette(base)  # the platform's own light palette
+    from PySide6.QtWidgets import QStyleFactory
+
+    fusion = QStyleFactory.create("Fusion")  # light whatever the system's scheme
+    return fusion.standardPalette() if fusion is not None else QPalette()
 
 
 def _style_sheet(night: bool, large: bool) -> str:
@@ -215,6 +222,7 @@ def apply(app: QApplication | None = None) -> bool:
     if _state.base_style is None:
         _state.base_style = app.style().name()
         _state.base_font_pt = app.font().pointSizeF()
+        _state.base_palette = QPalette(app.palette())
     if not _state.watching_system:
         hints = QGuiApplication.styleHints()
         if hasattr(hints, "colorSchemeChanged"):
@@ -222,6 +230,7 @@ def apply(app: QApplication | None = None) -> bool:
         _state.watching_system = True
     night = wanted_night()
     large = prefs().large_controls
+    _tell_platform(night)
     if night:
         # native Windows styles ignore a custom palette; Fusion honours every role
         if app.style().name().lower() != "fusion":
@@ -243,6 +252,24 @@ def apply(app: QApplication | None = None) -> bool:
     if changed:
         notifier().changed.emit(night)
     return night
+
+
+def _tell_platform(night: bool) -> None:
+    """Qt 6.8+: native parts (title bars, dialogs) follow an explicit choice; "auto" leaves
+    the system in charge."""
+    hints = QGuiApplication.styleHints()
+    if not hasattr(hints, "setColorScheme"):
+        return
+    explicit = _state.session_night is not None or prefs().theme != "auto"
+    if not explicit:
+        if _state.told_platform:
+            _state.told_platform = False
+            hints.unsetColorScheme()
+        return
+    wanted = Qt.ColorScheme.Dark if night else Qt.ColorScheme.Light
+    if hints.colorScheme() != wanted:
+        _state.told_platform = True
+        hints.setColorScheme(wanted)
 
 
 def _apply_pyqtgraph_defaults(night: bool) -> None:
@@ -279,9 +306,29 @@ def set_prefs(new: UiPrefs, save: bool = True) -> None:
         notifier().changed.emit(_state.night)
 
 
-def reset_for_tests() -> None:
-    _state.prefs = None
+def restore_defaults() -> None:
+    """Back to the application's look before the first `apply` (tests use it to clean up)."""
+    app = QApplication.instance()
+    _state.prefs = UiPrefs()
     _state.session_night = None
+    hints = QGuiApplication.styleHints()
+    if _state.told_platform and hasattr(hints, "unsetColorScheme"):
+        hints.unsetColorScheme()
+        _state.told_platform = False
+    if isinstance(app, QApplication) and _state.base_style is not None:
+        app.setStyleSheet("")
+        if app.style().name().lower() != _state.base_style.lower():
+            app.setStyle(_state.base_style)
+        if _state.base_palette is not None:
+            app.setPalette(_state.base_palette)
+        font = app.font()
+        if _state.base_font_pt and _state.base_font_pt > 0:
+            font.setPointSizeF(_state.base_font_pt)
+            app.setFont(font)
+        _apply_pyqtgraph_defaults(False)
+    if _state.night:
+        _state.night = False
+        notifier().changed.emit(False)
 
 
 # ---------------------------------------------------------------------- helpers for forms
