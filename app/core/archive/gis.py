@@ -32,7 +32,7 @@ from xml.sax.saxutils import escape
 import cv2
 import numpy as np
 
-from app.core.archive.exports import JobData, ReportError, write_files
+from app.core.archive.jobdata import JobData, ReportError, write_files
 from app.core.georef import Georeference
 from app.core.passmap import PassGrid, pass_colour
 

@@ -44,7 +44,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from app.core.archive.exports import JobData, ReportError, job_detail, site_timezone, write_files
+from app.core.archive.jobdata import JobData, ReportError, job_detail, site_timezone, write_files
 from app.core.georef import US_FOOT_M, Georeference
 from app.core.passmap import PassMap
 from app.core.units import KMH_PER_MPS, MPH_PER_MPS
