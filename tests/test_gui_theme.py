@@ -197,3 +197,24 @@ def test_large_controls_make_buttons_bigger(qtbot, restore_mode):
         assert big.sizeHint().height() >= 40 > normal_height
     finally:
         theme.set_prefs(prefs.UiPrefs(), save=False)
+
+
+def test_settings_dialog_switches_night_mode_and_keeps_the_choice(qtbot, restore_mode):
+    from app.gui.application import make_context
+    from app.gui.settings_dialog import SettingsDialog
+
+    dialog = SettingsDialog(make_context())
+    qtbot.addWidget(dialog)
+    dialog.theme.setCurrentIndex(dialog.theme.findData("night"))
+    dialog.pass_palette.setCurrentIndex(dialog.pass_palette.findData("colour-blind"))
+    dialog.accept()
+    assert theme.is_night()
+    saved = prefs.load_ui_prefs()
+    assert (saved.theme, saved.pass_palette, saved.large_controls) == (
+        "night",
+        "colour-blind",
+        False,
+    )
+    theme.set_night_mode(False)  # the session switch overrides the saved choice ...
+    assert not theme.is_night()
+    assert prefs.load_ui_prefs().theme == "night"  # ... without changing it

@@ -88,8 +88,11 @@ def _open_in_tracking(form, kind: str, paths: list[Path]) -> bool:
     if hasattr(form, "open_source"):  # the form's own method, once it has one
         form.open_source(str(path))
         return True
-    if getattr(form, "running", False):
-        return False  # never swap the source under a running job
+    if getattr(form, "running", False):  # never swap the source under a running job
+        from app.gui.errors import show_error
+
+        show_error(form, "Tracking", f"Stop the running job before opening {path.name}.")
+        return False
     _choose_index(form.source_kind, "video" if kind == "video" else "folder")
     form.path_edit.setText(str(path))
     return True
