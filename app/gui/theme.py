@@ -432,3 +432,26 @@ def banner_colours(state: str) -> tuple[str, str]:
     """(background, text) of a state banner in the current mode."""
     table = NIGHT_BANNERS if _state.night else LIGHT_BANNERS
     return table.get(state, table["idle"])
+
+
+# Job status words (archive) and calibration quality words as tones.
+STATUS_TONES = {
+    "complete": "ok",
+    "interrupted": "warning",
+    "recording": "info",
+    "stopped": "caption",
+    "failed": "error",
+    "good": "ok",
+    "acceptable": "warning",
+    "recalibrate": "error",
+}
+
+
+def status_colour(status: str) -> str:
+    """Hex colour for a job status or a calibration quality word, in the current mode."""
+    return tone(STATUS_TONES.get(status, "caption"))
+
+
+def bad_row_background() -> QColor:
+    """Background of a table row that needs attention (a calibration view that fits badly)."""
+    return QColor(96, 44, 44) if _state.night else QColor(250, 205, 200)
