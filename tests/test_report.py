@@ -460,7 +460,7 @@ def test_locked_file_is_named_and_nothing_written(archived, tmp_path, monkeypatc
 
 
 def test_daily_summary_pdf(tmp_path):
-    from app.gui.report_pdf import daily_jobs, lot_coverage, write_daily_report
+    from app.gui.daily_report import daily_jobs, lot_coverage, write_daily_report
 
     p = synthetic_pattern(pass_length_m=6.0, lanes=1, passes_per_lane=4)
     june3 = datetime(2026, 6, 3, 14, 0, tzinfo=UTC).timestamp()

@@ -303,7 +303,7 @@ def daily_report(archive: Any, args: argparse.Namespace) -> int:
     out = Path(args.out)
     _refuse(out, archive)
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from app.gui.report_pdf import write_daily_report
+    from app.gui.daily_report import write_daily_report
 
     path, n_jobs = write_daily_report(
         archive, args.site, day, out, units=_units(args), paper=args.paper

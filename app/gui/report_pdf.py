@@ -1,4 +1,4 @@
-"""PDF reports drawn with Qt: the one-page job report and the daily summary of a site.
+"""PDF reports drawn with Qt: the one-page job report (the daily summary: app.gui.daily_report).
 
 Qt is not allowed in app/core, so the PDFs live here; the CLI imports this module (headless,
 QT_QPA_PLATFORM=offscreen) and the archive form calls it from a worker thread.
@@ -19,11 +19,9 @@ data cell by cell.
 
 from __future__ import annotations
 
-import datetime as dt
 import math
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,16 +39,13 @@ from PySide6.QtCore import (
 )
 from PySide6.QtGui import (
     QColor,
-    QFont,
     QGuiApplication,
     QImage,
     QPageLayout,
     QPageSize,
     QPainter,
-    QPainterPath,
     QPdfWriter,
     QPen,
-    QPolygonF,
 )
 
 from app import __version__
@@ -61,15 +56,12 @@ from app.core.archive.exports import (
     ReportError,
     details_table,
     job_detail,
-    legend_entries,
-    load_job_data,
-    local_time_text,
     write_files,
 )
-from app.core.archive.gis import merge_cells
-from app.core.passmap import PassGrid, pass_colour
+from app.core.passmap import pass_colour
 from app.core.stationing import format_station
-from app.core.units import format_area, format_length
+from app.core.units import format_area
+from app.gui.report_map import _GREY, _INK, MapTransform, _font, paint_map
 
 PAPERS = {
     "a4": (595, 842, QPageSize.PageSizeId.A4),
@@ -90,9 +82,6 @@ _LETTER_TERRITORIES = {
     "PuertoRico",
     "Panama",
 }
-_INK = QColor(30, 30, 30)
-_GREY = QColor(110, 110, 110)
-_PATH = QColor(40, 60, 160)
 _app = None  # a QApplication made here when none exists (command line)
 
 
@@ -127,199 +116,10 @@ def numpy_to_qimage(rgb: np.ndarray) -> QImage:
     return QImage(rgb.data, w, h, 3 * w, QImage.Format.Format_RGB888).copy()
 
 
-def _font(size: float, bold: bool = False) -> QFont:
-    font = QFont("Helvetica")
-    font.setPixelSize(max(1, int(round(size))))
-    font.setBold(bold)
-    return font
-
-
 def _fitted(data: JobData, georef: AnyGeoref | None) -> Any:
     if georef is None:
         return data.georeference
     return georef.as_georeference() or georef if isinstance(georef, Georef) else georef
-
-
-# ------------------------------------------------------------------------------------ the map
-@dataclass(frozen=True)
-class MapTransform:
-    """Local metres -> page points: u = left + (x - x_min) * s, v = top + (y_max - y) * s."""
-
-    left: float
-    top: float
-    x_min: float
-    y_max: float
-    scale: float  # points per metre
-
-    def to_page(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        return self.left + (x - self.x_min) * self.scale, self.top + (self.y_max - y) * self.scale
-
-
-def map_transform(grid: PassGrid, box: QRectF) -> MapTransform:
-    rows, cols = grid.counts.shape
-    c = grid.cell_size_m
-    w_m, h_m = max(cols, 1) * c, max(rows, 1) * c
-    s = min(box.width() / w_m, box.height() / h_m)
-    left = box.left() + (box.width() - w_m * s) / 2
-    x_min = grid.x0_m - c / 2
-    y_max = grid.y0_m + (rows - 0.5) * c
-    return MapTransform(left, box.top(), x_min, y_max, s)
-
-
-def _cell_paths(grid: PassGrid, tf: MapTransform) -> dict[int, QPainterPath]:
-    counts = np.asarray(grid.counts)
-    c = grid.cell_size_m
-    paths: dict[int, QPainterPath] = {}
-    for k in np.unique(counts[counts > 0]).tolist():
-        path = QPainterPath()
-        path.setFillRule(Qt.FillRule.WindingFill)
-        for poly in merge_cells(counts == k):
-            for ring in (poly.outer, *poly.holes):
-                a = np.asarray(ring, dtype=np.float64)
-                u, v = tf.to_page(grid.x0_m + (a[:, 0] - 0.5) * c, grid.y0_m + (a[:, 1] - 0.5) * c)
-                path.addPolygon(QPolygonF([QPointF(p, q) for p, q in zip(u, v)]))
-        paths[int(k)] = path
-    return paths
-
-
-def paint_map(
-    painter: QPainter,
-    box: QRectF,
-    data: JobData,
-    zone: int | None,
-    georef: Any = None,
-    units: str = "metric",
-    draw_path: bool = True,
-) -> MapTransform | None:
-    """Cells, path, legend, north (or forward) arrow, scale bar and station ticks in `box`."""
-    grid = data.grid(zone)
-    required, margin = data.config.required_passes, data.config.over_margin
-    legend_w = 118.0
-    map_box = QRectF(box.left() + 30, box.top(), box.width() - legend_w - 40, box.height() - 30)
-    painter.setFont(_font(7.5))
-    # legend
-    lx, ly = box.right() - legend_w, box.top()
-    painter.setPen(_INK)
-    painter.drawText(QRectF(lx, ly, legend_w, 12), Qt.AlignmentFlag.AlignLeft, "Pass count")
-    for i, (label, colour) in enumerate(legend_entries(required, margin)):
-        r = QRectF(lx, ly + 16 + 13 * i, 14, 9)
-        painter.fillRect(r, QColor(*colour))
-        painter.setPen(QPen(_GREY, 0.4))
-        painter.drawRect(r)
-        painter.setPen(_INK)
-        painter.drawText(
-            QRectF(lx + 18, r.top() - 1.5, legend_w - 18, 12), Qt.AlignmentFlag.AlignLeft, label
-        )
-    if grid.counts.size == 0 or not grid.counts.any():
-        painter.drawText(map_box, Qt.AlignmentFlag.AlignCenter, "nothing rolled")
-        return None
-    tf = map_transform(grid, map_box)
-    rows, cols = grid.counts.shape
-    frame = QRectF(
-        tf.left, tf.top, cols * grid.cell_size_m * tf.scale, rows * grid.cell_size_m * tf.scale
-    )
-    painter.setPen(QPen(QColor(150, 150, 150), 0.5))
-    painter.drawRect(frame)
-    painter.save()
-    painter.setRenderHint(QPainter.RenderHint.Antialiasing, False)  # no hairline seams
-    for k, path in _cell_paths(grid, tf).items():
-        painter.fillPath(path, QColor(*pass_colour(k, required, margin)))
-    painter.restore()
-    s = data.samples
-    mask = data.zone_samples(zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
-    if draw_path and mask.sum() >= 2:
-        u, v = tf.to_page(s.x_m[mask], s.y_m[mask])
-        painter.setPen(QPen(_PATH, 0.7))
-        painter.drawPolyline(QPolygonF([QPointF(a, b) for a, b in zip(u, v)]))
-        painter.setBrush(QColor(0, 0, 0))
-        painter.drawEllipse(QPointF(u[0], v[0]), 2.0, 2.0)
-        painter.setBrush(Qt.BrushStyle.NoBrush)
-        ly2 = ly + 16 + 13 * len(legend_entries(required, margin)) + 4
-        painter.drawLine(QPointF(lx, ly2 + 4), QPointF(lx + 14, ly2 + 4))
-        painter.setPen(_INK)
-        painter.drawText(
-            QRectF(lx + 18, ly2 - 2, legend_w, 12), Qt.AlignmentFlag.AlignLeft, "roller path"
-        )
-        _station_ticks(painter, data, mask, tf, units)
-    # north (or forward) arrow left of the map
-    nx, ny = georef.north_in_local() if georef is not None else (0.0, 1.0)
-    ax, ay, half = box.left() + 12, box.top() + 24, 10.0
-    painter.setPen(QPen(_INK, 1.2))
-    tip = QPointF(ax + nx * half, ay - ny * half)
-    painter.drawLine(QPointF(ax - nx * half, ay + ny * half), tip)
-    for turn in (150, -150):
-        t = math.atan2(-ny, nx) + math.radians(turn)
-        painter.drawLine(tip, QPointF(tip.x() + 4 * math.cos(t), tip.y() + 4 * math.sin(t)))
-    painter.setFont(_font(8, True))
-    painter.drawText(
-        QRectF(ax - 15, ay + half + 2, 30, 10),
-        Qt.AlignmentFlag.AlignCenter,
-        "N" if georef else "Fwd",
-    )
-    # scale bar
-    imperial = units == "imperial"
-    unit_m = 0.3048 if imperial else 1.0
-    bar_units = _nice(frame.width() * 0.4 / tf.scale / unit_m)
-    bar = bar_units * unit_m * tf.scale
-    by = frame.bottom() + 8
-    painter.fillRect(QRectF(frame.left(), by, bar / 2, 4), _INK)
-    painter.setPen(QPen(_INK, 0.5))
-    painter.drawRect(QRectF(frame.left(), by, bar, 4))
-    painter.setFont(_font(7))
-    painter.drawText(
-        QRectF(frame.left() + bar + 4, by - 3, 160, 10),
-        Qt.AlignmentFlag.AlignLeft,
-        f"{bar_units:g} {'ft' if imperial else 'm'}; cell {format_length(grid.cell_size_m, units, 2)}",
-    )
-    return tf
-
-
-def _station_ticks(
-    painter: QPainter, data: JobData, mask: np.ndarray, tf: MapTransform, units: str
-) -> None:
-    try:
-        st = data.stationing
-    except Exception:  # a damaged stationing is reported in the details table
-        st = None
-    if st is None:
-        return
-    s = data.samples
-    station, _off = st.station_offset(s.x_m[mask], s.y_m[mask])
-    if not np.isfinite(station).any():
-        return
-    imperial = units == "imperial"
-    unit = 1200 / 3937 if imperial else 1.0  # stations in US survey feet or metres
-    span = float(np.nanmax(station) - np.nanmin(station))
-    if not span > 0:
-        return
-    step = _nice(span / unit / 6) * unit
-    u, v = tf.to_page(s.x_m[mask], s.y_m[mask])
-    painter.setFont(_font(6.5))
-    painter.setPen(QPen(QColor(90, 20, 20), 0.6))
-    done: set[int] = set()
-    for i in range(1, station.size):
-        a, b = station[i - 1], station[i]
-        if not (np.isfinite(a) and np.isfinite(b)):
-            continue
-        for k in range(int(math.ceil(min(a, b) / step)), int(math.floor(max(a, b) / step)) + 1):
-            if k in done or a == b:
-                continue
-            done.add(k)
-            painter.drawLine(QPointF(u[i] - 3, v[i]), QPointF(u[i] + 3, v[i]))
-            painter.drawText(QPointF(u[i] + 4, v[i] + 2), format_station(k * step, imperial, 1))
-
-
-def _nice(raw: float) -> float:
-    if not raw > 0:
-        return 1.0
-    exp = math.floor(math.log10(raw))
-    best = 10.0**exp
-    for m in (1, 2, 5, 10):
-        if m * 10**exp <= raw:
-            best = m * 10**exp
-    return best
 
 
 # ------------------------------------------------------------------------------------ the page
@@ -642,215 +442,3 @@ def render_report(
     finally:
         painter.end()
     return image, tf
-
-
-# ------------------------------------------------------------------------------------ daily
-def _local_day(job: Any) -> dt.date | None:
-    from app.core.archive.exports import site_timezone
-
-    when = job_detail(job, "recorded_at") or job.started_at or job.created_at
-    if not when:
-        return None
-    try:
-        tz = site_timezone(str(job_detail(job, "time_zone") or ""))
-    except ReportError:
-        tz = dt.UTC
-    return dt.datetime.fromtimestamp(float(when), tz).date()
-
-
-def daily_jobs(archive: Any, site: str, day: dt.date) -> list[JobData]:
-    jobs = [j for j in archive.list_jobs() if (j.site or "") == site and _local_day(j) == day]
-    return [load_job_data(archive, j) for j in sorted(jobs, key=lambda j: j.started_at or 0)]
-
-
-def write_daily_report(
-    archive: Any,
-    site: str,
-    day: dt.date,
-    path: str | os.PathLike,
-    units: str = "metric",
-    paper: str | None = None,
-) -> tuple[Path, int]:
-    """PDF of all jobs of a site and day: one table row per job, each lot's coverage summed."""
-    datas = daily_jobs(archive, site, day)
-    if not datas:
-        sites = sorted({j.site for j in archive.list_jobs() if j.site})
-        raise ReportError(
-            f"No jobs of site {site!r} on {day.isoformat()} in {archive.path}"
-            + (f"; sites: {', '.join(sites)}." if sites else ".")
-        )
-    per_page = 24
-    chunks = [datas[i : i + per_page] for i in range(0, len(datas), per_page)]
-    pages = [
-        (
-            lambda p, page, chunk=chunk, i=i: _paint_daily(
-                p, page, site, day, datas, chunk, i, len(chunks), units
-            )
-        )
-        for i, chunk in enumerate(chunks)
-    ]
-    pdf = _pdf_bytes(f"RollerPath daily summary: {site} {day.isoformat()}", paper, pages)
-    path = Path(path)
-    write_files([(path, pdf)], protect=(str(archive.path),))
-    return path, len(datas)
-
-
-def lot_coverage(datas: list[JobData]) -> list[tuple[str, int, float, float, float, float]]:
-    """(lot, jobs, rolled m², % at, % below, % over) per lot, area-weighted over its jobs."""
-    lots: dict[str, list[float]] = {}
-    for d in datas:
-        lot = str(job_detail(d.job, "lot") or "-")
-        acc = lots.setdefault(lot, [0, 0.0, 0.0, 0.0, 0.0])
-        acc[0] += 1
-        for z in d.zones:
-            st = d.zone_stats(z)
-            a = st.area_rolled_m2
-            acc[1] += a
-            acc[2] += a * st.pct_at
-            acc[3] += a * st.pct_below
-            acc[4] += a * st.pct_above
-    out = []
-    for lot, (n, area, at, below, above) in sorted(lots.items()):
-        k = 1.0 / area if area > 0 else 0.0
-        out.append((lot, int(n), area, at * k, below * k, above * k))
-    return out
-
-
-def _paint_daily(
-    painter: QPainter,
-    page: tuple[int, int],
-    site: str,
-    day: dt.date,
-    datas: list[JobData],
-    chunk: list[JobData],
-    index: int,
-    n_pages: int,
-    units: str,
-) -> None:
-    w, h = page
-    x0, width = MARGIN, w - 2 * MARGIN
-    painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
-    painter.fillRect(QRectF(0, 0, w, h), QColor("white"))
-    painter.setPen(_INK)
-    painter.setFont(_font(17, True))
-    painter.drawText(
-        QRectF(x0, 30, width, 24), Qt.AlignmentFlag.AlignLeft, "Daily compaction summary"
-    )
-    painter.setFont(_font(12, True))
-    painter.drawText(
-        QRectF(x0, 56, width, 18), Qt.AlignmentFlag.AlignLeft, f"{site} — {day.isoformat()}"
-    )
-    painter.setFont(_font(9))
-    painter.setPen(_GREY)
-    painter.drawText(
-        QRectF(x0, 58, width, 18),
-        Qt.AlignmentFlag.AlignRight,
-        f"{len(datas)} jobs · RollerPath {__version__}",
-    )
-    y = 86.0
-    if index == 0:
-        painter.setFont(_font(11, True))
-        painter.setPen(_INK)
-        painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Coverage per lot")
-        y += 18
-        cols = [
-            ("Lot", 0),
-            ("Jobs", 110),
-            ("Rolled area", 150),
-            ("At target", 250),
-            ("Below", 320),
-            ("Over-rolled", 380),
-        ]
-        y = _row(painter, x0, y, cols, [c for c, _ in cols], bold=True)
-        for lot, n, area, at, below, above in lot_coverage(datas):
-            y = _row(
-                painter,
-                x0,
-                y,
-                cols,
-                [
-                    lot,
-                    str(n),
-                    format_area(area, units),
-                    f"{at:.1f} %",
-                    f"{below:.1f} %",
-                    f"{above:.1f} %",
-                ],
-            )
-        y += 14
-    painter.setFont(_font(11, True))
-    painter.setPen(_INK)
-    painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Jobs")
-    y += 18
-    cols = [
-        ("Job", 0),
-        ("Lot", 120),
-        ("Lift", 170),
-        ("Lane", 200),
-        ("Roller", 240),
-        ("Operator", 295),
-        ("Start", 360),
-        ("Area", 410),
-        ("At", 470),
-    ]
-    y = _row(painter, x0, y, cols, [c for c, _ in cols], bold=True)
-    for d in chunk:
-        j = d.job
-        tz = str(job_detail(j, "time_zone") or "")
-        start = local_time_text(job_detail(j, "recorded_at") or j.started_at, tz)[11:16]
-        area = sum(d.zone_stats(z).area_rolled_m2 for z in d.zones)
-        at = (
-            (sum(d.zone_stats(z).area_rolled_m2 * d.zone_stats(z).pct_at for z in d.zones) / area)
-            if area
-            else 0.0
-        )
-        y = _row(
-            painter,
-            x0,
-            y,
-            cols,
-            [
-                j.name,
-                str(job_detail(j, "lot") or "-"),
-                str(job_detail(j, "lift") or "-"),
-                str(job_detail(j, "lane") or "-"),
-                j.roller or "-",
-                j.operator or "-",
-                start,
-                format_area(area, units),
-                f"{at:.1f} %",
-            ],
-        )
-    painter.setPen(QPen(_GREY, 0.6))
-    painter.drawLine(QPointF(x0, h - 44), QPointF(x0 + width, h - 44))
-    painter.setFont(_font(7.5))
-    painter.setPen(_INK)
-    painter.drawText(
-        QRectF(x0, h - 40, width, 11),
-        Qt.AlignmentFlag.AlignLeft,
-        "Pass counts from one roof camera (no GNSS); coverage is the share of each lot's rolled area.",
-    )
-    painter.drawText(
-        QRectF(x0, h - 28, width, 11), Qt.AlignmentFlag.AlignRight, f"page {index + 1} of {n_pages}"
-    )
-
-
-def _row(
-    painter: QPainter,
-    x0: float,
-    y: float,
-    cols: list[tuple[str, int]],
-    values: list[str],
-    bold: bool = False,
-) -> float:
-    painter.setFont(_font(8.5, bold))
-    painter.setPen(_INK)
-    for i, ((_name, x), value) in enumerate(zip(cols, values)):
-        nxt = cols[i + 1][1] if i + 1 < len(cols) else x + 80
-        text = painter.fontMetrics().elidedText(
-            value, Qt.TextElideMode.ElideRight, int(nxt - x - 4)
-        )
-        painter.drawText(QRectF(x0 + x, y, nxt - x, 12), Qt.AlignmentFlag.AlignLeft, text)
-    painter.setPen(QPen(QColor(220, 220, 220), 0.4))
-    painter.drawLine(QPointF(x0, y + 13), QPointF(x0 + cols[-1][1] + 80, y + 13))
-    return y + 14

@@ -28,6 +28,7 @@ from app.core.archive.jobdata import (
     _coords,
     write_files,
 )
+from app.core.trajectory import POSE_COLUMNS
 
 VETA_COLUMNS = (
     "Time",
@@ -44,12 +45,8 @@ VETA_COLUMNS = (
     "CellY_m",
     "CellSize_m",
 )
-TRAJECTORY_COLUMNS = (
-    "frame",
-    "time_s",
-    "x_m",
-    "y_m",
-    "heading_deg",
+# the pose columns of DESIGN.md (app.core.trajectory), then what the archive kept per frame
+TRAJECTORY_COLUMNS = POSE_COLUMNS + (
     "speed_m_s",
     "distance_m",
     "n_features",
