@@ -206,7 +206,8 @@ def _scenario(name):
     sim = pytest.importorskip("app.core.simulate")
     if not hasattr(sim, "make_scenario"):
         pytest.skip("the simulator is not complete yet")
-    return sim.make_scenario(name, seconds=1)
+    # start_yaw_deg=0: the camera parallel to the mat, as the height+tilt model assumes
+    return sim.make_scenario(name, seconds=1, start_yaw_deg=0.0)
 
 
 @pytest.mark.parametrize("name", ["freeway-day-a", "county-day"])
