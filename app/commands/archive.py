@@ -206,4 +206,11 @@ def _check(archive, args) -> int:
         print(
             f"{archive.path}: integrity {result}, schema {archive.schema_version}, {len(jobs)} jobs"
         )
-    return 0 if result == "ok" else 1
+    if result != "ok":
+        from app.core.archive.db import ArchiveError
+
+        raise ArchiveError(
+            f"The archive {archive.path} failed its integrity check: {result}. Keep the file "
+            "and work on a copy; jobs that still open can be copied out with `archive export-job`."
+        )
+    return 0

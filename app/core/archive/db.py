@@ -17,6 +17,7 @@ and which jobs this process is recording right now (`LiveJobs`).
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sqlite3
 import tempfile
@@ -25,6 +26,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from app.core.errors import RollerPathError
+
+log = logging.getLogger(__name__)
 
 # "RPth" as a big-endian 32-bit number: marks the file as a RollerPath archive.
 APPLICATION_ID = 0x52507468
@@ -36,11 +39,18 @@ class ArchiveError(RollerPathError):
     """The archive file cannot be used, or a job operation is not possible."""
 
 
+# what SQLite raises on a damaged file: its own errors, and undecodable text in its schema or
+# in an error message that quotes the damaged bytes
+DB_ERRORS = (sqlite3.Error, UnicodeDecodeError)
+
+
 def connect(path: Path, timeout_s: float = BUSY_TIMEOUT_S) -> sqlite3.Connection:
     """A connection in autocommit mode (transactions are explicit, see `transaction`)."""
     conn = sqlite3.connect(
         str(path), timeout=timeout_s, isolation_level=None, check_same_thread=False
     )
+    # text that is not UTF-8 (a damaged or hand-edited file) reads as replacement characters
+    conn.text_factory = lambda raw: raw.decode("utf-8", errors="replace")
     conn.execute("PRAGMA foreign_keys = ON")
     conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
     # FULL: every commit reaches the disk, so a power cut in the cab (not only a killed
@@ -56,20 +66,30 @@ def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     try:
         yield conn
     except BaseException:
-        with contextlib.suppress(sqlite3.Error):
+        with contextlib.suppress(*DB_ERRORS):
             conn.execute("ROLLBACK")
         raise
     conn.execute("COMMIT")
 
 
-def is_busy(exc: sqlite3.Error) -> bool:
+def ensure_wal(conn: sqlite3.Connection, path: Path) -> None:
+    """Put the file in WAL mode (readers and one writer at once) before the first write; a file
+    that is only read is never changed, not even its journal mode."""
+    mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+    if str(mode).lower() != "wal":
+        log.warning("archive %s: WAL mode not available (journal mode %s)", path, mode)
+
+
+def is_busy(exc: BaseException) -> bool:
     """The error is another connection holding the lock (retry later), not a broken file."""
     text = str(exc).lower()
     return "locked" in text or "busy" in text
 
 
-def db_error(path: Path, exc: sqlite3.Error, doing: str) -> ArchiveError:
+def db_error(path: Path, exc: BaseException, doing: str) -> ArchiveError:
     text = str(exc)
+    if isinstance(exc, UnicodeDecodeError):
+        text = "malformed text in the file"
     if "readonly" in text or "read-only" in text:
         return ArchiveError(
             f"The archive {path} is read-only, so {doing} is not possible. "
@@ -82,7 +102,7 @@ def db_error(path: Path, exc: sqlite3.Error, doing: str) -> ArchiveError:
             f"The archive {path} is busy (another program holds a lock); {doing} failed. "
             "Close the other program or try again."
         )
-    if "not a database" in text or "malformed" in text:
+    if "not a database" in text or "malformed" in text or "corrupt" in text:
         return ArchiveError(
             f"The archive {path} is damaged ({text}); {doing} failed. Keep the file for "
             "recovery and choose another archive file."

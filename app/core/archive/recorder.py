@@ -26,10 +26,12 @@ import numpy as np
 
 from app.core.archive.db import (
     BUSY_TIMEOUT_S,
+    DB_ERRORS,
     ArchiveError,
     LiveJobs,
     connect,
     db_error,
+    ensure_wal,
     is_busy,
     pid_alive,
     transaction,
@@ -127,6 +129,7 @@ def mark_orphaned_jobs(conn: sqlite3.Connection, path: Path) -> list[tuple[str, 
     for job_id, name, pid, writer_host, heartbeat, started in rows:
         if _writer_alive(path, job_id, pid, writer_host, heartbeat or started):
             continue
+        ensure_wal(conn, path)
         with transaction(conn):
             count, last_time = conn.execute(
                 "SELECT count(*), max(time_s) FROM samples WHERE job_id = ?", (job_id,)
@@ -216,7 +219,9 @@ class ArchiveRecorder:
         self.name = name
         self.commit_interval_s = float(commit_interval_s)
         self._key = LiveJobs.key(self.archive_path, job_id)
-        self._conn = connect(self.archive_path, timeout_s=QUICK_LOCK_WAIT_S)
+        self._conn = connect(self.archive_path)
+        ensure_wal(self._conn, self.archive_path)
+        self._set_lock_wait(QUICK_LOCK_WAIT_S)
         self._lock = threading.RLock()
         self._samples: list[tuple] = []
         self._events: list[tuple] = []
@@ -319,7 +324,7 @@ class ArchiveRecorder:
                 self._closed = True
                 self.status = status
                 LiveJobs.discard(self._key)
-                with contextlib.suppress(sqlite3.Error):
+                with contextlib.suppress(*DB_ERRORS):
                     self._conn.close()
 
     # ------------------------------------------------------------ extras
@@ -364,7 +369,7 @@ class ArchiveRecorder:
                     self._set_lock_wait(QUICK_LOCK_WAIT_S)
 
     def _set_lock_wait(self, seconds: float) -> None:
-        with contextlib.suppress(sqlite3.Error):
+        with contextlib.suppress(*DB_ERRORS):
             self._conn.execute(f"PRAGMA busy_timeout = {int(seconds * 1000)}")
 
     def _commit_soon(self) -> None:
@@ -413,7 +418,7 @@ class ArchiveRecorder:
                         "UPDATE jobs SET status = ?, ended_at = ? WHERE id = ?",
                         (final_status, now, self.job_id),
                     )
-        except sqlite3.Error as exc:
+        except DB_ERRORS as exc:
             # the buffers are kept: the next commit tries again, nothing is dropped
             if is_busy(exc) and defer_if_busy:
                 raise _LockBusy(str(exc)) from exc

@@ -2,6 +2,7 @@
 
 The file is recognised by `PRAGMA application_id` (`db.APPLICATION_ID`) and versioned by
 `PRAGMA user_version`; `MIGRATIONS[i]` takes a file from version i to i + 1, in one transaction.
+Opening a current file only reads it; the first write puts it in WAL mode (`db.ensure_wal`).
 
 `prepare` checks a file and brings it to `SCHEMA_VERSION`. The checks that refuse a file (a
 foreign SQLite database, a file from a newer RollerPath, a damaged file) only read, so a refused
@@ -23,7 +24,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from app import __version__
-from app.core.archive.db import APPLICATION_ID, ArchiveError, db_error, transaction
+from app.core.archive.db import (
+    APPLICATION_ID,
+    DB_ERRORS,
+    ArchiveError,
+    db_error,
+    ensure_wal,
+    transaction,
+)
 
 log = logging.getLogger(__name__)
 
@@ -188,7 +196,7 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> tuple[int, int, int]:
         app_id = conn.execute("PRAGMA application_id").fetchone()[0]
         version = conn.execute("PRAGMA user_version").fetchone()[0]
         n_tables = conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
-    except sqlite3.DatabaseError as exc:
+    except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
         if "locked" in str(exc) or "busy" in str(exc):
             raise db_error(path, exc, "opening") from exc
         raise ArchiveError(
@@ -216,12 +224,10 @@ def prepare(conn: sqlite3.Connection, path: Path) -> None:
     """Refuse a file that is not ours or too new; otherwise WAL mode and the current schema."""
     header = _read_header(conn, path)
     _refuse_foreign_or_newer(path, *header)
+    if header[1] == SCHEMA_VERSION:
+        return  # up to date: opening only reads
     try:
-        mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
-        if str(mode).lower() != "wal":
-            log.warning("archive %s: WAL mode not available (journal mode %s)", path, mode)
-        if header[1] == SCHEMA_VERSION:
-            return  # up to date: opening needs no write lock
+        ensure_wal(conn, path)
         with transaction(conn):
             # read again under the write lock: another process may have migrated meanwhile
             app_id, version, n_tables = _read_header(conn, path)
@@ -231,5 +237,5 @@ def prepare(conn: sqlite3.Connection, path: Path) -> None:
                 conn.execute(f"PRAGMA user_version = {target + 1}")
                 conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
                 log.info("archive %s: schema %d -> %d", path, target, target + 1)
-    except sqlite3.Error as exc:
+    except DB_ERRORS as exc:
         raise db_error(path, exc, "opening") from exc

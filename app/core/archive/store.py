@@ -38,11 +38,13 @@ from app import __version__
 from app.core.archive import rows
 from app.core.archive.db import (
     APPLICATION_ID,
+    DB_ERRORS,
     ArchiveError,
     check_existing_file,
     check_new_location,
     connect,
     db_error,
+    ensure_wal,
     transaction,
 )
 from app.core.archive.recorder import (
@@ -102,6 +104,7 @@ class Archive:
         self._conn = conn
         self._lock = threading.RLock()
         self.interrupted_on_open: list[str] = []
+        self._wal = False
 
     # ---------------------------------------------------------------- opening
     @classmethod
@@ -120,13 +123,13 @@ class Archive:
             check_existing_file(path)
         try:
             conn = connect(path)
-        except sqlite3.Error as exc:
+        except DB_ERRORS as exc:
             raise db_error(path, exc, "opening") from exc
         archive = cls(path, conn)
         try:
             prepare(conn, path)
             archive._mark_interrupted()
-        except sqlite3.Error as exc:
+        except DB_ERRORS as exc:
             conn.close()
             raise db_error(path, exc, "opening") from exc
         except BaseException:
@@ -141,10 +144,15 @@ class Archive:
                 "archive %s: job %r marked interrupted (%d frames kept)", self.path, name, count
             )
 
+    def _ensure_wal(self) -> None:
+        if not self._wal:
+            ensure_wal(self._conn, self.path)
+            self._wal = True
+
     # ---------------------------------------------------------------- basics
     def close(self) -> None:
         with self._lock:
-            with contextlib.suppress(sqlite3.Error):
+            with contextlib.suppress(*DB_ERRORS):
                 self._conn.close()
 
     def __enter__(self) -> Archive:
@@ -157,7 +165,7 @@ class Archive:
         with self._lock:
             try:
                 return self._conn.execute(sql, params).fetchall()
-            except sqlite3.Error as exc:
+            except DB_ERRORS as exc:
                 raise db_error(self.path, exc, "reading") from exc
 
     def integrity_check(self) -> str:
@@ -258,6 +266,7 @@ class Archive:
                     "another name, or rename or delete the old job."
                 )
             try:
+                self._ensure_wal()
                 with transaction(self._conn) as conn:
                     cur = conn.execute(
                         f"INSERT INTO jobs ({', '.join(keys)}) VALUES "
@@ -269,7 +278,7 @@ class Archive:
                 raise ArchiveError(
                     f"A job named {name!r} already exists in the archive {self.path}."
                 ) from exc
-            except sqlite3.Error as exc:
+            except DB_ERRORS as exc:
                 raise db_error(self.path, exc, "starting a job") from exc
         return ArchiveRecorder(self.path, job_id, name, commit_interval_s=commit_interval_s)
 
@@ -305,21 +314,23 @@ class Archive:
             )
         with self._lock:
             try:
+                self._ensure_wal()
                 with transaction(self._conn) as conn:
                     for table in JOB_TABLES:
                         conn.execute(f"DELETE FROM {table} WHERE job_id = ?", (job.id,))
                     conn.execute("DELETE FROM jobs WHERE id = ?", (job.id,))
-            except sqlite3.Error as exc:
+            except DB_ERRORS as exc:
                 raise db_error(self.path, exc, "deleting a job") from exc
 
     def _write(self, doing: str, sql: str, params: tuple) -> None:
         with self._lock:
             try:
+                self._ensure_wal()
                 with transaction(self._conn) as conn:
                     conn.execute(sql, params)
             except sqlite3.IntegrityError as exc:
                 raise ArchiveError(f"{doing.capitalize()} failed: {exc}.") from exc
-            except sqlite3.Error as exc:
+            except DB_ERRORS as exc:
                 raise db_error(self.path, exc, doing) from exc
 
     # ---------------------------------------------------------------- per-job metadata
