@@ -122,15 +122,20 @@ def check_archive(db: Path, job: str, frames_seen: int, fps: float, status: set[
     assert kept >= frames_seen - fps, (kept, frames_seen)  # all but the last second
 
 
+def signal_after(run: Run, frames: int, sig: int) -> int:
+    """Send `sig` once the run has tracked `frames` frames; its exit status."""
+    assert run.tracking.wait(60), run.lines
+    while run.frames_seen < frames and run.proc.poll() is None:
+        time.sleep(0.02)
+    run.proc.send_signal(sig)
+    return run.finish()
+
+
 def test_ctrl_c_during_track_archive_records_stopped(clip, tmp_path):
     """Regression: Ctrl-C during `track --archive` recorded the job as "failed"."""
     db, out = tmp_path / "jobs.rollerpath", tmp_path / "out"
     run = Run(clip, out, db, "ctrl-c")
-    assert run.tracking.wait(60), run.lines
-    while run.frames_seen < 5 and run.proc.poll() is None:
-        time.sleep(0.02)
-    run.proc.send_signal(signal.SIGINT)
-    rc = run.finish()
+    rc = signal_after(run, 5, signal.SIGINT)
     assert rc == 130, run.lines
     summary = check_outputs(out, killed=False)
     assert summary["status"] == "stopped"
@@ -144,11 +149,7 @@ def test_sigterm_during_track_stops_like_ctrl_c(clip, tmp_path):
     """Regression: SIGTERM left no outputs at all, only a 0-byte temporary file."""
     db, out = tmp_path / "jobs.rollerpath", tmp_path / "out"
     run = Run(clip, out, db, "term")
-    assert run.tracking.wait(60), run.lines
-    while run.frames_seen < 5 and run.proc.poll() is None:
-        time.sleep(0.02)
-    run.proc.send_signal(signal.SIGTERM)
-    rc = run.finish()
+    rc = signal_after(run, 5, signal.SIGTERM)
     assert rc == 128 + signal.SIGTERM, run.lines
     summary = check_outputs(out, killed=False)
     assert summary["status"] == "stopped" and summary["frames"] >= 5

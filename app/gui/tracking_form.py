@@ -82,19 +82,6 @@ BANNER_STYLES = {
 }
 
 
-# ---------------------------------------------------------------------- units
-def fmt_distance(m: float, units: str) -> str:
-    return U.format_length(m, units)
-
-
-def fmt_speed(m_s: float, units: str) -> str:
-    return U.format_speed(m_s, units)
-
-
-def fmt_area(m2: float, units: str) -> str:
-    return U.format_area(m2, units)
-
-
 # ---------------------------------------------------------------------- the form
 class TrackingForm(QWidget):
     def __init__(
@@ -652,8 +639,8 @@ class TrackingForm(QWidget):
             worker.deleteLater()
         if self.state != "failed":
             stats = self.last_stats
-            covered = f", {fmt_area(stats.area_rolled_m2, self.units)} rolled" if stats else ""
-            dist = fmt_distance(getattr(self.last_result, "distance_m", 0.0) or 0.0, self.units)
+            covered = f", {U.format_area(stats.area_rolled_m2, self.units)} rolled" if stats else ""
+            dist = U.format_length(getattr(self.last_result, "distance_m", 0.0) or 0.0, self.units)
             self._set_state(
                 "finished",
                 f"Finished: {self.frames_done} frames, {dist} driven{covered}. Recorded to {self.recorded_in}.",
@@ -724,8 +711,8 @@ class TrackingForm(QWidget):
                 ro[k].setText("—")
             return
         ro["features"].setText(f"{r.n_features} · {r.n_green_sky} / {r.n_green_ground}")
-        ro["distance"].setText(fmt_distance(r.distance_m, u))
-        ro["speed"].setText(fmt_speed(r.speed_m_s, u))
+        ro["distance"].setText(U.format_length(r.distance_m, u))
+        ro["speed"].setText(U.format_speed(r.speed_m_s, u))
         ro["heading"].setText(f"{r.heading_deg:+.1f}°")
         conf = f"{100 * r.confidence:.0f} %"
         if r.low_confidence or r.status != "ok":
@@ -737,12 +724,12 @@ class TrackingForm(QWidget):
         s = self.last_stats
         c = self.coverage
         if s is None or s.cells_rolled == 0:
-            c["area"].setText(fmt_area(0.0, self.units))
+            c["area"].setText(U.format_area(0.0, self.units))
             for k in ("below", "at", "above"):
                 c[k].setText("—")
             self.bars.setOpts(x=[], height=[], brushes=[])
             return
-        c["area"].setText(fmt_area(s.area_rolled_m2, self.units))
+        c["area"].setText(U.format_area(s.area_rolled_m2, self.units))
         c["below"].setText(f"{s.pct_below:.1f} %")
         c["at"].setText(f"{s.pct_at:.1f} %")
         c["above"].setText(f"{s.pct_above:.1f} %")
