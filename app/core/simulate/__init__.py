@@ -17,14 +17,27 @@ worker walking on the shoulder and traffic in the open lanes; barrel lens distor
 blur and vignetting, a scene-responsive drifting automatic gain, fixed-pattern and temporal
 noise, camera pitch/roll jitter. Trajectories (trajectory.py) follow rolling patterns.
 
-Conventions: ground frame x right, y forward (the paving direction), z up; heading 0 = +y,
-positive counter-clockwise; the origin is the camera's foot point at frame 0. The mat runs
-along +y between x = -d1 and x = W - d1. The setup's picks are the rectangle's corners seen
-through the frame-0 camera without vibration (frame 0 has no jitter). The truth's extra
-columns: speed_m_s, pass (1-based, 0 before the first), direction (+1 forward, -1 back,
-0 standing), pitch_jitter_deg, roll_jitter_deg.
+Conventions (DESIGN.md): ONE ground frame, the homography's. y along the picked rectangle's
+long sides (the mat edges), x right, z up; heading 0 = +y, positive counter-clockwise; the
+origin is the camera's foot point at frame 0. The mat runs along +y between x = -d1 and
+x = W - d1. A roller starts a little off the mat direction: its heading at frame 0 is the
+scene's start yaw (seeded, 0.4-2 degrees either way, or `start_yaw_deg=`), so the truth's
+first heading is the start yaw, not zero; it steers back onto its strip line within 20 m. A
+camera may be mounted with a yaw against the roller's axis (`mount_yaw_deg=`): the camera's
+pan is then start yaw + mount yaw, while the truth's heading stays the roller's. The setup's
+picks are the mat rectangle's corners seen through the frame-0 camera (panned, without
+vibration), so the homography they give is the mat's frame. setup.json records start_yaw_deg,
+mount_yaw_deg and camera_pan_deg. The truth's extra columns: speed_m_s, pass (1-based, 0
+before the first), direction (+1 forward, -1 back, 0 standing), pitch_jitter_deg,
+roll_jitter_deg.
+
+Street scenes (city.py; city-car, city-roller, city-car-overcast/-dusk/-night): a car-like
+camera (1.65 m, 1226x370, fx 707, 10 frames/s) on a street with two 90-degree turns, lane
+markings, cracks, patches, shadows, kerbs, parked cars, buildings and trees at 10-60 m; the
+picked rectangle is the car's lane on the first road. Same interface (CityScenario).
 """
 
+from app.core.simulate.city import CityScenario, CitySpec
 from app.core.simulate.render import (
     Box,
     Pose,
@@ -49,6 +62,8 @@ __all__ = [
     "RENDERER_VERSION",
     "SCENARIOS",
     "Box",
+    "CityScenario",
+    "CitySpec",
     "Pose",
     "Renderer",
     "Scenario",
