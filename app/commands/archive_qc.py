@@ -171,6 +171,15 @@ def export(archive: Any, args: argparse.Namespace) -> int:
             "coordinates (archive georeference ... sets one)",
             file=sys.stderr,
         )
+    if args.format in ("veta", "veta-all"):
+        from app.core.archive.exports import job_detail
+
+        if not job_detail(data.job, "time_zone"):
+            print(
+                f"note: job {data.job.name!r} has no site time zone; the Veta times are UTC "
+                "(archive set ... sets the job's details)",
+                file=sys.stderr,
+            )
     if args.json:
         print(
             json.dumps(

@@ -101,7 +101,11 @@ def export_job(
     """
     if georef is None:
         georef = data.georeference
-    fitted = georef.as_georeference() if isinstance(georef, Georef) else georef
+    # the old start-point form has no coordinate system unless it names an EPSG code: the
+    # Veta and GIS files then use the stored georeference
+    fitted = (
+        (georef.as_georeference() or data.georeference) if isinstance(georef, Georef) else georef
+    )
     if fmt == "png":
         return export_png(data, path, zone, georef)
     if fmt == "csv":
