@@ -213,7 +213,7 @@ class MapView(QWidget):
             ink = "#000000" if 0.299 * r + 0.587 * g + 0.114 * b > 140 else "#ffffff"
             swatch = QLabel(swatch_text(first, last) if first > 0 else "")
             swatch.setObjectName(f"swatch_{first}")
-            swatch.setMinimumSize(22, 16)
+            swatch.setMinimumSize(28 if last != first else 20, 16)
             swatch.setAlignment(Qt.AlignmentFlag.AlignCenter)
             swatch.setStyleSheet(
                 f"background: rgb({r},{g},{b}); color: {ink}; font-size: 8pt; font-weight: bold;"
