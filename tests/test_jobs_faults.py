@@ -193,3 +193,22 @@ def test_kills_at_random_moments_lose_at_most_the_last_second(clip, tmp_path):
             summary = check_outputs(out, killed=False)
             assert summary["status"] == "stopped"
             check_archive(db, name, run.frames_seen, fps, {"stopped"})
+
+
+def test_a_stopped_run_keeps_the_earlier_run_and_a_killed_one_leaves_no_trace(clip, tmp_path):
+    db, out = tmp_path / "jobs.rollerpath", tmp_path / "out"
+    first = Run(clip, out, db, "first")
+    assert first.finish(120) == 0, first.lines
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    second = Run(clip, out, db, "second")
+    assert signal_after(second, 5, signal.SIGINT) == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    (kept,) = [p for p in out.iterdir() if p.name.startswith("stopped-")]
+    summary = check_outputs(kept, killed=False)
+    assert summary["status"] == "stopped" and summary["earlier_run_kept_in"] == str(out)
+    third = Run(clip, out, db, "third")
+    assert signal_after(third, 3, signal.SIGKILL) == -signal.SIGKILL
+    assert [p.name for p in out.iterdir() if p.name.endswith(".partial")]  # left by the kill
+    fourth = Run(clip, out, db, "fourth")
+    assert fourth.finish(120) == 0, fourth.lines
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".partial")]  # cleaned

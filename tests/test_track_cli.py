@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 
 import cv2
 import numpy as np
@@ -338,6 +337,6 @@ def test_progress_into_a_log_file_has_no_carriage_returns(demo_clip, tmp_path):
     assert b"\r" not in text
     lines = text.decode().splitlines()
     progress = [ln for ln in lines if ln.startswith("track: ")]
-    assert progress and re.match(r"track: 40/\d+ frames \(", progress[-1])
+    assert progress and progress[-1].startswith("track: 40/40 frames (100.0 %)")
     assert "frames/s" in progress[-1] and "left" in progress[-1]
     assert any(ln.startswith("results in") for ln in lines)

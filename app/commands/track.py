@@ -297,9 +297,10 @@ def _run_job(args: argparse.Namespace, job: Any, inputs: Any, folder: Any) -> in
     from app.commands.progress import CliProgress
 
     source = inputs.source
-    bar = CliProgress(
-        "track", total=source.frame_count, unit="frames", log_every_s=args.progress_every
-    )
+    total = source.frame_count
+    if args.max_frames:
+        total = min(total, args.max_frames) if total else None
+    bar = CliProgress("track", total=total, unit="frames", log_every_s=args.progress_every)
     for text in inputs.warnings:
         bar.message(f"warning: {text}")
     size = source.size

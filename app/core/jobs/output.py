@@ -239,6 +239,7 @@ class RunFolder:
                 f"Cannot create the output folder {self.out}: {exc.strerror or exc}."
             ) from exc
         self.stamp = time.strftime("%Y%m%d-%H%M%S")
+        self._remove_abandoned()
         self.staging = self.out / f".run-{os.getpid()}-{self.stamp}.partial"
         try:
             self.staging.mkdir()
@@ -247,6 +248,20 @@ class RunFolder:
                 f"Cannot write in the output folder {self.out}: {exc.strerror or exc}."
             ) from exc
         self.committed: Path | None = None
+
+    def _remove_abandoned(self) -> None:
+        """Staging folders of runs that were killed (their process is gone, or on Windows,
+        where that cannot be asked safely, a day old): nothing in them is a result."""
+        import shutil
+
+        for old in self.out.glob(".run-*.partial"):
+            try:
+                pid = int(old.name.split("-")[1])
+                age_s = time.time() - old.stat().st_mtime
+            except (ValueError, IndexError, OSError):
+                continue
+            if pid != os.getpid() and not _process_alive(pid, age_s):
+                shutil.rmtree(old, ignore_errors=True)
 
     def path(self, name: str) -> Path:
         """Where the run writes `name` now (inside the staging folder)."""
@@ -294,3 +309,15 @@ class RunFolder:
         import shutil
 
         shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def _process_alive(pid: int, age_s: float) -> bool:
+    if os.name != "posix":
+        return age_s < 86_400.0  # os.kill(pid, 0) would end the process on Windows
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # it exists (another user's)
+    return True
