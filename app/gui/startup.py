@@ -78,9 +78,9 @@ def checklist(ctx: AppContext) -> list[ChecklistItem]:
         ChecklistItem(
             "archive",
             chosen,
-            f"Job archive: {archive}"
+            f"Job archive: {archive.name} in {archive.parent}"
             if chosen
-            else f"No job archive yet (new jobs go to {archive})",
+            else f"No job archive yet (new jobs go to {archive.name} in your data folder)",
             "archive",
             "Open the archive",
         ),
