@@ -208,3 +208,37 @@ def test_every_form_remembers_its_window_geometry(qtbot):
     assert (again.width(), again.height()) == (777, 555)
     again.close()
     win.close()
+
+
+def test_what_a_path_is_decides_where_it_opens(tmp_path):
+    from app.core.camera import load_camera, save_camera
+    from app.core.paths import default_calibration_file
+    from app.gui.dragdrop import HOME_FORM, classify
+
+    video = _video(tmp_path / "run.avi")
+    image = tmp_path / "view.png"
+    cv2.imwrite(str(image), np.zeros((8, 8), np.uint8))
+    cal = save_camera(load_camera(default_calibration_file()), tmp_path / "cam.yaml")
+    plane = tmp_path / "plane.yaml"
+    plane.write_text("%YAML 1.2\n---\nhomography: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n", "utf-8")
+    notes = tmp_path / "notes.yaml"
+    notes.write_text("shopping: [milk]\n", "utf-8")
+    kinds = {
+        p.name: classify(p)
+        for p in (video, image, cal, plane, notes, tmp_path, tmp_path / "jobs.rollerpath")
+    }
+    assert kinds == {
+        "run.avi": "video",
+        "view.png": "images",
+        "cam.yaml": "calibration",
+        "plane.yaml": "ground_plane",
+        "notes.yaml": None,
+        tmp_path.name: "folder",
+        "jobs.rollerpath": "archive",
+    }
+    assert [HOME_FORM[k] for k in ("video", "archive", "images", "ground_plane")] == [
+        "tracking",
+        "archive",
+        "calibration",
+        "homography",
+    ]

@@ -14,6 +14,7 @@ takes the drag events that its child widgets do not want.
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -65,10 +66,11 @@ def classify(path: str | Path) -> str | None:
             head = p.read_text(encoding="utf-8", errors="replace")[:20000]
         except OSError:
             return None
+        # a ground plane may name its camera too, so its own key decides first
+        if re.search(r"^\s*(homography\s*:|<homography)", head, re.MULTILINE):
+            return "ground_plane"
         if "camera_matrix" in head:
             return "calibration"
-        if "homography" in head.lower():
-            return "ground_plane"
     return None
 
 
