@@ -1,4 +1,5 @@
-"""`python -m app archive ...`: list, show, export, rename and delete archived jobs."""
+"""`python -m app archive ...`: list, show, set details, export, copy, merge, rename and delete
+archived jobs."""
 
 from __future__ import annotations
 
@@ -8,14 +9,15 @@ import sys
 from pathlib import Path
 
 NAME = "archive"
-HELP = "list, show, export (png, csv, trajectory, geojson, pdf), rename or delete archived jobs"
+HELP = "list, show, set details, export, copy (export-job), merge, rename or delete archived jobs"
 DESCRIPTION = (
     "Work with the archive of tracked jobs (one SQLite file; default: the archive file of the "
-    "settings). Exports: png = pass map with legend, arrow and scale bar; csv = one row per "
-    "rolled cell in a Veta-compatible layout; trajectory = the per-frame path; geojson = path "
-    "and cells; pdf = the one-page report. Coordinates are local metres unless a start "
-    "--easting/--northing and a --bearing (degrees clockwise from grid north of the first "
-    "forward direction) are given."
+    "settings). An inspector's round: `list` (search by project:, lot:, lift:, recorded: ...) "
+    "and `show` a job; `set` its details (project, lot, lift, lane, mix, roller ID, operator, "
+    "site time zone, recording time); `georeference` it from control points and give it a "
+    "`stationing`; `export` the Veta files, GeoJSON, KML, CSVs, map or PDF; `daily-report` a "
+    "site's day; `export-job` one job into its own archive file to hand over, and `merge` "
+    "archives from several rollers into one. `check` tests the file's integrity."
 )
 
 
@@ -35,12 +37,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("list", help="the jobs with status, frames and distance")
     _add_archive_option(p)
     p.add_argument(
-        "--search", default="", help="only jobs whose name, site, roller ... contain this"
+        "--search",
+        default="",
+        help="only jobs whose name, site, project, lot, roller, operator ... contain this; "
+        "field:value narrows to one field (project:I-90 lot:12 lift:2 recorded:2026-06-03)",
     )
     p.add_argument(
         "--sort",
         default="started",
-        choices=("started", "name", "status", "frames", "distance", "site", "duration"),
+        choices=(
+            "started",
+            "recorded",
+            "name",
+            "status",
+            "frames",
+            "distance",
+            "site",
+            "project",
+            "lot",
+            "lift",
+            "duration",
+        ),
     )
     p.add_argument("--ascending", action="store_true", help="oldest / smallest first")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -53,6 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.commands import archive_qc  # export, georeference, stationing, daily-report
 
     archive_qc.add_subcommands(sub, _add_archive_option)
+
+    from app.commands import archive_jobs  # set, export-job, merge
+
+    archive_jobs.add_subcommands(sub, _add_archive_option)
 
     p = sub.add_parser("rename", help="give a job a new (unique) name")
     p.add_argument("old")
@@ -110,9 +131,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _qc_handlers() -> dict:
-    from app.commands.archive_qc import HANDLERS
+    from app.commands import archive_jobs, archive_qc
 
-    return HANDLERS
+    return {**archive_qc.HANDLERS, **archive_jobs.HANDLERS}
 
 
 def _list(archive, args) -> int:

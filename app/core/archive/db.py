@@ -107,6 +107,11 @@ def db_error(path: Path, exc: BaseException, doing: str) -> ArchiveError:
             f"The archive {path} is damaged ({text}); {doing} failed. Keep the file for "
             "recovery and choose another archive file."
         )
+    if "unable to open" in text or "disk I/O error" in text:
+        return ArchiveError(
+            f"The archive {path} could not be opened ({text}); {doing} failed. It may be open "
+            "in another program (close it there), or its folder may not be writable."
+        )
     return ArchiveError(f"The archive {path} could not be used ({doing}): {text}.")
 
 
@@ -162,10 +167,8 @@ def check_existing_file(path: Path) -> None:
     try:
         with open(path, "rb") as fh:
             head = fh.read(100)
-    except PermissionError as exc:
-        if os.name == "nt":
-            raise held_open_error(path, exc, "opening the archive") from exc
-        raise ArchiveError(f"The archive {path} cannot be read ({exc.strerror or exc}).") from exc
+    except PermissionError as exc:  # Windows: another program holds the file open
+        raise held_open_error(path, exc, "opening the archive") from exc
     except OSError as exc:
         raise ArchiveError(f"The archive {path} cannot be read ({exc.strerror or exc}).") from exc
     if head and not head.startswith(SQLITE_MAGIC):

@@ -6,6 +6,17 @@ buffered and committed when `commit_interval_s` has passed since the last commit
 every frame), at every event, and at `close`, so a killed process loses at most the frames of
 the last interval. The recorder has its own connection: a worker thread can record while the
 GUI reads the same archive.
+
+The keywords of `Archive.start_job(name, **metadata)` (see `job_columns`):
+- job details, checked by app.core.archive.details: `site`, `project`, `lot`, `lift` (whole
+  number 0-999), `lane`, `mix`, `roller` (the roller's ID), `operator`, `notes`, `time_zone`
+  (IANA name, e.g. "America/Chicago"), `recorded_at` (when the video was recorded: epoch
+  seconds, datetime or ISO 8601 text; 2000 .. now) and `recorded_at_guessed` (bool);
+- pass-map settings: `lane_width_m`, `roller_width_m`, `required_passes`, `cell_size_m`,
+  `reference_offset_m`;
+- `preset`, `source`, `software_version`, and `calibration` / `homography` (dict, dataclass,
+  text or a file path: a snapshot of the content is stored);
+- any other key is kept in the job's `extra` JSON (for example `over_margin`).
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ from app.core.archive.db import (
     pid_alive,
     transaction,
 )
+from app.core.archive.details import DETAILS, check_details
 from app.core.archive.records import FINAL_STATUSES, finite_or, to_json
 
 log = logging.getLogger(__name__)
@@ -52,8 +64,9 @@ MAX_BUFFERED_SAMPLES = 200_000  # ~3.7 h at 15 frames/s held while the lock is t
 # A recording job of another host whose writer has not committed for this long is interrupted.
 STALE_OTHER_HOST_S = 120.0
 
-# metadata keys of start_job that are columns; anything else goes into `extra` (JSON)
-_TEXT_META = ("site", "roller", "operator", "notes", "preset", "software_version", "source")
+# metadata keys of start_job that are columns (besides the job details of
+# app.core.archive.details); anything else goes into `extra` (JSON)
+_TEXT_META = ("preset", "software_version", "source")
 _REAL_META = ("lane_width_m", "roller_width_m", "cell_size_m", "reference_offset_m")
 _INT_META = ("required_passes",)
 _SNAPSHOT_META = ("calibration", "homography")
@@ -82,11 +95,13 @@ def snapshot_text(value: Any) -> str:
 
 def job_columns(metadata: dict[str, Any]) -> dict[str, Any]:
     """The `jobs` columns of a new job from `start_job`'s keywords (None values are skipped);
-    keys that are not columns go into the `extra` JSON column."""
-    columns: dict[str, Any] = {}
+    keys that are not columns go into the `extra` JSON column. The job details are checked
+    (app.core.archive.details): a wrong one raises ArchiveError and no job is created."""
+    given = {k: v for k, v in metadata.items() if v is not None}
+    columns: dict[str, Any] = check_details({k: v for k, v in given.items() if k in DETAILS})
     extra: dict[str, Any] = {}
-    for key, value in metadata.items():
-        if value is None:
+    for key, value in given.items():
+        if key in DETAILS:
             continue
         if key in _TEXT_META:
             columns[key] = str(value)

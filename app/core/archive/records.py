@@ -7,7 +7,8 @@ columns.
 Job details that QC reports print are plain `JobInfo` fields: `project`, `lot`, `lift` (int or
 None), `lane`, `mix`, `roller` (the roller's ID), `operator`, `site`, `time_zone` (IANA name
 such as "America/Chicago", or "" when not known), `recorded_at` (when the video was recorded,
-epoch seconds UTC, or None) as opposed to `started_at` (when it was processed).
+epoch seconds UTC, or None) as opposed to `started_at` (when it was processed), and
+`recorded_at_guessed` (True when the program guessed it from the file's modification time).
 """
 
 from __future__ import annotations
@@ -24,9 +25,21 @@ import numpy as np
 
 STATUSES = ("recording", "complete", "interrupted", "stopped", "failed")
 FINAL_STATUSES = ("complete", "stopped", "failed", "interrupted")
-# job details a user types (text) and can edit later; lift and recorded_at are typed apart
-DETAIL_TEXT_FIELDS = ("site", "project", "lot", "lane", "mix", "roller", "operator", "notes")
-DETAIL_FIELDS = (*DETAIL_TEXT_FIELDS, "lift", "time_zone", "recorded_at")
+# the job details a user enters (app.core.archive.details checks them)
+DETAIL_FIELDS = (
+    "site",
+    "project",
+    "lot",
+    "lane",
+    "mix",
+    "roller",
+    "operator",
+    "notes",
+    "lift",
+    "time_zone",
+    "recorded_at",
+    "recorded_at_guessed",
+)
 
 SAMPLE_FIELDS = (
     "frame",
@@ -122,6 +135,7 @@ class JobInfo:
     mix: str = ""
     time_zone: str = ""
     recorded_at: float | None = None
+    recorded_at_guessed: bool = False
 
     @property
     def started_iso(self) -> str:
@@ -177,6 +191,7 @@ class JobInfo:
             "lot": self.lot,
             "lift": self.lift,
             "recorded": self.recorded_iso,
+            "recorded_guessed": self.recorded_at_guessed,
         }
 
     def as_dict(self) -> dict:

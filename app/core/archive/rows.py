@@ -34,7 +34,7 @@ MAX_INT = 2**53
 MAX_ZONE = 100_000
 MAX_CELLS = 40_000_000  # cells of one zone's pass map (160 MB as int32)
 
-_INT_COLUMNS = ("id", "frames", "required_passes", "writer_pid", "lift")
+_INT_COLUMNS = ("id", "frames", "required_passes", "writer_pid", "lift", "recorded_at_guessed")
 _TIME_COLUMNS = ("created_at", "started_at", "ended_at", "heartbeat_at", "recorded_at")
 _FLOAT_COLUMNS = (
     "lane_width_m",
@@ -93,6 +93,7 @@ def job_from_row(row: Sequence[Any], path: Path) -> JobInfo:
             value = values[key]
             values[key] = "" if value is None else (value if isinstance(value, str) else "")
     values["writer_host"] = values["writer_host"] or None
+    values["recorded_at_guessed"] = bool(values["recorded_at_guessed"])
     extra = maybe_json(values["extra"] or "{}")
     values["extra"] = extra if isinstance(extra, dict) else {}
     return JobInfo(**values)

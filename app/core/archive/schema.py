@@ -14,6 +14,7 @@ Versions:
 1. jobs, samples, events, passmaps, stats.
 2. job details (project, lot, lift, lane, mix, site time zone, recording time) and `job_meta`,
    a key/value table for what other modules keep per job (see `Archive.set_job_meta`).
+3. whether the recording time was guessed (`recorded_at_guessed`).
 """
 
 from __future__ import annotations
@@ -147,8 +148,16 @@ def _migrate_to_v2(conn: sqlite3.Connection) -> None:
     )
 
 
+def _migrate_to_v3(conn: sqlite3.Connection) -> None:
+    conn.execute("ALTER TABLE jobs ADD COLUMN recorded_at_guessed INTEGER NOT NULL DEFAULT 0")
+
+
 # MIGRATIONS[i] takes a file from schema version i to i + 1 (inside one transaction).
-MIGRATIONS: list[Callable[[sqlite3.Connection], None]] = [_migrate_to_v1, _migrate_to_v2]
+MIGRATIONS: list[Callable[[sqlite3.Connection], None]] = [
+    _migrate_to_v1,
+    _migrate_to_v2,
+    _migrate_to_v3,
+]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 JOB_COLUMNS = (
@@ -186,6 +195,7 @@ JOB_COLUMNS = (
     "mix",
     "time_zone",
     "recorded_at",
+    "recorded_at_guessed",
 )
 # the tables that hold a job's data, all keyed by job_id (the order a copy inserts them)
 JOB_TABLES = ("samples", "events", "passmaps", "stats", "job_meta")

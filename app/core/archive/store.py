@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import socket
 import sqlite3
 import threading
@@ -47,6 +48,7 @@ from app.core.archive.db import (
     ensure_wal,
     transaction,
 )
+from app.core.archive.details import check_details
 from app.core.archive.recorder import (
     DEFAULT_COMMIT_INTERVAL_S,
     ArchiveRecorder,
@@ -86,6 +88,10 @@ __all__ = [
 
 SORT_KEYS = {
     "started": "COALESCE(started_at, created_at)",
+    "recorded": "COALESCE(recorded_at, started_at, created_at)",
+    "project": "project COLLATE NOCASE",
+    "lot": "lot COLLATE NOCASE",
+    "lift": "lift",
     "created": "created_at",
     "name": "name COLLATE NOCASE",
     "status": "status",
@@ -94,6 +100,56 @@ SORT_KEYS = {
     "site": "site COLLATE NOCASE",
     "duration": "duration_s",
 }
+
+
+# columns a plain search word is looked for in; `field:value` searches one of SEARCH_FIELDS
+SEARCH_COLUMNS = (
+    "name",
+    "site",
+    "project",
+    "lot",
+    "lane",
+    "mix",
+    "roller",
+    "operator",
+    "source",
+    "status",
+    "notes",
+)
+SEARCH_FIELDS = (*SEARCH_COLUMNS, "lift", "recorded")
+_FIELD_TOKEN = re.compile(r"(?i)\b(" + "|".join(SEARCH_FIELDS) + r')\s*[:=]\s*("[^"]*"|\S+)')
+
+
+def _like(text: str) -> str:
+    return "%" + text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
+
+
+def search_condition(search: str) -> tuple[str, tuple]:
+    """SQL condition and parameters of a job search.
+
+    `lot:12 project:"I-90 east" night`: every `field:value` must match (a substring of that
+    field, case-insensitive; `lift:` and `recorded:` (a UTC date prefix such as 2026-06) match
+    exactly or by prefix), and the remaining text must be a substring of one of
+    SEARCH_COLUMNS. An empty search matches every job.
+    """
+    parts, params = [], []
+    for field, value in _FIELD_TOKEN.findall(search or ""):
+        value = value.strip('"').strip()
+        field = field.lower()
+        if field == "lift":
+            parts.append("CAST(lift AS TEXT) = ?")
+            params.append(value)
+        elif field == "recorded":
+            parts.append("strftime('%Y-%m-%dT%H:%M:%S', recorded_at, 'unixepoch') LIKE ?")
+            params.append(value.replace(" ", "T") + "%")
+        else:
+            parts.append(f"{field} LIKE ? ESCAPE '\\'")
+            params.append(_like(value))
+    rest = _FIELD_TOKEN.sub(" ", search or "").strip()
+    if rest:
+        parts.append("(" + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in SEARCH_COLUMNS) + ")")
+        params.extend([_like(rest)] * len(SEARCH_COLUMNS))
+    return (" AND ".join(parts) or "1"), tuple(params)
 
 
 class Archive:
@@ -182,19 +238,13 @@ class Archive:
     def list_jobs(
         self, search: str = "", sort: str = "started", descending: bool = True
     ) -> list[JobInfo]:
-        """Jobs whose name, site, roller, operator, source or status contain `search`."""
+        """Jobs that match `search` (see `search_condition`), sorted by `sort`."""
         if sort not in SORT_KEYS:
             raise ArchiveError(f"Cannot sort jobs by {sort!r}; use one of {', '.join(SORT_KEYS)}.")
         order = f"{SORT_KEYS[sort]} {'DESC' if descending else 'ASC'}, id"
-        sql = f"SELECT {', '.join(JOB_COLUMNS)} FROM jobs"
-        params: tuple = ()
-        text = search.strip()
-        if text:
-            like = "%" + text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
-            cols = ("name", "site", "roller", "operator", "source", "status", "notes")
-            sql += " WHERE " + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in cols)
-            params = (like,) * len(cols)
-        return [self._row_to_job(r) for r in self._query(f"{sql} ORDER BY {order}", params)]
+        where, params = search_condition(search)
+        sql = f"SELECT {', '.join(JOB_COLUMNS)} FROM jobs WHERE {where} ORDER BY {order}"
+        return [self._row_to_job(r) for r in self._query(sql, params)]
 
     def find_job(self, name_or_id: str | int | JobInfo) -> JobInfo | None:
         if isinstance(name_or_id, JobInfo):
@@ -293,17 +343,20 @@ class Archive:
         self._write("renaming a job", "UPDATE jobs SET name = ? WHERE id = ?", (new, job.id))
         return self.get_job(job.id)
 
-    def update_job(self, name_or_id: str | int, **fields: Any) -> JobInfo:
-        """Edit descriptive fields (site, roller, operator, notes)."""
+    def update_job(self, name_or_id: str | int | JobInfo, **fields: Any) -> JobInfo:
+        """Edit the job's details (app.core.archive.details.DETAILS: project, lot, lift, lane,
+        mix, roller, operator, site, notes, time_zone, recorded_at, recorded_at_guessed). All are
+        checked first and written in one transaction: one wrong value writes nothing."""
         job = self.get_job(name_or_id)
-        allowed = ("site", "roller", "operator", "notes")
-        bad = [k for k in fields if k not in allowed]
-        if bad:
-            raise ArchiveError(f"Cannot edit {', '.join(bad)}; editable: {', '.join(allowed)}.")
-        for key, value in fields.items():
-            self._write(
-                "editing a job", f"UPDATE jobs SET {key} = ? WHERE id = ?", (str(value), job.id)
-            )
+        values = check_details(fields, time_zone=job.time_zone)
+        if "recorded_at" in fields and "recorded_at_guessed" not in fields:
+            values["recorded_at_guessed"] = 0  # a time someone gave is no longer a guess
+        if not values:
+            return job
+        sets = ", ".join(f"{key} = ?" for key in values)
+        self._write(
+            "editing a job", f"UPDATE jobs SET {sets} WHERE id = ?", (*values.values(), job.id)
+        )
         return self.get_job(job.id)
 
     def delete(self, name_or_id: str | int) -> None:
