@@ -166,6 +166,26 @@ def test_track_records_into_archive(demo_clip, tmp_path, capsys):
     assert kinds[0] == "start" and "stop" in kinds
 
 
+def test_track_records_the_job_details_and_refuses_wrong_ones(demo_clip, tmp_path, capsys):
+    from app.core.archive.store import Archive
+
+    db = tmp_path / "jobs.rollerpath"
+    base = ["track", str(demo_clip), "--archive", str(db), "--max-frames", "5"]
+    details = ["--operator", "Ann", "--roller", "CB-2", "--lift", "2", "--project", "A14"]
+    assert main([*base, "--job", "a", "--out", str(tmp_path / "a"), *details]) == 0
+    with Archive.open(db) as arc:
+        job = arc.get_job("a")
+        assert (job.operator, job.roller, job.lift, job.project) == ("Ann", "CB-2", 2, "A14")
+        assert job.recorded_at is not None and job.recorded_at_guessed  # the file's time
+    capsys.readouterr()
+    out = tmp_path / "b"
+    assert main([*base, "--job", "b", "--out", str(out), "--lift", "top"]) == 2
+    assert "lift" in capsys.readouterr().err
+    with Archive.open(db) as arc:
+        assert arc.find_job("b") is None
+    assert not out.exists() or not list(out.iterdir())  # nothing half-written
+
+
 def test_image_folder_tracks_like_the_video(demo_clip, tmp_path, capsys):
     """The same frames as PNG files give the same trajectory as the video they came from."""
     from app.core.evaluation.metrics import load_trajectory

@@ -124,6 +124,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         ("operator", "operator"),
     ):
         parser.add_argument(f"--{name}", default="", help=f"{what}, recorded with the job")
+    parser.add_argument(
+        "--recorded-at",
+        default="",
+        metavar="TIME",
+        help="when the video was recorded (ISO 8601, e.g. 2026-06-03T09:30:00-05:00); "
+        "default for a video file: its modification time minus its length, marked as a guess",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
@@ -213,6 +220,9 @@ def _plan(args: argparse.Namespace, settings: Any) -> Any:
     }
     if args.site:
         details["site"] = args.site
+    if args.recorded_at:
+        details["recorded_at"] = args.recorded_at
+        details["recorded_at_guessed"] = False
     return JobPlan(
         source=args.source,
         settings=settings,
@@ -285,7 +295,13 @@ def _track(args: argparse.Namespace, settings: Any) -> int:
         if folder is not None:
             folder.discard()
         raise
-    job = open_job(plan, inputs)  # closes the source and the recorders if it fails
+    try:
+        job = open_job(plan, inputs)  # closes the source and the archive's recorder if it fails
+    except BaseException:
+        for recorder in plan.recorders:
+            recorder.close("failed")
+        folder.discard()
+        raise
     try:
         return _run_job(args, job, inputs, folder)
     except BaseException:

@@ -423,7 +423,7 @@ class TrackingForm(QWidget):
         from app.core.archive.store import Archive
 
         path, name = target
-        details = {k: v for k, v in self.job_details().items() if k != "recorded_at_guessed"}
+        details = self.job_details()
         try:
             with Archive.open(path) as archive:
                 archive.update_job(name, **details)

@@ -306,7 +306,24 @@ def job_metadata(plan: JobPlan, inputs: JobInputs) -> dict[str, Any]:
     for key, value in plan.details.items():
         if value not in (None, ""):
             meta[key] = value
+    if "recorded_at" not in meta:
+        guess = _recording_time_guess(inputs.source)
+        if guess is not None:
+            meta["recorded_at"] = guess
+            meta["recorded_at_guessed"] = True
     return meta
+
+
+def _recording_time_guess(source: FrameSource) -> float | None:
+    """A video file's recording time, guessed (its modification time minus its length)."""
+    from app.core.frames.base import LimitedSource
+    from app.core.frames.files import VideoFileSource, recording_time_guess
+
+    while isinstance(source, LimitedSource):
+        source = source.inner
+    if isinstance(source, VideoFileSource):
+        return recording_time_guess(source.path)
+    return None
 
 
 def _lane_width(ground: GroundPlane) -> float | None:
@@ -321,15 +338,19 @@ def _lane_width(ground: GroundPlane) -> float | None:
 
 def open_recorder(plan: JobPlan, inputs: JobInputs) -> tuple[Any, str]:
     """The archive recorder the plan asks for (or None) and where it records, in words."""
+    if plan.archive is None and not plan.record_to_settings_archive:
+        return None, "not recorded"
+    from app.core.archive.details import DETAILS, check_details
+
+    # wrong details are the user's to fix, not a reason to record elsewhere
+    check_details({k: v for k, v in plan.details.items() if k in DETAILS})
     if plan.archive is not None:
         from app.core.archive.store import Archive
 
         with Archive.open(plan.archive) as archive:
             rec = archive.start_job(plan.job_name or "job", **job_metadata(plan, inputs))
         return rec, f"archive job “{rec.name}”"
-    if plan.record_to_settings_archive:
-        return _settings_archive_recorder(plan, inputs)
-    return None, "not recorded"
+    return _settings_archive_recorder(plan, inputs)
 
 
 def _settings_archive_recorder(plan: JobPlan, inputs: JobInputs) -> tuple[Any, str]:
