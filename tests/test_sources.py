@@ -278,7 +278,7 @@ def test_camera_lost_then_reconnected_frames_continue():
         assert times == sorted(times) and times[0] == 0.0
     finally:
         src.close()
-    assert not src._thread.is_alive()
+    assert not src.grabbing
 
 
 def test_camera_stall_reported_once_then_frames_resume():

@@ -144,6 +144,11 @@ class CameraSource(FrameSource):
         )
         self._thread.start()
 
+    @property
+    def grabbing(self) -> bool:
+        """True while the grabber thread runs (it ends when the source is closed)."""
+        return self._thread.is_alive()
+
     # ------------------------------------------------------------ opening
     def _try_open(self) -> tuple[Capture, int] | None:
         for api in self._apis:
