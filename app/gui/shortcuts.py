@@ -14,6 +14,7 @@ Single-letter keys yield to text fields: Qt gives a focused line edit or spin bo
 
 from __future__ import annotations
 
+import logging
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -32,6 +33,8 @@ from app.core.frames.sources import IMAGE_SUFFIXES, VIDEO_SUFFIXES
 from app.core.settings import ARCHIVE_SUFFIX
 from app.gui import dragdrop, theme
 from app.gui.context import AppContext
+
+log = logging.getLogger(__name__)
 
 NIGHT_KEY = "Ctrl+Shift+N"
 
@@ -97,8 +100,15 @@ def install_keys(form: QWidget, name: str, ctx: AppContext) -> dict[str, QAction
         "night": _add(form, "night", NIGHT_KEY, theme.toggle_night_mode, "Night mode"),
     }
     if name == "tracking":
-        actions["pause"] = _add(form, "pause", "Space", form.toggle_pause, "Pause / resume")  # type: ignore[attr-defined]
-        actions["new_zone"] = _add(form, "new_zone", "N", form.new_zone, "New zone")  # type: ignore[attr-defined]
+        for key, method, text in (
+            ("Space", "toggle_pause", "Pause / resume"),
+            ("N", "new_zone", "New zone"),
+        ):
+            slot = getattr(form, method, None)
+            if callable(slot):
+                actions[method] = _add(form, method, key, slot, text)
+            else:
+                log.warning("the tracking form has no %s(); %s does nothing", method, key)
         add_tooltips(form)
     add_mnemonics(form)
     return actions

@@ -289,7 +289,10 @@ class StartupWindow(QMainWindow):
         widget.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, True)
         widget.destroyed.connect(lambda *_a, n=name: self._form_closed(n))
         self.forms[name] = widget
-        form_setup.install(widget, name, self.ctx)
+        try:
+            form_setup.install(widget, name, self.ctx)
+        except Exception:  # the keys and drops are extras: the form opens without them
+            log.exception("installing shortcuts and drops on the %s form", name)
         widget.show()
         return widget
 
