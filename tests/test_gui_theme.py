@@ -218,3 +218,10 @@ def test_settings_dialog_switches_night_mode_and_keeps_the_choice(qtbot, restore
     theme.set_night_mode(False)  # the session switch overrides the saved choice ...
     assert not theme.is_night()
     assert prefs.load_ui_prefs().theme == "night"  # ... without changing it
+
+
+@pytest.mark.parametrize("palette", ["standard", "colour-blind"])
+def test_pass_colours_stay_apart_at_night_for_normal_vision(palette):
+    night = _min_delta_e(_classes(palette, 4, True), np.eye(3))
+    day = _min_delta_e(_classes(palette, 4, False), np.eye(3))
+    assert night > 20 and day > 20
