@@ -75,21 +75,20 @@ class JobUpdate:
 
 
 def check_sizes(camera: CameraModel, ground: GroundPlane, size: tuple[int, int] | None) -> None:
-    """Refuse a calibration, homography and source that do not agree on the image size."""
-    cam = (int(camera.image_width), int(camera.image_height))
-    gnd = (int(ground.image_width), int(ground.image_height))
-    if cam != gnd:
-        raise CameraError(
-            f"The homography was made for {gnd[0]}x{gnd[1]} images but the calibration is for "
-            f"{cam[0]}x{cam[1]}. Use the homography and calibration of the same camera, or pick "
-            "the ground rectangle again with this calibration."
-        )
-    if size is not None and tuple(size) != cam:
-        raise CameraError(
-            f"The source's frames are {size[0]}x{size[1]} pixels but the calibration and "
-            f"homography are for {cam[0]}x{cam[1]}. Load the calibration and homography of "
-            "this camera (or calibrate it and pick the ground rectangle again)."
-        )
+    """Refuse a calibration, homography and source that do not agree on the image size.
+
+    The one size check of a job: the ground plane's against the calibration's, then the
+    frames' against the calibration's (`GroundPlane.check_camera`, `CameraModel.
+    check_image_size`), always as a `CameraError`.
+    """
+    from app.core.ground import GroundPlaneError
+
+    try:
+        ground.check_camera(camera)
+    except GroundPlaneError as exc:
+        raise CameraError(str(exc)) from exc
+    if size is not None:
+        camera.check_image_size(int(size[0]), int(size[1]), what="The source's frames")
 
 
 def _without_image(result: Any) -> Any:
