@@ -242,3 +242,15 @@ def test_what_a_path_is_decides_where_it_opens(tmp_path):
         "calibration",
         "homography",
     ]
+
+
+def test_a_video_started_from_the_tracking_form_joins_the_recent_videos(window, qtbot, tmp_path):
+    form = window.open_form("tracking")
+    video = _video(tmp_path / "typed.avi", frames=3)
+    form.source_kind.setCurrentIndex(form.source_kind.findData("video"))
+    form.path_edit.setText(str(video))  # as the Browse button would
+    assert recent.recent_files("video") == []
+    qtbot.mouseClick(form.buttons["start"], Qt.MouseButton.LeftButton)
+    assert recent.recent_files("video") == [str(video.resolve())]
+    qtbot.waitUntil(lambda: not form.running, timeout=60_000)  # 3 frames, or refused
+    form.close()

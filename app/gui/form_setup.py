@@ -90,5 +90,26 @@ def install(form: QWidget, name: str, ctx: AppContext) -> None:
         anchor = getattr(form, "buttons", {}).get("new_zone")
         if anchor is not None:
             insert_after(anchor, theme.night_mode_button(form))
+    if name == "tracking":
+        _remember_started_videos(form)
     if not ctx.screenshot_mode:
         keep_geometry(form, name)
+
+
+def _remember_started_videos(form: QWidget) -> None:
+    """A video the tracking form runs joins the recent videos, however it was chosen."""
+    from pathlib import Path
+
+    from app.gui import recent
+
+    start = getattr(form, "buttons", {}).get("start")
+    kind, path_edit = getattr(form, "source_kind", None), getattr(form, "path_edit", None)
+    if start is None or kind is None or path_edit is None:
+        return
+
+    def started() -> None:
+        path = Path(path_edit.text().strip())
+        if kind.currentData() == "video" and path.is_file():
+            recent.add_recent("video", path)
+
+    start.clicked.connect(started)
