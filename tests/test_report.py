@@ -528,3 +528,50 @@ def test_last_pass_fills_cells_the_sweep_missed(archived):
     assert t_img[5, -1] == t_img[rr[nearest], cc[nearest]]
     assert np.isfinite(v_img[5, -1])
     assert np.isfinite(t_img[:, :-6][grid.counts > 0]).all()
+
+
+def test_printed_pdf_has_no_seams_between_cells(tmp_path):
+    """Rasterised by poppler, the edge between two cells of different pass counts shows a mix
+    of their two colours, never a lighter seam (filling each count on its own left
+    anti-aliasing seams of paper white between them: up to +115 in R+G+B at 100 dpi)."""
+    import shutil
+    import subprocess
+
+    from app.gui.report_pdf import render_report, write_pdf_report
+
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("pdftoppm (poppler-utils) not installed")
+    p = synthetic_pattern(pass_length_m=6.0, lanes=2, passes_per_lane=4)
+    with Archive.open(tmp_path / "j.sqlite") as archive:
+        record_trajectory(
+            archive,
+            "Two lanes",
+            p["time_s"],
+            p["x_m"],
+            p["y_m"],
+            p["heading_deg"],
+            zone_starts=(400,),
+            required_passes=4,
+        )
+        data = load_job_data(archive, "Two lanes")
+    grid = data.grid(data.main_zone())
+    _, tf = render_report(data, scale=1.0)
+    pdf = write_pdf_report(data, tmp_path / "seams.pdf", paper="a4")
+    dpi = 100
+    subprocess.run(
+        ["pdftoppm", "-r", str(dpi), "-png", "-singlefile", str(pdf), str(tmp_path / "s")],
+        check=True,
+    )
+    img = cv2.imread(str(tmp_path / "s.png"))[:, :, ::-1].astype(int)
+    counts, c = grid.counts, grid.cell_size_m
+    rr, cc = np.nonzero(
+        (counts[:, :-1] > 0) & (counts[:, 1:] > 0) & (counts[:, :-1] != counts[:, 1:])
+    )
+    assert rr.size > 20  # the two lanes overlap: many such edges
+    u, v = tf.to_page(grid.x0_m + (cc + 0.5) * c, grid.y0_m + rr * c)
+    k = dpi / 72
+    px = img[np.round(v * k).astype(int), np.round(u * k).astype(int)]
+    left = np.array([pass_colour(int(n), 4) for n in counts[rr, cc]])
+    right = np.array([pass_colour(int(n), 4) for n in counts[rr, cc + 1]])
+    excess = px.sum(axis=1) - np.maximum(left.sum(axis=1), right.sum(axis=1))
+    assert int(excess.max()) <= 30, f"{int((excess > 30).sum())} lighter seams"

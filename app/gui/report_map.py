@@ -1,8 +1,9 @@
 """The vector pass-count map of the PDF report: merged cell outlines, path, legend, arrow, bar.
 
-Each pass count is one filled path of the merged cell outlines (app.core.archive.gis
-.merge_cells), so every rolled cell is printed at any zoom; a bitmap scaled by the viewer lost
-rows of cells (white stripes across a straight pass). `map_transform` is the one mapping of
+The cells are filled vector paths of merged cell outlines (app.core.archive.gis.merge_cells),
+stacked by colour band (`cell_layers`), so every rolled cell is printed at any zoom and no
+viewer draws a white seam between cells; a bitmap scaled by the viewer lost rows of cells
+(white stripes across a straight pass). `map_transform` is the one mapping of
 local metres to page points; tests compare the printed map with the data through it.
 """
 
@@ -76,20 +77,35 @@ def map_transform(grid: PassGrid, box: QRectF) -> MapTransform:
     return MapTransform(left, box.top(), x_min, y_max, s)
 
 
-def _cell_paths(grid: PassGrid, tf: MapTransform) -> dict[int, QPainterPath]:
+def cell_layers(
+    grid: PassGrid, tf: MapTransform, required: int, margin: int
+) -> list[tuple[tuple[int, int, int], QPainterPath]]:
+    """(colour, path) layers to paint in order: for each colour band of the pass counts (its
+    lowest count k), the outline of all cells with k or more passes.
+
+    Layers stack: a cell ends with the colour of the highest band it reaches, i.e. its own.
+    Every boundary between two rolled colours lies on top of the lower layer's solid fill, so
+    a viewer's anti-aliasing blends two pass colours there, never the white paper: no hairline
+    seams between adjacent cells of different counts (or of counts with the same colour).
+    """
     counts = np.asarray(grid.counts)
     c = grid.cell_size_m
-    paths: dict[int, QPainterPath] = {}
+    layers: list[tuple[tuple[int, int, int], QPainterPath]] = []
+    last_colour: tuple[int, int, int] | None = None
     for k in np.unique(counts[counts > 0]).tolist():
+        colour = tuple(int(v) for v in pass_colour(int(k), required, margin))
+        if colour == last_colour:
+            continue  # the layer below already covers these cells in this colour
+        last_colour = colour  # type: ignore[assignment]
         path = QPainterPath()
         path.setFillRule(Qt.FillRule.WindingFill)
-        for poly in merge_cells(counts == k):
+        for poly in merge_cells(counts >= k):
             for ring in (poly.outer, *poly.holes):
                 a = np.asarray(ring, dtype=np.float64)
                 u, v = tf.to_page(grid.x0_m + (a[:, 0] - 0.5) * c, grid.y0_m + (a[:, 1] - 0.5) * c)
                 path.addPolygon(QPolygonF([QPointF(p, q) for p, q in zip(u, v)]))
-        paths[int(k)] = path
-    return paths
+        layers.append((colour, path))  # type: ignore[arg-type]
+    return layers
 
 
 def paint_map(
@@ -132,8 +148,8 @@ def paint_map(
     painter.drawRect(frame)
     painter.save()
     painter.setRenderHint(QPainter.RenderHint.Antialiasing, False)  # no hairline seams
-    for k, path in _cell_paths(grid, tf).items():
-        painter.fillPath(path, QColor(*pass_colour(k, required, margin)))
+    for colour, path in cell_layers(grid, tf, required, margin):
+        painter.fillPath(path, QColor(*colour))
     painter.restore()
     s = data.samples
     mask = data.zone_samples(zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
