@@ -127,6 +127,12 @@ def test_exports_from_the_form(qtbot, form, tmp_path):
     assert (tmp_path / "report.pdf").read_bytes().startswith(b"%PDF")
     assert form.last_export == tmp_path / "report.pdf"
     assert form.exports.buttons_enabled()
+    assert "No georeference" in form.exports.coordinates.text()
+    with qtbot.waitSignal(form.export_done, timeout=30000):
+        form.export("veta", tmp_path / "final")
+    head = (tmp_path / "final.csv").read_bytes().split(b"\r\n")[0]
+    assert head.startswith(b"Time,CellN_m,CellE_m,Elevation_m,PassCount,")
+    assert form.export_folder() == tmp_path  # the next dialog opens where the last file went
 
 
 def test_rename_delete_and_track_again(qtbot, form):
@@ -180,3 +186,37 @@ def test_imperial_units_follow_the_settings(qtbot, demo_db, tmp_path):
         " ft" in widget.details.details.text() and "mph" in widget.replay_panel.replay_label.text()
     )
     widget.close()
+
+
+def test_details_editor_saves_checks_and_the_search_finds_them(qtbot, form):
+    open_job(qtbot, form, "County road 17, base course")
+    editor = form.edit_details(show=False)
+    qtbot.addWidget(editor)
+    editor.fields["project"].setText("CR-17 overlay")
+    editor.fields["lot"].setText("7")
+    editor.fields["lift"].setText("second")  # refused: the dialog stays open, nothing written
+    editor.time_zone.setCurrentText("America/Chicago")
+    editor.recorded_at.setText("2026-06-03 09:30:00")
+    editor.accept()
+    assert "lift is a whole number" in editor.error.text() and editor.saved is None
+    assert form.archive.get_job("County road 17, base course").project == ""
+    editor.fields["lift"].setText("2")
+    editor.accept()
+    job = editor.saved
+    assert (job.project, job.lot, job.lift, job.time_zone) == (
+        "CR-17 overlay",
+        "7",
+        2,
+        "America/Chicago",
+    )
+    assert job.recorded_iso == "2026-06-03T14:30:00Z"  # 09:30 CDT
+    text = form.details.details.text()
+    assert "CR-17 overlay" in text and "2026-06-03 09:30:00 America/Chicago" in text
+    form.jobs.search.setText("lot:7")
+    assert form.job_names() == ["County road 17, base course"]
+    form.jobs.search.setText("overlay lift:2")
+    assert form.job_names() == ["County road 17, base course"]
+    form.jobs.search.setText("lot:8")
+    assert form.job_names() == []
+    form.jobs.search.clear()
+    assert len(form.job_names()) == 3

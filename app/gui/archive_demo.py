@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +65,13 @@ def make_demo_archive(folder: str | os.PathLike) -> Path:
             site="I-90 km 12.4",
             roller="CB-54 #3",
             operator="M. Rossi",
+            project="I-90 EB resurfacing",
+            lot="12",
+            lift=2,
+            lane="EB 1",
+            mix="SP-12.5 PG 64-22",
+            time_zone="America/Chicago",
+            recorded_at=time.time() - 3 * 86400,  # three nights ago
             preset="high",
             **meta,
         )

@@ -10,7 +10,9 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QGroupBox, QLabel, QVBoxLayout, QWidget
 
+from app.core.archive.details import local_time_input
 from app.core.archive.exports import JobData
+from app.core.archive.records import JobInfo
 from app.core.passmap import pass_colour
 from app.gui.archive_format import ArchiveUnits, fmt_duration
 from app.gui.archive_jobs import STATUS_COLOURS
@@ -22,6 +24,20 @@ def _style_plot(plot: pg.PlotWidget) -> None:
     for name in ("left", "bottom"):
         plot.getAxis(name).setPen(pg.mkPen((90, 90, 90)))
         plot.getAxis(name).setTextPen(pg.mkPen((50, 50, 50)))
+
+
+def _text(value: object) -> str:
+    return "–" if value in (None, "") else html.escape(str(value))
+
+
+def _recorded(job: JobInfo) -> str:
+    """The recording time in the site's zone (UTC when unknown), marked when it is a guess."""
+    if not job.recorded_at:
+        return "– (not given)"
+    text = local_time_input(job.recorded_at, job.time_zone)
+    where = html.escape(job.time_zone) if job.time_zone else "UTC"
+    guess = " <i>(a guess from the file's time)</i>" if job.recorded_at_guessed else ""
+    return f"{text.rstrip('Z')} {where}{guess}"
 
 
 class JobDetails(QGroupBox):
@@ -63,9 +79,12 @@ class JobDetails(QGroupBox):
         status_colour = STATUS_COLOURS.get(job.status, "#333")
         return [
             ("Status", f"<b style='color:{status_colour}'>{job.status}</b>"),
-            ("Site / roller", f"{html.escape(job.site or '–')} / {html.escape(job.roller or '–')}"),
-            ("Operator", html.escape(job.operator or "–")),
-            ("Started (UTC)", job.started_iso.replace("T", " ").rstrip("Z")),
+            ("Project / lot", f"{_text(job.project)} / {_text(job.lot)}"),
+            ("Lift / lane / mix", f"{_text(job.lift)} / {_text(job.lane)} / {_text(job.mix)}"),
+            ("Site / roller", f"{_text(job.site)} / {_text(job.roller)}"),
+            ("Operator", _text(job.operator)),
+            ("Recorded", _recorded(job)),
+            ("Processed (UTC)", job.started_iso.replace("T", " ").rstrip("Z")),
             ("Frames / time", f"{job.frames:,} / {fmt_duration(job.duration_s)}"),
             ("Distance", u.dist(job.distance_m)),
             (

@@ -1,18 +1,32 @@
-"""The archive form's exports panel: one button per export of the selected job and the
-optional georeference from a start point (easting, northing, bearing of the first frame)."""
+"""The archive form's exports panel: one button per export of the selected job (the Veta
+final-pass and all-passes files, GeoJSON, KML/KMZ, the cell and trajectory CSVs, the map PNG and
+the PDF report), a line that says in which coordinates they are written (the job's stored
+georeference, or local metres), and an optional override from a start point (easting,
+northing, bearing of the first frame)."""
 
 from __future__ import annotations
 
 from PySide6.QtCore import Signal
-from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QGroupBox, QHBoxLayout, QPushButton
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QDoubleSpinBox,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QVBoxLayout,
+)
 
 from app.core.archive.exports import Georef
 
 EXPORT_LABELS = {
-    "png": ("Map PNG…", "PNG picture (*.png)"),
-    "csv": ("Cell CSV (Veta)…", "CSV (*.csv)"),
-    "trajectory": ("Trajectory CSV…", "CSV (*.csv)"),
+    "veta": ("Veta final pass…", "Veta CSV (*.csv)"),
+    "veta-all": ("Veta all passes…", "Veta CSV (*.csv)"),
     "geojson": ("GeoJSON…", "GeoJSON (*.geojson *.json)"),
+    "kml": ("KML…", "Google Earth (*.kml *.kmz)"),
+    "csv": ("Cell CSV…", "CSV (*.csv)"),
+    "trajectory": ("Trajectory CSV…", "CSV (*.csv)"),
+    "png": ("Map PNG…", "PNG picture (*.png)"),
     "pdf": ("PDF report…", "PDF (*.pdf)"),
 }
 
@@ -34,7 +48,9 @@ class ExportsPanel(QGroupBox):
 
     def __init__(self) -> None:
         super().__init__("Export the selected job")
-        ev = QHBoxLayout(self)
+        outer = QVBoxLayout(self)
+        ev = QHBoxLayout()
+        outer.addLayout(ev)
         self.export_buttons: dict[str, QPushButton] = {}
         for fmt, (label, _filter) in EXPORT_LABELS.items():
             b = QPushButton(label)
@@ -42,8 +58,15 @@ class ExportsPanel(QGroupBox):
             b.clicked.connect(lambda _=False, f=fmt: self.export_requested.emit(f))
             self.export_buttons[fmt] = b
             ev.addWidget(b)
-        ev.addSpacing(12)
-        self.georef_check = QCheckBox("Grid coordinates from start point:")
+        ev.addStretch(1)
+        row = QHBoxLayout()
+        outer.addLayout(row)
+        self.coordinates = QLabel("")
+        self.coordinates.setObjectName("coordinates")
+        row.addWidget(self.coordinates)
+        row.addSpacing(12)
+        ev = row
+        self.georef_check = QCheckBox("Instead, grid coordinates from a start point:")
         self.georef_check.setToolTip(
             "Rotate and shift the local metres onto a grid (UTM, state plane): the easting and "
             "northing of the first frame's camera foot point and the compass bearing of its "
@@ -65,6 +88,10 @@ class ExportsPanel(QGroupBox):
 
     def buttons_enabled(self) -> bool:
         return all(b.isEnabled() for b in self.export_buttons.values())
+
+    def show_coordinates(self, description: str) -> None:
+        """Say in which coordinates the exports are written (the job's georeference or not)."""
+        self.coordinates.setText(description)
 
     def georef(self) -> Georef | None:
         if not self.georef_check.isChecked():

@@ -14,6 +14,7 @@ draws. The core does the work: app.core.archive.store (the store), app.core.arch
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import tempfile
@@ -41,6 +42,7 @@ from app.core.archive.store import Archive
 from app.core.errors import RollerPathError
 from app.gui.archive_demo import make_demo_archive
 from app.gui.archive_details import JobDetails
+from app.gui.archive_details_editor import DetailsEditor
 from app.gui.archive_exports_panel import EXPORT_LABELS, ExportsPanel
 from app.gui.archive_format import ArchiveUnits
 from app.gui.archive_jobs import JobTable
@@ -52,6 +54,7 @@ from app.gui.worker import FunctionWorker
 
 log = logging.getLogger(__name__)
 
+_LAST_EXPORT_FOLDER: list[Path | None] = [None]  # the export dialogs' folder, for the session
 __all__ = ["ArchiveForm", "create", "make_demo_archive", "prepare_for_screenshot"]
 
 
@@ -88,6 +91,8 @@ class ArchiveForm(QWidget):
         self.jobs.rename_button.clicked.connect(self.ask_rename)
         self.jobs.delete_button.clicked.connect(self.ask_delete)
         self.jobs.track_button.clicked.connect(self.track_with_settings)
+        self.jobs.edit_button.clicked.connect(lambda: self.edit_details())
+        self.jobs.search_changed.connect(lambda _text: self.refresh())
         lv.addWidget(self.jobs, 3)
         self.details = JobDetails(self.fmt)
         lv.addWidget(self.details, 4)
@@ -177,13 +182,14 @@ class ArchiveForm(QWidget):
         """Re-read the job list, keeping the selected job selected."""
         if self.archive is None:
             return
+        search = self.jobs.search.text()
         try:
-            jobs = self.archive.list_jobs()
+            jobs = self.archive.list_jobs(search=search)
         except RollerPathError as exc:
             self._say(str(exc), error=True)
             return
         self.jobs.set_jobs(jobs)
-        if not jobs:
+        if not jobs and not search.strip():
             self._say("The archive has no jobs yet: record one from “Start Tracking”.")
 
     def job_names(self) -> list[str]:
@@ -243,10 +249,24 @@ class ArchiveForm(QWidget):
 
     def _show_job(self, data: JobData) -> None:
         self._set_job_actions(True)
+        self.exports.show_coordinates(self._coordinates_text(data))
         self.plots.show_samples(data.samples)
         self.replay_panel.show_job(data)
         zone = self.replay_panel.shown_zone
         self.details.show_job(data, zone if zone is not None else data.main_zone())
+
+    @staticmethod
+    def _coordinates_text(data: JobData) -> str:
+        try:
+            geo = data.georeference
+        except RollerPathError as exc:
+            return f"The job's georeference cannot be used ({exc}); exports are in local metres."
+        if geo is None:
+            return (
+                "No georeference: exports are in local metres (archive georeference NAME "
+                "--crs EPSG:… --point … sets one)."
+            )
+        return f"Exports in {geo.crs} ({geo.crs_name}), max. residual {geo.max_residual_m:.3f} m."
 
     def _zone_shown(self, zone: int | None) -> None:
         if self.data is not None and len(self.data.zones) > 1:
@@ -314,6 +334,26 @@ class ArchiveForm(QWidget):
         self._say(f"Deleted “{name}”.")
         return True
 
+    def edit_details(self, show: bool = True) -> DetailsEditor | None:
+        """The details editor of the selected job (run modally when `show`); the table and the
+        details follow what was saved."""
+        if self.data is None or self.archive is None:
+            return None
+        editor = DetailsEditor(self.archive, self.data.job, self)
+        editor.accepted.connect(lambda: self._details_saved(editor))
+        if show:
+            editor.exec()
+        return editor
+
+    def _details_saved(self, editor: DetailsEditor) -> None:
+        job = editor.saved
+        if job is None or self.data is None:
+            return
+        self.data = dataclasses.replace(self.data, job=job)
+        self.refresh()
+        self.details.show_job(self.data, self.replay_panel.shown_zone)
+        self._say(f"Details of “{job.name}” saved.")
+
     def track_with_settings(self) -> dict | None:
         """Open the tracking form with the selected job's roller, passes, cells, preset and its
         calibration / homography (written back to files from the archived snapshots): they are
@@ -357,13 +397,30 @@ class ArchiveForm(QWidget):
             return
         label, file_filter = EXPORT_LABELS[fmt]
         safe = "".join(c if c.isalnum() or c in "-_ " else "_" for c in self.data.job.name).strip()
-        stem = {"csv": f"{safe}_cells", "trajectory": f"{safe}_trajectory"}.get(fmt, safe)
-        start = str(Path.home() / f"{stem}{FORMAT_SUFFIX[fmt]}")
+        stem = {
+            "csv": f"{safe}_cells",
+            "trajectory": f"{safe}_trajectory",
+            "veta": f"{safe}_veta_final",
+            "veta-all": f"{safe}_veta_all",
+        }.get(fmt, safe)
+        start = str(self.export_folder() / f"{stem}{FORMAT_SUFFIX[fmt]}")
         path, _ = QFileDialog.getSaveFileName(
             self, f"Export {label.rstrip('…')}", start, file_filter
         )
         if path:
             self.export(fmt, path)
+
+    def export_folder(self) -> Path:
+        """Where the export dialog opens: the folder of the last export (this session, or the
+        settings' when they keep one), else the home folder."""
+        for folder in (
+            self.last_export.parent if self.last_export else None,
+            _LAST_EXPORT_FOLDER[0],
+            getattr(self.ctx.settings, "last_export_folder", None),
+        ):
+            if folder and Path(folder).is_dir():
+                return Path(folder)
+        return Path.home()
 
     def export(self, fmt: str, path: str | os.PathLike) -> None:
         """Write an export in a worker; `export_done(path)` when it is written."""
@@ -377,9 +434,10 @@ class ArchiveForm(QWidget):
         if fmt == "pdf":
             from app.gui.report_pdf import write_pdf_report
 
-            worker = FunctionWorker(write_pdf_report, data, path, zone, georef)
+            worker = FunctionWorker(write_pdf_report, data, path, zone, georef, self.units)
         else:
-            worker = FunctionWorker(export_job, data, fmt, path, georef, zone)
+            feet = self.units == "imperial"
+            worker = FunctionWorker(export_job, data, fmt, path, georef, zone, feet)
         self._say(f"Writing {path.name}…")
         self.exports.set_buttons_enabled(False)
         worker.returned.connect(self._exported)
@@ -389,6 +447,7 @@ class ArchiveForm(QWidget):
 
     def _exported(self, path: Path) -> None:
         self.last_export = Path(path)
+        _LAST_EXPORT_FOLDER[0] = self.last_export.parent
         self._set_job_actions(self.data is not None)
         self._say(f"Wrote {path} ({Path(path).stat().st_size / 1024:,.0f} kB).")
         self.export_done.emit(Path(path))

@@ -1,8 +1,10 @@
 """The archive form's job table: a searchable, sortable list of the jobs with rename, delete,
 edit details and "track a new video with these settings".
 
-The table is a QTableView over a QSortFilterProxyModel: the search filters on every column
-(name, status, project, lot, site ...), and every column sorts by its value, not its text.
+The search is the archive's own (`Archive.list_jobs(search=...)`, the same as `archive list
+--search`): words are looked for in the name, site, project, lot, roller, operator ... and
+`field:value` narrows to one field (lot:12 lift:2 recorded:2026-06). The table is a QTableView
+over a QSortFilterProxyModel so that every column sorts by its value, not its text.
 """
 
 from __future__ import annotations
@@ -26,7 +28,18 @@ from PySide6.QtWidgets import (
 from app.core.archive.records import JobInfo
 from app.gui.archive_format import ArchiveUnits
 
-COLUMNS = ("Name", "Status", "Started (UTC)", "Frames", "Distance", "Site")
+COLUMNS = (
+    "Name",
+    "Status",
+    "Started (UTC)",
+    "Frames",
+    "Distance",
+    "Site",
+    "Project",
+    "Lot",
+    "Lift",
+    "Recorded (UTC)",
+)
 SORT_ROLE = Qt.ItemDataRole.UserRole + 1
 NAME_ROLE = Qt.ItemDataRole.UserRole + 2
 STATUS_COLOURS = {
@@ -50,6 +63,7 @@ class JobTable(QWidget):
     """Search box, job table and the job actions. `selected(name)` when a job is picked."""
 
     selected = Signal(str)
+    search_changed = Signal(str)
 
     def __init__(self, units: ArchiveUnits, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -58,26 +72,32 @@ class JobTable(QWidget):
         lv.setContentsMargins(0, 0, 0, 0)
         self.search = QLineEdit()
         self.search.setObjectName("search")
-        self.search.setPlaceholderText("Search jobs: name, site, status…")
+        self.search.setPlaceholderText("Search jobs: name, site, project… or lot:12 lift:2")
+        self.search.setToolTip(
+            "Words are looked for in the name, site, project, lot, lane, mix, roller, operator, "
+            "status and notes; field:value looks in one field only (project:, lot:, lift:, "
+            "lane:, mix:, roller:, operator:, site:, status:, recorded:2026-06-03)."
+        )
         self.search.setClearButtonEnabled(True)
         lv.addWidget(self.search)
         self.model = QStandardItemModel(0, len(COLUMNS), self)
         self.model.setHorizontalHeaderLabels(list(COLUMNS))
         self.proxy = QSortFilterProxyModel(self)
         self.proxy.setSourceModel(self.model)
-        self.proxy.setFilterCaseSensitivity(Qt.CaseSensitivity.CaseInsensitive)
-        self.proxy.setFilterKeyColumn(-1)
         self.proxy.setSortRole(SORT_ROLE)
-        self.search.textChanged.connect(self.proxy.setFilterFixedString)
+        self.search.textChanged.connect(self.search_changed)
         self.table = self._make_table()
         lv.addWidget(self.table, 1)
 
         actions = QHBoxLayout()
         self.rename_button = QPushButton("Rename…")
         self.delete_button = QPushButton("Delete…")
+        self.edit_button = QPushButton("Edit details…")
+        self.edit_button.setObjectName("edit_details")
+        self.edit_button.setToolTip("Project, lot, lift, lane, mix, roller ID, operator, times")
         self.track_button = QPushButton("Track a new video with these settings")
         self.track_button.setObjectName("track_again")
-        for b in (self.rename_button, self.delete_button, self.track_button):
+        for b in (self.rename_button, self.delete_button, self.edit_button, self.track_button):
             actions.addWidget(b)
         lv.addLayout(actions)
 
@@ -104,7 +124,7 @@ class JobTable(QWidget):
         return table
 
     def set_actions_enabled(self, enabled: bool) -> None:
-        for b in (self.rename_button, self.delete_button, self.track_button):
+        for b in (self.rename_button, self.delete_button, self.edit_button, self.track_button):
             b.setEnabled(enabled)
 
     def set_jobs(self, jobs: list[JobInfo]) -> None:
@@ -135,6 +155,10 @@ class JobTable(QWidget):
             _Item(f"{job.frames:,}", job.frames, job.name),
             _Item(self.units.dist(dist), dist, job.name),
             _Item(job.site, name=job.name),
+            _Item(job.project, name=job.name),
+            _Item(job.lot, name=job.name),
+            _Item("" if job.lift is None else str(job.lift), job.lift or -1, job.name),
+            _Item(job.recorded_iso.replace("T", " ")[:16], job.recorded_at or 0.0, job.name),
         ]
 
     def job_names(self) -> list[str]:

@@ -155,3 +155,16 @@ def check_details(values: dict[str, Any], time_zone: str = "") -> dict[str, Any]
         zone = out.get("time_zone", time_zone)
         out["recorded_at"] = parse_recorded_at(values["recorded_at"], zone)
     return out
+
+
+def local_time_input(epoch_s: float | None, time_zone: str = "") -> str:
+    """A recording time as editable text, 'YYYY-MM-DD HH:MM:SS' in the site's zone (with a
+    trailing 'Z' in UTC when the zone is not known): `parse_recorded_at` reads it back."""
+    if epoch_s is None:
+        return ""
+    if time_zone:
+        from zoneinfo import ZoneInfo
+
+        when = dt.datetime.fromtimestamp(float(epoch_s), ZoneInfo(time_zone))
+        return when.strftime("%Y-%m-%d %H:%M:%S")
+    return dt.datetime.fromtimestamp(float(epoch_s), dt.UTC).strftime("%Y-%m-%d %H:%M:%SZ")
