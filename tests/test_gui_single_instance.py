@@ -27,6 +27,19 @@ def _log(home: Path) -> str:
     return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
 
 
+def _launch_again(path: Path, env: dict, home: Path) -> None:
+    """`rollerpath FILE` while one is running: must hand the file over and end at once."""
+    result = subprocess.run(
+        [sys.executable, "-m", "app", str(path)],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr + _log(home)[-3000:]
+
+
 def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
     from app.core.archive.store import Archive
 
@@ -48,15 +61,7 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
         archive.parent.mkdir()
         Archive.open(archive, create=True).close()
 
-        second = subprocess.run(
-            [sys.executable, "-m", "app", str(archive)],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert second.returncode == 0, second.stderr + _log(private_home)[-3000:]
+        _launch_again(archive, env, private_home)
         assert first.poll() is None  # the first one is still running ...
         # ... and opened the archive in its archive viewer
         _wait_for(
@@ -72,15 +77,7 @@ def test_a_second_launch_hands_its_files_to_the_first(private_home, tmp_path):
         # a video goes to the tracking form of the same running program
         video = tmp_path / "run.mp4"
         video.write_bytes(b"\0" * 64)
-        again = subprocess.run(
-            [sys.executable, "-m", "app", str(video)],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert again.returncode == 0, again.stderr + _log(private_home)[-3000:]
+        _launch_again(video, env, private_home)
         _wait_for(
             lambda: (
                 f"opened [{str(video.resolve())!r}] from another launch in ['tracking']"

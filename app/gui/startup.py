@@ -52,39 +52,37 @@ class ChecklistItem:
 def checklist(ctx: AppContext) -> list[ChecklistItem]:
     """The first-run checks: camera calibrated, ground plane set, archive chosen."""
     s = ctx.settings
-    cal = Path(s.last_calibration) if s.last_calibration else None
-    plane = Path(s.last_homography) if s.last_homography else None
     archive = s.archive_file()
     chosen = bool(s.archive_path) or archive.exists()
-    return [
-        ChecklistItem(
+    items = []
+    for key, saved, form, done_text, todo_text, action in (
+        (
             "calibration",
-            cal is not None and cal.is_file(),
-            f"Camera calibrated: {cal.name}"
-            if cal is not None and cal.is_file()
-            else "Camera not calibrated yet (the shipped nominal model is used)",
+            s.last_calibration,
             "calibration",
+            "Camera calibrated: {}",
+            "Camera not calibrated yet (the shipped nominal model is used)",
             "Calibrate the camera",
         ),
-        ChecklistItem(
+        (
             "ground_plane",
-            plane is not None and plane.is_file(),
-            f"Ground plane set: {plane.name}"
-            if plane is not None and plane.is_file()
-            else "Ground plane not set yet",
+            s.last_homography,
             "homography",
+            "Ground plane set: {}",
+            "Ground plane not set yet",
             "Set the ground plane",
         ),
-        ChecklistItem(
-            "archive",
-            chosen,
-            f"Job archive: {archive.name} in {archive.parent}"
-            if chosen
-            else f"No job archive yet (new jobs go to {archive.name} in your data folder)",
-            "archive",
-            "Open the archive",
-        ),
-    ]
+    ):
+        done = bool(saved) and Path(saved).is_file()
+        text = done_text.format(Path(saved).name) if done else todo_text
+        items.append(ChecklistItem(key, done, text, form, action))
+    archive_text = (
+        f"Job archive: {archive.name} in {archive.parent}"
+        if chosen
+        else f"No job archive yet (new jobs go to {archive.name} in your data folder)"
+    )
+    items.append(ChecklistItem("archive", chosen, archive_text, "archive", "Open the archive"))
+    return items
 
 
 class StartupWindow(QMainWindow):
