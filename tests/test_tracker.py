@@ -153,11 +153,16 @@ def test_sudden_jump_is_held(scene):
             return sc.renderer.render(Pose(0.5, pose.y_m + 6.0, 8.0), t, None)
         return sc.renderer.render(pose, t, None)
 
-    _, res = _run(scene, poses, frames=frames)
+    tracker, res = _run(scene, poses, frames=frames)
     steps = np.hypot(np.diff([r.x_m for r in res]), np.diff([r.y_m for r in res]))
     assert steps.max() < 0.3
     assert any(r.low_confidence for r in res[40:42])
-    assert max(abs(r.heading_deg) for r in res) < 1.0
+    assert max(abs(r.heading_deg - res[0].heading_deg) for r in res) < 1.0
+    # held and flagged, never a frozen pose: it moves on with the frames after
+    st = tracker.stats()
+    assert 1 <= st["held_frames"] <= 3 and st["longest_hold_s"] <= 2.5 / FPS
+    assert any("jump" in w for w in st["warnings"])
+    assert res[-1].y_m == pytest.approx(y[-1], rel=0.05)
 
 
 @pytest.mark.parametrize("preset", ["low", "medium", "high"])
@@ -203,3 +208,27 @@ def test_large_frames_are_processed_at_a_reduced_size_with_full_size_results():
     r = tracker.process(sc.renderer.render(_drive(x, y, h)[-1], 2.5, None), 2.5)
     assert (r.sky_row, r.ground_row) == (150, 400)
     assert np.all((r.points[:, 1] < 150) | (r.points[:, 1] >= 400))
+
+
+@pytest.mark.parametrize("profile_speed", [15.0, 5.0])
+def test_sustained_fast_motion_is_tracked_not_frozen(scene, profile_speed):
+    # 8 m/s (0.53 m a frame): faster than any roller; with a 5 m/s profile the motion is
+    # beyond it for most frames, yet consistent: tracked, flagged, never held
+    sc, ground = scene
+    n = 60
+    t = np.arange(n) / FPS
+    v = 8.0 * np.clip(t / 1.5, 0, 1)
+    y = np.concatenate([[0.0], np.cumsum(v[1:] / FPS)])
+    tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high", max_speed_mps=profile_speed))
+    res = [
+        tracker.process(sc.renderer.render(Pose(0.0, float(b), 0.0), float(a), None), float(a))
+        for a, b in zip(t, y)
+    ]
+    st = tracker.stats()
+    assert st["held_frames"] == 0
+    assert res[-1].y_m == pytest.approx(y[-1], rel=0.02)
+    if profile_speed < 8.0:
+        assert st["beyond_profile_speed_frames"] > 20 and res[-1].low_confidence
+        assert any("maximum speed (5 m/s" in w for w in st["warnings"])
+    else:
+        assert st["warnings"] == [] and not res[-1].low_confidence

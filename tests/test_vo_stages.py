@@ -224,13 +224,11 @@ def test_reference_edges_from_dict_or_object():
 
 
 def test_edge_fixer_finds_both_edges_and_pulls_the_pose(scene):
-    from app.core.simulate.render import Pose
-
     sc, ground = scene
     geo = _geometry(scene)
     edges = reference_edges(ground)
     fixer = EdgeFixer(geo, edges, sc.camera.image_width, sc.camera.image_height, ground.ground_row)
-    img = sc.renderer.render(Pose(0.0, 0.0, 0.0), 0.0, None)
+    img = sc.renderer.render(sc.pose(0), 0.0, None)  # the frame the picks were made on
     grey = img if img.ndim == 2 else img[..., 0]
     pose = PoseIntegrator()
     pose.x, pose.heading = 0.1, math.radians(0.5)  # a drifted pose

@@ -253,8 +253,18 @@ class FeatureTracker:
         return sky, p.max_corners - sky
 
     # ------------------------------------------------------------------ per frame
-    def step(self, grey: np.ndarray) -> TrackStep:
-        """Track the live features into `grey`, then top up; returns the tracked pairs."""
+    def step(
+        self,
+        grey: np.ndarray,
+        predict: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
+        max_level: int | None = None,
+    ) -> TrackStep:
+        """Track the live features into `grey`, then top up; returns the tracked pairs.
+
+        `predict(undistorted px, region)` gives where each feature should be now (raw px,
+        from the last motion): Lucas-Kanade then starts there, so fast motion is found
+        within the window instead of relying on the pyramid alone. `max_level` overrides
+        the pyramid depth (for a large expected shift without a prediction)."""
         p = self.preset
         pyr = grey  # (the Python binding cannot take a pre-built pyramid)
         step = TrackStep(
@@ -269,9 +279,25 @@ class FeatureTracker:
             p0 = self.pts.reshape(-1, 1, 2)
             win = (self.lk_window, self.lk_window)
             crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
-            p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-                self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=self.lk_levels, criteria=crit
+            guess = (
+                predict(self.und, self.region) if predict is not None and len(self.und) else None
             )
+            levels = self.lk_levels if max_level is None else int(max_level)
+            if guess is not None and len(guess) == len(p0):
+                p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+                    self._prev_pyr,
+                    pyr,
+                    p0,
+                    np.ascontiguousarray(guess, np.float32).reshape(-1, 1, 2),
+                    winSize=win,
+                    maxLevel=levels,
+                    criteria=crit,
+                    flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                )
+            else:
+                p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+                    self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=levels, criteria=crit
+                )
             # Backward check started at the original position: cheap (the base level only)
             # and it still fails when the patch at p1 does not match the one at p0.
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(

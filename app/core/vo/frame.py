@@ -14,6 +14,7 @@ import numpy as np
 
 from app.core.errors import RollerPathError
 from app.core.vo.features import PRESETS, Preset, PresetName
+from app.core.vo.gate import MAX_SPEED_M_S, MAX_TURN_DEG_S
 from app.core.vo.status import FrameStatus
 
 
@@ -23,10 +24,38 @@ class TrackerError(RollerPathError):
 
 @dataclass(frozen=True)
 class TrackerConfig:
+    """How to track: the preset, the region rows, and the roller's profile.
+
+    `mount_yaw_deg` is the camera's yaw on its mount against the roller's axis (degrees,
+    counter-clockwise positive). The images cannot tell it from the roller's own start yaw
+    against the mat (both pan the camera), so it is an input: 0 assumes the camera looks
+    along the roller's axis. The reported heading is the camera's pan against the picked
+    rectangle minus this yaw, plus the turn since the first frame.
+    `max_speed_mps` and `max_turn_rate_dps` are the roller profile: a step beyond them that
+    disagrees with the motion before it is held for a frame; sustained motion beyond them is
+    tracked with low confidence and a warning (`Tracker.stats`)."""
+
     preset: str = PresetName.AUTO
     sky_row: int | None = None
     ground_row: int | None = None
     overrides: dict = field(default_factory=dict)
+    mount_yaw_deg: float = 0.0
+    max_speed_mps: float = MAX_SPEED_M_S
+    max_turn_rate_dps: float = MAX_TURN_DEG_S
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("mount_yaw_deg", self.mount_yaw_deg, -45.0, 45.0),
+            ("max_speed_mps", self.max_speed_mps, 0.1, 100.0),
+            ("max_turn_rate_dps", self.max_turn_rate_dps, 1.0, 720.0),
+        )
+        for name, value, lo, hi in checks:
+            try:
+                ok = lo <= float(value) <= hi
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise TrackerError(f"Tracker setting {name} = {value!r} is outside {lo:g}..{hi:g}.")
 
 
 @dataclass(frozen=True)

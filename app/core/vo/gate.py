@@ -5,9 +5,15 @@
   still adds no drift). Under vibration the raw image flow shakes and the de-jittered shift
   decides alone, and a roller does not stop within one frame: a single near-zero step while it
   was moving is a noisy measurement, not a stop.
-* **Implausible steps**: a step faster or a turn sharper than any roller is held (a sudden
-  jump, a bumped camera): no turn, and the roller keeps its recent speed while vibrating (zero
-  otherwise: there the recent steps are exact and a jump is more likely a bumped camera).
+* **Implausible steps**: a step that breaks the roller profile (`max_speed_mps`,
+  `max_turn_rate_dps`) or changes the speed faster than any vehicle can accelerate, and that
+  disagrees with the motion before it, is held for one frame (a sudden jump, a bumped camera):
+  no turn, and the roller keeps its recent speed while vibrating (zero otherwise). The hold
+  is decided by the next frame: when that step agrees with the held one, the motion is real
+  and sustained, so the held step is taken after all (`Decision.catch_up`) and the motion is
+  tracked on, flagged low-confidence while it stays beyond the profile. When the next step
+  agrees with the motion before the hold, the held step was a single spike and stays dropped.
+  A hold is never a cap: consistent motion is always taken.
 * **Smoothing**: vibration leaves a few millimetres of noise in each frame's shift that cancel
   in the position but lengthen the path; the velocity is smoothed while de-jitter is active.
 """
@@ -15,20 +21,109 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-MAX_SPEED_M_S = 6.0  # faster than any roller: a sudden jump
-MAX_TURN_DEG_S = 15.0  # a roller steers far slower
+# The roller profile's defaults: far above any roller (3-12 km/h rolling, at most ~25 km/h
+# between sections; an articulated roller turns at ~10-20 deg/s), so that they only catch
+# what no roller does, and still above a car in town (issue 15: 10 m/s, 30 deg/s turns).
+# 15 m/s is also 1 m of travel per frame at 15 frames/s, the most the tracker is built for.
+MAX_SPEED_M_S = 15.0
+MAX_TURN_DEG_S = 60.0
+# No wheeled vehicle changes its speed faster than ~1 g (hard braking); 2 g leaves room for
+# the measurement noise of one frame (a few centimetres at 15 frames/s).
+MAX_ACCEL_M_S2 = 20.0
+AGREE_FRACTION = 0.2  # two steps agree within 20 % of their size, plus the bounds above
+AGREE_TURN_DEG_S = 6.0  # ... and turn rates within this much
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
+
+
+@dataclass(frozen=True)
+class Step:
+    """One frame's measured motion: shift (m, previous camera frame), turn (rad), time (s)."""
+
+    shift: np.ndarray
+    dh: float
+    dt: float
+
+    @property
+    def speed(self) -> float:
+        return math.hypot(*self.shift) / self.dt
+
+    @property
+    def turn_rate_deg(self) -> float:
+        return abs(math.degrees(self.dh)) / self.dt
+
+
+def agree_speed(a: Step, b: Step) -> bool:
+    """Two steps whose velocities a vehicle can have one frame after the other."""
+    va, vb = np.asarray(a.shift) / a.dt, np.asarray(b.shift) / b.dt
+    dv = float(np.hypot(*(va - vb)))
+    return dv <= MAX_ACCEL_M_S2 * max(a.dt, b.dt) + AGREE_FRACTION * max(a.speed, b.speed)
+
+
+def agree_turn(a: Step, b: Step) -> bool:
+    """Two steps with about the same turn rate."""
+    wa, wb = math.degrees(a.dh) / a.dt, math.degrees(b.dh) / b.dt
+    return abs(wa - wb) <= AGREE_TURN_DEG_S + AGREE_FRACTION * max(abs(wa), abs(wb))
+
+
+def agree(a: Step, b: Step) -> bool:
+    """Two steps that continue each other (speed and turn rate)."""
+    return agree_speed(a, b) and agree_turn(a, b)
+
+
+def compose(a: Step, b: Step) -> Step:
+    """Step a then step b, as one step in a's frame."""
+    c, s = math.cos(a.dh), math.sin(a.dh)
+    bx, by = float(b.shift[0]), float(b.shift[1])
+    shift = np.asarray(a.shift, np.float64) + np.array([c * bx - s * by, s * bx + c * by])
+    return Step(shift, a.dh + b.dh, a.dt + b.dt)
+
+
+@dataclass
+class Decision:
+    """What the gate makes of a measured step."""
+
+    held: bool = False  # this step is held (the frame moves by the held motion only)
+    beyond_profile: bool = False  # taken, but faster or sharper than the roller profile
+    # a held step taken after all: its motion minus what the held frame moved by, applied
+    # before this frame's step (None: nothing to catch up)
+    catch_up: Step | None = None
+    dropped_spike: bool = False  # the held step was a single spike and stays dropped
+
+
+@dataclass
+class GateStats:
+    """What the gate did over a run (`Tracker.stats`)."""
+
+    held_frames: int = 0
+    held_seconds: float = 0.0
+    longest_hold_s: float = 0.0
+    spikes_dropped: int = 0
+    holds_taken: int = 0  # held steps taken after all (the next step agreed)
+    beyond_speed_frames: int = 0
+    beyond_turn_frames: int = 0
+    max_speed_m_s: float = 0.0
+    max_turn_rate_deg_s: float = 0.0
+    current_hold_s: float = 0.0
 
 
 class MotionGate:
     """Decides per frame whether the measured step is a stop, a jump, or motion."""
 
-    def __init__(self) -> None:
+    def __init__(
+        self, max_speed_m_s: float = MAX_SPEED_M_S, max_turn_deg_s: float = MAX_TURN_DEG_S
+    ) -> None:
+        self.max_speed_m_s = float(max_speed_m_s)
+        self.max_turn_deg_s = float(max_turn_deg_s)
         self.smooth_shift = np.zeros(2)  # the (smoothed) shift of the last frame (m)
+        self.stats = GateStats()
+        self._last: Step | None = None  # the last step taken (None: none since a gap)
+        self._pending: Step | None = None  # the step held at the last frame
+        self._held_applied = np.zeros(2)  # what the held frame moved by instead
 
     def standstill(self, shift: np.ndarray, flow_px: float, jitter_gain: float, dt: float) -> bool:
         """True when this frame's step (shift, common ground flow) is a roller standing."""
@@ -40,10 +135,78 @@ class MotionGate:
         slowing = jitter_gain == 0 or math.hypot(*self.smooth_shift) < 2.0 * still_m
         return bool(still_flow and math.hypot(*shift) < still_m and slowing)
 
-    def implausible(self, shift: np.ndarray, dh: float, dt: float) -> bool:
-        """A step faster, or a turn sharper, than any roller."""
-        speed = math.hypot(*shift) / dt
-        return speed > MAX_SPEED_M_S or abs(math.degrees(dh)) / dt > MAX_TURN_DEG_S
+    def beyond(self, step: Step, translation: bool = True) -> tuple[bool, bool]:
+        """(faster, sharper) than the roller profile allows."""
+        fast = translation and step.speed > self.max_speed_m_s
+        return bool(fast), bool(step.turn_rate_deg > self.max_turn_deg_s)
+
+    def judge(self, step: Step, jitter_gain: float, translation: bool = True) -> Decision:
+        """Take, hold, or take with a catch-up, one measured step (`translation` False: the
+        frame measured only a rotation)."""
+        fast, sharp = self.beyond(step, translation)
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            if _agree(step, pending, translation):
+                # consecutive frames agree: the held motion was real, take it after all
+                catch = Step(pending.shift - self._held_applied, pending.dh, pending.dt)
+                self.stats.holds_taken += 1
+                return self._take(step, fast, sharp, Decision(catch_up=catch))
+            self.stats.spikes_dropped += 1
+        if not self._suspect(step, translation, fast or sharp):
+            return self._take(step, fast, sharp, Decision(dropped_spike=pending is not None))
+        # held: no turn, and the roller keeps the speed it had (zero while not vibrating:
+        # there the recent steps are exact and a jump is more likely a bumped camera)
+        self._pending = step
+        self._held_applied = self.held_shift(jitter_gain)
+        st = self.stats
+        st.held_frames += 1
+        st.held_seconds += step.dt
+        st.current_hold_s += step.dt
+        st.longest_hold_s = max(st.longest_hold_s, st.current_hold_s)
+        return Decision(held=True)
+
+    def _suspect(self, step: Step, translation: bool, beyond: bool) -> bool:
+        """A change of speed no vehicle makes within a frame, or a step beyond the profile
+        that does not continue the motion before it. (A turn that starts within the
+        profile is no suspect: steering can start within a frame.)"""
+        last = self._last
+        if last is None:
+            return beyond
+        if translation and not agree_speed(step, last):
+            return True
+        _, sharp = self.beyond(step, translation)
+        return sharp and not agree_turn(step, last)
+
+    def _take(self, step: Step, fast: bool, sharp: bool, decision: Decision) -> Decision:
+        st = self.stats
+        st.current_hold_s = 0.0
+        st.beyond_speed_frames += int(fast)
+        st.beyond_turn_frames += int(sharp)
+        st.max_speed_m_s = max(st.max_speed_m_s, step.speed)
+        st.max_turn_rate_deg_s = max(st.max_turn_rate_deg_s, step.turn_rate_deg)
+        decision.beyond_profile = fast or sharp
+        self._last = step
+        return decision
+
+    def settle(self, step: Step | None) -> None:
+        """A frame without a judged step: standing (`step`, taken as it is) or nothing
+        measured (None: the next step has no motion to be compared with). A held step
+        waiting for its next frame is dropped."""
+        if self._pending is not None:
+            self.stats.spikes_dropped += 1
+            self._pending = None
+        self.stats.current_hold_s = 0.0
+        self._last = step
+
+    @property
+    def last(self) -> Step | None:
+        """The last step taken (None at the start and after a frame without a step)."""
+        return self._last
+
+    @property
+    def held_applied(self) -> np.ndarray:
+        """The shift the held frame moves by (`held_shift` when it was held)."""
+        return self._held_applied.copy()
 
     def held_shift(self, jitter_gain: float) -> np.ndarray:
         """The shift a held frame moves by: the recent speed while vibrating, else none."""
@@ -61,3 +224,9 @@ class MotionGate:
             return self.smooth_shift
         self.smooth_shift = np.asarray(shift, np.float64)
         return shift
+
+
+def _agree(a: Step, b: Step, translation: bool) -> bool:
+    if translation:
+        return agree(a, b)
+    return agree(Step(np.zeros(2), a.dh, a.dt), Step(np.zeros(2), b.dh, b.dt))

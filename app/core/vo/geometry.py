@@ -64,6 +64,9 @@ class ViewGeometry:
         self._ray = self.R.T @ self.Kinv
         axis = self.R.T @ np.array([0.0, 0.0, 1.0])  # optical axis in the level frame
         self.cos_tilt = float(np.hypot(axis[0], axis[1]))
+        # the camera's pan: its optical axis on the ground, counter-clockwise from the
+        # ground frame's +y (the picked rectangle's long sides)
+        self.pan_rad = float(math.atan2(-axis[0], axis[1]))
         self.fx, self.fy = camera.fx, camera.fy
         self.cx, self.cy = camera.cx, camera.cy
 

@@ -22,6 +22,7 @@ from app.core.vo.jitter import JitterEstimator, JitterSnapshot
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
 from app.core.vo.status import FrameStatus
 
+KEYFRAME_STATUSES = (FrameStatus.OK, FrameStatus.STANDSTILL, FrameStatus.WARMING_UP)
 MAX_KEY_FRAMES = 15  # frames between re-measurements at the latest (a second at 15 frames/s)
 MIN_PAIRS = 10  # keyframe features needed for a re-measurement
 MAX_REFINE_PX = 1.5  # the re-tracked match may move this far from the chain's prediction
@@ -58,7 +59,7 @@ class KeyframeCorrector:
     ) -> None:
         """After the frame's motion is applied: re-measure when due, then maybe a new key."""
         key = self.key
-        if status not in (FrameStatus.OK, FrameStatus.STANDSTILL) or key is None:
+        if status not in KEYFRAME_STATUSES or key is None:
             self._last_status = status
             self._set(lk_img, pose, features, jitter)
             return

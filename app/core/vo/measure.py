@@ -12,11 +12,12 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from app.core.vo.features import FeatureTracker, Preset, TrackStep
+from app.core.vo.features import REGION_SKY, FeatureTracker, Preset, TrackStep
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.heading import SkyRotation, sky_rotation
 from app.core.vo.odometry import (
@@ -31,7 +32,12 @@ from app.core.vo.robust import median_rows
 MIN_SKY = 6  # sky features for a rotation
 MIN_GROUND = 3  # ground pairs for a rigid fit
 SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit below this
-REFERENCE_FPS = 15.0  # the motion model's slip is given per frame at this rate
+REFERENCE_FPS = 15.0
+MIN_SKY_PIN = 10  # sky features for their rotation to overrule a disagreeing ground
+SKY_PIN_SIGMAS = 6.0  # ... when the two differ by this many of the sky's standard errors
+SKY_PIN_MIN_RAD = math.radians(
+    0.3
+)  # ... plus this  # the motion model's slip is given per frame at this rate
 
 
 class SkyParallax:
@@ -49,14 +55,20 @@ class SkyParallax:
         self.last_forward = 0.0  # the last frame's forward step (m)
         self.inv_dist_common = 0.0  # the sky features' common 1 / distance (1/m)
 
-    def rise(
-        self, features: FeatureTracker, idx: np.ndarray, az: np.ndarray, el: np.ndarray
-    ) -> np.ndarray:
+    def inverse_distances(self, features: FeatureTracker, idx: np.ndarray) -> np.ndarray:
+        """Each sky feature's 1 / distance (1/m): its own fit, drawn to the common value."""
         num_den = features.parallax[idx]
-        inv_d = (num_den[:, 0] + self.PRIOR_W * self.inv_dist_common) / (
+        return (num_den[:, 0] + self.PRIOR_W * self.inv_dist_common) / (
             num_den[:, 1] + self.PRIOR_W
         )
+
+    def rise(self, inv_d: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
         return self.last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(az)
+
+    def drift(self, inv_d: np.ndarray, az: np.ndarray) -> np.ndarray:
+        """How far each feature's azimuth drifts outwards this frame because the camera comes
+        closer (rad): what a close building shows and a truly distant feature does not."""
+        return self.last_forward * inv_d * np.sin(az)
 
     def learn(
         self,
@@ -65,12 +77,17 @@ class SkyParallax:
         az0: np.ndarray,
         az1: np.ndarray,
         rot_sky: SkyRotation,
+        inv_d_used: np.ndarray,
     ) -> None:
         s = self.last_forward
         if not math.isfinite(rot_sky.dheading_rad) or abs(s) < 0.01:
             return
         if math.isfinite(rot_sky.inv_dist):
-            self.inv_dist_common = 0.95 * self.inv_dist_common + 0.05 * rot_sky.inv_dist / s
+            # the fit saw what the per-feature correction left of the common drift
+            common = float(np.mean(inv_d_used)) if len(inv_d_used) else 0.0
+            self.inv_dist_common = 0.95 * self.inv_dist_common + 0.05 * (
+                common + rot_sky.inv_dist / s
+            )
         x = np.sin(az0) * s
         y = az1 - az0 - rot_sky.dheading_rad
         ok = np.abs(y) < 5e-3  # a moving object or a bad track would poison the sums
@@ -93,15 +110,18 @@ def measure_sky(
     az0, el0 = geo.azimuth_elevation(step.prev_und[sky])
     az1, el1 = geo.azimuth_elevation(step.cur_und[sky])
     idx = np.flatnonzero(sky)
+    inv_d = parallax.inverse_distances(features, idx)
+    # each feature's azimuth freed of its own parallax: close buildings and trees drift
+    # outwards with the translation, truly distant features do not
     rot = sky_rotation(
         az0,
         el0,
-        az1,
+        az1 - parallax.drift(inv_d, az0),
         el1,
         cos_tilt=geo.cos_tilt,
-        el_parallax=parallax.rise(features, idx, az0, el0),
+        el_parallax=parallax.rise(inv_d, az0, el0),
     )
-    parallax.learn(features, idx, az0, az1, rot)
+    parallax.learn(features, idx, az0, az1, rot, inv_d)
     return rot
 
 
@@ -164,14 +184,46 @@ def measure_ground(
     sky_meas = None
     if rot_sky is not None and math.isfinite(rot_sky.dheading_rad):
         sky_meas = (rot_sky.dheading_rad, max(rot_sky.sigma_rad, 2e-5))
-    out.joint = solve_motion(
-        g0[inl],
-        gi,
-        sigma_x,
-        sigma_y,
-        (motion.dheading_rad, motion.shift_m),
-        sky_meas,
-        preset.slip_sigma_m * dt * REFERENCE_FPS,
-    )
+    slip = preset.slip_sigma_m * dt * REFERENCE_FPS
+    start = (motion.dheading_rad, motion.shift_m)
+    out.joint = solve_motion(g0[inl], gi, sigma_x, sigma_y, start, sky_meas, slip)
+    if sky_meas is not None and rot_sky is not None and rot_sky.n >= MIN_SKY_PIN:
+        # The ground's fit and the distant features disagree far beyond their errors: the
+        # ground's inliers are not all on the road plane (a kerb, a parked or passing car
+        # moving coherently). The distant features measure the rotation directly: pin it
+        # there and take the shift for that rotation.
+        gap = abs(out.joint.dheading_rad - sky_meas[0])
+        if gap > SKY_PIN_SIGMAS * sky_meas[1] + SKY_PIN_MIN_RAD:
+            pinned = (sky_meas[0], sky_meas[1] * 1e-3)
+            out.joint = solve_motion(g0[inl], gi, sigma_x, sigma_y, start, pinned, slip)
     out.samples, out.weights = ground_rotation_samples(g0, g1, out.joint.shift_m, inl, px_angle)
     return out
+
+
+def motion_predictor(
+    geo: ViewGeometry, ground_h: np.ndarray, shift_m: np.ndarray, dheading_rad: float
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
+    """Where each feature should appear after a step (shift, turn) of the camera: a ground
+    point moves rigidly on the ground plane (p_cur = R(dh)^T (p_prev - d)), a distant one
+    only turns with the heading (its azimuth grows by dh). Both are one 3x3 map of
+    undistorted pixels; the result is raw pixels (distorted again) for Lucas-Kanade's start."""
+    c, s = math.cos(dheading_rad), math.sin(dheading_rad)
+    d0, d1 = float(shift_m[0]), float(shift_m[1])
+    rigid = np.array([[c, s, -(c * d0 + s * d1)], [-s, c, s * d0 - c * d1], [0.0, 0.0, 1.0]])
+    h_ground = np.linalg.inv(ground_h) @ rigid @ ground_h
+    turn = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    h_sky = geo.K @ geo.R @ turn @ geo.R.T @ geo.Kinv
+    cam = geo.camera
+
+    def predict(und: np.ndarray, region: np.ndarray) -> np.ndarray | None:
+        if not len(und):
+            return None
+        sky = region == REGION_SKY
+        out = np.empty((len(und), 2))
+        out[sky] = geo.apply(h_sky, und[sky])
+        out[~sky] = geo.apply(h_ground, und[~sky])
+        bad = ~np.isfinite(out).all(axis=1)
+        out[bad] = und[bad]
+        return cam.distort_points(out) if cam.has_distortion else out
+
+    return predict

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -53,12 +54,18 @@ from app.core.vo.frame import (
     preset_for,
     to_grey,
 )
-from app.core.vo.gate import MAX_SPEED_M_S, MAX_TURN_DEG_S, MotionGate  # noqa: F401
+from app.core.vo.gate import MotionGate, Step, compose
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.heading import EdgeFix, PoseFilter, SkyRotation
 from app.core.vo.jitter import JitterEstimator
 from app.core.vo.keyframe import KeyframeCorrector
-from app.core.vo.measure import GroundMeasurement, SkyParallax, measure_ground, measure_sky
+from app.core.vo.measure import (
+    GroundMeasurement,
+    SkyParallax,
+    measure_ground,
+    measure_sky,
+    motion_predictor,
+)
 from app.core.vo.odometry import PoseIntegrator
 from app.core.vo.status import FrameStatus
 
@@ -78,6 +85,7 @@ DEFAULT_FPS = 15.0
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
 MIN_GREEN_GROUND = 8  # fewer: younger ground features stand in (warming up)
 MIN_GREEN_SKY = 6
+BEYOND_PROFILE_CONFIDENCE = 0.4  # motion beyond the roller profile: tracked, low confidence
 
 
 @dataclass
@@ -127,7 +135,14 @@ class Tracker:
             self.geometry, reference_edges(ground), self.width, self.height, self.ground_row
         )
         self.keyframes = KeyframeCorrector(self.geometry)
-        self.gate = MotionGate()
+        self.gate = MotionGate(config.max_speed_mps, config.max_turn_rate_dps)
+        # the roller's forward direction against the camera-fixed ground frame: the camera's
+        # pan against the picked rectangle, less the camera's yaw on its mount
+        self.axis_rad = self.geometry.pan_rad - math.radians(config.mount_yaw_deg)
+        self._low_frames = 0
+        # the fastest profile motion in one frame, at most 1 m (what LK is built for)
+        self._deep_levels = self._pyramid_for(min(config.max_speed_mps / DEFAULT_FPS, 1.0))
+        self._frames = 0
         self.parallax = SkyParallax()
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
         self._index = 0
@@ -201,6 +216,53 @@ class Tracker:
         self.features.set_preset(self._preset)
         self.features.quality_scale = 1.0
 
+    # ------------------------------------------------------------------ run summary
+    def stats(self) -> dict:
+        """What the run's tracking was like: held frames, low confidence, and warnings that
+        name the profile limit when the motion went beyond it (never a silent freeze)."""
+        g = self.gate.stats
+        cfg = self.config
+        warnings: list[str] = []
+        if g.beyond_speed_frames:
+            warnings.append(
+                f"The motion was faster than the roller profile's maximum speed "
+                f"({cfg.max_speed_mps:g} m/s, {cfg.max_speed_mps * 3.6:.0f} km/h) on "
+                f"{g.beyond_speed_frames} frames (up to {g.max_speed_m_s:.1f} m/s): tracked "
+                "with low confidence. Check the video, or raise the profile's maximum speed."
+            )
+        if g.beyond_turn_frames:
+            warnings.append(
+                f"The roller turned faster than the profile's maximum turn rate "
+                f"({cfg.max_turn_rate_dps:g} deg/s) on {g.beyond_turn_frames} frames (up to "
+                f"{g.max_turn_rate_deg_s:.0f} deg/s): tracked with low confidence. Check the "
+                "video, or raise the profile's maximum turn rate."
+            )
+        if g.held_frames - g.holds_taken > 0:
+            warnings.append(
+                f"{g.held_frames - g.holds_taken} single-frame jump(s) held and dropped (a "
+                "bumped camera or a bad frame: the step disagreed with the frames around it)."
+            )
+        return {
+            "frames": self._frames,
+            "held_frames": g.held_frames,
+            "held_seconds": round(g.held_seconds, 3),
+            "longest_hold_s": round(g.longest_hold_s, 3),
+            "holds_taken": g.holds_taken,
+            "spikes_dropped": g.spikes_dropped,
+            "beyond_profile_speed_frames": g.beyond_speed_frames,
+            "beyond_profile_turn_frames": g.beyond_turn_frames,
+            "max_speed_m_s": round(g.max_speed_m_s, 3),
+            "max_turn_rate_deg_s": round(g.max_turn_rate_deg_s, 2),
+            "low_confidence_frames": self._low_frames,
+            "profile": {
+                "max_speed_mps": cfg.max_speed_mps,
+                "max_turn_rate_dps": cfg.max_turn_rate_dps,
+                "mount_yaw_deg": cfg.mount_yaw_deg,
+            },
+            "start_heading_deg": round(math.degrees(self.axis_rad), 4),
+            "warnings": warnings,
+        }
+
     # ------------------------------------------------------------------ per frame
     def process(self, image: np.ndarray, time_s: float | None = None) -> FrameResult:
         t_start = time.perf_counter()
@@ -220,7 +282,7 @@ class Tracker:
             and index % max(1, self._preset.detect_every) == 0
         ):
             self._update_edge_exclusion()
-        sel = self._select(self.features.step(lk_img))
+        sel = self._select(self.features.step(lk_img, *self._prediction(dt)))
         # 3. vibration (the sky's fit is also step 4's rotation)
         rot_sky = measure_sky(self.geometry, sel.step, sel.sky, self.parallax, self.features)
         self.jitter.update(rot_sky, *self._jitter_pairs(sel), self._preset)
@@ -285,6 +347,31 @@ class Tracker:
             self._fpn_travel = 0.0
         return lk_img
 
+    def _prediction(self, dt: float) -> tuple[Callable | None, int | None]:
+        """(predictor, pyramid depth) for this frame's tracking: the last measured step,
+        scaled to this frame's time step, seeds Lucas-Kanade; without one (the start, after
+        a gap) the pyramid is made deep enough for the fastest motion of the profile."""
+        last = self.gate.last
+        if last is None:
+            return None, self._deep_levels
+        k = dt / last.dt if last.dt > 0 else 1.0
+        if not np.any(last.shift) and last.dh == 0.0:
+            return None, None  # standing: the plain search is the same and cheaper
+        h = self.jitter.current_homography()
+        return motion_predictor(self.geometry, h, last.shift * k, last.dh * k), None
+
+    def _pyramid_for(self, travel_m: float) -> int:
+        """Pyramid levels for `travel_m` of forward travel in one frame (the largest image
+        shift is at the bottom row: f h / (y (y - travel)) pixels per metre)."""
+        geo = self.geometry
+        g = geo.to_ground(geo.undistort(np.array([[self.width / 2.0, self.height - 1.0]])))
+        y = float(g[0, 1]) if np.isfinite(g[0, 1]) and g[0, 1] > 0 else 3.0
+        travel = min(travel_m, 0.5 * y)
+        shift_px = geo.fy * geo.height_m * travel / (y * (y - travel))
+        half = self.features.lk_window // 2
+        need = math.ceil(math.log2(max(shift_px / max(half, 1), 1.0)))
+        return int(min(max(need, self.features.lk_levels), 5))
+
     def _select(self, step: TrackStep) -> _Selection:
         """Green features of each region; until enough have matured (start, after a bad
         frame), younger ones stand in rather than losing the motion of those frames."""
@@ -348,11 +435,22 @@ class Tracker:
             confidence = 0.0 if few else 0.2
         if not math.isfinite(dh):
             dh = 0.0
-        if self.gate.implausible(shift, dh, dt):
-            shift = self.gate.held_shift(gain)
-            dh = 0.0
-            status = FrameStatus.JUMP_HELD
-            confidence = 0.0
+        if status is FrameStatus.STANDSTILL:
+            self.gate.settle(Step(np.zeros(2), dh, dt))
+        elif status in (FrameStatus.OK, FrameStatus.WARMING_UP, FrameStatus.NO_GROUND) and (
+            joint is not None or status is FrameStatus.NO_GROUND
+        ):
+            translation = status is not FrameStatus.NO_GROUND
+            d = self.gate.judge(Step(np.asarray(shift, np.float64), dh, dt), gain, translation)
+            if d.held:
+                return self.gate.held_applied, 0.0, FrameStatus.JUMP_HELD, 0.0
+            if d.catch_up is not None:
+                both = compose(d.catch_up, Step(np.asarray(shift, np.float64), dh, dt))
+                shift, dh = both.shift, both.dh
+            if d.beyond_profile:
+                confidence = min(confidence, BEYOND_PROFILE_CONFIDENCE)
+        else:
+            self.gate.settle(None)
         return shift, dh, status, confidence
 
     def _integrate(
@@ -436,6 +534,8 @@ class Tracker:
         confidence: float,
     ) -> FrameResult:
         dx, dy, dh = motion
+        self._frames += 1
+        self._low_frames += int(confidence < 0.5)
         step_len = math.hypot(dx, dy)
         self._distance += step_len
         speed = step_len / dt if dt > 0 else 0.0
@@ -450,7 +550,7 @@ class Tracker:
             time_s=time_s,
             x_m=self.pose.x,
             y_m=self.pose.y,
-            heading_deg=math.degrees(self.pose.heading),
+            heading_deg=math.degrees(self.pose.heading + self.axis_rad),
             dx_m=dx,
             dy_m=dy,
             dheading_deg=math.degrees(dh),
