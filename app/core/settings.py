@@ -75,6 +75,9 @@ RANGES: dict[str, Range] = {
     "roller_width_m": Range(0.3, 6.0, "roller width", "m"),
     "required_passes": Range(1, 50, "required passes", integer=True),
     "cell_size_m": Range(0.01, 2.0, "cell size", "m"),
+    # the roller profile: motion beyond it is held for a frame or tracked with a warning
+    "roller_max_speed_kmh": Range(1.0, 200.0, "roller maximum speed", "km/h"),
+    "roller_max_turn_rate_dps": Range(1.0, 360.0, "roller maximum turn rate", "deg/s"),
     # the ground plane (homography form)
     "lane_width_m": Range(0.0, 50.0, "lane width W", "m", low_open=True),
     "d1_m": Range(-50.0, 50.0, "d1", "m"),
@@ -118,6 +121,10 @@ class Settings:
     roller_width_m: float = 2.0
     required_passes: int = 4
     cell_size_m: float = 0.1
+    # roller profile (TrackerConfig.max_speed_mps = this / 3.6, max_turn_rate_dps): far above
+    # any roller (rolling 3-12 km/h, turning ~10-20 deg/s), so only impossible steps are held
+    roller_max_speed_kmh: float = 54.0
+    roller_max_turn_rate_dps: float = 60.0
     preset: str = "auto"
     last_calibration: str = ""
     last_homography: str = ""
@@ -128,7 +135,13 @@ class Settings:
         problems = []
         if self.units not in UNITS:
             problems.append(f"units must be one of {', '.join(UNITS)}")
-        for name in ("roller_width_m", "required_passes", "cell_size_m"):
+        for name in (
+            "roller_width_m",
+            "required_passes",
+            "cell_size_m",
+            "roller_max_speed_kmh",
+            "roller_max_turn_rate_dps",
+        ):
             problem = RANGES[name].problem(getattr(self, name))
             if problem:
                 problems.append(f"{name}: {problem}")
