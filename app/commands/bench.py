@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.core.evaluation.bench import DEFAULT_SCENARIOS, PRESET_NAMES, VARIANTS
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.add_argument("--quick", action="store_true", help="a short subset (~1-2 minutes)")
+    parser.add_argument("--quick", action="store_true", help="a short subset (a few minutes)")
     parser.add_argument("--presets", nargs="+", choices=PRESET_NAMES, default=None)
     parser.add_argument(
         "--scenarios",
