@@ -4,6 +4,7 @@ with a message naming the problem, never a LinAlgError or a silent 0 m run later
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -269,3 +270,57 @@ def test_homography_out_that_is_a_folder_is_refused(tmp_path, capsys):
                  "--out", str(tmp_path / "run")])  # fmt: skip
     assert code == 2 and "is a folder" in capsys.readouterr().err
     assert not (tmp_path / "run.yaml").exists()
+
+
+DAMAGED_MATRICES = {
+    "cols missing": ("   cols: 3\n", ""),
+    "cols mistyped": ("   cols: 3\n", "   coXs: 3\n"),
+    "too few numbers": ("0., 0., 1. ]", "0., 1. ]"),
+    "rows too large": ("   rows: 3\n", "   rows: 30\n"),
+    "unknown dt": ("   dt: d\n", "   dt: q\n"),
+    "text in data": ("0., 0., 1. ]", "0., zero, 1. ]"),
+}
+
+
+def test_damaged_matrix_is_refused_without_crashing_the_process(tmp_path):
+    """OpenCV's own FileNode.mat() corrupts the heap on such a matrix (the process died with
+    'malloc(): invalid size'); the loaders read matrices themselves. Run in a child process,
+    many times over, so that a regression shows as a failure instead of killing pytest."""
+    import subprocess
+    import sys
+    import textwrap
+
+    good = save_camera(CameraModel(320, 240, GOOD_K, np.zeros(5)), tmp_path / "good.yaml")
+    text = good.read_text()
+    assert "   cols: 3\n" in text and "0., 0., 1. ]" in text
+    files = []
+    for i, (old, new) in enumerate(DAMAGED_MATRICES.values()):
+        path = tmp_path / f"bad{i}.yaml"
+        path.write_text(text.replace(old, new, 1))
+        files.append(str(path))
+    script = textwrap.dedent(
+        """
+        import sys
+        from app.core.camera import load_camera
+        from app.core.errors import CameraError
+        from app.core.ground import GroundPlaneError, load_ground
+        for _ in range(40):
+            for name in sys.argv[1:]:
+                for load, error in ((load_camera, CameraError), (load_ground, GroundPlaneError)):
+                    try:
+                        load(name)
+                    except error:
+                        pass
+                    else:
+                        raise SystemExit(f"{name} loaded")
+        print("all refused")
+        """
+    )
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", script, *files], capture_output=True, text=True,
+                          cwd=root, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "all refused" in proc.stdout
+    for path in files:
+        with pytest.raises(CameraError, match="corrupt"):
+            load_camera(path)

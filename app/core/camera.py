@@ -12,6 +12,7 @@ ground metres.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -272,8 +273,8 @@ def storage_check(keys: list[str], matrix_key: str, matrix: np.ndarray) -> Calla
             missing = [k for k in keys if k not in present]
             if missing:
                 raise WriteError(f"{', '.join(missing)} missing")
-            back = fs.getNode(matrix_key).mat()
-            if back is None or not np.array_equal(back, np.asarray(matrix)):
+            back = read_matrix(fs.getNode(matrix_key))
+            if not np.array_equal(back, np.asarray(matrix)):
                 raise WriteError(f"{matrix_key} differs")
         finally:
             fs.release()
@@ -298,8 +299,64 @@ def write_extra(fs: cv2.FileStorage, extra: dict[str, Any]) -> None:
                 fs.write(key, arr.reshape(arr.shape[0], -1) if arr.ndim > 1 else arr.reshape(1, -1))
 
 
-def read_node(node: cv2.FileNode) -> Any:
-    """A FileStorage node as a Python value (None when empty)."""
+_MATRIX_KEYS = {"rows", "cols", "dt", "data"}
+_DEPTHS = {
+    "u": np.uint8,
+    "c": np.int8,
+    "w": np.uint16,
+    "s": np.int16,
+    "i": np.int32,
+    "f": np.float32,
+    "d": np.float64,
+    "h": np.float16,
+}
+#: the most numbers one matrix in a calibration or homography file may hold
+MAX_MATRIX_ELEMENTS = 5_000_000
+
+
+def read_matrix(node: cv2.FileNode) -> np.ndarray:
+    """An `!!opencv-matrix` node as an array, read element by element.
+
+    `FileNode.mat()` is not used: on a damaged matrix (a missing `cols`, fewer numbers than
+    rows x cols) OpenCV 5 writes past its buffer before it notices, and the process dies of
+    heap corruption. Here the header is checked against the data first. ValueError names
+    what is wrong.
+    """
+    rows, cols, dt, data = (node.getNode(k) for k in ("rows", "cols", "dt", "data"))
+    if not (rows.isInt() and cols.isInt() and dt.isString() and data.isSeq()):
+        raise ValueError("a matrix lacks rows, cols, dt or data")
+    r, c = int(rows.real()), int(cols.real())
+    match = re.fullmatch(r"([1-4]?)([ucwsifdh])", dt.string().strip())
+    if match is None:
+        raise ValueError(f"a matrix has an unknown element type dt: {dt.string()!r}")
+    channels = int(match.group(1) or 1)
+    n = data.size()
+    if r < 0 or c < 0 or r * c * channels != n or n > MAX_MATRIX_ELEMENTS:
+        raise ValueError(
+            f"a {r}x{c} matrix holds {n} numbers instead of {max(r, 0) * max(c, 0) * channels}"
+        )
+    values = []
+    for i in range(n):
+        item = data.at(i)
+        if not (item.isReal() or item.isInt()):
+            raise ValueError("a matrix holds something that is not a number")
+        values.append(item.real())
+    arr = np.array(values, dtype=np.float64)
+    dtype: Any = _DEPTHS[match.group(2)]
+    if np.issubdtype(dtype, np.integer):
+        info = np.iinfo(dtype)
+        if (
+            not np.all(np.isfinite(arr))
+            or arr.min(initial=0) < info.min
+            or arr.max(initial=0) > info.max
+        ):
+            raise ValueError("a matrix of whole numbers holds values out of range")
+    out = arr.astype(dtype)
+    return out.reshape(r, c) if channels == 1 else out.reshape(r, c, channels)
+
+
+def read_node(node: cv2.FileNode, depth: int = 0) -> Any:
+    """A FileStorage node as a Python value (None when empty or of no use here)."""
     if node.empty() or node.isNone():
         return None
     if node.isString():
@@ -308,12 +365,14 @@ def read_node(node: cv2.FileNode) -> Any:
         return int(node.real())
     if node.isReal():
         return float(node.real())
-    if node.isMap() and node.mat() is not None:
-        return node.mat()
+    if node.isMap():
+        # anything with a matrix's keys is read as one (and refused when incomplete)
+        return read_matrix(node) if _MATRIX_KEYS & set(node.keys()) else None
     if node.isSeq():
-        return [read_node(node.at(i)) for i in range(node.size())]
-    mat = node.mat()
-    return mat
+        if depth > 8 or node.size() > MAX_MATRIX_ELEMENTS:
+            raise ValueError("a list is nested too deeply or too long")
+        return [read_node(node.at(i), depth + 1) for i in range(node.size())]
+    return None
 
 
 #: larger than any calibration or homography file (they are a few kB)
