@@ -245,3 +245,24 @@ def test_a_file_held_open_by_another_program_is_named(tmp_path, monkeypatch):
     monkeypatch.setattr(db_module, "open", locked, raising=False)
     with pytest.raises(ArchiveError, match="open in another program"):
         Archive.open(path)
+
+
+def test_merge_of_an_archive_with_a_damaged_job_adds_nothing(tmp_path, capsys):
+    here, there = tmp_path / "here.rollerpath", tmp_path / "there.rollerpath"
+    with Archive.open(here) as archive:
+        _job(archive, "mine")
+    with Archive.open(there) as archive:
+        _job(archive, "good")
+        _job(archive, "bad")
+    conn = sqlite3.connect(there)
+    conn.execute(
+        "UPDATE samples SET x_m = 'garbage' WHERE rowid = (SELECT min(rowid) FROM samples "
+        "WHERE job_id = (SELECT id FROM jobs WHERE name = 'bad'))"
+    )
+    conn.commit()
+    conn.close()
+    assert main(["archive", "merge", str(there), "--archive", str(here)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "damaged job" in err and "'bad'" in err, err
+    with Archive.open(here) as archive:
+        assert [j.name for j in archive.list_jobs()] == ["mine"]

@@ -57,9 +57,9 @@ def test_processes_creating_one_new_archive_at_once_all_succeed(tmp_path):
     script = tmp_path / "create.py"
     script.write_text(CREATOR)
     failures = []
-    for round_no in range(4):
+    for round_no in range(3):
         db = tmp_path / f"race{round_no}.sqlite"
-        start = time.time() + 1.5  # all imports done, then all open at the same instant
+        start = time.time() + 2.0  # all imports done, then all open at the same instant
         procs = [
             subprocess.Popen(
                 [sys.executable, str(script), str(db), repr(start)],

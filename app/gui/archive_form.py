@@ -173,7 +173,10 @@ class ArchiveForm(QWidget):
     def _choose_archive(self) -> None:
         start = str(Path(self.archive_label.text()).parent)
         path, _ = QFileDialog.getOpenFileName(
-            self, "Open an archive", start, "RollerPath archive (*.sqlite *.db);;All files (*)"
+            self,
+            "Open an archive",
+            start,
+            "RollerPath archive (*.rollerpath *.sqlite *.db);;All files (*)",
         )
         if path:
             self.set_archive(path)

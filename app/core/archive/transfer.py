@@ -171,13 +171,31 @@ def merge_archive(archive: Archive, other: Path) -> MergeResult:
                         continue
                     new = _free_name(str(name), taken)
                     taken.add(new.lower())
-                    _copy_job(src, conn, int(job_id), new)
+                    new_id = _copy_job(src, conn, int(job_id), new)
+                    _check_copied(archive, new_id, other)
                     added.append((str(name), new))
     except DB_ERRORS as exc:
         raise db_error(archive.path, exc, f"merging {other}") from exc
     finally:
         src.close()
     return MergeResult(added, skipped)
+
+
+def _check_copied(archive: Archive, job_id: int, other: Path) -> None:
+    """Read the copied job back through the archive's own decoders (inside the transaction):
+    a damaged job of the other file aborts the merge, and nothing is added."""
+    try:
+        job = archive.get_job(job_id)
+        archive.load_samples(job)
+        archive.load_events(job)
+        archive.load_grids(job)
+        archive.passmap_config(job)
+    except ArchiveError as exc:
+        raise ArchiveError(
+            f"{other} holds a damaged job, so nothing was merged: {exc}".replace(
+                str(archive.path), str(other)
+            )
+        ) from exc
 
 
 def _free_name(base: str, taken: set[str]) -> str:
