@@ -64,10 +64,10 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
     texts = [form.results.table.item(r, 1).text() for r in range(7)]
     assert texts.count("no pattern") == 1
     assert "RMS" in form.results.summary.text() and "px" in form.results.summary.text()
-    assert "Use at least 10 views" in form.results.summary.text()
-    # circle grids get the ellipse correction by default, and the panel says what it did
-    assert form.ellipse.isChecked() and result.options.ellipse_correction
-    assert "Ellipse correction: RMS" in form.results.summary.text()
+    assert "use at least 10" in form.results.summary.text()
+    # circle grids get the centre correction by default, and the panel says what it did
+    assert form.ellipse.isChecked() and result.centre_method == "conic"
+    assert "Centre correction (Distorted-conic centroid): RMS" in form.results.summary.text()
     assert (
         form.results.coverage_label.pixmap() is not None
         and not form.results.coverage_label.pixmap().isNull()
@@ -79,7 +79,7 @@ def test_calibrate_in_worker_remove_view_save_load(qtbot, form, image_files, tmp
 
     # one click on "Remove" drops the view and recalibrates
     first = form.results.table.item(0, 0).text()
-    form.results.cell_clicked(0, 2)
+    form.results.cell_clicked(0, calibration_results.REMOVE_COLUMN)
     _wait_idle(qtbot, form)
     assert form.result.views_used == 5
     assert first not in form.result.view_names
@@ -146,18 +146,29 @@ def test_bad_view_is_highlighted(qtbot, form):
         pts, _ = cv2.projectPoints(
             pattern.object_points(), rvec, tvec, scene.camera_matrix, scene.distortion_coefficients
         )
-        noisy = pts.reshape(-1, 2) + rng.normal(0, 1.5 if i == 3 else 0.05, (42, 2))
+        # view 3 fits worse (flagged, kept); view 5 far worse (left out by the solver)
+        sigma = {3: 0.4, 5: 3.0}.get(i, 0.05)
+        noisy = pts.reshape(-1, 2) + rng.normal(0, sigma, (42, 2))
         names.append(f"view_{i}.png")
         dets.append(Detection(names[-1], True, noisy.astype(np.float32)))
     result = calibrate_detections(dets, pattern, CalibrationOptions(), (640, 480))
     assert result.bad_views() == [names[3]]
+    assert list(result.left_out) == [names[5]] and "does not fit" in result.left_out[names[5]]
     form._show_result(result)
-    colours = [
-        form.results.table.item(r, 0).background().color()
-        for r in range(form.results.table.rowCount())
-    ]
-    assert colours[3] == calibration_results.BAD_ROW
-    assert all(c != calibration_results.BAD_ROW for i, c in enumerate(colours) if i != 3)
+    table = form.results.table
+    rows = {table.item(r, 0).text(): r for r in range(table.rowCount())}
+    assert len(rows) == 8  # every view is listed, the left-out one too
+    red = {
+        n
+        for n, r in rows.items()
+        if table.item(r, 0).background().color() == calibration_results.BAD_ROW
+    }
+    assert red == {names[3], names[5]}
+    assert table.item(rows[names[5]], 1).text() == "left out"
+    assert "does not fit" in table.item(rows[names[5]], calibration_results.NOTE_COLUMN).text()
+    assert (
+        table.item(rows[names[3]], calibration_results.NOTE_COLUMN).text().startswith("detection")
+    )
     assert "fit much worse" in form.results.summary.text()
 
 
@@ -190,7 +201,7 @@ def test_removing_views_below_three_clears_the_result(qtbot, form, image_files):
     form.add_image_files([image_files[0], image_files[1], image_files[3]])
     form.calibrate_now()
     assert form.result is not None and form.result.views_used == 3
-    form.results.cell_clicked(0, 2)
+    form.results.cell_clicked(0, calibration_results.REMOVE_COLUMN)
     assert form.calib_worker is None and form.result is None
     assert form.results.table.rowCount() == 0 and "Fewer than 3" in form.status.text()
     assert not form.save_button.isEnabled()

@@ -3,9 +3,13 @@
     python -m app calibrate --pattern chessboard --cols 11 --rows 8 --spacing 20 images/ --out cam.yaml
     python -m app calibrate --pattern circles --cols 7 --rows 6 --spacing 30 --invert \\
         --ellipse-correction board.avi --out flir.yaml --json
-    python -m app calibrate --benchmark --json      # synthetic heated boards, known intrinsics
+    python -m app calibrate --bench [--json]       # rendered thermal boards, known intrinsics
 
-Progress goes to stderr, the result to stdout (`--json`: one JSON object).
+Circle-grid centres are made unbiased under perspective and lens distortion by default
+(`--centres conic`; `rectify` re-measures in fronto-parallel views; `none` turns it off).
+Progress goes to stderr (a bar, on a terminal only), the result to stdout (`--json`: one JSON
+object). Exit 0 for a usable calibration, 1 when its RMS is above 1 px (the file is written, but
+the output says "recalibrate" and names the worst views), 2 for bad input.
 """
 
 from __future__ import annotations
@@ -14,10 +18,7 @@ import argparse
 import datetime as _dt
 import json
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 NAME = "calibrate"
 HELP = (
@@ -32,6 +33,9 @@ DESCRIPTION = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from app.commands.options import number, ranged
+    from app.core.calibration import CENTRE_METHODS
+
     parser.add_argument(
         "inputs",
         nargs="*",
@@ -42,20 +46,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--pattern", choices=("chessboard", "circles", "acircles"), default="chessboard"
     )
     parser.add_argument(
-        "--cols", type=int, default=None, help="points per row (inner corners for a chessboard)"
+        "--cols",
+        type=number("pattern_points", "--cols"),
+        default=None,
+        help="points per row (inner corners for a chessboard), 2-40",
     )
-    parser.add_argument("--rows", type=int, default=None, help="rows of points")
+    parser.add_argument(
+        "--rows", type=number("pattern_points", "--rows"), default=None, help="rows of points, 2-40"
+    )
     parser.add_argument(
         "--spacing",
-        type=float,
+        type=number("spacing_mm", "--spacing"),
         default=None,
         metavar="MM",
         help="square size / circle spacing in mm",
     )
     parser.add_argument(
+        "--centres",
+        choices=CENTRE_METHODS,
+        default=None,
+        help="circle grids: how centres are made unbiased (default conic: fit the centroid of "
+        "each circle's distorted image; rectify: re-measure in fronto-parallel views; none)",
+    )
+    parser.add_argument(
         "--ellipse-correction",
         action="store_true",
-        help="circle grids: ellipse-fitted centres refined in fronto-parallel views",
+        help="circle grids: the default centre correction (kept for old scripts)",
+    )
+    parser.add_argument(
+        "--max-rounds",
+        type=ranged(0, 20, "--max-rounds", integer=True),
+        default=6,
+        help="centre correction: at most this many rounds (0-20, default 6)",
     )
     parser.add_argument(
         "--invert",
@@ -66,7 +88,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--equalize", action="store_true", help="histogram equalization (CLAHE) before detection"
     )
     parser.add_argument(
-        "--equalize-level", type=float, default=2.0, help="CLAHE clip limit (default 2)"
+        "--equalize-level",
+        type=number("equalize_level", "--equalize-level"),
+        default=2.0,
+        help="CLAHE clip limit (0.5-20, default 2)",
     )
     parser.add_argument("--fix-aspect-ratio", action="store_true", help="keep fx/fy = 1")
     parser.add_argument(
@@ -79,13 +104,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--camera-name", default="", help="name stored in the calibration file")
     parser.add_argument(
-        "--max-views", type=int, default=20, help="video/camera: views to keep (default 20)"
+        "--max-views",
+        type=ranged(1, 500, "--max-views", integer=True),
+        default=20,
+        help="video/camera: views to keep (1-500, default 20)",
     )
     parser.add_argument(
         "--every",
-        type=int,
+        type=ranged(0, 1_000_000, "--every", integer=True),
         default=0,
-        help="video: try every Nth frame (default: spread over the video)",
+        help="video: try every Nth frame (default 0: spread over the video)",
     )
     parser.add_argument(
         "--backend",
@@ -101,12 +129,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
+        "--bench",
         "--benchmark",
+        dest="bench",
         action="store_true",
-        help="calibrate synthetic heated circle grids with known intrinsics (no INPUT)",
+        help="calibrate rendered thermal boards with known intrinsics with every centre method "
+        "(no INPUT)",
     )
     parser.add_argument(
-        "--seed", type=int, default=0, help="benchmark: random seed of the board poses"
+        "--bench-views",
+        type=ranged(3, 60, "--bench-views", integer=True),
+        default=None,
+        help="bench: views per set (3-60; default: each set's own, 15-24)",
     )
 
 
@@ -115,7 +149,9 @@ def _say(msg: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.commands.progress import CliProgress, is_terminal
     from app.core.calibration import (
+        BEST_CENTRE_METHOD,
         CalibrationError,
         CalibrationOptions,
         PatternSpec,
@@ -126,17 +162,20 @@ def run(args: argparse.Namespace) -> int:
     )
     from app.core.paths import calibration_dir
 
+    if args.bench:
+        return _bench(args)
+    centres = args.centres or BEST_CENTRE_METHOD
     options = CalibrationOptions(
         equalize=args.equalize,
         equalize_level=args.equalize_level,
         invert=args.invert,
         fix_aspect_ratio=args.fix_aspect_ratio,
         tangential=not args.no_tangential,
-        ellipse_correction=args.ellipse_correction,
+        ellipse_correction=centres != "none",
         save_features=args.save_features,
+        max_refine_iterations=args.max_rounds,
+        centre_method=centres,
     )
-    if args.benchmark:
-        return _benchmark(args)
     missing = [n for n in ("cols", "rows", "spacing") if getattr(args, n) is None]
     if missing:
         raise CalibrationError(
@@ -153,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
         if args.out
         else calibration_dir() / (f"calibration_{_dt.datetime.now():%Y%m%d_%H%M%S}.yaml")
     )
+    terminal = is_terminal(sys.stderr)
     views = load_views(
         args.inputs,
         pattern,
@@ -160,14 +200,19 @@ def run(args: argparse.Namespace) -> int:
         max_views=args.max_views,
         every=args.every,
         backend=args.backend or _settings_backend(),
-        progress=None if args.json else _say,
+        progress=None,
     )
-    _say(f"{len(views)} view(s); searching for the {pattern.describe()}")
+    with CliProgress("calibrate", total=len(views), unit="views", disable=not terminal) as bar:
 
-    def progress(p) -> None:
-        _say(f"[{p.done}/{p.total}] {p.message}" if p.stage != "calibrate" else p.message)
+        def progress(p) -> None:
+            if p.stage == "detect":
+                bar.update_to(p.done, postfix=p.message[:60])
+                if p.detection is not None and not p.detection.found:
+                    _say(f"skipped {p.message}")
+            else:
+                bar.update_to(len(views), postfix=p.message[:60])
 
-    result = calibrate_views(views, pattern, options, progress)
+        result = calibrate_views(views, pattern, options, progress)
     path = save_calibration(result, out, camera_name=args.camera_name)
     features = (
         save_features_csv(result, path.with_suffix(".features.csv")) if args.save_features else None
@@ -180,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(data))
     else:
         _print_summary(result, path)
-    return 0
+    return 1 if result.recommend_recalibration else 0
 
 
 def _settings_backend() -> str:
@@ -192,11 +237,14 @@ def _settings_backend() -> str:
 
 def _print_summary(result, path: Path) -> None:
     print(f"views used: {result.views_used} of {result.views_total}")
-    for name in result.skipped_views:
-        print(f"  skipped (no pattern): {name}")
+    for name, why in result.skip_reasons().items():
+        print(f"  not used: {name}: {why}")
     print(f"RMS reprojection error: {result.rms_px:.3f} px ({result.quality})")
     if result.rms_before_correction_px is not None:
-        print(f"  before ellipse correction: {result.rms_before_correction_px:.3f} px")
+        print(
+            f"  centre correction ({result.centre_method}): "
+            f"{result.rms_before_correction_px:.3f} px before"
+        )
     s = result.std_intrinsics
     print(
         f"fx {result.fx:.2f} ± {s.get('fx', 0):.2f} px, fy {result.fy:.2f} ± {s.get('fy', 0):.2f} px"
@@ -207,87 +255,34 @@ def _print_summary(result, path: Path) -> None:
     d = result.distortion_coefficients.ravel()
     print("distortion (k1 k2 p1 p2 k3): " + " ".join(f"{v:.5f}" for v in d))
     print(f"pattern coverage: {result.coverage_pct:.0f} % of the image")
+    bad = set(result.bad_views())
     for name, err in zip(result.view_names, result.per_view_rms_px):
-        print(f"  {name}: {err:.3f} px")
+        flag = f"  <- {result.view_reasons.get(name, 'detection')}" if name in bad else ""
+        print(f"  {name}: {err:.3f} px{flag}")
     for line in result.advice():
         print(f"advice: {line}")
+    if result.recommend_recalibration:
+        print(f"RECALIBRATE (worst views: {', '.join(result.worst_views())})")
     print(f"wrote {path}")
 
 
-def _benchmark(args: argparse.Namespace) -> int:
-    """Synthetic heated circle grids (soft blobs, noise, vignetting, uneven heating, distortion)."""
-    from app.core.calibration import CalibrationOptions, PatternSpec, View, calibrate_views
-    from app.core.simulate.targets import TargetScene, render_views
+def _bench(args: argparse.Namespace) -> int:
+    """Rendered thermal boards (app.core.calibration.bench), every centre method."""
+    from app.commands.progress import CliProgress, is_terminal
+    from app.core.calibration.bench import BENCH_SETS, format_report, run_bench
 
-    pattern = PatternSpec("circles", args.cols or 7, args.rows or 6, args.spacing or 30.0)
-    scene = TargetScene(seed=args.seed)
-    t0 = time.perf_counter()
-    synth = render_views(pattern, 15, scene, seed=args.seed)
-    views = [View(n, img) for n, img in zip(synth.names, synth.images)]
-    truth = {"fx": scene.fx, "fy": scene.fy, "cx": scene.cx, "cy": scene.cy}
-    report: dict = {
-        "truth": truth,
-        "views": len(views),
-        "render_s": round(time.perf_counter() - t0, 2),
-    }
-    # the floor: OpenCV's own circle-grid detector with default settings, on the inverted
-    # images (it looks for dark dots; heated dots are bright)
-    import cv2
+    with CliProgress(
+        "bench", total=len(BENCH_SETS) * 3, unit="runs", disable=not is_terminal(sys.stderr)
+    ) as bar:
+        done = [0]
 
-    found = [
-        cv2.findCirclesGrid(255 - img, pattern.size, flags=cv2.CALIB_CB_SYMMETRIC_GRID)
-        for img in synth.images
-    ]
-    ok_points = [c.reshape(-1, 2) for ok, c in found if ok]
-    floor: dict = {"views_found": len(ok_points)}
-    if len(ok_points) >= 3:
-        obj = [pattern.object_points()] * len(ok_points)
-        size = (scene.image_width, scene.image_height)
-        rms, k, *_ = cv2.calibrateCamera(obj, ok_points, size, None, None)
-        est = {"fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2]}
-        floor["rms_px"] = float(rms)
-        floor["error_pct"] = {
-            key: 100.0 * (float(est[key]) - truth[key]) / truth[key] for key in truth
-        }
-    report["opencv_default_inverted"] = floor
-    for label, ellipse in (("plain", False), ("ellipse_correction", True)):
-        t = time.perf_counter()
-        res = calibrate_views(views, pattern, CalibrationOptions(ellipse_correction=ellipse))
-        est = {"fx": res.fx, "fy": res.fy, "cx": res.cx, "cy": res.cy}
-        err_pct = {k: 100.0 * (est[k] - truth[k]) / truth[k] for k in truth}
-        point_err = []
-        for pts, true in zip(res.image_points, synth.true_points):
-            d = np.linalg.norm(np.asarray(pts)[:, None, :] - true[None, :, :], axis=2)
-            point_err.append(d.min(axis=1))
-        report[label] = {
-            "views_used": res.views_used,
-            "rms_px": res.rms_px,
-            "intrinsics": est,
-            "error_pct": err_pct,
-            "max_abs_error_pct": max(abs(v) for v in err_pct.values()),
-            "point_error_vs_truth_px": float(np.mean(np.concatenate(point_err))),
-            "seconds": round(time.perf_counter() - t, 2),
-        }
-        if ellipse:
-            report[label]["rms_history_px"] = res.refine_rms_history_px
+        def progress(msg: str) -> None:
+            done[0] += 1
+            bar.update_to(done[0], postfix=msg[:60])
+
+        report = run_bench(BENCH_SETS, args.bench_views, progress)
     if args.json:
         print(json.dumps(report))
     else:
-        floor = report["opencv_default_inverted"]
-        line = f"{'OpenCV default':>18}: {floor['views_found']} of {len(views)} views"
-        if "rms_px" in floor:
-            e = floor["error_pct"]
-            line += (
-                f", RMS {floor['rms_px']:.3f} px, fx {e['fx']:+.3f} % fy {e['fy']:+.3f} % "
-                f"cx {e['cx']:+.3f} % cy {e['cy']:+.3f} %"
-            )
-        print(line)
-        for label in ("plain", "ellipse_correction"):
-            r = report[label]
-            e = r["error_pct"]
-            print(
-                f"{label:>18}: {r['views_used']} of {len(views)} views, RMS {r['rms_px']:.3f} px, "
-                f"point error {r['point_error_vs_truth_px']:.3f} px, fx {e['fx']:+.3f} % "
-                f"fy {e['fy']:+.3f} % cx {e['cx']:+.3f} % cy {e['cy']:+.3f} %"
-            )
+        print("\n".join(format_report(report)))
     return 0

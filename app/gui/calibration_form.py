@@ -44,6 +44,7 @@ from PySide6.QtWidgets import (
 )
 
 from app.core.calibration import (
+    CENTRE_LABELS,
     PATTERN_KINDS,
     PATTERN_LABELS,
     CalibrationError,
@@ -300,11 +301,21 @@ class CalibrationForm(QWidget):
         self.fix_aspect = QCheckBox("Fixed aspect ratio (fx = fy)")
         self.tangential = QCheckBox("Tangential distortion")
         self.tangential.setChecked(True)
-        self.ellipse = QCheckBox("Ellipse correction (circle grids)")
+        self.ellipse = QCheckBox("Unbiased centres (circle grids):")
         self.ellipse.setToolTip(
-            "Centres from ellipses fitted to the blobs, refined in fronto-parallel views until "
-            "the RMS error stops improving"
+            "Circle centres corrected for perspective and lens distortion: without it, big "
+            "circles in a distorted corner pull the calibration"
         )
+        self.centre_method = QComboBox()
+        self.centre_method.setObjectName("centre_method")
+        for key in ("conic", "rectify"):
+            self.centre_method.addItem(CENTRE_LABELS[key], key)
+        self.centre_method.setToolTip(
+            "Distorted-conic centroid: the calibration fits where each circle's distorted image "
+            "has its centroid (fast).\nRectify and re-measure: the dots are measured again in "
+            "fronto-parallel views after each calibration (slower; best on big, blurred dots)."
+        )
+        self.ellipse.toggled.connect(self.centre_method.setEnabled)
         self.save_features = QCheckBox("Save detected features")
         self.save_features.setToolTip(
             "Also write the detected points (a .features.csv beside the file)"
@@ -313,10 +324,13 @@ class CalibrationForm(QWidget):
             self.invert,
             self.fix_aspect,
             self.tangential,
-            self.ellipse,
-            self.save_features,
         ):
             ol.addWidget(box)
+        row = QHBoxLayout()
+        row.addWidget(self.ellipse)
+        row.addWidget(self.centre_method, 1)
+        ol.addLayout(row)
+        ol.addWidget(self.save_features)
         for box in (self.equalize, self.invert):
             box.toggled.connect(self._refresh_display)
         self.equalize_level.valueChanged.connect(self._refresh_display)
@@ -422,6 +436,7 @@ class CalibrationForm(QWidget):
             tangential=self.tangential.isChecked(),
             ellipse_correction=self.ellipse.isChecked(),
             save_features=self.save_features.isChecked(),
+            centre_method=self.centre_method.currentData() if self.ellipse.isChecked() else "none",
         )
 
     def set_pattern(self, kind: str, cols: int, rows: int, spacing_mm: float) -> None:
@@ -446,6 +461,7 @@ class CalibrationForm(QWidget):
         if not board and not self.ellipse.isEnabled():
             self.ellipse.setChecked(True)  # the better choice for heated circle grids
         self.ellipse.setEnabled(not board)
+        self.centre_method.setEnabled(not board and self.ellipse.isChecked())
 
     def _update_buttons(self) -> None:
         busy = self.calib_worker is not None
@@ -779,7 +795,7 @@ class CalibrationForm(QWidget):
         elif prog.stage == "refine":
             self.progress.setRange(0, prog.total)
             self.progress.setValue(prog.done)
-            self.progress.setFormat("ellipse correction %v of %m")
+            self.progress.setFormat("centre correction %v of %m")
         self.status.setText(prog.message)
 
     def _on_result(self, result: CalibrationResult | None) -> None:

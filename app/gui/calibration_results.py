@@ -1,8 +1,9 @@
 """The results panel of the calibration form: verdict, intrinsics, per-view errors, coverage map.
 
-The per-view table lists every view offered: its RMS error, bad views (much worse than the
-others) and views without the pattern on a red background, and a Remove cell per row; a click
-on it emits `remove_requested(name)` and the form recalibrates without that view.
+The per-view table lists every view offered: its RMS error and a note. Bad views (much worse
+than the others, with the likely reason: ordering, blur or detection), views the calibration left
+out (with why) and views without the whole pattern are on a red background. A Remove cell per
+row emits `remove_requested(name)` and the form recalibrates without that view.
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.core.calibration import CalibrationResult
+from app.core.calibration import CENTRE_LABELS, CalibrationResult
 from app.core.camera import CameraModel
 
 QUALITY_COLOURS = {"good": "#1e8c3a", "acceptable": "#b07800", "recalibrate": "#c0392b"}
 VERDICTS = {"good": "Good", "acceptable": "Acceptable", "recalibrate": "Recalibrate"}
 BAD_ROW = QColor(250, 205, 200)
-REMOVE_COLUMN = 2
+NOTE_COLUMN = 2
+REMOVE_COLUMN = 3
 
 
 def qpixmap(rgb: np.ndarray) -> QPixmap:
@@ -78,17 +80,18 @@ class ResultsPanel(QWidget):
         layout.addWidget(self.summary)
 
         split = QSplitter(Qt.Orientation.Vertical)
-        self.table = QTableWidget(0, 3)
+        self.table = QTableWidget(0, 4)
         self.table.setObjectName("per_view_table")
-        self.table.setHorizontalHeaderLabels(["View", "RMS (px)", ""])
+        self.table.setHorizontalHeaderLabels(["View", "RMS (px)", "Note", ""])
         self.table.verticalHeader().setVisible(False)
         self.table.verticalHeader().setDefaultSectionSize(24)
         self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         header = self.table.horizontalHeader()
-        header.setSectionResizeMode(0, QHeaderView.ResizeMode.Stretch)
+        header.setSectionResizeMode(0, QHeaderView.ResizeMode.ResizeToContents)
         header.setSectionResizeMode(1, QHeaderView.ResizeMode.ResizeToContents)
-        header.setSectionResizeMode(2, QHeaderView.ResizeMode.ResizeToContents)
+        header.setSectionResizeMode(NOTE_COLUMN, QHeaderView.ResizeMode.Stretch)
+        header.setSectionResizeMode(REMOVE_COLUMN, QHeaderView.ResizeMode.ResizeToContents)
         self.table.cellClicked.connect(self.cell_clicked)
         split.addWidget(self.table)
         box = QGroupBox("Coverage of the image")
@@ -179,10 +182,15 @@ class ResultsPanel(QWidget):
             )
         )
         top = int(max(float(result.coverage_map.max()), 1.0))
+        missing = result.uncovered_regions
+        todo = (
+            f"No view reached the {', '.join(missing)}: add views with the pattern there."
+            if missing
+            else "Every part of the image was reached."
+        )
         self.coverage_text.setText(
             f"The pattern covered {result.coverage_pct:.0f} % of the image. Colour: how many views "
-            f"covered each part (dark grey none, bright yellow {top}). Fill the corners and "
-            "edges, where lens distortion is largest."
+            f"covered each part (dark grey none, bright yellow {top}). {todo}"
         )
 
     # ----------------------------------------------------------------- pieces
@@ -194,11 +202,17 @@ class ResultsPanel(QWidget):
             f"<span style='font-size:15pt; font-weight:600; color:{colour}'>"
             f"RMS {result.rms_px:.3f} px — {VERDICTS[result.quality]}</span>"
         ]
+        if result.recommend_recalibration:
+            lines.append(
+                f"<b style='color:{colour}'>Recalibrate.</b> Worst views: "
+                f"{', '.join(result.worst_views())}"
+            )
         if result.rms_before_correction_px is not None:
             rounds = max(len(result.refine_rms_history_px) - 1, 0)
             lines.append(
-                f"Ellipse correction: RMS {result.rms_before_correction_px:.3f} px before, "
-                f"{result.rms_px:.3f} px after ({rounds} refinement rounds)"
+                f"Centre correction ({CENTRE_LABELS.get(result.centre_method, '')}): RMS "
+                f"{result.rms_before_correction_px:.3f} px before, {result.rms_px:.3f} px after "
+                f"({rounds} rounds)"
             )
         skipped = len(result.skipped_views)
         lines.append(
@@ -223,7 +237,8 @@ class ResultsPanel(QWidget):
     def _fill_table(self, result: CalibrationResult) -> None:
         bad = set(result.bad_views())
         limit = result.bad_view_threshold_px()
-        names = list(result.view_names) + result.skipped_views
+        reasons = result.skip_reasons()
+        names = list(result.view_names) + [n for n in reasons if n not in result.view_names]
         self.table.setRowCount(len(names))
         for row, name in enumerate(names):
             name_item = QTableWidgetItem(name)
@@ -233,20 +248,26 @@ class ResultsPanel(QWidget):
                 err_item.setTextAlignment(
                     Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter
                 )
+                note = ""
                 tip = f"{name}: RMS {err:.3f} px"
                 if name in bad:
-                    tip += f" (above {limit:.2f} px: a bad view)"
+                    note = result.view_reasons.get(name, "detection")
+                    tip += f" (above {limit:.2f} px: a bad view; {note})"
             else:
-                err_item = QTableWidgetItem("no pattern")
-                tip = f"{name}: the pattern was not found; the view was skipped"
+                found = any(d.name == name and d.found for d in result.detections)
+                err_item = QTableWidgetItem("left out" if found else "no pattern")
+                note = reasons[name]
+                tip = f"{name}: {note}"
+            note_item = QTableWidgetItem(note)
             remove = QTableWidgetItem("✕ Remove")
             remove.setForeground(QColor("#c0392b"))
-            name_item.setToolTip(tip)
-            err_item.setToolTip(tip)
+            for item in (name_item, err_item, note_item):
+                item.setToolTip(tip)
             remove.setToolTip(f"Remove {name} and recalibrate")
-            for item in (name_item, err_item, remove):
+            for item in (name_item, err_item, note_item, remove):
                 if name in bad or name not in result.view_names:
                     item.setBackground(BAD_ROW)
             self.table.setItem(row, 0, name_item)
             self.table.setItem(row, 1, err_item)
+            self.table.setItem(row, NOTE_COLUMN, note_item)
             self.table.setItem(row, REMOVE_COLUMN, remove)

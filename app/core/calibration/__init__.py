@@ -1,10 +1,22 @@
-"""Camera calibration: pattern detection, ellipse correction, calibration, quality figures.
+"""Camera calibration: pattern detection, unbiased circle centres, calibration, quality.
 
-patterns  PatternSpec, CalibrationOptions, CalibrationError, the quality thresholds
-detect    finding a chessboard or circle grid in one view (adaptive, sub-pixel)
-refine    the ellipse correction's fronto-parallel refinement of circle centres
-solve     calibration from views, the result and its advice, the calibration file
+Owns everything from a set of views of a chessboard or circle grid to a calibration file: finding
+the pattern with no sizes or thresholds to tune, ordering it consistently in every view, making
+circle centres unbiased under perspective and lens distortion, solving, and judging the result
+(per-view verdicts with reasons, coverage, advice). Knows nothing of tracking or the archive.
+
+patterns  PatternSpec, CalibrationOptions (centre methods), CalibrationError, thresholds
+detect    finding a chessboard, or circle-grid candidates in one view (multi-threshold blobs)
+order     finding and ordering a circle grid among candidates (lattice growth, symmetries)
+centres   sub-pixel dot centroids (coverage centroids with fitted board and dot levels)
+conic     the centroid of a circle's distorted image, predicted (Discocal's idea)
+refine    the rectify method: re-measuring the dots in fronto-parallel views
+fit       the solver (OpenCV's calibration with our flags) and the coverage map
+consistency  one board orientation in every view; views that do not fit; disagreeing sets
+solve     calibration from detections: the steps, the centre methods, the job, the files
+quality   the result, per-view verdicts and reasons, coverage, advice, the calibration file
 inputs    views from images, folders, globs, videos and cameras
+bench     rendered thermal boards with known intrinsics, every centre method compared
 """
 
 from app.core.calibration.detect import find_pattern, preprocess, to_grey
@@ -16,6 +28,9 @@ from app.core.calibration.inputs import (
     video_views,
 )
 from app.core.calibration.patterns import (
+    BEST_CENTRE_METHOD,
+    CENTRE_LABELS,
+    CENTRE_METHODS,
     GOOD_RMS_PX,
     MIN_VIEWS,
     PATTERN_KINDS,
@@ -26,10 +41,9 @@ from app.core.calibration.patterns import (
     CalibrationOptions,
     PatternSpec,
 )
+from app.core.calibration.quality import CalibrationResult, Detection
 from app.core.calibration.solve import (
     CalibrationProgress,
-    CalibrationResult,
-    Detection,
     View,
     calibrate_detections,
     calibrate_views,
@@ -50,6 +64,9 @@ def load_calibration(path) -> CameraModel:
 
 
 __all__ = [
+    "BEST_CENTRE_METHOD",
+    "CENTRE_LABELS",
+    "CENTRE_METHODS",
     "GOOD_RMS_PX",
     "MIN_VIEWS",
     "PATTERN_KINDS",

@@ -3,30 +3,32 @@
 Chessboards: OpenCV's sector-based detector (`findChessboardCornersSB`, accurate sub-pixel
 corners), falling back to the classic detector plus `cornerSubPix`.
 
-Circle grids, built for blurry, vignetted, unevenly heated thermal boards, with no blob sizes to
-tune by hand:
-1. Candidate blobs come from local (adaptive) thresholds at several window sizes and offsets;
-   the window sizes and the accepted blob areas follow from the image size and the number of
-   points in the grid (a blob cannot be larger than a grid cell of a board that fits the image).
-   A blob must look like an ellipse (its area close to that of its fitted ellipse) and be found at
-   two or more thresholds.
-2. The grid is ordered by OpenCV's `findCirclesGrid`, run on a clean drawing of the candidates
-   (equal discs on white), so OpenCV's blob detector never sees the raw image.
-3. Each centre is then measured either as the centroid of its thresholded blob (plain), or, with
-   ellipse correction, as the centre of an ellipse fitted to the blob's half-contrast contour in a
-   4x upsampled window whose background is levelled by a plane fit (sub-pixel, and independent of
-   how soft the edge is).
+Circle grids, built for blurry, vignetted, unevenly heated thermal boards, with no blob sizes or
+thresholds to tune by hand (after the idea of Discocal's detector, in our own code):
+1. Impulse pixels (hot, dead) are replaced by their 3x3 median (`centres.despeckle`).
+2. Candidate blobs come from local (adaptive) thresholds at many window sizes and offsets: the
+   window sizes double from 11 px up to a few of the largest grid cells that fit the image, the
+   offsets follow the measured noise and contrast; windows of 80 px and more work on a half-size
+   image. A candidate must look like an ellipse (its area close to that of its fitted ellipse,
+   nearly convex), must not be cut by the image border, and must be found at two or more
+   thresholds. Dots from about 4 px to a quarter of the image across are found.
+3. The grid is found and ordered among the candidates from neighbour geometry alone
+   (`order.find_grid`: lattice growth, matching to the board, orientation).
+4. Each dot's centre is its coverage centroid (`centres.measure_centroids`): the centroid of the
+   dot's region, unbiased by blur, vignetting and uneven heating; its area and blur are kept.
 Dots may be dark on bright or bright on dark: the requested polarity is tried first, then the
 other one.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from app.core.calibration.centres import despeckle, measure_centroids
+from app.core.calibration.order import GridProblem, find_grid
 from app.core.calibration.patterns import CalibrationOptions, PatternSpec
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
@@ -100,13 +102,14 @@ def find_chessboard(grey: np.ndarray, pattern: PatternSpec) -> np.ndarray | None
         step = np.linalg.norm(np.diff(pts.reshape(size[1], size[0], 2), axis=1), axis=2).min()
         half = int(np.clip(step / 3.0, 2, 11))
         corners = cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA)
-    return corners.reshape(-1, 2).astype(np.float32)
+    assert corners is not None
+    return np.asarray(corners).reshape(-1, 2).astype(np.float32)
 
 
 # --------------------------------------------------------------------- circle candidates
 def _area_limits(shape: tuple[int, int], pattern: PatternSpec) -> tuple[float, float]:
     h, w = shape
-    cells = max((pattern.cols - 1) * (pattern.rows - 1), 1)
+    cells: float = max((pattern.cols - 1) * (pattern.rows - 1), 1)
     if pattern.kind == "acircles":
         cells = max((2 * pattern.cols - 1) * (pattern.rows - 1) / 2.0, 1)
     # the whole grid fits the image, so one cell is at most image area / cells; a dot is at
@@ -140,12 +143,30 @@ def find_blobs(grey: np.ndarray, pattern: PatternSpec, dark: bool = True) -> lis
     found: list[Blob] = []
     for sigma in sigmas:
         smooth = cv2.GaussianBlur(raw, (0, 0), sigma)
+        half = cv2.pyrDown(smooth) if min(h, w) >= 64 else None
         residual = noise / (2.0 * np.sqrt(np.pi) * sigma)
         offsets = sorted(
             {max(1.5, 3.0 * residual), max(2.0, 0.06 * spread), max(3.0, 0.14 * spread)}
         )
         for block in blocks:
             if sigma > 1.0 and block < 21:
+                continue
+            if block >= 80 and half is not None:
+                # windows this large only matter for large dots: search those at half size
+                hb = (block // 2) | 1
+                local_mean = cv2.boxFilter(half, -1, (hb, hb), borderType=cv2.BORDER_REPLICATE)
+                hh, hw = half.shape
+                for off in offsets:
+                    binary = ((half < local_mean - off) * 255).astype(np.uint8)
+                    for blob in _blobs_in(binary, max(min_area / 4, 12.0), max_area / 4, (hw, hh)):
+                        found.append(
+                            Blob(
+                                blob.centre * 2.0 + 0.5,
+                                blob.area * 4.0,
+                                (blob.axes[0] * 2.0, blob.axes[1] * 2.0),
+                                blob.angle_deg,
+                            )
+                        )
                 continue
             local_mean = cv2.boxFilter(smooth, -1, (block, block), borderType=cv2.BORDER_REPLICATE)
             for off in offsets:
@@ -171,10 +192,27 @@ def _blobs_in(
             continue
         (cx, cy), (a1, a2), ang = cv2.fitEllipse(c)
         major, minor = max(a1, a2), min(a1, a2)
-        # a blob cut by the image border is no full dot
-        reach = 0.5 * major - 2.0
-        if cx - reach < 0 or cy - reach < 0 or cx + reach > w - 1 or cy + reach > h - 1:
-            continue
+        if a2 > a1:  # the angle is that of the first axis: make it the major one's
+            ang = ang + 90.0
+        # a blob cut by the image border is no full dot; one that only grazes it (its ellipse
+        # reaches less than a pixel beyond, few of its rim points on the border) is
+        bx, by, bw, bh = cv2.boundingRect(c)
+        if bx <= 0 or by <= 0 or bx + bw >= w or by + bh >= h:
+            t = np.radians(ang)
+            hx = np.hypot(0.5 * major * np.cos(t), 0.5 * minor * np.sin(t))
+            hy = np.hypot(0.5 * major * np.sin(t), 0.5 * minor * np.cos(t))
+            rim = c.reshape(-1, 2)
+            on_border = np.count_nonzero(
+                (rim[:, 0] <= 0) | (rim[:, 1] <= 0) | (rim[:, 0] >= w - 1) | (rim[:, 1] >= h - 1)
+            )
+            if (
+                cx - hx < -1.0
+                or cy - hy < -1.0
+                or cx + hx > w
+                or cy + hy > h
+                or on_border > 0.1 * len(rim)
+            ):
+                continue
         if minor < 2.0 or minor / max(major, 1e-9) < 0.2:
             continue
         ell_area = np.pi * major * minor / 4.0
@@ -224,262 +262,105 @@ def _merge(blobs: list[Blob]) -> list[Blob]:
         else:
             groups[home].append(b)
     merged = []
-    for g in groups:
-        if len(g) < 2:
+    for group in groups:
+        if len(group) < 2:
             continue
-        cs = np.array([b.centre for b in g])
-        areas = np.array([b.area for b in g])
+        cs = np.array([b.centre for b in group])
+        areas = np.array([b.area for b in group])
         mid = int(np.argsort(areas)[len(areas) // 2])
         merged.append(
             Blob(
                 np.median(cs, axis=0),
                 float(np.median(areas)),
-                g[mid].axes,
-                g[mid].angle_deg,
-                len(g),
+                group[mid].axes,
+                group[mid].angle_deg,
+                len(group),
             )
         )
     return merged
 
 
-# --------------------------------------------------------------------- grid ordering
-_DISC_DETECTOR = None
-
-
-def _disc_detector():
-    global _DISC_DETECTOR
-    if _DISC_DETECTOR is None:
-        p = cv2.SimpleBlobDetector_Params()
-        p.minThreshold, p.maxThreshold, p.thresholdStep = 100, 160, 30
-        p.minRepeatability = 1
-        p.filterByArea, p.minArea, p.maxArea = True, 20, 400
-        p.filterByCircularity = False
-        p.filterByInertia = False
-        p.filterByConvexity = False
-        p.filterByColor, p.blobColor = True, 0
-        p.minDistBetweenBlobs = 2
-        _DISC_DETECTOR = cv2.SimpleBlobDetector_create(p)
-    return _DISC_DETECTOR
-
-
-def order_grid(blobs: list[Blob], shape: tuple[int, int], pattern: PatternSpec) -> list[int] | None:
-    """Indices of the blobs in OpenCV's grid order, or None when no full grid is found.
-
-    The candidates are drawn as equal discs on a clean canvas whose scale puts neighbouring
-    discs ~24 px apart, and OpenCV's grid finder orders them.
-    """
-    if len(blobs) < pattern.point_count:
-        return None
-    pts = np.array([b.centre for b in blobs], dtype=np.float64)
-    # typical neighbour distance among the candidates
-    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
-    np.fill_diagonal(d, np.inf)
-    nn = np.min(d, axis=1)
-    spacing = float(np.median(nn))
-    if not np.isfinite(spacing) or spacing <= 0:
-        return None
-    scale = 24.0 / spacing
-    h, w = shape
-    cw, ch = int(w * scale) + 40, int(h * scale) + 40
-    if cw * ch > 6000 * 6000:
-        return None
-    canvas = np.full((ch, cw), 255, np.uint8)
-    for c, near in zip(pts, nn):
-        r = 0.32 * min(24.0, near * scale)
-        if r < 2.5:
-            continue
-        x, y = c * scale + 20
-        cv2.circle(
-            canvas,
-            (int(round(x * 16)), int(round(y * 16))),
-            int(round(r * 16)),
-            0,
-            -1,
-            cv2.LINE_AA,
-            4,
-        )
-    flags = (
-        cv2.CALIB_CB_SYMMETRIC_GRID if pattern.kind == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
-    )
-    detector = _disc_detector()
-    ok, centres = cv2.findCirclesGrid(canvas, pattern.size, flags=flags, blobDetector=detector)
-    if not ok:
-        ok, centres = cv2.findCirclesGrid(
-            canvas, pattern.size, flags=flags | cv2.CALIB_CB_CLUSTERING, blobDetector=detector
-        )
-    if not ok or centres is None:
-        return None
-    grid = (centres.reshape(-1, 2).astype(np.float64) - 20) / scale
-    idx = []
-    for g in grid:
-        j = int(np.argmin(np.linalg.norm(pts - g, axis=1)))
-        if np.linalg.norm(pts[j] - g) > 0.25 * spacing:
-            return None
-        idx.append(j)
-    if len(set(idx)) != len(idx):
-        return None
-    return idx
-
-
-# --------------------------------------------------------------------- sub-pixel centres
-def _plane_fit(values: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    a = np.column_stack([xs, ys, np.ones_like(xs)])
-    coef, *_ = np.linalg.lstsq(a, values, rcond=None)
-    return coef
-
-
-def ellipse_centre(
-    grey_dark: np.ndarray,
-    guess: np.ndarray,
-    radius_px: float,
-    limit_px: float,
-    upsample: int = 4,
-) -> np.ndarray | None:
-    """Centre of the ellipse fitted to a dark blob's half-contrast contour, or None.
-
-    `grey_dark`: image with the blob darker than its surroundings. `radius_px`: the blob's
-    semi-major axis. `limit_px`: how far the window may reach before touching a neighbour.
-    """
-    h, w = grey_dark.shape
-    half = int(np.ceil(min(max(radius_px * 1.9, radius_px + 3), limit_px)))
-    x0, y0 = int(round(guess[0])) - half, int(round(guess[1])) - half
-    x1, y1 = x0 + 2 * half + 1, y0 + 2 * half + 1
-    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
-        return None
-    win = grey_dark[y0:y1, x0:x1].astype(np.float32)
-    yy, xx = np.mgrid[0 : win.shape[0], 0 : win.shape[1]].astype(np.float32)
-    gx, gy = guess[0] - x0, guess[1] - y0
-    rr = np.hypot(xx - gx, yy - gy)
-    ring = rr > min(radius_px * 1.35, half - 1.0)
-    if ring.sum() < 12:
-        return None
-    coef = _plane_fit(win[ring], xx[ring], yy[ring])
-    level = win - (coef[0] * xx + coef[1] * yy + coef[2])  # background -> 0, blob negative
-    inner = rr < max(radius_px * 0.4, 1.0)
-    depth = float(np.median(level[inner])) if inner.any() else float(level.min())
-    if depth >= -3.0:
-        return None
-    big = cv2.resize(level, None, fx=upsample, fy=upsample, interpolation=cv2.INTER_CUBIC)
-    binary = (big < 0.5 * depth).astype(np.uint8)
-    contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        return None
-    target = np.array([(gx + 0.5) * upsample - 0.5, (gy + 0.5) * upsample - 0.5])
-    best = None
-    for c in contours:
-        if len(c) < 8:
-            continue
-        if cv2.pointPolygonTest(c, (float(target[0]), float(target[1])), False) >= 0:
-            best = c
-            break
-    if best is None:
-        return None
-    bx, by, bw, bh = cv2.boundingRect(best)
-    if bx <= 0 or by <= 0 or bx + bw >= big.shape[1] or by + bh >= big.shape[0]:
-        return None  # the blob runs out of the window: merged with a neighbour or clipped
-    pts = best.reshape(-1, 2).astype(np.float32)
-    try:
-        (ex, ey), _, _ = cv2.fitEllipseDirect(pts)
-    except cv2.error:
-        return None
-    cx = (ex + 0.5) / upsample - 0.5 + x0
-    cy = (ey + 0.5) / upsample - 0.5 + y0
-    if np.hypot(cx - guess[0], cy - guess[1]) > max(radius_px, 1.5):
-        return None
-    return np.array([cx, cy])
-
-
-def weighted_centre(
-    grey_dark: np.ndarray, guess: np.ndarray, radius_px: float, limit_px: float
-) -> np.ndarray | None:
-    """Centroid of a dark blob's depth below its (plane-fitted) background, or None.
-
-    Unbiased for a blob that is symmetric about its centre (a circle seen face-on, as in a
-    rectified view), however soft its edge; uses every pixel of the blob, so it is less noisy
-    than a contour on small dots.
-    """
-    h, w = grey_dark.shape
-    half = int(np.ceil(limit_px))
-    c = np.asarray(guess, np.float64).copy()
-    for _ in range(3):
-        x0, y0 = int(round(c[0])) - half, int(round(c[1])) - half
-        x1, y1 = x0 + 2 * half + 1, y0 + 2 * half + 1
-        if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
-            return None
-        win = grey_dark[y0:y1, x0:x1].astype(np.float64)
-        yy, xx = np.mgrid[0 : win.shape[0], 0 : win.shape[1]].astype(np.float64)
-        rr = np.hypot(xx - (c[0] - x0), yy - (c[1] - y0))
-        ring = (rr > min(radius_px * 1.35, half - 1.0)) & (rr <= half)
-        if ring.sum() < 12:
-            return None
-        coef = _plane_fit(win[ring], xx[ring], yy[ring])
-        depth = (coef[0] * xx + coef[1] * yy + coef[2]) - win  # blob positive
-        inner = rr < max(radius_px * 0.4, 1.0)
-        peak = float(np.median(depth[inner])) if inner.any() else float(depth.max())
-        if peak <= 3.0:
-            return None
-        wts = np.clip(depth / peak, 0.0, 1.0)
-        wts[rr > min(radius_px * 1.3, half)] = 0.0
-        total = wts.sum()
-        if total <= 0:
-            return None
-        new = np.array([(wts * xx).sum() / total + x0, (wts * yy).sum() / total + y0])
-        if np.hypot(*(new - guess)) > max(radius_px, 1.5):
-            return None
-        if np.hypot(*(new - c)) < 1e-3:
-            c = new
-            break
-        c = new
-    return c
-
-
 # --------------------------------------------------------------------- one view
 @dataclass
 class PatternFound:
-    points: np.ndarray  # (N,2) float32 raw px in OpenCV order
+    points: np.ndarray  # (N,2) float32 raw px in board order
     dark: bool = True  # circle grids: the dots were dark in the searched image
     radii_px: np.ndarray | None = None  # circle grids: semi-major axis per point
-    ellipse_points: np.ndarray | None = None  # circle grids with ellipse=True: ellipse centres
+    ellipse_points: np.ndarray | None = None  # unused (kept for old callers): None
+    areas_px: np.ndarray | None = None  # circle grids: measured area of each dot's region
+    alternatives: list[np.ndarray] = field(default_factory=list)  # other board orders (points)
+    ambiguous: bool = False  # the board's orientation cannot be told from this view alone
+    note: str = ""
+    blur_px: float = float("nan")  # circle grids: median edge blur (Gaussian sigma) of the dots
+
+
+class GridNotFound(Exception):
+    """No full grid in a view; the message says what was seen instead."""
 
 
 MAX_SEARCH_SIDE_PX = 1280  # larger views are searched at this size, measured at full size
 
 
+def _grid_in(work: np.ndarray, pattern: PatternSpec, dark: bool):
+    blobs = find_blobs(work, pattern, dark=dark)
+    if len(blobs) < pattern.point_count:
+        return blobs, None
+    pts = np.array([b.centre for b in blobs], dtype=np.float64)
+    sizes = np.array([b.axes[0] for b in blobs], dtype=np.float64)
+    return blobs, find_grid(pts, sizes, pattern)
+
+
 def find_circle_grid(
-    grey: np.ndarray, pattern: PatternSpec, ellipse: bool, prefer_dark: bool = True
+    grey: np.ndarray, pattern: PatternSpec, ellipse: bool = False, prefer_dark: bool = True
 ) -> PatternFound | None:
+    """The grid's dots in board order with sub-pixel centroids, or None.
+
+    Raises GridNotFound with the reason when the grid is not there (too few dots, a grid of
+    another size); `ellipse` is accepted for old callers and ignored (see solve.py's centre
+    methods).
+    """
+    grey = despeckle(grey)
     scale = min(1.0, MAX_SEARCH_SIDE_PX / float(max(grey.shape)))
     work = grey
     if scale < 1.0:
         work = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    most = 0
+    problem = ""
     for dark in (prefer_dark, not prefer_dark):
-        blobs = find_blobs(work, pattern, dark=dark)
-        idx = order_grid(blobs, work.shape, pattern)
-        if idx is None:
+        try:
+            blobs, match = _grid_in(work, pattern, dark)
+        except GridProblem as exc:
+            problem = str(exc)
             continue
-        chosen = [blobs[i] for i in idx]
-        pts = (np.array([b.centre for b in chosen], dtype=np.float64) + 0.5) / scale - 0.5
-        radii = np.array([b.axes[0] / 2.0 for b in chosen]) / scale
+        most = max(most, len(blobs))
+        if match is None:
+            continue
+        chosen = [blobs[i] for i in match.order]
+        rough = (np.array([b.centre for b in chosen], dtype=np.float64) + 0.5) / scale - 0.5
+        axes = np.array([b.axes for b in chosen], dtype=np.float64) / scale
+        angles = np.array([b.angle_deg for b in chosen], dtype=np.float64)
         img = grey if dark else 255 - grey
-        d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-        np.fill_diagonal(d, np.inf)
-        limits = 0.5 * d.min(axis=1) + radii * 0.3
-        if scale < 1.0:
-            # centroids measured again at full resolution
-            for i, (p, r, lim) in enumerate(zip(pts.copy(), radii, limits)):
-                c = weighted_centre(img, p, r, lim)
-                if c is not None:
-                    pts[i] = c
-        refined = None
-        if ellipse:
-            refined = pts.copy()
-            for i, (p, r, lim) in enumerate(zip(pts, radii, limits)):
-                c = ellipse_centre(img, p, r, lim)
-                if c is not None:
-                    refined[i] = c
-            refined = refined.astype(np.float32)
-        return PatternFound(pts.astype(np.float32), dark, radii, refined)
-    return None
+        pts, areas, blur, ok = measure_centroids(img, rough, axes, angles)
+        # the other orders of the same dots (board symmetries), as point arrays
+        pos = {int(j): i for i, j in enumerate(match.order)}
+        alternatives = [pts[[pos[int(j)] for j in alt]] for alt in match.alternatives]
+        return PatternFound(
+            pts.astype(np.float32),
+            dark,
+            axes[:, 0] / 2.0,
+            None,
+            areas,
+            [a.astype(np.float32) for a in alternatives],
+            match.ambiguous,
+            match.note,
+            float(np.nanmedian(blur)) if np.isfinite(blur).any() else float("nan"),
+        )
+    if problem:
+        raise GridNotFound(problem)
+    raise GridNotFound(
+        f"at most {most} dot-like blobs were found and no {pattern.cols}x{pattern.rows} grid "
+        "among them (is every circle inside the image?)"
+    )
 
 
 def find_pattern(
@@ -492,4 +373,7 @@ def find_pattern(
     if pattern.kind == "chessboard":
         pts = find_chessboard(grey, pattern)
         return None if pts is None else PatternFound(pts)
-    return find_circle_grid(grey, pattern, ellipse, prefer_dark)
+    try:
+        return find_circle_grid(grey, pattern, ellipse, prefer_dark)
+    except GridNotFound:
+        return None

@@ -220,18 +220,18 @@ def load_views(
         )
     views: list[View] = []
     for kind, item in expand_inputs(inputs):
-        if kind == "image":
+        if isinstance(item, int):
+            views.extend(
+                camera_views(
+                    item, pattern, options, count=max_views, backend=backend, progress=progress
+                )
+            )
+        elif kind == "image":
             views.append(View(Path(item).name, read_image(item)))
             if progress:
                 progress(f"read {Path(item).name}")
-        elif kind == "video":
-            views.extend(video_views(item, pattern, options, max_views, every, progress))
         else:
-            views.extend(
-                camera_views(
-                    int(item), pattern, options, count=max_views, backend=backend, progress=progress
-                )
-            )
+            views.extend(video_views(item, pattern, options, max_views, every, progress))
     names = [v.name for v in views]
     if len(set(names)) != len(names):
         # same file name in different folders: make them unique

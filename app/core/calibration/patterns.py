@@ -21,6 +21,17 @@ PATTERN_LABELS = {
     "circles": "Symmetric circle grid",
     "acircles": "Asymmetric circle grid",
 }
+# how circle centres are made unbiased under perspective and lens distortion (see refine.py and
+# conic.py): none = the blob centroids as measured; rectify = re-measured in fronto-parallel
+# views after each calibration; conic = the calibration fits the centroid of each circle's
+# distorted image (its predicted bias removed), Discocal's idea
+CENTRE_METHODS = ("none", "rectify", "conic")
+BEST_CENTRE_METHOD = "conic"
+CENTRE_LABELS = {
+    "none": "None (blob centroids)",
+    "rectify": "Rectify and re-measure",
+    "conic": "Distorted-conic centroid",
+}
 MIN_VIEWS = 3
 RECOMMENDED_VIEWS = 10
 RECALIBRATE_RMS_PX = 1.0  # the dissertation's rule
@@ -106,3 +117,18 @@ class CalibrationOptions:
     ellipse_correction: bool = False
     save_features: bool = False
     max_refine_iterations: int = 6
+    centre_method: str = (
+        ""  # one of CENTRE_METHODS; "" = BEST_CENTRE_METHOD with ellipse_correction
+    )
+
+    @property
+    def centres(self) -> str:
+        """The centre method in effect."""
+        if self.centre_method:
+            if self.centre_method not in CENTRE_METHODS:
+                raise CalibrationError(
+                    f"Unknown centre method {self.centre_method!r}; use one of "
+                    f"{', '.join(CENTRE_METHODS)}."
+                )
+            return self.centre_method
+        return BEST_CENTRE_METHOD if self.ellipse_correction else "none"

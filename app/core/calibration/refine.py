@@ -17,7 +17,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from app.core.calibration.detect import ellipse_centre, weighted_centre
+from app.core.calibration.centres import measure_centroids
 from app.core.calibration.patterns import PatternSpec
 
 RECTIFIED_PX_PER_SPACING = 40.0
@@ -85,26 +85,31 @@ def refine_view_points(
     tvec: np.ndarray,
     previous: np.ndarray,
 ) -> np.ndarray:
-    """New raw-image centres (N,2) for one view; a dot that cannot be measured keeps `previous`."""
-    rect, ppm, origin = rectify_view(grey_dark, pattern, camera_matrix, distortion, rvec, tvec)
+    """New raw-image centres (N,2) for one view; a dot that cannot be measured keeps `previous`.
+
+    The rectified image is sampled at about the view's own finest resolution (so a big dot
+    close to the camera loses no detail), and each dot's coverage centroid is measured there
+    (`centres.coverage_centroid`): face-on and undistorted, a dot blurred on the board or by the
+    lens is symmetric about its centre, so that centroid is unbiased.
+    """
+    prev = np.asarray(previous, np.float64).reshape(-1, 2)
+    d = np.linalg.norm(prev[:, None] - prev[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    image_step = float(np.max(d.min(axis=1)))
+    px_per_spacing = float(np.clip(image_step, RECTIFIED_PX_PER_SPACING, 100.0))
+    rect, ppm, origin = rectify_view(
+        grey_dark, pattern, camera_matrix, distortion, rvec, tvec, px_per_spacing
+    )
     obj = pattern.object_points().astype(np.float64)
-    nodes = (obj[:, :2] - origin) * ppm
-    half = 0.5 * RECTIFIED_PX_PER_SPACING
+    nodes = (obj[:, :2] - origin) * ppm - 0.0
+    half = 0.5 * px_per_spacing
     radius = _dot_radius(rect, nodes, half)
-    limit = min(half, radius * 1.6 + 2)
+    axes = np.full((len(nodes), 2), 2.0 * radius)
+    centres, _areas, _blur, ok = measure_centroids(rect, nodes, axes, np.zeros(len(nodes)), True)
     board = obj.copy()
-    ok = np.zeros(len(obj), bool)
-    for i, node in enumerate(nodes):
-        # face-on, a dot is symmetric about its centre: its depth-weighted centroid is
-        # unbiased and uses every pixel; the contour's ellipse is the fallback
-        c = weighted_centre(rect, node, radius, limit)
-        if c is None:
-            c = ellipse_centre(rect, node, radius, limit, upsample=2)
-        if c is not None:
-            board[i, :2] = c / ppm + origin
-            ok[i] = True
+    board[ok, :2] = centres[ok] / ppm + origin
     raw, _ = cv2.projectPoints(board, rvec, tvec, camera_matrix, distortion)
     raw = raw.reshape(-1, 2)
-    out = np.asarray(previous, dtype=np.float64).reshape(-1, 2).copy()
+    out = prev.copy()
     out[ok] = raw[ok]
     return out.astype(np.float32)

@@ -1,42 +1,49 @@
-"""Calibrating a camera from detected views, the quality figures, and the calibration file.
+"""Calibrating a camera from detected views.
 
 `calibration_job(views, pattern, options)` is the whole task as a generator: it yields a
 `CalibrationProgress` per detected view and per refinement round and returns a
 `CalibrationResult`. `calibrate_detections(...)` recalibrates from stored detections (for example
 after the user removed a bad view) without searching the images again.
 
-Quality: total RMS reprojection error, per-view RMS, standard deviations of the intrinsics (from
-`calibrateCameraExtended`), a coverage map (for each part of the image, how many views' patterns
-covered it) and advice: at least 10 views, recalibrate above 1.0 px (the dissertation's rule),
-good below 0.5 px.
+The steps after detection: one board orientation in every view and views that do not fit left
+out (consistency.py), then unbiased circle centres (`options.centres`): `conic` predicts the
+centroid of each circle's distorted image (conic.py); `rectify` re-measures the dots in
+fronto-parallel views (refine.py); `none` uses the measured centroids.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Generator, Iterator, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from app.core.calibration.detect import PatternFound, find_pattern, preprocess
+from app.core.calibration.conic import centroid_bias, estimate_radius
+from app.core.calibration.consistency import (
+    diagnose_view,
+    fit_views,
+    resolve_orientation,
+)
+from app.core.calibration.detect import GridNotFound, find_chessboard, find_circle_grid, preprocess
+from app.core.calibration.fit import coverage, solve_points
 from app.core.calibration.patterns import (
-    GOOD_RMS_PX,
     MIN_VIEWS,
-    PATTERN_LABELS,
-    RECALIBRATE_RMS_PX,
     RECOMMENDED_VIEWS,
     CalibrationError,
     CalibrationOptions,
     PatternSpec,
 )
+from app.core.calibration.quality import (
+    STD_NAMES,
+    CalibrationResult,
+    Detection,
+    uncovered_regions,
+)
 from app.core.calibration.refine import refine_view_points
-from app.core.camera import CameraModel, save_camera
-
-STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-COVERAGE_STEP_PX = 4  # the coverage map is 1/4 of the image resolution
+from app.core.camera import save_camera
 
 
 @dataclass
@@ -47,16 +54,6 @@ class View:
     image: np.ndarray  # grey (or BGR) uint8, as read
 
 
-@dataclass
-class Detection:
-    name: str
-    found: bool
-    points: np.ndarray | None = None  # (N,2) float32 raw px; with ellipse correction, refined
-    plain_points: np.ndarray | None = None  # circle grids: blob centroids, before correction
-    dark: bool = True
-    message: str = ""
-
-
 @dataclass(frozen=True)
 class CalibrationProgress:
     stage: str  # "detect" | "calibrate" | "refine"
@@ -65,193 +62,6 @@ class CalibrationProgress:
     message: str
     detection: Detection | None = None
     index: int = -1
-
-
-@dataclass
-class CalibrationResult:
-    pattern: PatternSpec
-    options: CalibrationOptions
-    image_width: int
-    image_height: int
-    camera_matrix: np.ndarray
-    distortion_coefficients: np.ndarray
-    rms_px: float
-    view_names: list[str]  # the views used, in order
-    per_view_rms_px: np.ndarray
-    std_intrinsics: dict[str, float]
-    rvecs: list[np.ndarray]
-    tvecs: list[np.ndarray]
-    image_points: list[np.ndarray]
-    detections: list[Detection]  # every view offered, found or not
-    excluded: list[str] = field(default_factory=list)  # views removed by the user
-    rms_before_correction_px: float | None = None  # ellipse correction: plain blob centroids
-    rms_ellipse_fit_px: float | None = None  # after the ellipse fit, before refinement
-    refine_rms_history_px: list[float] = field(default_factory=list)
-    coverage_map: np.ndarray | None = None  # float32, views covering each 4x4 px block
-    coverage_pct: float = 0.0
-    date: str = ""
-
-    # ----------------------------------------------------------------- figures
-    @property
-    def views_total(self) -> int:
-        return len(self.detections)
-
-    @property
-    def views_used(self) -> int:
-        return len(self.view_names)
-
-    @property
-    def skipped_views(self) -> list[str]:
-        return [d.name for d in self.detections if not d.found]
-
-    @property
-    def recommend_recalibration(self) -> bool:
-        return not np.isfinite(self.rms_px) or self.rms_px > RECALIBRATE_RMS_PX
-
-    @property
-    def quality(self) -> str:
-        if self.recommend_recalibration:
-            return "recalibrate"
-        return "good" if self.rms_px < GOOD_RMS_PX else "acceptable"
-
-    @property
-    def fx(self) -> float:
-        return float(self.camera_matrix[0, 0])
-
-    @property
-    def fy(self) -> float:
-        return float(self.camera_matrix[1, 1])
-
-    @property
-    def cx(self) -> float:
-        return float(self.camera_matrix[0, 2])
-
-    @property
-    def cy(self) -> float:
-        return float(self.camera_matrix[1, 2])
-
-    def bad_view_threshold_px(self) -> float:
-        med = float(np.median(self.per_view_rms_px)) if len(self.per_view_rms_px) else 0.0
-        return max(2.0 * med, med + 0.25, 0.3)
-
-    def bad_views(self) -> list[str]:
-        limit = self.bad_view_threshold_px()
-        return [n for n, e in zip(self.view_names, self.per_view_rms_px) if e > limit]
-
-    def advice(self) -> list[str]:
-        out = []
-        rms = self.rms_px
-        if self.views_used < RECOMMENDED_VIEWS:
-            out.append(
-                f"Use at least {RECOMMENDED_VIEWS} views (this calibration has "
-                f"{self.views_used}): hold the pattern at different angles and in every part of "
-                "the image."
-            )
-        if self.recommend_recalibration:
-            out.append(
-                f"Recalibrate: the RMS error {rms:.3f} px is above {RECALIBRATE_RMS_PX:.1f} px. "
-                "Take a new set of views (sharp, evenly heated pattern, held still)."
-            )
-        elif rms < GOOD_RMS_PX:
-            out.append(f"Good: the RMS error {rms:.3f} px is below {GOOD_RMS_PX:.1f} px.")
-        else:
-            out.append(
-                f"Acceptable: the RMS error {rms:.3f} px is below {RECALIBRATE_RMS_PX:.1f} px "
-                f"({GOOD_RMS_PX:.1f} px or less is good)."
-            )
-        if self.coverage_pct < 50.0:
-            out.append(
-                f"The pattern covered only {self.coverage_pct:.0f} % of the image: add views "
-                "with the pattern near the edges and corners, where lens distortion is largest."
-            )
-        bad = self.bad_views()
-        if bad:
-            out.append(
-                f"{len(bad)} view(s) fit much worse than the others ({', '.join(bad[:4])}"
-                f"{'...' if len(bad) > 4 else ''}); remove them and the calibration updates."
-            )
-        if self.skipped_views:
-            out.append(f"{len(self.skipped_views)} view(s) without the pattern were skipped.")
-        return out
-
-    # ----------------------------------------------------------------- output
-    def to_camera_model(self, camera_name: str = "") -> CameraModel:
-        p = self.pattern
-        extra = {
-            "calibration_date": self.date,
-            "pattern_type": p.kind,
-            "pattern_cols": int(p.cols),
-            "pattern_rows": int(p.rows),
-            "pattern_spacing_mm": float(p.spacing_mm),
-            "pattern": f"{PATTERN_LABELS[p.kind]} {p.cols}x{p.rows}, {p.spacing_mm:g} mm",
-            "views_used": int(self.views_used),
-            "views_total": int(self.views_total),
-            "view_names": ";".join(self.view_names),
-            "per_view_errors": np.asarray(self.per_view_rms_px, np.float64),
-            "std_intrinsics": np.array([self.std_intrinsics.get(k, 0.0) for k in STD_NAMES]),
-            "coverage_pct": float(self.coverage_pct),
-            "ellipse_correction": bool(self.options.ellipse_correction),
-            "fix_aspect_ratio": bool(self.options.fix_aspect_ratio),
-            "tangential_distortion": bool(self.options.tangential),
-            "infrared_inverted": bool(self.options.invert),
-        }
-        if self.options.equalize:
-            extra["equalization_level"] = float(self.options.equalize_level)
-        if self.rms_before_correction_px is not None:
-            extra["rms_before_correction"] = float(self.rms_before_correction_px)
-        if self.options.save_features:
-            extra["image_points"] = np.vstack([p.reshape(-1, 2) for p in self.image_points])
-            extra["object_points"] = self.pattern.object_points()
-        return CameraModel(
-            self.image_width,
-            self.image_height,
-            self.camera_matrix,
-            self.distortion_coefficients,
-            avg_reprojection_error=float(self.rms_px),
-            camera_name=camera_name,
-            extra=extra,
-        )
-
-    def as_dict(self) -> dict:
-        out = {
-            "pattern": {
-                "type": self.pattern.kind,
-                "cols": int(self.pattern.cols),
-                "rows": int(self.pattern.rows),
-                "spacing_mm": float(self.pattern.spacing_mm),
-            },
-            "image_width": self.image_width,
-            "image_height": self.image_height,
-            "views_total": self.views_total,
-            "views_used": self.views_used,
-            "views_skipped": self.skipped_views,
-            "views_excluded": list(self.excluded),
-            "rms_px": float(self.rms_px),
-            "per_view_rms_px": [float(e) for e in self.per_view_rms_px],
-            "per_view": [
-                {"name": n, "rms_px": float(e)}
-                for n, e in zip(self.view_names, self.per_view_rms_px)
-            ],
-            "camera_matrix": self.camera_matrix.tolist(),
-            "distortion_coefficients": self.distortion_coefficients.ravel().tolist(),
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "std_intrinsics": dict(self.std_intrinsics),
-            "coverage_pct": float(self.coverage_pct),
-            "quality": self.quality,
-            "recommend_recalibration": bool(self.recommend_recalibration),
-            "advice": self.advice(),
-            "date": self.date,
-        }
-        if self.options.ellipse_correction and self.rms_before_correction_px is not None:
-            out["rms_before_ellipse_correction_px"] = float(self.rms_before_correction_px)
-            out["rms_after_ellipse_correction_px"] = float(self.rms_px)
-            if self.rms_ellipse_fit_px is not None:
-                out["rms_ellipse_fit_px"] = float(self.rms_ellipse_fit_px)
-            out["refine_rms_history_px"] = [float(v) for v in self.refine_rms_history_px]
-        return out
 
 
 # --------------------------------------------------------------------- detection
@@ -273,91 +83,54 @@ def detect_view(
     view: View, pattern: PatternSpec, options: CalibrationOptions, prefer_dark: bool = True
 ) -> Detection:
     grey = preprocess(view.image, options)
-    correct = pattern.is_circles and options.ellipse_correction
-    found: PatternFound | None = find_pattern(grey, pattern, correct, prefer_dark)
-    if found is None:
-        return Detection(
-            view.name, False, message=f"no {pattern.describe()} found; the view is skipped"
-        )
-    points = found.ellipse_points if found.ellipse_points is not None else found.points
-    return Detection(view.name, True, points, found.points.copy(), found.dark)
-
-
-# --------------------------------------------------------------------- calibration
-@dataclass
-class _Solution:
-    rms: float
-    camera_matrix: np.ndarray
-    dist: np.ndarray
-    rvecs: list
-    tvecs: list
-    std_intrinsics: np.ndarray
-    per_view: np.ndarray
-
-
-def _flags(options: CalibrationOptions, views: int) -> int:
-    flags = 0
-    if options.fix_aspect_ratio:
-        flags |= cv2.CALIB_FIX_ASPECT_RATIO
-    if not options.tangential:
-        flags |= cv2.CALIB_ZERO_TANGENT_DIST
-    if views < 6:
-        # a few views cannot pin down the sixth-order radial term; keep it at zero
-        flags |= cv2.CALIB_FIX_K3
-    return flags
-
-
-def _solve(
-    points: Sequence[np.ndarray],
-    pattern: PatternSpec,
-    size: tuple[int, int],
-    options: CalibrationOptions,
-) -> _Solution:
-    obj = pattern.object_points()
-    objs = [obj] * len(points)
-    imgs = [np.asarray(p, np.float32).reshape(-1, 1, 2) for p in points]
-    k0 = np.eye(3) if options.fix_aspect_ratio else None
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9)
+    if pattern.kind == "chessboard":
+        pts = find_chessboard(grey, pattern)
+        if pts is None:
+            return Detection(
+                view.name, False, message=f"no {pattern.describe()} found; the view is skipped"
+            )
+        return Detection(view.name, True, pts, pts.copy())
     try:
-        rms, k, dist, rvecs, tvecs, std_in, _std_ex, per_view = cv2.calibrateCameraExtended(
-            objs, imgs, size, k0, None, flags=_flags(options, len(points)), criteria=crit
-        )
-    except cv2.error as exc:
-        raise CalibrationError(
-            f"OpenCV could not calibrate from these {len(points)} views ({exc.err}). Use views "
-            "that show the pattern at different angles, not all face-on."
-        ) from exc
-    if not np.isfinite(rms) or not np.all(np.isfinite(k)):
-        raise CalibrationError(
-            "The calibration did not converge. Use more views, at different angles."
-        )
-    return _Solution(
-        float(rms),
-        k,
-        dist.reshape(1, -1),
-        list(rvecs),
-        list(tvecs),
-        std_in.ravel(),
-        per_view.ravel(),
+        found = find_circle_grid(grey, pattern, False, prefer_dark)
+    except GridNotFound as exc:
+        return Detection(view.name, False, message=f"no full {pattern.describe()}: {exc}")
+    assert found is not None
+    return Detection(
+        view.name,
+        True,
+        found.points,
+        found.points.copy(),
+        found.dark,
+        found.note,
+        found.areas_px,
+        list(found.alternatives),
+        found.ambiguous,
+        found.blur_px,
     )
 
 
-def coverage(
-    points: Sequence[np.ndarray], size: tuple[int, int], step: int = COVERAGE_STEP_PX
-) -> tuple[np.ndarray, float]:
-    """How many views' patterns cover each step x step block, and the % of the image covered."""
-    w, h = size
-    cw, ch = max(1, w // step), max(1, h // step)
-    heat = np.zeros((ch, cw), np.float32)
-    for pts in points:
-        hull = cv2.convexHull(
-            (np.asarray(pts, np.float32).reshape(-1, 2) / step).astype(np.float32)
-        )
-        mask = np.zeros((ch, cw), np.uint8)
-        cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
-        heat += mask
-    pct = 100.0 * float(np.count_nonzero(heat)) / heat.size
-    return heat, pct
+# --------------------------------------------------------------------- calibration
+# --------------------------------------------------------------------- calibration
+def _too_few(detections: Sequence[Detection], used: list, pattern: PatternSpec, extra: dict):
+    found_names = [d.name for d in detections if d.found]
+    missing = [d.name for d in detections if not d.found]
+    detail = f" (found in {', '.join(found_names[:6])})" if found_names else ""
+    hint = (
+        " Check the pattern type and size: --cols/--rows count inner corners for a "
+        "chessboard and circles for a circle grid."
+        if len(found_names) < MIN_VIEWS
+        else ""
+    )
+    why = ""
+    if extra:
+        why = " Left out: " + "; ".join(f"{n}: {r}" for n, r in list(extra.items())[:3]) + "."
+    reasons = [d.message for d in detections if not d.found and d.message]
+    seen = f" ({reasons[0]})" if reasons else ""
+    raise CalibrationError(
+        f"Only {len(used)} usable view(s) of the {pattern.describe()}{detail}, "
+        f"{len(missing)} without it{seen}; at least {MIN_VIEWS} are needed and "
+        f"{RECOMMENDED_VIEWS} or more are recommended.{hint}{why}"
+    )
 
 
 def calibrate_detections(
@@ -370,7 +143,7 @@ def calibrate_detections(
     progress: Callable[[CalibrationProgress], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> CalibrationResult:
-    """Calibrate from detections; with ellipse correction (and the views) refine iteratively."""
+    """Calibrate from detections (with the views, the rectify method can re-measure)."""
     gen = calibration_steps(detections, pattern, options, image_size, exclude, views, should_stop)
     while True:
         try:
@@ -381,6 +154,91 @@ def calibrate_detections(
             progress(msg)
 
 
+def _conic_rounds(used, pattern, size, options, sol, should_stop):
+    """Discocal-style correction: fit each circle's distorted-image centroid (conic.py)."""
+    obj = pattern.object_points().astype(np.float64)
+    meas = [np.asarray(d.points, np.float64) for d in used]
+    areas = [
+        np.asarray(d.areas_px, np.float64) if d.areas_px is not None else np.full(len(obj), np.nan)
+        for d in used
+    ]
+    points = [m.astype(np.float32) for m in meas]
+    history = [sol.rms]
+    prev = None
+    rounds = max(1, options.max_refine_iterations)
+    for round_no in range(1, rounds + 1):
+        if should_stop and should_stop():
+            break
+        radius = estimate_radius(obj, areas, sol.rvecs, sol.tvecs, sol.camera_matrix, sol.dist)
+        if radius is None or not np.isfinite(radius) or radius <= 0:
+            break
+        bias = [
+            centroid_bias(obj, radius, r, t, sol.camera_matrix, sol.dist)
+            for r, t in zip(sol.rvecs, sol.tvecs)
+        ]
+        new_points = [(m - b).astype(np.float32) for m, b in zip(meas, bias)]
+        try:
+            new = solve_points(new_points, pattern, size, options)
+        except CalibrationError:
+            break
+        history.append(new.rms)
+        change = (
+            float("inf")
+            if prev is None
+            else max(float(np.abs(b - p).max()) for b, p in zip(bias, prev))
+        )
+        prev = bias
+        sol, points = new, new_points
+        yield CalibrationProgress(
+            "refine",
+            round_no,
+            rounds,
+            f"centre correction round {round_no}: RMS {new.rms:.3f} px "
+            f"(board circle radius {radius:.2f} mm)",
+        )
+        if change < 2e-3:
+            break
+    return sol, points, history
+
+
+def _rectify_rounds(used, pattern, size, options, sol, views, should_stop):
+    """Iterative refinement: re-measure the dots in fronto-parallel views (refine.py)."""
+    points = [np.asarray(d.points, np.float32) for d in used]
+    history = [sol.rms]
+    by_name = {v.name: v for v in views}
+    greys = {}
+    for d in used:
+        # measure on the camera's own intensities: equalization (CLAHE) helps finding
+        # the dots but its tile-wise contrast changes would pull the centroids
+        img = preprocess(by_name[d.name].image, replace(options, equalize=False))
+        greys[d.name] = img if d.dark else 255 - img
+    rounds = max(0, options.max_refine_iterations)
+    for round_no in range(1, rounds + 1):
+        if should_stop and should_stop():
+            break
+        new_points = [
+            refine_view_points(greys[d.name], pattern, sol.camera_matrix, sol.dist, r, t, p)
+            for d, r, t, p in zip(used, sol.rvecs, sol.tvecs, points)
+        ]
+        try:
+            new_sol = solve_points(new_points, pattern, size, options)
+        except CalibrationError:
+            break
+        history.append(new_sol.rms)
+        yield CalibrationProgress(
+            "refine",
+            round_no,
+            rounds,
+            f"centre correction round {round_no}: RMS {new_sol.rms:.3f} px",
+        )
+        if new_sol.rms >= sol.rms * 0.995:
+            if new_sol.rms < sol.rms:
+                sol, points = new_sol, new_points
+            break
+        sol, points = new_sol, new_points
+    return sol, points, history
+
+
 def calibration_steps(
     detections: Sequence[Detection],
     pattern: PatternSpec,
@@ -389,7 +247,7 @@ def calibration_steps(
     exclude: Sequence[str] = (),
     views: Sequence[View] | None = None,
     should_stop: Callable[[], bool] | None = None,
-) -> Iterator[CalibrationProgress]:
+) -> Generator[CalibrationProgress, None, CalibrationResult]:
     """`calibrate_detections` as a generator: yields one message per refinement round."""
     if isinstance(exclude, str):
         exclude = [exclude]
@@ -397,65 +255,30 @@ def calibration_steps(
     used = [d for d in detections if d.found and d.name not in excluded]
     found_names = [d.name for d in detections if d.found]
     if len(used) < MIN_VIEWS:
-        missing = [d.name for d in detections if not d.found]
-        detail = f" (found in {', '.join(found_names[:6])})" if found_names else ""
-        hint = (
-            " Check the pattern type and size: --cols/--rows count inner corners for a "
-            "chessboard and circles for a circle grid."
-            if len(found_names) < MIN_VIEWS
-            else ""
-        )
-        raise CalibrationError(
-            f"Only {len(used)} usable view(s) of the {pattern.describe()}{detail}, "
-            f"{len(missing)} without it; at least {MIN_VIEWS} are needed and "
-            f"{RECOMMENDED_VIEWS} or more are recommended.{hint}"
-        )
-    correct = options.ellipse_correction and pattern.is_circles
-    rms_plain = None
-    rms_fit = None
-    history: list[float] = []
-    if correct:
-        plain = _solve([d.plain_points for d in used], pattern, image_size, options)
-        rms_plain = plain.rms
+        _too_few(detections, used, pattern, {})
+    method = options.centres if pattern.is_circles else "none"
+    used, left_out = resolve_orientation(used, pattern, image_size, options)
+    if len(used) < MIN_VIEWS:
+        _too_few(detections, used, pattern, left_out)
+    used, sol, misfits = fit_views(used, pattern, image_size, options)
+    left_out.update(misfits)
+    rms_plain = sol.rms if method != "none" else None
     points = [np.asarray(d.points, np.float32) for d in used]
-    sol = _solve(points, pattern, image_size, options)
-    if correct:
-        rms_fit = sol.rms
-        history.append(sol.rms)
-    if correct and views is not None:
-        by_name = {v.name: v for v in views}
-        greys = {}
-        for d in used:
-            # measure on the camera's own intensities: equalization (CLAHE) helps finding
-            # the dots but its tile-wise contrast changes would pull the centroids
-            img = preprocess(by_name[d.name].image, replace(options, equalize=False))
-            greys[d.name] = img if d.dark else 255 - img
-        for round_no in range(1, max(0, options.max_refine_iterations) + 1):
-            if should_stop and should_stop():
-                break
-            new_points = [
-                refine_view_points(greys[d.name], pattern, sol.camera_matrix, sol.dist, r, t, p)
-                for d, r, t, p in zip(used, sol.rvecs, sol.tvecs, points)
-            ]
-            try:
-                new_sol = _solve(new_points, pattern, image_size, options)
-            except CalibrationError:
-                break
-            history.append(new_sol.rms)
-            yield CalibrationProgress(
-                "refine",
-                round_no,
-                options.max_refine_iterations,
-                f"ellipse correction round {round_no}: RMS {new_sol.rms:.3f} px",
-            )
-            if new_sol.rms >= sol.rms * 0.995:
-                if new_sol.rms < sol.rms:
-                    sol, points = new_sol, new_points
-                break
-            sol, points = new_sol, new_points
+    history: list[float] = []
+    if method == "conic":
+        sol, points, history = yield from _conic_rounds(
+            used, pattern, image_size, options, sol, should_stop
+        )
+    elif method == "rectify" and views is not None:
+        sol, points, history = yield from _rectify_rounds(
+            used, pattern, image_size, options, sol, views, should_stop
+        )
     std = {n: float(v) for n, v in zip(STD_NAMES, sol.std_intrinsics[: len(STD_NAMES)])}
     heat, pct = coverage(points, image_size)
-    return CalibrationResult(
+    tilts = [
+        float(np.degrees(np.arccos(min(1.0, abs(cv2.Rodrigues(r)[0][2, 2]))))) for r in sol.rvecs
+    ]
+    result = CalibrationResult(
         pattern=pattern,
         options=options,
         image_width=int(image_size[0]),
@@ -472,12 +295,21 @@ def calibration_steps(
         detections=list(detections),
         excluded=[n for n in exclude if n in found_names],
         rms_before_correction_px=rms_plain,
-        rms_ellipse_fit_px=rms_fit,
         refine_rms_history_px=history,
         coverage_map=heat,
         coverage_pct=pct,
         date=_dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+        centre_method=method,
+        left_out=left_out,
+        uncovered_regions=uncovered_regions(heat),
+        max_tilt_deg=max(tilts) if tilts else 0.0,
     )
+    blur = np.array([d.blur_px for d in used], np.float64)
+    blur_med = float(np.nanmedian(blur)) if np.isfinite(blur).any() else float("nan")
+    for name in result.bad_views():
+        i = result.view_names.index(name)
+        result.view_reasons[name] = diagnose_view(used[i], points[i], pattern, sol, blur_med)
+    return result
 
 
 def detect_views(
@@ -501,11 +333,12 @@ def calibration_job(
     options: CalibrationOptions,
     exclude: Sequence[str] = (),
     should_stop: Callable[[], bool] | None = None,
-) -> Iterator[CalibrationProgress]:
+) -> Generator[CalibrationProgress, None, CalibrationResult | None]:
     """The whole calibration as a generator (for the GUI worker); returns the result."""
     size = check_same_size(views)
-    detections = []
+    detections: list[Detection] = []
     for prog in detect_views(views, pattern, options):
+        assert prog.detection is not None
         detections.append(prog.detection)
         yield prog
         if should_stop and should_stop():

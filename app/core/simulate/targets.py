@@ -33,7 +33,7 @@ class TargetScene:
     cx: float = 326.0
     cy: float = 236.0
     distortion: tuple[float, ...] = (-0.28, 0.11, 0.0006, -0.0004, 0.0)
-    dot_radius_frac: float = 0.32  # dot radius / centre spacing
+    dot_radius_frac: float = 0.32  # dot radius / spacing_mm
     heat_blur_mm_frac: float = 0.10  # heat spread on the board, as a fraction of the spacing
     optical_blur_px: float = 1.2
     noise_sigma: float = 3.0  # grey levels
@@ -42,6 +42,9 @@ class TargetScene:
     board_level: float = 95.0
     dot_level: float = 205.0
     background_level: float = 40.0
+    dark_dots: bool = False  # True: the dots are colder (darker) than the board
+    hot_pixels: int = 0  # stuck pixels: half of them white (hot), half black (dead)
+    jpeg_quality: int = 0  # 0: lossless; otherwise the views go through JPEG at this quality
     seed: int = 0
 
     @property
@@ -75,6 +78,11 @@ class SyntheticViews:
         return self.scene.distortion_coefficients
 
 
+def dot_radius_mm(pattern: PatternSpec, scene: TargetScene) -> float:
+    """The radius of the rendered dots on the board."""
+    return float(scene.dot_radius_frac * pattern.spacing_mm)
+
+
 def _board_extent(pattern: PatternSpec) -> tuple[float, float, float, float]:
     obj = pattern.object_points()
     margin = pattern.spacing_mm * 1.2
@@ -105,7 +113,7 @@ def _board_texture(
         hot = ((bx + by) % 2 == 0) & inside
         tex = np.where(hot, scene.board_level + (scene.dot_level - scene.board_level) * ramp, tex)
     else:
-        r = scene.dot_radius_frac * pattern.spacing_mm * px_per_mm
+        r = dot_radius_mm(pattern, scene) * px_per_mm
         dots = np.zeros((h, w), np.uint8)
         shift = 4
         for x, y in pattern.object_points()[:, :2]:
@@ -120,10 +128,11 @@ def _board_texture(
                 shift,
             )
         alpha = dots.astype(np.float32) / 255.0
-        tex = tex + alpha * (scene.dot_level - scene.board_level) * ramp
+        contrast = scene.dot_level - scene.board_level
+        tex = tex + alpha * (-contrast if scene.dark_dots else contrast) * ramp
     blur_px = scene.heat_blur_mm_frac * pattern.spacing_mm * px_per_mm
     if blur_px > 0.3:
-        tex = cv2.GaussianBlur(tex, (0, 0), blur_px)
+        tex = np.asarray(cv2.GaussianBlur(tex, (0, 0), blur_px), np.float32)
     # texture pixel (i, j) centre -> board mm
     tex_to_mm = np.array(
         [
@@ -159,19 +168,60 @@ def _ideal_map(
     k[0, 2] += (scale - 1) / 2.0  # pixel centres: (u + 0.5) * s - 0.5
     k[1, 2] += (scale - 1) / 2.0
     grid = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)), -1)
-    pts = grid.reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9)
-    dist = np.asarray(distortion, dtype=np.float64).reshape(1, -1)
-    ideal = cv2.undistortPoints(pts, k, dist, None, None, k, crit)
-    ideal = ideal.reshape(h, w, 2).astype(np.float32)
+    xd = (grid[..., 0] - k[0, 2]) / k[0, 0]
+    yd = (grid[..., 1] - k[1, 2]) / k[1, 1]
+    x, y = _undistort_normalised(xd, yd, distortion)
+    ideal = np.stack([x * k[0, 0] + k[0, 2], y * k[1, 1] + k[1, 2]], -1).astype(np.float32)
     return ideal[..., 0], ideal[..., 1]
 
 
+def _undistort_normalised(
+    xd: np.ndarray, yd: np.ndarray, distortion: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ideal normalised coordinates of distorted ones, by Newton's method on OpenCV's model.
+
+    (OpenCV's own fixed-point undistortion does not converge near the corners of a strongly
+    distorted lens, k1 = -0.45, and would render those corners wrongly.)
+    """
+    d = list(distortion) + [0.0] * 5
+    k1, k2, p1, p2, k3 = d[:5]
+    x, y = xd.copy(), yd.copy()
+    for _ in range(30):
+        r2 = x * x + y * y
+        rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        g = 2 * k1 + r2 * (4 * k2 + 6 * k3 * r2)
+        fx = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) - xd
+        fy = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y - yd
+        a = rad + g * x * x + 2 * p1 * y + 6 * p2 * x
+        b = g * x * y + 2 * p1 * x + 2 * p2 * y
+        c = g * x * y + 2 * p1 * x + 2 * p2 * y
+        e = rad + g * y * y + 6 * p1 * y + 2 * p2 * x
+        det = a * e - b * c
+        det = np.where(np.abs(det) < 1e-9, 1e-9, det)
+        dx = (e * fx - b * fy) / det
+        dy = (a * fy - c * fx) / det
+        x -= dx
+        y -= dy
+        if float(np.max(np.abs(dx)) + np.max(np.abs(dy))) < 1e-12:
+            break
+    return x, y
+
+
 def random_poses(
-    pattern: PatternSpec, scene: TargetScene, count: int, seed: int = 0
+    pattern: PatternSpec,
+    scene: TargetScene,
+    count: int,
+    seed: int = 0,
+    width_frac: tuple[float, float] = (0.45, 0.8),
+    max_tilt_deg: float = 42.0,
+    cut_board: bool = False,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Varied board poses (tilts up to ~40 deg, spread over the image) that keep the whole
-    pattern inside the image with a margin."""
+    """Varied board poses (tilts up to `max_tilt_deg`, spread over the image) that keep the whole
+    pattern inside the image with a margin.
+
+    `width_frac`: the range of the board's apparent width as a fraction of the image width.
+    `cut_board`: only every dot (not the board's edge) has to be inside the image, so close-up
+    views may cut the board off at the image border."""
     rng = np.random.default_rng(seed)
     obj = pattern.object_points().astype(np.float64)
     centre = obj.mean(axis=0)
@@ -179,15 +229,17 @@ def random_poses(
     k = scene.camera_matrix
     dist = scene.distortion_coefficients
     w, h = scene.image_width, scene.image_height
-    poses = []
+    poses: list[tuple[np.ndarray, np.ndarray]] = []
     attempts = 0
     while len(poses) < count and attempts < count * 400:
         attempts += 1
         i = len(poses)
         # the board's apparent width: 45-80 % of the image width
-        frac = rng.uniform(0.45, 0.8)
+        frac = rng.uniform(*width_frac)
         z = scene.fx * size_mm / (frac * w)
-        tilt = np.radians(rng.uniform(10, 42)) if i % 5 else np.radians(rng.uniform(0, 12))
+        tilt = (
+            np.radians(rng.uniform(10, max_tilt_deg)) if i % 5 else np.radians(rng.uniform(0, 12))
+        )
         axis_angle = rng.uniform(0, 2 * np.pi)
         roll = np.radians(rng.uniform(-25, 25))
         r_tilt = cv2.Rodrigues(np.array([np.cos(axis_angle), np.sin(axis_angle), 0.0]) * tilt)[0]
@@ -211,9 +263,20 @@ def random_poses(
                 [obj[:, 0].min() - pattern.spacing_mm, obj[:, 1].max() + pattern.spacing_mm, 0],
             ]
         )
+        if cut_board:
+            ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+            r = dot_radius_mm(pattern, scene) * 1.15
+            corners = np.vstack(
+                [
+                    np.column_stack([x + r * np.cos(ring), y + r * np.sin(ring), np.zeros(24)])
+                    for x, y in obj[:, :2]
+                ]
+            )
         img, _ = cv2.projectPoints(np.vstack([obj, corners]), rvec, tvec, k, dist)
         img = img.reshape(-1, 2)
-        margin = 0.03 * w
+        if not _inside_valid_distortion(img, scene):
+            continue
+        margin = 2.0 if cut_board else 0.03 * w
         if (
             img[:, 0].min() < margin
             or img[:, 1].min() < margin
@@ -225,6 +288,23 @@ def random_poses(
     if len(poses) < count:
         raise ValueError("could not place the board in the image; use a smaller pattern")
     return poses
+
+
+def _inside_valid_distortion(points: np.ndarray, scene: TargetScene) -> bool:
+    """False when a point lies beyond the radius where the radial distortion folds back (there
+    the model maps two board positions to one pixel and the render is meaningless)."""
+    k = scene.camera_matrix
+    d = list(scene.distortion) + [0.0] * 5
+    k1, k2, k3 = d[0], d[1], d[4]
+    rs = np.linspace(0.0, 3.0, 3001)
+    slope = 1 + 3 * k1 * rs**2 + 5 * k2 * rs**4 + 7 * k3 * rs**6
+    bad = rs[slope <= 0.05]
+    if not len(bad):
+        return True
+    r_max = float(bad[0]) * (1 + k1 * bad[0] ** 2 + k2 * bad[0] ** 4 + k3 * bad[0] ** 6)
+    xn = (points[:, 0] - k[0, 2]) / k[0, 0]
+    yn = (points[:, 1] - k[1, 2]) / k[1, 1]
+    return bool(np.all(np.hypot(xn, yn) < 0.95 * r_max))
 
 
 def render_views(
@@ -254,15 +334,23 @@ def render_views(
     vignette = 1.0 - scene.vignetting * np.clip(rr / 2.0, 0, 1)
     background = scene.background_level + 12.0 * (xx / w) - 6.0 * (yy / h)
     obj = pattern.object_points().astype(np.float64)
+    # barrel distortion pulls ideal positions from beyond the image frame into it: the ideal
+    # canvas covers every position the raw pixels look up
+    ox = min(0, int(np.floor(float(np.nanmin(mapx)))) - 2)
+    oy = min(0, int(np.floor(float(np.nanmin(mapy)))) - 2)
+    cw = max(w * scale, int(np.ceil(float(np.nanmax(mapx)))) + 3) - ox
+    ch = max(h * scale, int(np.ceil(float(np.nanmax(mapy)))) + 3) - oy
+    shift = np.array([[1.0, 0.0, -ox], [0.0, 1.0, -oy], [0.0, 0.0, 1.0]])
+    mapx, mapy = mapx - np.float32(ox), mapy - np.float32(oy)
     images, names, truths = [], [], []
     for i, (rvec, tvec) in enumerate(poses):
         rot = cv2.Rodrigues(np.asarray(rvec, np.float64))[0]
         hom = k2 @ np.column_stack([rot[:, 0], rot[:, 1], np.asarray(tvec, np.float64).ravel()])
-        hom = hom @ tex_to_mm
+        hom = shift @ hom @ tex_to_mm
         ideal = cv2.warpPerspective(
             tex,
             hom,
-            (w * scale, h * scale),
+            (cw, ch),
             flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=-1.0,
@@ -270,7 +358,7 @@ def render_views(
         mask = cv2.warpPerspective(
             np.ones_like(tex),
             hom,
-            (w * scale, h * scale),
+            (cw, ch),
             flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0.0,
@@ -283,7 +371,15 @@ def render_views(
         if scene.optical_blur_px > 0.2:
             img = cv2.GaussianBlur(img, (0, 0), scene.optical_blur_px)
         img = img * vignette + rng.normal(0.0, scene.noise_sigma, img.shape).astype(np.float32)
-        images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+        out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        if scene.hot_pixels > 0:
+            ys = rng.integers(0, h, scene.hot_pixels)
+            xs = rng.integers(0, w, scene.hot_pixels)
+            out[ys, xs] = np.where(np.arange(scene.hot_pixels) % 2 == 0, 255, 0).astype(np.uint8)
+        if scene.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(scene.jpeg_quality)])
+            out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+        images.append(out)
         names.append(f"synthetic_{i:02d}.png")
         pts, _ = cv2.projectPoints(
             obj, rvec, tvec, scene.camera_matrix, scene.distortion_coefficients
