@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -1304,12 +1305,16 @@ class CityRenderer:
         items.sort(key=lambda it: -it[0])
         look = world.look
         sun = world.sun_dir
+        lit = 0.25 if look.headlights > 0 else 0.0
+        # every visible face, far to near: (kind, corners (4, 3), value or texture, shade)
+        order: list[tuple[str, Solid, Any, float]] = []
+        quads: list[list[tuple[float, float, float]]] = []
         for _dist, sd in items:
             if sd.kind == "tree":
-                self._draw_tree(img, sd, cam, rot, k)
+                order.append(("tree", sd, None, 0.0))
                 continue
-            faces = []
             xs, ys = (sd.x0, sd.x1), (sd.y0, sd.y1)
+            faces = []
             # vertical faces whose outside the camera is on
             if cam[0] < sd.x0:
                 faces.append(((sd.x0, sd.y1), (sd.x0, sd.y0), (-1.0, 0.0), 0))
@@ -1323,29 +1328,71 @@ class CityRenderer:
                 shade = (
                     look.ambient
                     + look.sun * max(0.0, normal[0] * sun[0] + normal[1] * sun[1]) * 1.3
+                    + lit
                 )
-                if look.headlights > 0:
-                    shade += 0.25
-                corners = np.array(
-                    [[ax, ay, sd.z1], [bx, by, sd.z1], [bx, by, sd.z0], [ax, ay, sd.z0]], float
-                )
+                quads.append([(ax, ay, sd.z1), (bx, by, sd.z1), (bx, by, sd.z0), (ax, ay, sd.z0)])
                 if sd.textures is not None:
-                    self._draw_textured(img, corners, sd.textures[which], shade, cam, rot, k)
+                    order.append(("tex", sd, sd.textures[which], shade))
                 else:
-                    self._draw_flat(img, corners, sd.value * shade, cam, rot, k)
+                    order.append(("flat", sd, sd.value * shade, 0.0))
             if cam[2] > sd.z1:
-                corners = np.array(
+                quads.append(
                     [
-                        [xs[0], ys[0], sd.z1],
-                        [xs[1], ys[0], sd.z1],
-                        [xs[1], ys[1], sd.z1],
-                        [xs[0], ys[1], sd.z1],
+                        (xs[0], ys[0], sd.z1),
+                        (xs[1], ys[0], sd.z1),
+                        (xs[1], ys[1], sd.z1),
+                        (xs[0], ys[1], sd.z1),
                     ]
                 )
                 value = (sd.value if sd.textures is None else look.building[0] * 0.8) * (
                     look.ambient + look.sun * sun[2] * 1.2
                 )
-                self._draw_flat(img, corners, value, cam, rot, k)
+                order.append(("flat", sd, value, 0.0))
+        if quads:
+            corners_all = np.asarray(quads, float)  # (F, 4, 3)
+            q_all = (corners_all - cam) @ rot  # camera coordinates
+            z = q_all[..., 2]
+            inside = z.min(axis=1) >= NEAR_M
+            zs = np.where(z > 1e-6, z, 1.0)
+            uv_all = q_all[..., :2] / zs[..., None] * [k[0, 0], k[1, 1]] + [k[0, 2], k[1, 2]]
+        face = 0
+        for kind, sd, what, shade in order:
+            if kind == "tree":
+                self._draw_tree(img, sd, cam, rot, k)
+                continue
+            fi = face
+            face += 1
+            if inside[fi]:
+                got = self._box(uv_all[fi])
+                q = q_all[fi]
+            else:
+                got = self._polygon(corners_all[fi], cam, rot, k)
+                if got is not None:
+                    q = got[2]
+                    got = (got[0], got[1])
+            if got is None:
+                continue
+            uv, box = got
+            if kind == "flat":
+                self._blend(img, uv, box, float(what))
+            else:
+                self._draw_textured(img, corners_all[fi], what, shade, cam, rot, k, uv, box, q)
+
+    def _box(self, uv: np.ndarray):
+        """(uv, pixel box) of a polygon in front of the camera, None when off-screen."""
+        lo = np.floor(uv.min(axis=0)).astype(int) - 1
+        hi = np.ceil(uv.max(axis=0)).astype(int) + 2
+        x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
+        x1, y1 = min(self.width, int(hi[0])), min(self.height, int(hi[1]))
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return np.clip(uv, -3e4, 3e4), (x0, y0, x1, y1)
+
+    def _blend(self, img, uv, box, value) -> None:
+        x0, y0, x1, y1 = box
+        mask = self._mask(uv, box)
+        sub = img[y0:y1, x0:x1]
+        sub += mask * (value - sub)
 
     def _polygon(self, corners, cam, rot, k):
         q = (corners - cam) @ rot  # camera coordinates
@@ -1369,21 +1416,7 @@ class CityRenderer:
         cv2.fillConvexPoly(mask, pts, 1.0, cv2.LINE_AA, 4)
         return mask
 
-    def _draw_flat(self, img, corners, value, cam, rot, k):
-        got = self._polygon(corners, cam, rot, k)
-        if got is None:
-            return
-        uv, box, _q = got
-        x0, y0, x1, y1 = box
-        mask = self._mask(uv, box)
-        sub = img[y0:y1, x0:x1]
-        sub += mask * (value - sub)
-
-    def _draw_textured(self, img, corners, pyramid, shade, cam, rot, k):
-        got = self._polygon(corners, cam, rot, k)
-        if got is None:
-            return
-        uv, box, q = got
+    def _draw_textured(self, img, corners, pyramid, shade, cam, rot, k, uv, box, q):
         x0, y0, x1, y1 = box
         depth = float(np.mean(q[:, 2]))
         lvl = int(
@@ -1395,7 +1428,7 @@ class CityRenderer:
         )
         tex = pyramid[lvl]
         a = corners[0]  # top-left of the texture
-        u_axis = corners[1] - corners[0]
+        u_axis = corners[1] - corners[0]  # a new array (corners stays as it is)
         width_m = float(np.linalg.norm(u_axis))
         u_axis /= max(width_m, 1e-9)
         th, tw = tex.shape
