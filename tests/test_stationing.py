@@ -134,3 +134,24 @@ def test_format_station():
     assert format_station(4050.12 * US_FOOT_M, imperial=True) == "40+50.12"
     assert format_station(float("nan")) == "-"
     assert np.isfinite(StationLine().station_offset(1.0, 1.0)[0])
+
+
+def test_position_text_for_the_map(tmp_path):
+    from app.core.archive.exports import GEOREF_KEY, STATIONING_KEY, load_job_data, position_text
+    from app.core.archive.store import Archive
+    from app.core.archive.trajectories import record_trajectory, synthetic_pattern
+
+    p = synthetic_pattern(pass_length_m=5.0, lanes=1, passes_per_lane=2)
+    geo = fit_georeference(
+        [ControlPoint(0, 0, E0, N0), ControlPoint(0, 5, E0, N0 + 5)], "EPSG:32615"
+    )
+    with Archive.open(tmp_path / "a.sqlite") as archive:
+        record_trajectory(archive, "J", p["time_s"], p["x_m"], p["y_m"], p["heading_deg"])
+        assert position_text(load_job_data(archive, "J"), 1.2, 3.4) == "x 1.20 m, y 3.40 m"
+        archive.set_job_meta("J", GEOREF_KEY, geo.to_dict())
+        archive.set_job_meta("J", STATIONING_KEY, StationLine(1200.0).to_dict())
+        text = position_text(load_job_data(archive, "J"), 1.2, 3.4)
+    assert text == (
+        "x 1.20 m, y 3.40 m · E 500001.20, N 4100003.40 m (EPSG:32615) · "
+        "station 1+203.400, offset 1.20 m right"
+    )

@@ -67,6 +67,7 @@ __all__ = [
     "legend_entries",
     "load_job_data",
     "local_time_text",
+    "position_text",
     "render_map",
     "site_timezone",
     "write_files",
@@ -185,3 +186,31 @@ def details_table(data: JobData, units: str = "metric") -> list[tuple[str, str]]
         ("Software", j.software_version or "-"),
     ]
     return rows
+
+
+def position_text(data: JobData, x_m: float, y_m: float, units: str = "metric") -> str:
+    """One line for a map's hover or pick: local x, y; grid E, N; station and offset.
+
+    'x 1.20 m, y 35.40 m · E 2300116.14, N 13800003.94 US ft (EPSG:2277) · station 1+269.400,
+    offset 1.20 m right'. The parts the job has no georeference or stationing for are left out.
+    """
+    from app.core.stationing import format_station
+    from app.core.units import format_length
+
+    parts = [f"x {format_length(x_m, units, 2)}, y {format_length(y_m, units, 2)}"]
+    geo = data.georeference
+    if geo is not None:
+        e, n = geo.to_crs(x_m, y_m)
+        parts.append(f"E {float(e):.2f}, N {float(n):.2f} {geo.unit_name} ({geo.crs})")
+    try:
+        st = data.stationing
+    except RollerPathError:
+        st = None
+    if st is not None:
+        s, o = st.station_offset(x_m, y_m)
+        side = "right" if float(o) >= 0 else "left"
+        parts.append(
+            f"station {format_station(float(s), units == 'imperial')}, offset "
+            f"{format_length(abs(float(o)), units, 2)} {side}"
+        )
+    return " · ".join(parts)
