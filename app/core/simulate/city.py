@@ -451,8 +451,14 @@ class Solid:
     centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     radius: float = 0.0
     sprite: int = 0
+    # parts of one object (a car's body, cabin, underside) are ordered by the anchor's
+    # distance, then drawn bottom to top by layer (the cabin over the body's roof)
+    anchor: Solid | None = None
+    layer: int = 0
 
     def nearest_distance(self, px: float, py: float) -> float:
+        if self.anchor is not None:
+            return self.anchor.nearest_distance(px, py)
         if self.kind == "tree":
             return math.hypot(self.centre[0] - px, self.centre[1] - py) - self.radius
         dx = max(self.x0 - px, 0.0, px - self.x1)
@@ -833,14 +839,25 @@ def build_city(
                 value = rng.uniform(*look.car)
                 c0, c1 = 2.15, 3.95
                 xa, xb, ya, yb = rd.rect(c0, c1, a, a + length)
-                solids.append(Solid("box", xa, xb, ya, yb, 0.3, 1.0, value))
+                body = Solid("box", xa, xb, ya, yb, 0.3, 1.0, value, layer=1)
+                solids.append(body)
                 if rd.axis == "y":
                     cab = (xa + 0.15, xb - 0.15, ya + 1.0, yb - 1.1)
                 else:
                     cab = (xa + 1.0, xb - 1.1, ya + 0.15, yb - 0.15)
-                solids.append(Solid("box", *cab, 1.0, 1.45, value * 0.55))
+                solids.append(Solid("box", *cab, 1.0, 1.45, value * 0.55, anchor=body, layer=2))
                 solids.append(
-                    Solid("box", xa + 0.05, xb - 0.05, ya + 0.05, yb - 0.05, 0.0, 0.3, 25.0)
+                    Solid(
+                        "box",
+                        xa + 0.05,
+                        xb - 0.05,
+                        ya + 0.05,
+                        yb - 0.05,
+                        0.0,
+                        0.3,
+                        25.0,
+                        anchor=body,
+                    )
                 )
                 footprints_car = (xa, xb, ya, yb)
                 _fill_rect(albedo, footprints_car, look.asphalt * 0.35, x0, y0)
@@ -1302,7 +1319,7 @@ class CityRenderer:
             if sd.kind == "tree" and q[j, 2] < sd.radius + NEAR_M:
                 continue
             items.append((sd.nearest_distance(pose.x_m, pose.y_m), sd))
-        items.sort(key=lambda it: -it[0])
+        items.sort(key=lambda it: (-it[0], it[1].layer))
         look = world.look
         sun = world.sun_dir
         lit = 0.25 if look.headlights > 0 else 0.0
@@ -1635,9 +1652,23 @@ class CityScenario:
             if not rd.a0 + 5 < a < rd.a1 - 5:
                 continue
             xa, xb, ya, yb = rd.rect(-4.4, -2.6, a - 2.2, a + 2.2)
-            out.append(Solid("box", xa, xb, ya, yb, 0.3, 1.0, value))
+            body = Solid("box", xa, xb, ya, yb, 0.3, 1.0, value, layer=1)
+            out.append(body)
             cab = rd.rect(-4.25, -2.75, a - 1.1, a + 0.9)
-            out.append(Solid("box", cab[0], cab[1], cab[2], cab[3], 1.0, 1.45, value * 0.55))
+            out.append(
+                Solid(
+                    "box",
+                    cab[0],
+                    cab[1],
+                    cab[2],
+                    cab[3],
+                    1.0,
+                    1.45,
+                    value * 0.55,
+                    anchor=body,
+                    layer=2,
+                )
+            )
         return out
 
     def render_frame(self, i: int) -> np.ndarray:
