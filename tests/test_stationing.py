@@ -155,3 +155,42 @@ def test_position_text_for_the_map(tmp_path):
         "x 1.20 m, y 3.40 m · E 500001.20, N 4100003.40 m (EPSG:32615) · "
         "station 1+203.400, offset 1.20 m right"
     )
+
+
+def test_parse_station():
+    from app.core.stationing import parse_station
+
+    assert parse_station("1+234.5") == pytest.approx(1234.5)
+    assert parse_station("12+34.5", imperial=True) == pytest.approx(1234.5 * US_FOOT_M)
+    assert parse_station("250") == 250.0
+    with pytest.raises(StationingError, match="such as 1\\+234.5"):
+        parse_station("km 12")
+
+
+def test_stationing_dialog(qtbot, tmp_path):
+    from app.gui.georef_dialog import StationingDialog
+
+    dialog = StationingDialog(None, None, {"kind": "line", "start_station_m": 1234.5})
+    qtbot.addWidget(dialog)
+    assert dialog.start_station.text() == "1+234.500"
+    assert not dialog.use_landxml.isEnabled()  # no georeference: no alignment
+    dialog.start_station.setText("2+000")
+    dialog.direction.setValue(180.0)
+    dialog._accept()
+    assert dialog.result_stationing == StationLine(2000.0, 180.0)
+    geo = fit_georeference(
+        [ControlPoint(0, 0, E0 + 1.0, N0 + 10.0), ControlPoint(0, 20, E0 + 1.0, N0 + 30.0)],
+        "EPSG:32615",
+    )
+    with_geo = StationingDialog(None, geo)
+    qtbot.addWidget(with_geo)
+    empty = tmp_path / "empty.xml"
+    empty.write_text("<LandXML/>")
+    with_geo.use_landxml.setChecked(True)
+    with_geo.landxml_path.setText(str(empty))
+    with_geo._accept()
+    assert with_geo.result_stationing is None and "has no alignment" in with_geo.result_label.text()
+    with_geo.landxml_path.setText(str(landxml(tmp_path, ROAD)))
+    with_geo._accept()
+    s, o = with_geo.result_stationing.station_offset(0.0, 0.0)
+    assert (float(s), float(o)) == pytest.approx((1010.0, 1.0))

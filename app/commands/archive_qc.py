@@ -243,25 +243,6 @@ def georeference(archive: Any, args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_station(text: str, imperial: bool) -> float:
-    from app.core.georef import US_FOOT_M
-    from app.core.stationing import StationingError
-
-    raw = text.strip()
-    try:
-        if "+" in raw.lstrip("+-"):
-            sign = -1.0 if raw.startswith("-") else 1.0
-            major, minor = raw.lstrip("+-").split("+", 1)
-            value = sign * (float(major) * (100 if imperial else 1000) + float(minor))
-        else:
-            value = float(raw)
-    except ValueError:
-        raise StationingError(
-            f"--start-station must be a station such as 1+234.5 or a number (got {text!r})."
-        ) from None
-    return value * US_FOOT_M if imperial else value
-
-
 def stationing(archive: Any, args: argparse.Namespace) -> int:
     from app.core.archive.exports import GEOREF_KEY, STATIONING_KEY
     from app.core.georef import Georeference
@@ -270,6 +251,7 @@ def stationing(archive: Any, args: argparse.Namespace) -> int:
         StationLine,
         alignment_stationing,
         format_station,
+        parse_station,
     )
 
     job = archive.get_job(args.name)
@@ -292,7 +274,7 @@ def stationing(archive: Any, args: argparse.Namespace) -> int:
             raise StationingError(
                 f"--origin must be X,Y in metres (got {args.origin!r})."
             ) from None
-        st = StationLine(_parse_station(args.start_station, imperial), args.direction, ox, oy)
+        st = StationLine(parse_station(args.start_station, imperial), args.direction, ox, oy)
     archive.set_job_meta(job, STATIONING_KEY, st.to_dict())
     s, _o = st.station_offset(0.0, 0.0)
     print(

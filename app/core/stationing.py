@@ -381,3 +381,20 @@ def format_station(station_m: float, imperial: bool = False, decimals: int | Non
     minor = value - major * base
     width = (3 if base == 1000 else 2) + (dec + 1 if dec else 0)
     return f"{sign}{major}+{minor:0{width}.{dec}f}"
+
+
+def parse_station(text: str, imperial: bool = False) -> float:
+    """'1+234.5' (km + m; hundreds of US feet + feet when imperial) or a plain number -> metres."""
+    raw = text.strip()
+    try:
+        if "+" in raw.lstrip("+-"):
+            sign = -1.0 if raw.startswith("-") else 1.0
+            major, minor = raw.lstrip("+-").split("+", 1)
+            value = sign * (float(major) * (100 if imperial else 1000) + float(minor))
+        else:
+            value = float(raw)
+    except ValueError:
+        raise StationingError(
+            f"A station must be written such as 1+234.5 or a number (got {text!r})."
+        ) from None
+    return value * US_FOOT_M if imperial else value

@@ -307,3 +307,129 @@ def edit_georeference(parent: QWidget | None, archive: Any, job: Any) -> Georefe
         return None
     archive.set_job_meta(info, GEOREF_KEY, dialog.result_georeference.to_dict())
     return dialog.result_georeference
+
+
+# ------------------------------------------------------------------------------------ stationing
+class StationingDialog(QDialog):
+    """Start station and direction, or a LandXML alignment (through the job's georeference)."""
+
+    def __init__(
+        self,
+        parent: QWidget | None = None,
+        georef: Georeference | None = None,
+        initial: dict | None = None,
+        imperial: bool = False,
+    ) -> None:
+        from PySide6.QtWidgets import QDoubleSpinBox, QFormLayout, QRadioButton
+
+        super().__init__(parent)
+        self.setWindowTitle("Stationing")
+        self.georef = georef
+        self.imperial = imperial
+        self.result_stationing: Any = None
+        layout = QVBoxLayout(self)
+        self.use_line = QRadioButton("&Start station and direction")
+        self.use_landxml = QRadioButton("&LandXML alignment (needs the georeference)")
+        layout.addWidget(self.use_line)
+        form = QFormLayout()
+        self.start_station = QLineEdit("0+000")
+        self.start_station.setToolTip(
+            "Station at the origin point: 1+234.5 (metres) or 12+34.5 (hundreds of US feet)"
+        )
+        form.addRow("Station at the origin", self.start_station)
+        self.direction = QDoubleSpinBox(minimum=-360.0, maximum=360.0, decimals=1)
+        self.direction.setSuffix(" °")
+        self.direction.setToolTip(
+            "Direction of growing stations, counter-clockwise from the job's first forward "
+            "direction: 0 = forward, 180 = backward"
+        )
+        form.addRow("Stations grow at", self.direction)
+        self.origin_x = QDoubleSpinBox(minimum=-1e6, maximum=1e6, decimals=3)
+        self.origin_y = QDoubleSpinBox(minimum=-1e6, maximum=1e6, decimals=3)
+        self.origin_x.setSuffix(" m")
+        self.origin_y.setSuffix(" m")
+        form.addRow("Origin x", self.origin_x)
+        form.addRow("Origin y", self.origin_y)
+        layout.addLayout(form)
+        layout.addWidget(self.use_landxml)
+        row = QHBoxLayout()
+        self.landxml_path = QLineEdit()
+        self.landxml_path.setPlaceholderText("road.xml")
+        self.browse = QPushButton("&Browse…")
+        row.addWidget(self.landxml_path, 1)
+        row.addWidget(self.browse)
+        layout.addLayout(row)
+        self.result_label = QLabel("")
+        self.result_label.setWordWrap(True)
+        layout.addWidget(self.result_label)
+        self.buttons = QDialogButtonBox(
+            QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel
+        )
+        layout.addWidget(self.buttons)
+        self.buttons.accepted.connect(self._accept)
+        self.buttons.rejected.connect(self.reject)
+        self.browse.clicked.connect(self._browse)
+        self.use_line.setChecked(True)
+        self.use_landxml.setEnabled(georef is not None)
+        if georef is None:
+            self.use_landxml.setToolTip(
+                "Georeference the job first: the alignment is in grid coordinates."
+            )
+        if initial and initial.get("kind") == "line":
+            from app.core.stationing import format_station
+
+            self.start_station.setText(
+                format_station(float(initial.get("start_station_m", 0.0)), imperial)
+            )
+            self.direction.setValue(float(initial.get("direction_deg", 0.0)))
+            self.origin_x.setValue(float(initial.get("origin_x_m", 0.0)))
+            self.origin_y.setValue(float(initial.get("origin_y_m", 0.0)))
+        elif initial and initial.get("kind") == "alignment" and georef is not None:
+            self.use_landxml.setChecked(True)
+            self.result_label.setText(f"Now: alignment {initial['alignment'].get('name', '')!r}.")
+
+    def _browse(self) -> None:
+        from PySide6.QtWidgets import QFileDialog
+
+        path, _ = QFileDialog.getOpenFileName(
+            self, "LandXML alignment", "", "LandXML (*.xml *.landxml)"
+        )
+        if path:
+            self.landxml_path.setText(path)
+            self.use_landxml.setChecked(True)
+
+    def build(self) -> Any:
+        """The stationing the dialog describes (StationingError / GeorefError on bad input)."""
+        from app.core.stationing import StationLine, alignment_stationing, parse_station
+
+        if self.use_landxml.isChecked():
+            return alignment_stationing(self.landxml_path.text().strip(), self.georef)
+        return StationLine(
+            parse_station(self.start_station.text(), self.imperial),
+            self.direction.value(),
+            self.origin_x.value(),
+            self.origin_y.value(),
+        )
+
+    def _accept(self) -> None:
+        try:
+            self.result_stationing = self.build()
+        except RollerPathError as exc:
+            self.result_label.setStyleSheet("color: #b01010;")
+            self.result_label.setText(str(exc))
+            return
+        self.accept()
+
+
+def edit_stationing(parent: QWidget | None, archive: Any, job: Any, imperial: bool = False) -> Any:
+    """Open the stationing dialog for the job; store the result on OK and return it."""
+    from app.core.archive.exports import GEOREF_KEY, STATIONING_KEY
+
+    info = archive.get_job(job)
+    meta = archive.job_meta(info)
+    geo = Georeference.from_dict(meta[GEOREF_KEY]) if meta.get(GEOREF_KEY) else None
+    dialog = StationingDialog(parent, geo, meta.get(STATIONING_KEY), imperial)
+    if dialog.exec() != QDialog.DialogCode.Accepted or dialog.result_stationing is None:
+        return None
+    archive.set_job_meta(info, STATIONING_KEY, dialog.result_stationing.to_dict())
+    return dialog.result_stationing
