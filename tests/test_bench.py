@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 
 import cv2
 import numpy as np
+import pytest
 
 from app.core.camera import CameraModel, load_camera, save_camera
 from app.core.evaluation.bench import (
@@ -144,3 +146,22 @@ def test_held_frames_from_the_tracker_stats_or_the_statuses():
 def test_rss_is_measured():
     mb = rss_mb()
     assert 10 < mb < 10_000  # plausible for a Python process with numpy and OpenCV (NaN fails)
+
+
+def test_mount_variant_renders_a_yawed_camera_and_scores_the_heading():
+    from app.core.evaluation.bench import native_size, run_case, scenario_folder
+
+    assert native_size("city-car") == (1226, 370) and native_size("demo-night") == (320, 240)
+    folder = scenario_folder("demo-night", "mount", seconds=2.0)
+    setup = json.loads((folder / "setup.json").read_text())
+    assert setup["mount_yaw_deg"] == 1.5
+    assert setup["camera_pan_deg"] == pytest.approx(setup["start_yaw_deg"] + 1.5)
+    case = run_case(folder, "demo-night", "mount", "high")
+    assert not case.error, case.error
+    assert case.frames == setup["frame_count"]
+    assert case.start_yaw_deg == pytest.approx(setup["start_yaw_deg"], abs=1e-6)
+    m = case.metrics
+    for key in ("first_heading_error_deg", "final_heading_error_deg", "max_lateral_error_m"):
+        assert m[key] is not None and math.isfinite(m[key]), key
+    row = format_table([case]).splitlines()[2]
+    assert row.startswith("| demo-night | mount | high |")

@@ -15,8 +15,9 @@ scenarios freeway-day-a, freeway-day-b, county-day and freeway-night (each rolle
 little off the mat direction, a seeded start yaw of 0.4-2 degrees) and the car-like street
 scenes city-car (up to 10 m/s, two 90-degree turns at 30 deg/s, 1226x370) and city-roller (the
 same street at 3-12 km/h), each also with 0.3 deg RMS camera vibration and with moving
-objects, run every preset through the tracking pipeline on the video file (decoding
-included, one core) and print one table: per-pass distance error (mean, max), cumulative
+objects (and, with --variants mount, the camera yawed 1.5 degrees on its mount), run every
+preset through the tracking pipeline on the video file (decoding included, one core) and
+print one table: per-pass distance error (mean, max), cumulative
 error, max lateral error, pass-map agreement, heading error at the first frame and at the
 last (after the turns), held frames and frames per second. Everything is scored in the
 homography's frame; "target" is issue 15's figures.
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         speed_seconds = 10.0
     else:
         scenarios = args.scenarios or list(bench.DEFAULT_SCENARIOS)
-        variants = args.variants or list(bench.VARIANTS)
+        variants = args.variants or list(bench.DEFAULT_VARIANTS)
         presets = args.presets or list(bench.PRESET_NAMES)
         seconds = args.seconds
         speed_seconds = 20.0

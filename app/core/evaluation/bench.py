@@ -59,7 +59,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "base": {},
     "vibration": {"vibration_deg": 0.3},
     "moving": {"moving_objects": True},
+    # the camera yawed 1.5 degrees on its mount (the tracker is told, as a user would be)
+    "mount": {"mount_yaw_deg": 1.5},
 }
+DEFAULT_VARIANTS = ("base", "vibration", "moving")
 PRESET_NAMES = ("auto", "low", "medium", "high")
 
 QUICK_SCENARIOS = ("freeway-day-a", "freeway-night", "city-car")
@@ -153,6 +156,7 @@ def scenario_folder(
         vibration_deg=options.get("vibration_deg", 0.0),
         moving_objects=options.get("moving_objects", False),
         seed=seed,
+        **({"mount_yaw_deg": options["mount_yaw_deg"]} if "mount_yaw_deg" in options else {}),
         seconds=seconds,
         width=width,
         height=height,
@@ -227,13 +231,21 @@ def track_source(
     should_stop: Callable[[], bool] | None = None,
     on_update: Callable[[Any], None] | None = None,
     collect: bool = True,
+    mount_yaw_deg: float = 0.0,
 ) -> tuple[dict[str, np.ndarray], JobRun, tuple[float, float]]:
     """Run a source through JobRun: the estimated trajectory arrays, the run, and the wall
-    time and this thread's CPU time it took (decoding, tracking and pass map all run here)."""
+    time and this thread's CPU time it took (decoding, tracking and pass map all run here).
+    `mount_yaw_deg` (the scene's camera mount yaw, known to the user) goes to the tracker
+    where its configuration has that field."""
+    import dataclasses
+
     from app.core.vo.tracker import TrackerConfig
 
+    extra: dict[str, Any] = {}
+    if mount_yaw_deg and "mount_yaw_deg" in {f.name for f in dataclasses.fields(TrackerConfig)}:
+        extra["mount_yaw_deg"] = float(mount_yaw_deg)
     config = TrackerConfig(
-        preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row)
+        preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row), **extra
     )
     job = JobRun(source, camera, ground, config, passmap_config)
     cols: dict[str, list[float]] = {k: [] for k in ("frame", "time_s", "x_m", "y_m", "heading_deg")}
@@ -282,10 +294,17 @@ def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResu
 
     case = CaseResult(scenario, variant, preset)
     try:
-        camera, ground, _setup, pm_config = load_job_inputs(folder)
+        camera, ground, setup, pm_config = load_job_inputs(folder)
         truth = load_trajectory(folder / "truth.csv")
         source = open_source(folder / "video.avi")
-        est, job, (wall, cpu) = track_source(source, camera, ground, preset, pm_config)
+        est, job, (wall, cpu) = track_source(
+            source,
+            camera,
+            ground,
+            preset,
+            pm_config,
+            mount_yaw_deg=float(setup.get("mount_yaw_deg", 0.0) or 0.0),
+        )
         case.frames = int(len(est["frame"]))
         case.frames_per_second = case.frames / wall if wall > 0 else 0.0
         case.frames_per_cpu_second = case.frames / cpu if cpu > 0 else 0.0
