@@ -202,6 +202,9 @@ def build_parser(found: dict[str, object] | None = None) -> argparse.ArgumentPar
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    # a log file that cannot be written (disk full, file size limit) must not print a
+    # "--- Logging error ---" traceback for every line: the log is lost, the command goes on
+    logging.raiseExceptions = False
     if len(argv) == 1 and argv[0].lower().endswith(ARCHIVE_SUFFIX) and Path(argv[0]).is_file():
         # a job archive double-clicked in the file manager: open it in the archive viewer
         from app.gui.application import run_gui

@@ -147,3 +147,54 @@ def test_round_trips_still_exact(tmp_path, cam):
                        plane.homography)  # fmt: skip
     save_settings(Settings(roller_width_m=2.5), tmp_path / "s.json")
     assert load_settings(tmp_path / "s.json").roller_width_m == 2.5
+
+
+@pytest.mark.skipif(os.name == "nt", reason="POSIX file size limit")
+def test_no_traceback_when_even_the_log_cannot_be_written(tmp_path, cam):
+    """With no room for any byte (here a file size limit of 0), the log file fails too: the
+    user sees one error line, not a '--- Logging error ---' traceback per log line."""
+    import resource
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cal = save_camera(cam, tmp_path / "cal.yaml")
+    old = tmp_path / "h.yaml"
+    old.write_text("previous")
+
+    def no_room():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (0, resource.RLIM_INFINITY))
+
+    home = tmp_path / "home"
+    proc = subprocess.run(
+        [sys.executable, "-m", "app", "homography", "--calibration", str(cal), "--height", "2.8",
+         "--tilt", "9", "--out", str(old)],
+        capture_output=True, text=True, preexec_fn=no_room, timeout=120,
+        cwd=Path(__file__).resolve().parents[1], env={**os.environ, "ROLLERPATH_HOME": str(home)},
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "Logging error" not in proc.stderr
+    assert "error: Could not write" in proc.stderr
+    assert old.read_text() == "previous"
+    assert _no_temp_files(tmp_path)
+
+
+@pytest.mark.skipif(os.name == "nt", reason="POSIX file size limit")
+def test_failing_log_writes_print_no_traceback(tmp_path):
+    """A command that logs (Qt messages while rendering a form) on a disk with no room."""
+    import resource
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    def no_room():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (0, resource.RLIM_INFINITY))
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "app", "screenshot", "startup", str(tmp_path / "s.png")],
+        capture_output=True, text=True, preexec_fn=no_room, timeout=300,
+        cwd=Path(__file__).resolve().parents[1],
+        env={**os.environ, "ROLLERPATH_HOME": str(tmp_path / "home"), "QT_QPA_PLATFORM": "offscreen"},
+    )  # fmt: skip
+    assert "Logging error" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and "error:" in proc.stderr
