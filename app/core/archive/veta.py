@@ -306,6 +306,7 @@ def veta_table(
     target = str(int(data.config.required_passes))
     rows: list[list[str]] = []
     side: list[list[str]] = []
+    sample_text: dict[int, tuple[str, str]] = {}
     note = ""
     for zone in data.zones:
         grid = data.grids[zone]
@@ -339,8 +340,12 @@ def veta_table(
                 passes = [(n_stored, last)]
             for number, si in passes:
                 if si >= 0:
-                    when = format_time(epoch0 + float(s.time_s[si]) - t0, tz)
-                    speed = format_speed(float(speeds[si]), feet)
+                    if si not in sample_text:  # many cells share a sample: format it once
+                        sample_text[si] = (
+                            format_time(epoch0 + float(s.time_s[si]) - t0, tz),
+                            format_speed(float(speeds[si]), feet),
+                        )
+                    when, speed = sample_text[si]
                     gear = str(gears[si])
                 else:
                     when, speed, gear = UNKNOWN, UNKNOWN, UNKNOWN
