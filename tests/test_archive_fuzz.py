@@ -158,5 +158,7 @@ def test_wrong_typed_and_huge_values_give_a_clean_error(
     label = "show" if job == NAME else "show-json"
     if refused:
         assert codes[label] == 2, codes
+        if table == "jobs":
+            assert codes["list"] == 0, codes  # the other jobs are still listed
     else:
         assert codes[label] == 0, codes

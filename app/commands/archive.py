@@ -138,6 +138,8 @@ def _qc_handlers() -> dict:
 
 def _list(archive, args) -> int:
     jobs = archive.list_jobs(search=args.search, sort=args.sort, descending=not args.ascending)
+    for problem in archive.damaged_jobs:
+        print(f"warning: left out of the list: {problem}", file=sys.stderr)
     if args.json:
         print(json.dumps({"archive": str(archive.path), "jobs": [j.summary() for j in jobs]}))
         return 0

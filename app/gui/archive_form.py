@@ -192,7 +192,9 @@ class ArchiveForm(QWidget):
             self._say(str(exc), error=True)
             return
         self.jobs.set_jobs(jobs)
-        if not jobs and not search.strip():
+        if self.archive.damaged_jobs:
+            self._say(" ".join(self.archive.damaged_jobs), error=True)
+        elif not jobs and not search.strip():
             self._say("The archive has no jobs yet: record one from “Start Tracking”.")
 
     def job_names(self) -> list[str]:

@@ -160,6 +160,7 @@ class Archive:
         self._conn = conn
         self._lock = threading.RLock()
         self.interrupted_on_open: list[str] = []
+        self.damaged_jobs: list[str] = []  # what the last list_jobs left out, and why
         self._wal = False
 
     # ---------------------------------------------------------------- opening
@@ -238,13 +239,20 @@ class Archive:
     def list_jobs(
         self, search: str = "", sort: str = "started", descending: bool = True
     ) -> list[JobInfo]:
-        """Jobs that match `search` (see `search_condition`), sorted by `sort`."""
+        """Jobs that match `search` (see `search_condition`), sorted by `sort`. A job whose
+        record is damaged is left out and described in `damaged_jobs`."""
         if sort not in SORT_KEYS:
             raise ArchiveError(f"Cannot sort jobs by {sort!r}; use one of {', '.join(SORT_KEYS)}.")
         order = f"{SORT_KEYS[sort]} {'DESC' if descending else 'ASC'}, id"
         where, params = search_condition(search)
         sql = f"SELECT {', '.join(JOB_COLUMNS)} FROM jobs WHERE {where} ORDER BY {order}"
-        return [self._row_to_job(r) for r in self._query(sql, params)]
+        jobs, self.damaged_jobs = [], []
+        for row in self._query(sql, params):
+            try:
+                jobs.append(self._row_to_job(row))
+            except ArchiveError as exc:  # list the others; `show` of this one says why
+                self.damaged_jobs.append(str(exc))
+        return jobs
 
     def find_job(self, name_or_id: str | int | JobInfo) -> JobInfo | None:
         if isinstance(name_or_id, JobInfo):
