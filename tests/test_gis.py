@@ -164,3 +164,30 @@ def test_kml_needs_a_georeference(georeferenced, tmp_path):
     with pytest.raises(ReportError, match="no georeference"):
         export_kml(data, tmp_path / "x.kml", None)
     assert not (tmp_path / "x.kml").exists()
+
+
+def test_our_tables_give_metres_for_a_feet_system(georeferenced, tmp_path):
+    """The cell and trajectory CSVs say _m: a US-feet system's coordinates come in metres."""
+    import csv
+
+    from app.core.archive.tables import export_cells_csv, export_trajectory_csv
+    from app.core.georef import US_FOOT_M
+
+    _, data, _ = georeferenced
+    ft = fit_georeference(
+        [
+            ControlPoint(0, 0, 2_000_000.0, 13_000_000.0),
+            ControlPoint(0, 8, 2_000_000.0, 13_000_000.0 + 8 / US_FOOT_M),
+        ],
+        "EPSG:2277",
+    )
+    with open(export_cells_csv(data, tmp_path / "c.csv", ft), newline="") as fh:
+        row = next(csv.DictReader(fh))
+    assert float(row["CellE_m"]) == pytest.approx(
+        2_000_000.0 * US_FOOT_M + float(row["CellX_m"]), abs=2e-3
+    )
+    with open(export_trajectory_csv(data, tmp_path / "t.csv", ft), newline="") as fh:
+        first = next(csv.DictReader(fh))
+    assert float(first["northing_m"]) == pytest.approx(
+        13_000_000.0 * US_FOOT_M + float(first["y_m"]), abs=2e-3
+    )

@@ -108,9 +108,12 @@ AnyGeoref = Georef | Georeference  # the old bearing form or a fitted georeferen
 def _coords(
     georef: AnyGeoref | None, x: np.ndarray, y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Grid easting/northing in metres (a feet system's values converted), or local x, y."""
     if georef is None:
         return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    return georef.to_crs(x, y)
+    e, n = georef.to_crs(x, y)
+    unit = getattr(georef, "unit_m", 1.0)
+    return (e * unit, n * unit) if unit != 1.0 else (e, n)
 
 
 # --------------------------------------------------------------------------------- job data

@@ -215,7 +215,7 @@ def export_trajectory_csv(
         raise ReportError(f"Job {data.job.name!r} has no trajectory samples to export.")
     columns = TRAJECTORY_COLUMNS + (GEOREF_TRAJECTORY_COLUMNS if georef else ())
     if georef:
-        east, north = georef.to_crs(s.x_m, s.y_m)
+        east, north = _coords(georef, s.x_m, s.y_m)  # metres, as the column names say
         bearing = georef.grid_bearing(s.heading_deg)
 
     def num(v: float, fmt: str) -> str:
