@@ -28,6 +28,7 @@ from pathlib import Path
 
 from app import __version__, commands
 from app.core.errors import RollerPathError
+from app.core.fileio import DISK_ERRNOS, describe_os_error
 from app.core.logs import setup_logging, user_message
 from app.core.settings import ARCHIVE_SUFFIX
 
@@ -248,6 +249,15 @@ def _run_command(module: object, args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        if exc.errno not in DISK_ERRNOS and getattr(exc, "winerror", None) not in (32, 33, 112):
+            log.exception("command %s failed", args.command)
+            print(f"error: {user_message(exc)}", file=sys.stderr)
+            return 1
+        # a full or read-only disk is the machine's state, not a bug: say what to do
+        log.warning("command %s: %s", args.command, exc, exc_info=True)
+        print(f"error: {describe_os_error(exc)}", file=sys.stderr)
+        return 2
     except Exception as exc:  # a bug: full details to the log, one line to the user
         log.exception("command %s failed", args.command)
         print(f"error: {user_message(exc)}", file=sys.stderr)

@@ -28,8 +28,14 @@ _FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
 _WIN_IN_USE = {5, 32, 33}
 
 
-def describe_os_error(exc: OSError, path: Path) -> str:
+#: errors of the disk or the file system, not of the program: reported as a user error
+DISK_ERRNOS = _FULL | {errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+
+
+def describe_os_error(exc: OSError, path: Path | None = None) -> str:
     """A one-line message for a failed write, saying what to do about it."""
+    if path is None:
+        path = Path(exc.filename) if exc.filename else Path("a file")
     if exc.errno in _FULL or getattr(exc, "winerror", None) in (39, 112):
         return f"The disk is full: could not write {path}. Free some space and try again."
     if sys.platform == "win32" and getattr(exc, "winerror", None) in _WIN_IN_USE:
@@ -50,7 +56,12 @@ def describe_os_error(exc: OSError, path: Path) -> str:
     if exc.errno == errno.ENAMETOOLONG:
         return f"Could not write {path}: the name is too long. Choose a shorter one."
     if exc.errno == errno.EFBIG:
-        return f"Could not write {path}: the file is too large for this disk's file system."
+        return (
+            f"Could not write {path}: the file is too large for this disk's file system (or the "
+            "disk is full)."
+        )
+    if exc.errno == errno.EIO:
+        return f"Could not write {path}: the disk reported an input/output error."
     return f"Could not write {path}: {exc.strerror or exc}"
 
 
