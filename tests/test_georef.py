@@ -198,7 +198,9 @@ def test_dialog_fits_shows_residuals_and_stores(qtbot, tmp_path):
     assert dialog.points_table.rowCount() == 2 and not dialog.ok_button.isEnabled()
     dialog.crs_filter.setText("Texas Central ftUS")
     names = [dialog.crs_list.item(i).text() for i in range(dialog.crs_list.count())]
-    assert any("EPSG:2277" in n for n in names) and all("Texas" in n and "Central" in n and "ftUS" in n for n in names)
+    assert any("EPSG:2277" in n for n in names) and all(
+        "Texas" in n and "Central" in n and "ftUS" in n for n in names
+    )
     dialog.crs_filter.setText("32615")
     dialog.crs_list.setCurrentRow(0)
     assert dialog.crs() == UTM15 and "metre" not in dialog.crs_label.text()
