@@ -38,6 +38,16 @@ def test_camera_and_motion_as_stated(car):
     assert tr.heading_deg[0] == pytest.approx(car.start_yaw_deg) and car.start_yaw_deg != 0.0
     roller = make_scenario("city-roller", seconds=1)
     assert roller.camera.image_width == 1226
+    # the same street: the same world raster, buildings and trees as city-car
+    assert np.array_equal(roller.world.raster[0], car.world.raster[0])
+    assert len(roller.world.solids) == len(car.world.solids)
+    # seen from the same world point and pose, the same picture (but for the sensor noise)
+    from app.core.simulate.render import Pose
+
+    pose = Pose(0.0, -30.0, 0.0)
+    a = roller.renderer.render(pose, 0.0, [])
+    b = car.renderer.render(pose, 0.0, [])
+    assert np.array_equal(a, b)
     assert (
         3.0 / 3.6 - 1e-6 <= roller.spec.turn_speed_m_s and max(roller.spec.speeds_m_s) <= 12.0 / 3.6
     )

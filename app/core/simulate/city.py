@@ -59,6 +59,8 @@ FACADE_RES_M = 0.05
 KERB_M = 0.12
 TURN_RADIUS_M = 9.5  # both turns: 30 deg/s at 5 m/s
 ROAD_B_LENGTH_M = 100.0  # the straight between the turns (fixes where road C is)
+MAX_LEAD_M = 120.0  # the longest straight before the first turn ...
+MAX_TAIL_M = 100.0  # ... and after the second
 NEAR_M = 0.5  # near clipping plane of objects
 FAR_M = 3000.0
 
@@ -640,7 +642,9 @@ def build_city(
     look = LOOKS[spec.look]
     roads = _roads(spec.surfaces)
     x0, x1 = -45.0, 2 * TURN_RADIUS_M + ROAD_B_LENGTH_M + 50.0
-    y0, y1 = start_world[1] - 20.0, 2 * TURN_RADIUS_M + spec.tail_m + 130.0
+    # the extent covers the longest route, so that the same world seed builds the same street
+    # whatever the lead and tail (city-roller drives the city-car street)
+    y0, y1 = -MAX_LEAD_M - 20.0, 2 * TURN_RADIUS_M + MAX_TAIL_M + 130.0
     cols = int(round((x1 - x0) / MAP_RES_M))
     rows = int(round((y1 - y0) / MAP_RES_M))
     zone = np.zeros((rows, cols), np.uint8)
@@ -1533,7 +1537,7 @@ class CityScenario:
             raise SimulationError(
                 f"Unknown road surface(s) {', '.join(bad)}; choose from {', '.join(SURFACES)}."
             )
-        if not (5.0 <= spec.lead_m <= 120.0 and 5.0 <= spec.tail_m <= 100.0):
+        if not (5.0 <= spec.lead_m <= MAX_LEAD_M and 5.0 <= spec.tail_m <= MAX_TAIL_M):
             raise SimulationError("The street route needs a lead of 5-120 m and a tail of 5-100 m.")
         check_yaws(spec.start_yaw_deg, spec.mount_yaw_deg)
         iw, ih = spec.image_size
