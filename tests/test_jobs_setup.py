@@ -156,6 +156,16 @@ def test_rows_and_sizes_are_checked_before_anything_is_recorded(tmp_path):
     assert small.closed
 
 
+def test_the_roller_profile_of_the_settings_reaches_the_tracker():
+    cam = load_camera(default_calibration_file())
+    ground = ground_from_height_tilt(cam, 2.5, 10.0)
+    settings = Settings(roller_max_speed_kmh=18.0, roller_max_turn_rate_dps=25.0)
+    inputs = resolve_job(JobPlan(source=Script(1), settings=settings, camera=cam, ground=ground))
+    inputs.source.close()
+    assert inputs.tracker_config.max_speed_mps == pytest.approx(5.0)
+    assert inputs.tracker_config.max_turn_rate_dps == 25.0
+
+
 def test_set_regions_reaches_the_tracker_between_frames():
     cam = load_camera(default_calibration_file())
     ground = ground_from_height_tilt(cam, 2.5, 10.0)

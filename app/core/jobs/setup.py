@@ -14,8 +14,8 @@ follows the same rule for every caller:
 3. The pass-map config: each figure given in the plan, else the simulator setup's, else the
    settings'.
 4. The tracker config: the preset and region rows (default: the homography's suggestion),
-   checked against the image height, plus the roller's plausible speed and turn rate when the
-   settings and the tracker know them.
+   checked against the image height, plus the roller profile of the settings (maximum speed
+   and turn rate).
 5. The image sizes of calibration, homography and source must agree (`check_sizes`).
 6. The recorder: the plan's own recorders plus the archive (a named job in a given archive, or
    a uniquely named job in the settings' archive falling back to a job folder).
@@ -219,17 +219,16 @@ def tracker_config_for(plan: JobPlan, camera: CameraModel, ground: GroundPlane) 
             f"Sky row {sky_row} and ground row {ground_row} must satisfy 0 < sky row <= ground "
             f"row < {height} (the image height)."
         )
-    extra: dict[str, Any] = {}
-    s = plan.settings
-    speed_kmh = getattr(s, "roller_max_speed_kmh", None)  # until the settings carry them
-    if speed_kmh is not None:
-        from app.core.units import kmh_to_mps
+    from app.core.units import kmh_to_mps
 
-        extra["max_speed_mps"] = kmh_to_mps(float(speed_kmh))
-    turn = getattr(s, "roller_max_turn_rate_dps", None)
-    if turn is not None:
-        extra["max_turn_rate_dps"] = float(turn)
-    return TrackerConfig(preset=preset, sky_row=sky_row, ground_row=ground_row, **extra)
+    s = plan.settings
+    return TrackerConfig(
+        preset=preset,
+        sky_row=sky_row,
+        ground_row=ground_row,
+        max_speed_mps=kmh_to_mps(float(s.roller_max_speed_kmh)),
+        max_turn_rate_dps=float(s.roller_max_turn_rate_dps),
+    )
 
 
 def resolve_job(plan: JobPlan) -> JobInputs:
