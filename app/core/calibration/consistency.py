@@ -135,24 +135,88 @@ def diagnose_view(det: Detection, points: np.ndarray, pattern: PatternSpec, sol,
     return "detection: some of its points were measured badly (a reflection, a hidden dot)"
 
 
+def _single_view_focal(
+    points: np.ndarray, pattern: PatternSpec, size: tuple[int, int], sol: Solution
+) -> tuple[float, float] | None:
+    """(focal length px, tilt deg) from one view alone, with the set's principal point, aspect
+    ratio and distortion held fixed, or None."""
+    flags = (
+        cv2.CALIB_USE_INTRINSIC_GUESS
+        | cv2.CALIB_FIX_PRINCIPAL_POINT
+        | cv2.CALIB_FIX_ASPECT_RATIO
+        | cv2.CALIB_FIX_TANGENT_DIST
+        | cv2.CALIB_FIX_K1
+        | cv2.CALIB_FIX_K2
+        | cv2.CALIB_FIX_K3
+    )
+    try:
+        _rms, k, _d, rvecs, _t = cv2.calibrateCamera(
+            [pattern.object_points()],
+            [np.asarray(points, np.float32).reshape(-1, 1, 2)],
+            size,
+            sol.camera_matrix.copy(),
+            sol.dist.copy(),
+            flags=flags,
+        )
+    except cv2.error:
+        return None
+    tilt = float(np.degrees(np.arccos(min(1.0, abs(cv2.Rodrigues(rvecs[0])[0][2, 2])))))
+    return float(k[0, 0]), tilt
+
+
+FOCAL_SPREAD = 1.25  # single-view focal lengths this far apart: the views disagree
+
+
+def _check_one_camera(used: list[Detection], pattern: PatternSpec, size, sol: Solution) -> None:
+    """Views whose focal lengths, each view on its own (tilted views only, where the focal
+    length is well determined), are far apart come from two cameras or lenses: refused."""
+    focals = []
+    for d in used:
+        got = _single_view_focal(points_of(d), pattern, size, sol)
+        if got is not None and got[1] > 15.0:
+            focals.append((got[0], d.name))
+    if len(focals) < 4:
+        return
+    values = np.array([f for f, _ in focals])
+    lo, hi = np.percentile(values, (15, 85))
+    if hi > FOCAL_SPREAD * lo:
+        short = [n for f, n in focals if f <= lo][:3]
+        long = [n for f, n in focals if f >= hi][:3]
+        raise CalibrationError(
+            f"The views disagree: taken one by one they give focal lengths from {lo:.0f} to "
+            f"{hi:.0f} px (short: {', '.join(short)}; long: {', '.join(long)}), and together "
+            f"they fit at RMS {sol.rms:.2f} px. They may come from two cameras or lenses, or "
+            "show two different boards; calibrate each set on its own."
+        )
+
+
+def _seen_from_behind(sol: Solution) -> list[int]:
+    """Views whose pose puts the board's back to the camera (points in mirror order)."""
+    return [i for i, r in enumerate(sol.rvecs) if cv2.Rodrigues(r)[0][2, 2] < 0]
+
+
 def fit_views(
     used: list[Detection],
     pattern: PatternSpec,
     size: tuple[int, int],
     options: CalibrationOptions,
 ) -> tuple[list[Detection], Solution, dict[str, str]]:
-    """Solve; leave out views that fit far worse than the others; refuse a disagreeing set."""
+    """Solve; leave out views that fit far worse than the others (and, for circle grids, views
+    in mirror order); refuse a disagreeing set."""
     left: dict[str, str] = {}
     blur = np.array([d.blur_px for d in used], np.float64)
     blur_med = float(np.nanmedian(blur)) if np.isfinite(blur).any() else float("nan")
     total = len(used)
-    for _ in range(3):
+    sol = None
+    for _ in range(4):
         sol = solve_points([points_of(d) for d in used], pattern, size, options)
         med = float(np.median(sol.per_view))
         limit = max(MISFIT_FACTOR * med, MISFIT_FLOOR_PX)
         bad = [i for i, e in enumerate(sol.per_view) if e > limit]
-        if not bad:
-            return used, sol, left
+        # our circle-grid orders always face the camera: a mirror order is a wrong order
+        mirrored = _seen_from_behind(sol) if pattern.is_circles else []
+        if not bad and not mirrored:
+            break
         if len(bad) + len(left) > total / 3.0:
             worst = sorted(zip(sol.per_view, (d.name for d in used)), key=lambda t: -t[0])[
                 : max(len(bad), 3)
@@ -163,15 +227,26 @@ def fit_views(
                 f"({names}). They may come from two cameras or lenses, or show two different "
                 "boards; calibrate each set on its own."
             )
+        for i in mirrored:
+            left[used[i].name] = (
+                "ordering: its points are in mirror order (the board would face away from the "
+                "camera)"
+            )
         for i in bad:
+            if i in mirrored:
+                continue
             d = used[i]
             why = diagnose_view(d, points_of(d), pattern, sol, blur_med)
             left[d.name] = f"does not fit the others (RMS {sol.per_view[i]:.2f} px); {why}"
-        used = [d for i, d in enumerate(used) if i not in bad]
+        drop = set(bad) | set(mirrored)
+        used = [d for i, d in enumerate(used) if i not in drop]
         if len(used) < MIN_VIEWS:
             raise CalibrationError(
                 f"Only {len(used)} views fit together ({', '.join(left)} do not); at least "
                 f"{MIN_VIEWS} are needed."
             )
-    sol = solve_points([points_of(d) for d in used], pattern, size, options)
+        sol = None
+    if sol is None:
+        sol = solve_points([points_of(d) for d in used], pattern, size, options)
+    _check_one_camera(used, pattern, size, sol)
     return used, sol, left

@@ -220,28 +220,41 @@ def _predict(
 
 def _match_board(
     nodes: dict[tuple[int, int], int], pts: np.ndarray, pattern: PatternSpec
-) -> list[np.ndarray]:
-    """Every front-facing board order the lattice matches (candidate indices, board order)."""
+) -> list[np.ndarray] | None:
+    """Every front-facing board order the lattice matches (candidate indices, board order).
+
+    A lattice with a few stray nodes beside the board (a blob that happens to sit where a grid
+    point would) still matches; None when the lattice holds the board in more than one place
+    (it is a larger grid).
+    """
     grid = grid_coordinates(pattern)
     n = len(grid)
-    if len(nodes) != n:
+    if len(nodes) < n:
         return []
+    strays = len(nodes) - n
+    if strays > max(2, min(pattern.cols, pattern.rows) // 2):
+        return None
     lat = np.array(list(nodes.keys()), dtype=np.int64)
     idx = np.array(list(nodes.values()), dtype=np.int64)
     basis = _lattice_basis(pattern)
-    target = {tuple(p) for p in grid}
-    board_index = {tuple(p): i for i, p in enumerate(grid)}
     out = []
+    subsets = set()
     for m in _DIHEDRAL:
         g = lat @ (basis @ m).T
-        g = g - g.min(axis=0) + grid.min(axis=0)
-        if {tuple(p) for p in g} != target:
-            continue
-        order = np.empty(n, dtype=np.int64)
-        for p, j in zip(g, idx):
-            order[board_index[tuple(p)]] = j
-        if _front_facing(pts[order], pattern):
-            out.append(order)
+        where = {tuple(p): j for p, j in zip(g, idx)}
+        starts = (
+            {tuple(p - grid[0]) for p in g} if strays else {tuple(g.min(axis=0) - grid.min(axis=0))}
+        )
+        for t in starts:
+            order = [where.get((int(x + t[0]), int(y + t[1]))) for x, y in grid]
+            if any(j is None for j in order):
+                continue
+            arr = np.array(order, dtype=np.int64)
+            if _front_facing(pts[arr], pattern):
+                out.append(arr)
+                subsets.add(frozenset(order))
+    if len(subsets) > 1:
+        return None
     return out
 
 
@@ -310,12 +323,14 @@ def find_grid(pts: np.ndarray, sizes: np.ndarray, pattern: PatternSpec) -> GridM
         nodes = _grow(pts, sizes, s, nbrs, 4 * n)
         if nodes is None or len(nodes) < n:
             continue
-        if len(nodes) > n:
+        orders = _match_board(nodes, pts, pattern)
+        if orders is None:
             lat = np.array(list(nodes.keys()))
-            span = tuple(int(v) for v in np.ptp(lat, axis=0) + 1)
+            span = tuple(int(v) for v in np.ptp(lat @ _lattice_basis(pattern).T, axis=0) + 1)
+            if pattern.kind == "acircles":
+                span = ((span[0] + 1) // 2, span[1])
             larger = larger or (span[0], span[1])
             continue
-        orders = _match_board(nodes, pts, pattern)
         if orders:
             return choose_orientation(orders, pts, pattern)
     if larger is not None:
