@@ -17,7 +17,8 @@ from PySide6.QtWidgets import (
     QVBoxLayout,
 )
 
-from app.core.archive.exports import Georef
+from app.core.archive.exports import Georef, JobData
+from app.core.errors import RollerPathError
 
 EXPORT_LABELS = {
     "veta": ("Veta final pass…", "Veta CSV (*.csv)"),
@@ -29,6 +30,19 @@ EXPORT_LABELS = {
     "png": ("Map PNG…", "PNG picture (*.png)"),
     "pdf": ("PDF report…", "PDF (*.pdf)"),
 }
+
+
+def coordinates_text(data: JobData) -> str:
+    try:
+        geo = data.georeference
+    except RollerPathError as exc:
+        return f"The job's georeference cannot be used ({exc}); exports are in local metres."
+    if geo is None:
+        return (
+            "No georeference: exports are in local metres (archive georeference NAME "
+            "--crs EPSG:… --point … sets one)."
+        )
+    return f"Exports in {geo.crs} ({geo.crs_name}), max. residual {geo.max_residual_m:.3f} m."
 
 
 def _spin(lo: float, hi: float, decimals: int, suffix: str, wrap: bool = False) -> QDoubleSpinBox:
@@ -89,9 +103,9 @@ class ExportsPanel(QGroupBox):
     def buttons_enabled(self) -> bool:
         return all(b.isEnabled() for b in self.export_buttons.values())
 
-    def show_coordinates(self, description: str) -> None:
-        """Say in which coordinates the exports are written (the job's georeference or not)."""
-        self.coordinates.setText(description)
+    def show_coordinates(self, data: JobData) -> None:
+        """Say in which coordinates the job's exports are written (its georeference or not)."""
+        self.coordinates.setText(coordinates_text(data))
 
     def georef(self) -> Georef | None:
         if not self.georef_check.isChecked():

@@ -45,7 +45,7 @@ from app.gui.archive_details import JobDetails
 from app.gui.archive_details_editor import DetailsEditor
 from app.gui.archive_exports_panel import EXPORT_LABELS, ExportsPanel
 from app.gui.archive_format import ArchiveUnits
-from app.gui.archive_jobs import JobTable
+from app.gui.archive_jobs import JobTable, apply_job_settings
 from app.gui.archive_plots import JobPlots
 from app.gui.archive_replay_panel import ReplayPanel
 from app.gui.context import AppContext
@@ -254,24 +254,11 @@ class ArchiveForm(QWidget):
 
     def _show_job(self, data: JobData) -> None:
         self._set_job_actions(True)
-        self.exports.show_coordinates(self._coordinates_text(data))
+        self.exports.show_coordinates(data)
         self.plots.show_samples(data.samples)
         self.replay_panel.show_job(data)
         zone = self.replay_panel.shown_zone
         self.details.show_job(data, zone if zone is not None else data.main_zone())
-
-    @staticmethod
-    def _coordinates_text(data: JobData) -> str:
-        try:
-            geo = data.georeference
-        except RollerPathError as exc:
-            return f"The job's georeference cannot be used ({exc}); exports are in local metres."
-        if geo is None:
-            return (
-                "No georeference: exports are in local metres (archive georeference NAME "
-                "--crs EPSG:… --point … sets one)."
-            )
-        return f"Exports in {geo.crs} ({geo.crs_name}), max. residual {geo.max_residual_m:.3f} m."
 
     def _zone_shown(self, zone: int | None) -> None:
         if self.data is not None and len(self.data.zones) > 1:
@@ -366,27 +353,8 @@ class ArchiveForm(QWidget):
         if self.data is None:
             return None
         job = self.data.job
-        settings = job.settings()
         s = self.ctx.settings
-        for key in ("roller_width_m", "required_passes", "cell_size_m"):
-            if key in settings:
-                setattr(s, key, type(getattr(s, key))(settings[key]))
-        if settings.get("preset") in ("auto", "low", "medium", "high"):
-            s.preset = settings["preset"]
-        folder = paths.user_data_dir() / "from_archive"
-        safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in job.name)[:60]
-        for key, attr in (("calibration", "last_calibration"), ("homography", "last_homography")):
-            text = getattr(job, key)
-            if text.lstrip().startswith("%YAML"):
-                from app.core.fileio import atomic_write_text
-
-                path = folder / f"{safe}_{key}.yaml"
-                try:
-                    atomic_write_text(path, text)
-                    setattr(s, attr, str(path))
-                    settings[f"{key}_file"] = str(path)
-                except RollerPathError as exc:
-                    log.warning("could not restore the %s snapshot: %s", key, exc)
+        settings = apply_job_settings(job, s, paths.user_data_dir() / "from_archive")
         self.last_job_settings = settings
         if self.ctx.open_form is not None:
             self.ctx.open_form("tracking")

@@ -9,6 +9,8 @@ over a QSortFilterProxyModel so that every column sorts by its value, not its te
 
 from __future__ import annotations
 
+import logging
+from pathlib import Path
 from typing import Any
 
 import pyqtgraph as pg
@@ -26,7 +28,11 @@ from PySide6.QtWidgets import (
 )
 
 from app.core.archive.records import JobInfo
+from app.core.errors import RollerPathError
+from app.core.fileio import atomic_write_text
 from app.gui.archive_format import ArchiveUnits
+
+log = logging.getLogger(__name__)
 
 COLUMNS = (
     "Name",
@@ -180,3 +186,27 @@ class JobTable(QWidget):
         name = self.selected_name()
         if name is not None:
             self.selected.emit(name)
+
+
+def apply_job_settings(job: JobInfo, settings: Any, folder: Path) -> dict:
+    """Put a job's roller, passes, cells and preset into the app's settings and write its
+    calibration / homography snapshots back to files in `folder` (the settings then point at
+    them), so that a new run starts like this one; returns the job's settings."""
+    out = job.settings()
+    for key in ("roller_width_m", "required_passes", "cell_size_m"):
+        if key in out:
+            setattr(settings, key, type(getattr(settings, key))(out[key]))
+    if out.get("preset") in ("auto", "low", "medium", "high"):
+        settings.preset = out["preset"]
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in job.name)[:60]
+    for key, attr in (("calibration", "last_calibration"), ("homography", "last_homography")):
+        text = getattr(job, key)
+        if text.lstrip().startswith("%YAML"):
+            path = folder / f"{safe}_{key}.yaml"
+            try:
+                atomic_write_text(path, text)
+                setattr(settings, attr, str(path))
+                out[f"{key}_file"] = str(path)
+            except RollerPathError as exc:
+                log.warning("could not restore the %s snapshot: %s", key, exc)
+    return out

@@ -27,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import re
 import socket
 import sqlite3
 import threading
@@ -66,6 +65,7 @@ from app.core.archive.records import (
     to_json,
 )
 from app.core.archive.schema import JOB_COLUMNS, JOB_TABLES, SCHEMA_VERSION, prepare
+from app.core.archive.search import search_condition
 from app.core.archive.trajectories import record_trajectory, synthetic_pattern
 from app.core.passmap import PassGrid, PassMapConfig, passmap_from_trajectory
 
@@ -100,56 +100,6 @@ SORT_KEYS = {
     "site": "site COLLATE NOCASE",
     "duration": "duration_s",
 }
-
-
-# columns a plain search word is looked for in; `field:value` searches one of SEARCH_FIELDS
-SEARCH_COLUMNS = (
-    "name",
-    "site",
-    "project",
-    "lot",
-    "lane",
-    "mix",
-    "roller",
-    "operator",
-    "source",
-    "status",
-    "notes",
-)
-SEARCH_FIELDS = (*SEARCH_COLUMNS, "lift", "recorded")
-_FIELD_TOKEN = re.compile(r"(?i)\b(" + "|".join(SEARCH_FIELDS) + r')\s*[:=]\s*("[^"]*"|\S+)')
-
-
-def _like(text: str) -> str:
-    return "%" + text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
-
-
-def search_condition(search: str) -> tuple[str, tuple]:
-    """SQL condition and parameters of a job search.
-
-    `lot:12 project:"I-90 east" night`: every `field:value` must match (a substring of that
-    field, case-insensitive; `lift:` and `recorded:` (a UTC date prefix such as 2026-06) match
-    exactly or by prefix), and the remaining text must be a substring of one of
-    SEARCH_COLUMNS. An empty search matches every job.
-    """
-    parts, params = [], []
-    for field, value in _FIELD_TOKEN.findall(search or ""):
-        value = value.strip('"').strip()
-        field = field.lower()
-        if field == "lift":
-            parts.append("CAST(lift AS TEXT) = ?")
-            params.append(value)
-        elif field == "recorded":
-            parts.append("strftime('%Y-%m-%dT%H:%M:%S', recorded_at, 'unixepoch') LIKE ?")
-            params.append(value.replace(" ", "T") + "%")
-        else:
-            parts.append(f"{field} LIKE ? ESCAPE '\\'")
-            params.append(_like(value))
-    rest = _FIELD_TOKEN.sub(" ", search or "").strip()
-    if rest:
-        parts.append("(" + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in SEARCH_COLUMNS) + ")")
-        params.extend([_like(rest)] * len(SEARCH_COLUMNS))
-    return (" AND ".join(parts) or "1"), tuple(params)
 
 
 class Archive:
