@@ -27,9 +27,10 @@ from app.core.archive.exports import (
     local_time_text,
     write_files,
 )
+from app.core.stationing import format_station
 from app.core.units import format_area
 from app.gui.report_map import _GREY, _INK, _font
-from app.gui.report_pdf import MARGIN, _pdf_bytes
+from app.gui.report_pdf import MARGIN, _pdf_bytes, lift_station_range
 
 
 # ------------------------------------------------------------------------------------ daily
@@ -172,14 +173,15 @@ def _paint_daily(
     y += 18
     cols = [
         ("Job", 0),
-        ("Lot", 120),
-        ("Lift", 170),
-        ("Lane", 200),
-        ("Roller", 240),
-        ("Operator", 295),
-        ("Start", 360),
-        ("Area", 410),
-        ("At", 470),
+        ("Lot", 100),
+        ("Lift", 135),
+        ("Lane", 160),
+        ("Roller", 200),
+        ("Operator", 245),
+        ("Start", 300),
+        ("Area", 332),
+        ("At", 380),
+        ("Stations", 418),
     ]
     y = _row(painter, x0, y, cols, [c for c, _ in cols], bold=True)
     for d in chunk:
@@ -207,6 +209,7 @@ def _paint_daily(
                 start,
                 format_area(area, units),
                 f"{at:.1f} %",
+                _stations(d, units),
             ],
         )
     painter.setPen(QPen(_GREY, 0.6))
@@ -221,6 +224,15 @@ def _paint_daily(
     painter.drawText(
         QRectF(x0, h - 28, width, 11), Qt.AlignmentFlag.AlignRight, f"page {index + 1} of {n_pages}"
     )
+
+
+def _stations(data: JobData, units: str) -> str:
+    """The job's (lift's) station range, '-' without stationing."""
+    rng = lift_station_range(data)
+    if rng is None:
+        return "-"
+    imperial = units == "imperial"
+    return f"{format_station(rng[0], imperial, 1)}–{format_station(rng[1], imperial, 1)}"
 
 
 def _row(
