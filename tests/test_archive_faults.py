@@ -1,11 +1,10 @@
 """Faults around a live archive (issue 17): racing creators, a crashed writer whose process id
-was reused, another program holding the write lock, Ctrl-C, a file from a newer version."""
+was reused, another program holding the write lock, a file from a newer version. (Ctrl-C:
+tests/test_archive_session.py for the run, tests/test_jobs_faults.py for the track command.)"""
 
 from __future__ import annotations
 
 import hashlib
-import os
-import signal
 import sqlite3
 import subprocess
 import sys
@@ -208,38 +207,3 @@ def test_a_file_from_a_newer_version_is_refused_and_left_untouched(tmp_path):
     )
     assert out.returncode == 2 and out.stderr.startswith("error: ") and "newer" in out.stderr
     assert hashlib.sha256(db.read_bytes()).hexdigest() == before
-
-
-# ------------------------------------------------------------------------------ Ctrl-C
-@pytest.mark.skipif(os.name == "nt", reason="SIGINT to a child is POSIX")
-def test_ctrl_c_during_track_records_the_job_as_stopped(tmp_path):
-    simulate = pytest.importorskip("app.core.simulate")
-    if not hasattr(simulate, "make_scenario"):
-        pytest.skip("simulator not ready")
-    clip = simulate.write_scenario(
-        simulate.make_scenario("demo-night", seconds=10), tmp_path / "clip"
-    )
-    db = tmp_path / "jobs.sqlite"
-    cmd = [sys.executable, "-m", "app", "track", str(clip / "video.avi"), "--out"]
-    cmd += [str(tmp_path / "o"), "--archive", str(db), "--job", "run", "--realtime"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    seen = 0
-    try:
-        deadline = time.monotonic() + 90
-        while seen < 20 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-            try:
-                conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1)
-                seen = conn.execute("SELECT count(*) FROM samples").fetchone()[0]
-                conn.close()
-            except sqlite3.Error:
-                pass
-    finally:
-        proc.send_signal(signal.SIGINT)
-        _out, err = proc.communicate(timeout=60)
-    assert seen >= 20, err
-    with Archive.open(db) as archive:
-        job = archive.get_job("run")
-        assert job.status == "stopped", err
-        assert [e.kind for e in archive.load_events(job)][-1] == "stop"
-        assert len(archive.load_samples(job)) == job.frames >= seen
