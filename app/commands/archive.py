@@ -148,12 +148,16 @@ def _list(archive, args) -> int:
         return 0
     width = max(4, *(len(j.name) for j in jobs))
     print(
-        f"{'name':<{width}}  {'status':<11}  {'frames':>7}  {'distance':>10}  started (UTC)         site"
+        f"{'name':<{width}}  {'status':<11}  {'frames':>7}  {'distance':>10}  "
+        f"{'started (UTC)':<20}  site / project / lot / lift"
     )
     for j in jobs:
+        where = " / ".join(
+            "-" if v in (None, "") else str(v) for v in (j.site, j.project, j.lot, j.lift)
+        )
         print(
             f"{j.name:<{width}}  {j.status:<11}  {j.frames:>7}  {j.distance_m:>8.1f} m  "
-            f"{j.started_iso.replace('T', ' ').rstrip('Z'):<20}  {j.site}"
+            f"{j.started_iso.replace('T', ' ').rstrip('Z'):<20}  {where}"
         )
     return 0
 

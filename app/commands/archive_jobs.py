@@ -68,6 +68,8 @@ def add_subcommands(
 
 
 def set_details(archive: Any, args: argparse.Namespace) -> int:
+    from app.core.archive.details import local_time_input
+
     fields = {k: getattr(args, k) for k in DETAIL_OPTIONS if getattr(args, k) is not None}
     if not fields:
         from app.core.archive.db import ArchiveError
@@ -81,8 +83,10 @@ def set_details(archive: Any, args: argparse.Namespace) -> int:
         return 0
     print(f"job {job.name!r}:")
     for key, value in details.items():
-        if key == "recorded_at":
-            value = job.recorded_iso + (" (a guess)" if job.recorded_at_guessed else "")
+        if key == "recorded_at" and job.recorded_at:
+            local = local_time_input(job.recorded_at, job.time_zone)
+            zone = f" {job.time_zone} ({job.recorded_iso})" if job.time_zone else ""
+            value = local + zone + (" (a guess)" if job.recorded_at_guessed else "")
         if key != "recorded_at_guessed":
             print(f"  {key.replace('_', ' '):<13} {'-' if value in (None, '') else value}")
     return 0
@@ -92,8 +96,11 @@ def export_job(archive: Any, args: argparse.Namespace) -> int:
     from app.commands.options import refuse_overwrite
     from app.core.archive.transfer import export_job_archive
 
-    refuse_overwrite(args.out, archive.path)
-    out = export_job_archive(archive, args.name, Path(args.out))
+    out = Path(args.out)
+    if not out.suffix:
+        out = out.with_suffix(".rollerpath")
+    refuse_overwrite(out, archive.path)
+    out = export_job_archive(archive, args.name, out)
     print(f"wrote {out} (job {archive.get_job(args.name).name!r})")
     return 0
 
