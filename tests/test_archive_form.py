@@ -220,3 +220,25 @@ def test_details_editor_saves_checks_and_the_search_finds_them(qtbot, form):
     assert form.job_names() == []
     form.jobs.search.clear()
     assert len(form.job_names()) == 3
+
+
+def test_georeference_button_stores_and_reloads(qtbot, form, monkeypatch):
+    from app.core.archive.exports import GEOREF_KEY
+    from app.core.georef import ControlPoint, fit_georeference
+    from app.gui import georef_dialog
+
+    def fake_dialog(parent, archive, job):  # what the modal dialog does on OK
+        geo = fit_georeference(
+            [ControlPoint(0, 0, 500000.0, 4e6), ControlPoint(0, 30, 500000.0, 4e6 + 30)],
+            "EPSG:32616",
+        )
+        archive.set_job_meta(job, GEOREF_KEY, geo.to_dict())
+        return geo
+
+    monkeypatch.setattr(georef_dialog, "edit_georeference", fake_dialog)
+    open_job(qtbot, form, "County road 17, base course")
+    assert "No georeference" in form.exports.coordinates.text()
+    with qtbot.waitSignal(form.job_loaded, timeout=20000):
+        form.exports.georef_button.click()
+    assert "Exports in EPSG:32616" in form.exports.coordinates.text()
+    assert form.data.georeference is not None

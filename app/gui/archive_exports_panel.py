@@ -38,10 +38,7 @@ def coordinates_text(data: JobData) -> str:
     except RollerPathError as exc:
         return f"The job's georeference cannot be used ({exc}); exports are in local metres."
     if geo is None:
-        return (
-            "No georeference: exports are in local metres (archive georeference NAME "
-            "--crs EPSG:… --point … sets one)."
-        )
+        return "No georeference: exports in local metres."
     return f"Exports in {geo.crs} ({geo.crs_name}), max. residual {geo.max_residual_m:.3f} m."
 
 
@@ -59,6 +56,8 @@ class ExportsPanel(QGroupBox):
     """`export_requested(format)` when a button is pressed."""
 
     export_requested = Signal(str)
+    georeference_requested = Signal()
+    stationing_requested = Signal()
 
     def __init__(self) -> None:
         super().__init__("Export the selected job")
@@ -75,8 +74,24 @@ class ExportsPanel(QGroupBox):
         ev.addStretch(1)
         row = QHBoxLayout()
         outer.addLayout(row)
+        self.georef_button = QPushButton("Georeference…")
+        self.georef_button.setObjectName("georeference")
+        self.georef_button.setToolTip(
+            "Fit the job onto a coordinate system (State Plane, UTM ...) from control points"
+        )
+        self.georef_button.clicked.connect(self.georeference_requested)
+        row.addWidget(self.georef_button)
+        self.stationing_button = QPushButton("Stationing…")
+        self.stationing_button.setObjectName("stationing")
+        self.stationing_button.setToolTip("Start station and direction, or a LandXML alignment")
+        self.stationing_button.clicked.connect(self.stationing_requested)
+        row.addWidget(self.stationing_button)
         self.coordinates = QLabel("")
         self.coordinates.setObjectName("coordinates")
+        self.coordinates.setToolTip(
+            "Georeference… (or `archive georeference NAME --crs EPSG:… --point …`) puts the "
+            "exports in a coordinate system"
+        )
         row.addWidget(self.coordinates)
         row.addSpacing(12)
         ev = row
@@ -97,7 +112,7 @@ class ExportsPanel(QGroupBox):
         ev.addStretch(1)
 
     def set_buttons_enabled(self, enabled: bool) -> None:
-        for b in self.export_buttons.values():
+        for b in (*self.export_buttons.values(), self.georef_button, self.stationing_button):
             b.setEnabled(enabled)
 
     def buttons_enabled(self) -> bool:

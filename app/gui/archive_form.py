@@ -110,6 +110,8 @@ class ArchiveForm(QWidget):
 
         self.exports = ExportsPanel()
         self.exports.export_requested.connect(self._ask_export)
+        self.exports.georeference_requested.connect(self.edit_georeference)
+        self.exports.stationing_requested.connect(self.edit_stationing)
         outer.addWidget(self.exports)
         self.status = QLabel()
         self.status.setObjectName("status")
@@ -345,6 +347,30 @@ class ArchiveForm(QWidget):
         self.refresh()
         self.details.show_job(self.data, self.replay_panel.shown_zone)
         self._say(f"Details of “{job.name}” saved.")
+
+    def edit_georeference(self) -> None:
+        """The georeference dialog (app.gui.georef_dialog) for the selected job; the job is
+        reloaded when a new one was stored."""
+        from app.gui import georef_dialog
+
+        if self.data is not None and self.archive is not None:
+            if georef_dialog.edit_georeference(self, self.archive, self.data.job) is not None:
+                self.reload_job()
+
+    def edit_stationing(self) -> None:
+        from app.gui import georef_dialog
+
+        if self.data is not None and self.archive is not None:
+            imperial = self.units == "imperial"
+            done = georef_dialog.edit_stationing(self, self.archive, self.data.job, imperial)
+            if done is not None:
+                self.reload_job()
+
+    def reload_job(self) -> None:
+        """Load the selected job again (its georeference, stationing or details changed)."""
+        if self.data is not None:
+            name, self.data = self.data.job.name, None
+            self.load_job(name)
 
     def track_with_settings(self) -> dict | None:
         """Open the tracking form with the selected job's roller, passes, cells, preset and its
