@@ -92,3 +92,12 @@ def test_gui_startup_shows_and_logs_the_utf16_warning(qtbot, private_home):
     assert "UTF-16" in win.notice.text() and win.notice.isVisibleTo(win)
     assert "UTF-16" in current_log_path().read_text(encoding="utf-8")
     assert path.read_bytes() == raw
+
+
+def test_corrupt_copies_kept_aside_never_replace_each_other(tmp_path):
+    path = tmp_path / "settings.json"
+    for i in range(3):
+        path.write_bytes(f"broken {i}".encode("utf-16"))
+        settings.save_settings(settings.Settings(), path)
+    kept = sorted(p.read_bytes() for p in tmp_path.glob("settings.json.corrupt-*"))
+    assert kept == sorted(f"broken {i}".encode("utf-16") for i in range(3))

@@ -18,7 +18,7 @@ from typing import Any
 
 from app.core import paths
 from app.core.errors import SettingsError
-from app.core.fileio import atomic_write_text
+from app.core.fileio import WriteError, atomic_write_text, describe_os_error
 
 SCHEMA_VERSION = 1
 UNITS = ("metric", "imperial")
@@ -258,6 +258,17 @@ def save_settings(settings: Settings, path: Path | None = None) -> Path:
             _from_dict(json.loads(_decode(path.read_bytes(), path)), path)
         except (SettingsError, ValueError, OSError, RecursionError):
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            path.replace(path.with_name(f"{path.name}.corrupt-{stamp}"))
+            aside = path.with_name(f"{path.name}.corrupt-{stamp}")
+            n = 1
+            while aside.exists():  # never replace a copy kept earlier
+                aside = path.with_name(f"{path.name}.corrupt-{stamp}-{n}")
+                n += 1
+            try:
+                path.replace(aside)
+            except OSError as exc:
+                raise WriteError(
+                    f"The damaged settings file {path} could not be moved aside "
+                    f"({describe_os_error(exc, aside)}); the settings were not saved."
+                ) from exc
     atomic_write_text(path, json.dumps(dataclasses.asdict(settings), indent=2) + "\n")
     return path
