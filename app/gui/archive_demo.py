@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import logging
 import os
+import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from PySide6.QtWidgets import QApplication
 
 from app.core.archive.store import Archive
 from app.core.archive.trajectories import record_trajectory, synthetic_pattern
+
+if TYPE_CHECKING:
+    from app.gui.archive_form import ArchiveForm
 
 log = logging.getLogger(__name__)
 
@@ -127,3 +133,23 @@ class _DemoFrame:
         )
         self.speed_m_s, self.distance_m = 1.4, 1.4 * float(t)
         self.n_features, self.confidence, self.low_confidence, self.status = 70, 0.8, False, "ok"
+
+
+def prepare_for_screenshot(widget: ArchiveForm) -> None:
+    """The archive form on the demo archive, the night job replayed to 70 %."""
+    folder = Path(tempfile.mkdtemp(prefix="rollerpath-archive-demo-"))
+    db = make_demo_archive(folder)
+    widget.set_archive(db)
+    name = "I-90 EB night, lift 2"
+    widget.select_job(name)
+    deadline = time.monotonic() + 20
+    while (widget.data is None or widget.data.job.name != name) and time.monotonic() < deadline:
+        QApplication.processEvents()
+        time.sleep(0.01)
+    if widget.data is not None:
+        panel = widget.replay_panel
+        panel.slider.setValue(int(panel.slider.maximum() * 0.7))
+        panel.update_map()  # no waiting for the debounce
+        panel.map_view.fit()
+    for _ in range(10):
+        QApplication.processEvents()

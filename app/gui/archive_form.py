@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -40,7 +39,7 @@ from app.core import paths
 from app.core.archive.exports import FORMAT_SUFFIX, JobData, export_job, load_job_data
 from app.core.archive.store import Archive
 from app.core.errors import RollerPathError
-from app.gui.archive_demo import make_demo_archive
+from app.gui.archive_demo import make_demo_archive, prepare_for_screenshot
 from app.gui.archive_details import JobDetails
 from app.gui.archive_details_editor import DetailsEditor
 from app.gui.archive_exports_panel import EXPORT_LABELS, ExportsPanel
@@ -481,22 +480,3 @@ class ArchiveForm(QWidget):
 
 def create(ctx: AppContext, **kwargs: Any) -> ArchiveForm:
     return ArchiveForm(ctx, archive_path=kwargs.get("archive_path"))
-
-
-def prepare_for_screenshot(widget: ArchiveForm) -> None:
-    folder = Path(tempfile.mkdtemp(prefix="rollerpath-archive-demo-"))
-    db = make_demo_archive(folder)
-    widget.set_archive(db)
-    name = "I-90 EB night, lift 2"
-    widget.select_job(name)
-    deadline = time.monotonic() + 20
-    while (widget.data is None or widget.data.job.name != name) and time.monotonic() < deadline:
-        QApplication.processEvents()
-        time.sleep(0.01)
-    if widget.data is not None:
-        panel = widget.replay_panel
-        panel.slider.setValue(int(panel.slider.maximum() * 0.7))
-        panel.update_map()  # no waiting for the debounce
-        panel.map_view.fit()
-    for _ in range(10):
-        QApplication.processEvents()
