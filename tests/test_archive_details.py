@@ -266,3 +266,29 @@ def test_merge_of_an_archive_with_a_damaged_job_adds_nothing(tmp_path, capsys):
     assert err.startswith("error: ") and "damaged job" in err and "'bad'" in err, err
     with Archive.open(here) as archive:
         assert [j.name for j in archive.list_jobs()] == ["mine"]
+
+
+def test_recording_time_text_round_trips_in_any_zone():
+    """What the details editor shows (local_time_input) reads back to the same instant, for
+    seeded random times and zones (DST gaps and folds included: the shown text is unambiguous
+    for every instant but those of a fold's second hour, which read back one hour apart)."""
+    import random
+    import zoneinfo
+
+    from app.core.archive.details import local_time_input
+
+    rng = random.Random(5)
+    zones = sorted(zoneinfo.available_timezones())
+    zones = [z for z in zones if "/" in z and not z.startswith(("Etc/", "posix/", "right/"))]
+    now = time.time()
+    checked = 0
+    for _ in range(300):
+        zone = rng.choice(zones)
+        epoch = float(int(rng.uniform(EARLIEST_RECORDING, now)))
+        text = local_time_input(epoch, zone)
+        back = parse_recorded_at(text, zone)
+        assert back in (epoch, epoch - 3600, epoch + 3600), (zone, epoch, text, back)
+        checked += back == epoch
+        utc = local_time_input(epoch)  # no zone: UTC text with a Z
+        assert parse_recorded_at(utc) == epoch
+    assert checked >= 295
