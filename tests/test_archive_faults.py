@@ -207,3 +207,40 @@ def test_a_file_from_a_newer_version_is_refused_and_left_untouched(tmp_path):
     )
     assert out.returncode == 2 and out.stderr.startswith("error: ") and "newer" in out.stderr
     assert hashlib.sha256(db.read_bytes()).hexdigest() == before
+
+
+def test_a_run_ending_while_the_lock_is_still_held_spools_its_end(tmp_path, monkeypatch):
+    monkeypatch.setattr(recorder_module, "CLOSE_LOCK_WAIT_S", 0.3)
+    db = tmp_path / "a.sqlite"
+    archive = Archive.open(db)
+    rec = archive.start_job("ends locked", commit_interval_s=0.05)
+    for i in range(5):
+        rec.on_frame(frame(i))
+    rec.flush()
+    blocker = sqlite3.connect(db, isolation_level=None, timeout=0.1)
+    blocker.execute("BEGIN IMMEDIATE")
+    try:
+        for i in range(5, 40):
+            rec.on_frame(frame(i))
+        pm_counts = np.ones((3, 4), np.int32)
+        grid = types.SimpleNamespace(counts=pm_counts, x0_m=0.0, y0_m=0.0, cell_size_m=0.1)
+        rec.on_passmap(1, grid, {"cells_rolled": 12, "histogram": {1: 12}})
+        rec.on_event("stop", "complete")
+        with pytest.raises(ArchiveError, match="is kept in") as info:
+            rec.close("complete")
+        assert "35 frames" in str(info.value)
+    finally:
+        blocker.execute("COMMIT")
+        blocker.close()
+    archive.close()
+    spools = list(tmp_path.glob("a.sqlite.spool-*.json"))
+    assert len(spools) == 1
+    with Archive.open(db) as again:  # the next open adds the spool
+        job = again.get_job("ends locked")
+        assert job.status == "complete" and job.frames == 40
+        np.testing.assert_array_equal(again.load_samples(job).frame, np.arange(40))
+        assert [e.kind for e in again.load_events(job)] == ["stop"]
+        np.testing.assert_array_equal(again.load_grids(job)[1].counts, pm_counts)
+        assert again.load_stats(job)[1]["histogram"] == {1: 12}
+        assert again.interrupted_on_open == []
+    assert not list(tmp_path.glob("a.sqlite.spool-*.json"))

@@ -49,6 +49,7 @@ from app.core.archive.db import (
 )
 from app.core.archive.details import DETAILS, check_details
 from app.core.archive.records import FINAL_STATUSES, finite_or, to_json
+from app.core.archive.spool import EVENT_SQL, PASSMAP_SQL, SAMPLE_SQL, STATS_SQL, write_spool
 
 log = logging.getLogger(__name__)
 
@@ -335,6 +336,16 @@ class ArchiveRecorder:
             try:
                 self._set_lock_wait(CLOSE_LOCK_WAIT_S)
                 self._commit(final_status=status)
+            except ArchiveError as exc:
+                if not is_busy(exc.__cause__ or exc):
+                    raise
+                spool = self._spool(status)
+                raise ArchiveError(
+                    f"The archive {self.archive_path} stayed locked by another program for "
+                    f"{CLOSE_LOCK_WAIT_S:.0f} s, so the end of the job {self.name!r} "
+                    f"({len(self._samples)} frames) is kept in {spool}; it is added to the "
+                    "archive the next time the archive is opened."
+                ) from exc
             finally:
                 self._closed = True
                 self.status = status
@@ -443,30 +454,38 @@ class ArchiveRecorder:
         self._last_written = time.monotonic()
         self.commits += 1
 
+    def _spool(self, status: str) -> Path:
+        now = time.time()
+        first = self._first_time_s
+        passmaps, stats = self._grid_rows(self._grids, now)
+        return write_spool(
+            self.archive_path,
+            self.job_id,
+            self._samples,
+            self._events,
+            passmaps,
+            stats,
+            {
+                "frames_added": len(self._samples),
+                "distance_m": self._distance_m,
+                "duration_s": self._last_time_s - first if first is not None else 0.0,
+                "status": status,
+                "ended_at": now,
+            },
+        )
+
     def _write_rows(
         self, conn: sqlite3.Connection, samples: list, events: list, grids: dict, now: float
     ) -> None:
-        if samples:
-            conn.executemany(
-                "INSERT INTO samples (job_id, frame, zone, time_s, x_m, y_m, "
-                "heading_deg, speed_m_s, distance_m, n_features, confidence, "
-                "low_confidence, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                samples,
-            )
-        if events:
-            conn.executemany(
-                "INSERT INTO events (job_id, time_s, frame, kind, message, wall_time) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                events,
-            )
-        for zone, (grid, stats) in grids.items():
-            conn.execute(
-                "INSERT OR REPLACE INTO passmaps (job_id, zone, rows, cols, x0_m, y0_m, "
-                "cell_size_m, dtype, counts, updated_at) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (self.job_id, zone, *encode_grid(grid), now),
-            )
-            conn.execute(
-                "INSERT OR REPLACE INTO stats (job_id, zone, data) VALUES (?, ?, ?)",
-                (self.job_id, zone, to_json(stats_dict(stats))),
-            )
+        conn.executemany(SAMPLE_SQL, samples)
+        conn.executemany(EVENT_SQL, events)
+        passmaps, stats = self._grid_rows(grids, now)
+        conn.executemany(PASSMAP_SQL, passmaps)
+        conn.executemany(STATS_SQL, stats)
+
+    def _grid_rows(self, grids: dict, now: float) -> tuple[list[tuple], list[tuple]]:
+        passmaps = [
+            (self.job_id, zone, *encode_grid(grid), now) for zone, (grid, _s) in grids.items()
+        ]
+        stats = [(self.job_id, zone, to_json(stats_dict(st))) for zone, (_g, st) in grids.items()]
+        return passmaps, stats

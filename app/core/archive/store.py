@@ -66,6 +66,7 @@ from app.core.archive.records import (
 )
 from app.core.archive.schema import JOB_COLUMNS, JOB_TABLES, SCHEMA_VERSION, prepare
 from app.core.archive.search import search_condition
+from app.core.archive.spool import replay_spools, spool_files
 from app.core.archive.trajectories import record_trajectory, synthetic_pattern
 from app.core.passmap import PassGrid, PassMapConfig, passmap_from_trajectory
 
@@ -135,6 +136,7 @@ class Archive:
         archive = cls(path, conn)
         try:
             prepare(conn, path)
+            archive._add_spools()
             archive._mark_interrupted()
         except DB_ERRORS as exc:
             conn.close()
@@ -143,6 +145,12 @@ class Archive:
             conn.close()
             raise
         return archive
+
+    def _add_spools(self) -> None:
+        if spool_files(self.path):
+            self._ensure_wal()
+            for name in replay_spools(self._conn, self.path):
+                log.warning("archive %s: the end of job %r added from its spool", self.path, name)
 
     def _mark_interrupted(self) -> None:
         for name, count in mark_orphaned_jobs(self._conn, self.path):
