@@ -105,7 +105,7 @@ def coverage_centroid(
         for j in np.flatnonzero(np.hypot(*(centres - c).T) - axes[:, 0] * 0.6 < span + 10)
         if j != index
     ]
-    for _ in range(3 if follow_blur else 2):
+    for _ in range(2):
         reach = 2.5 * sigma + 1.5 if follow_blur else max(3.5, 0.22 * ax[1] / 2.0)
         ring_w = max(3.0, 0.25 * ax[1] / 2.0)
         half = int(np.ceil(ax[0] / 2.0 + reach + 2 * ring_w)) + 2

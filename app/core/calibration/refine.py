@@ -96,7 +96,7 @@ def refine_view_points(
     d = np.linalg.norm(prev[:, None] - prev[None], axis=2)
     np.fill_diagonal(d, np.inf)
     image_step = float(np.max(d.min(axis=1)))
-    px_per_spacing = float(np.clip(image_step, RECTIFIED_PX_PER_SPACING, 100.0))
+    px_per_spacing = float(np.clip(image_step, RECTIFIED_PX_PER_SPACING, 70.0))
     rect, ppm, origin = rectify_view(
         grey_dark, pattern, camera_matrix, distortion, rvec, tvec, px_per_spacing
     )
