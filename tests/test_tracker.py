@@ -162,7 +162,9 @@ def test_sudden_jump_is_held(scene):
     st = tracker.stats()
     assert 1 <= st["held_frames"] <= 3 and st["longest_hold_s"] <= 2.5 / FPS
     assert any("jump" in w for w in st["warnings"])
-    assert res[-1].y_m == pytest.approx(y[-1], rel=0.05)
+    # (the glitch costs the frames around it, a few tenths of a metre at most)
+    assert res[-1].y_m - res[45].y_m == pytest.approx(y[-1] - y[45], rel=0.05)
+    assert abs(res[-1].y_m - y[-1]) < 0.3
 
 
 @pytest.mark.parametrize("preset", ["low", "medium", "high"])

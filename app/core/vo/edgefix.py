@@ -94,6 +94,17 @@ class EdgeFixer:
             width_m,
         )
 
+    def exclusion_mask(
+        self, pose: PoseIntegrator, jitter: JitterEstimator, ground_row: int, width_m: float
+    ) -> np.ndarray | None:
+        """A full-image mask (0 = no new corners) of the road near the known edges."""
+        band = self.exclusion_band(pose, jitter, ground_row, width_m)
+        if band is None:
+            return None
+        full = np.full((self.height, self.width), 255, np.uint8)
+        full[ground_row:][band > 0] = 0
+        return full
+
     def measure(
         self,
         grey: np.ndarray,

@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from app.core.camera import CameraModel
 from app.core.errors import RollerPathError
 from app.core.vo.features import PRESETS, Preset, PresetName
 from app.core.vo.gate import MAX_SPEED_M_S, MAX_TURN_DEG_S
+from app.core.vo.geometry import ViewGeometry
 from app.core.vo.status import FrameStatus
 
 
@@ -148,3 +150,31 @@ class FrameChecker:
         ):
             return FrameStatus.FROZEN
         return FrameStatus.OK
+
+
+def work_view(
+    camera: CameraModel, homography: np.ndarray, max_work_width: int
+) -> tuple[int, ViewGeometry]:
+    """Large frames are processed at a reduced size (a factor of 2 per pyramid level, so
+    that u' = u / 2 exactly): the whole method is scale-free and 640 px across already
+    resolves the road better than the study's 320x240 camera
+    (levels, the geometry of the work image)."""
+    w, h = camera.image_width, camera.image_height
+    levels = 0
+    while (w >> levels) > max(int(max_work_width), 160):
+        levels += 1
+    scale = float(2**levels)
+    work_cam = camera
+    if levels:
+        k = camera.camera_matrix.copy()
+        k[:2] /= scale
+        work_cam = CameraModel(
+            w >> levels,
+            h >> levels,
+            k,
+            camera.distortion_coefficients,
+            camera.avg_reprojection_error,
+            camera.camera_name,
+        )
+        homography = homography @ np.diag([scale, scale, 1.0])
+    return levels, ViewGeometry(work_cam, homography)

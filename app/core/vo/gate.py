@@ -35,7 +35,15 @@ MAX_TURN_DEG_S = 60.0
 # the measurement noise of one frame (a few centimetres at 15 frames/s).
 MAX_ACCEL_M_S2 = 20.0
 AGREE_FRACTION = 0.2  # two steps agree within 20 % of their size, plus the bounds above
-AGREE_TURN_DEG_S = 6.0  # ... and turn rates within this much
+AGREE_TURN_DEG_S = 6.0  # ... and turn rates within this much, plus:
+# Steering changes the turn rate within a fraction of a second, never within a frame: a car
+# swinging into a 30 deg/s turn takes ~0.3 s (100 deg/s^2); 300 deg/s^2 leaves room for the
+# abrupt steering of a simulator, and still catches a bumped camera's one-frame swing.
+MAX_YAW_ACCEL_DEG_S2 = 300.0
+# The measured steps are noisy (under vibration by up to a metre per second from one frame to
+# the next): the tolerance grows by this many of the recent step-to-step changes' robust RMS.
+NOISE_SIGMAS = 4.0
+NOISE_WINDOW = 31
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
 
@@ -50,29 +58,40 @@ class Step:
 
     @property
     def speed(self) -> float:
-        return math.hypot(*self.shift) / self.dt
+        return math.hypot(float(self.shift[0]), float(self.shift[1])) / self.dt
 
     @property
     def turn_rate_deg(self) -> float:
         return abs(math.degrees(self.dh)) / self.dt
 
+    @property
+    def velocity(self) -> tuple[float, float]:
+        return float(self.shift[0]) / self.dt, float(self.shift[1]) / self.dt
 
-def agree_speed(a: Step, b: Step) -> bool:
-    """Two steps whose velocities a vehicle can have one frame after the other."""
-    va, vb = np.asarray(a.shift) / a.dt, np.asarray(b.shift) / b.dt
-    dv = float(np.hypot(*(va - vb)))
-    return dv <= MAX_ACCEL_M_S2 * max(a.dt, b.dt) + AGREE_FRACTION * max(a.speed, b.speed)
+
+def speed_change(a: Step, b: Step) -> float:
+    """|velocity a - velocity b| (m/s)."""
+    (ax, ay), (bx, by) = a.velocity, b.velocity
+    return math.hypot(ax - bx, ay - by)
+
+
+def agree_speed(a: Step, b: Step, noise_m_s: float = 0.0) -> bool:
+    """Two steps whose velocities a vehicle can have one frame after the other, given the
+    measurement's own step-to-step noise (m/s)."""
+    tol = MAX_ACCEL_M_S2 * max(a.dt, b.dt) + AGREE_FRACTION * max(a.speed, b.speed)
+    return speed_change(a, b) <= tol + NOISE_SIGMAS * noise_m_s
 
 
 def agree_turn(a: Step, b: Step) -> bool:
-    """Two steps with about the same turn rate."""
+    """Two steps whose turn rates a vehicle can have one frame after the other."""
     wa, wb = math.degrees(a.dh) / a.dt, math.degrees(b.dh) / b.dt
-    return abs(wa - wb) <= AGREE_TURN_DEG_S + AGREE_FRACTION * max(abs(wa), abs(wb))
+    tol = MAX_YAW_ACCEL_DEG_S2 * max(a.dt, b.dt) + AGREE_TURN_DEG_S
+    return abs(wa - wb) <= tol + AGREE_FRACTION * max(abs(wa), abs(wb))
 
 
-def agree(a: Step, b: Step) -> bool:
+def agree(a: Step, b: Step, noise_m_s: float = 0.0) -> bool:
     """Two steps that continue each other (speed and turn rate)."""
-    return agree_speed(a, b) and agree_turn(a, b)
+    return agree_speed(a, b, noise_m_s) and agree_turn(a, b)
 
 
 def compose(a: Step, b: Step) -> Step:
@@ -124,6 +143,8 @@ class MotionGate:
         self._last: Step | None = None  # the last step taken (None: none since a gap)
         self._pending: Step | None = None  # the step held at the last frame
         self._held_applied = np.zeros(2)  # what the held frame moved by instead
+        self._changes: list[float] = []  # recent step-to-step speed changes (m/s)
+        self.noise_m_s = 0.0  # their robust RMS: the steps' own noise
 
     def standstill(self, shift: np.ndarray, flow_px: float, jitter_gain: float, dt: float) -> bool:
         """True when this frame's step (shift, common ground flow) is a roller standing."""
@@ -146,7 +167,7 @@ class MotionGate:
         fast, sharp = self.beyond(step, translation)
         pending, self._pending = self._pending, None
         if pending is not None:
-            if _agree(step, pending, translation):
+            if _agree(step, pending, translation, self.noise_m_s):
                 # consecutive frames agree: the held motion was real, take it after all
                 catch = Step(pending.shift - self._held_applied, pending.dh, pending.dt)
                 self.stats.holds_taken += 1
@@ -166,16 +187,14 @@ class MotionGate:
         return Decision(held=True)
 
     def _suspect(self, step: Step, translation: bool, beyond: bool) -> bool:
-        """A change of speed no vehicle makes within a frame, or a step beyond the profile
-        that does not continue the motion before it. (A turn that starts within the
-        profile is no suspect: steering can start within a frame.)"""
+        """A change of speed or turn rate no vehicle makes within a frame (so also a step
+        beyond the profile that does not continue the motion before it)."""
         last = self._last
         if last is None:
             return beyond
-        if translation and not agree_speed(step, last):
+        if translation and not agree_speed(step, last, self.noise_m_s):
             return True
-        _, sharp = self.beyond(step, translation)
-        return sharp and not agree_turn(step, last)
+        return not agree_turn(step, last)
 
     def _take(self, step: Step, fast: bool, sharp: bool, decision: Decision) -> Decision:
         st = self.stats
@@ -185,6 +204,12 @@ class MotionGate:
         st.max_speed_m_s = max(st.max_speed_m_s, step.speed)
         st.max_turn_rate_deg_s = max(st.max_turn_rate_deg_s, step.turn_rate_deg)
         decision.beyond_profile = fast or sharp
+        if self._last is not None and decision.catch_up is None:
+            self._changes.append(speed_change(step, self._last))
+            if len(self._changes) > NOISE_WINDOW:
+                self._changes.pop(0)
+            ordered = sorted(self._changes)
+            self.noise_m_s = 1.4826 * ordered[len(ordered) // 2]
         self._last = step
         return decision
 
@@ -208,6 +233,43 @@ class MotionGate:
         """The shift the held frame moves by (`held_shift` when it was held)."""
         return self._held_applied.copy()
 
+    def report(self, max_speed_mps: float, max_turn_rate_dps: float) -> dict:
+        """The gate's part of `Tracker.stats`: holds, motion beyond the profile, warnings."""
+        g = self.stats
+        warnings: list[str] = []
+        if g.beyond_speed_frames:
+            warnings.append(
+                f"The motion was faster than the roller profile's maximum speed "
+                f"({max_speed_mps:g} m/s, {max_speed_mps * 3.6:.0f} km/h) on "
+                f"{g.beyond_speed_frames} frames (up to {g.max_speed_m_s:.1f} m/s): tracked "
+                "with low confidence. Check the video, or raise the profile's maximum speed."
+            )
+        if g.beyond_turn_frames:
+            warnings.append(
+                f"The roller turned faster than the profile's maximum turn rate "
+                f"({max_turn_rate_dps:g} deg/s) on {g.beyond_turn_frames} frames (up to "
+                f"{g.max_turn_rate_deg_s:.0f} deg/s): tracked with low confidence. Check the "
+                "video, or raise the profile's maximum turn rate."
+            )
+        if g.held_frames - g.holds_taken > 0:
+            warnings.append(
+                f"{g.held_frames - g.holds_taken} single-frame jump(s) held and dropped (a "
+                "bumped camera or a bad frame: the step disagreed with the frames around it)."
+            )
+        return {
+            "held_frames": g.held_frames,
+            "held_seconds": round(g.held_seconds, 3),
+            "longest_hold_s": round(g.longest_hold_s, 3),
+            "holds_taken": g.holds_taken,
+            "spikes_dropped": g.spikes_dropped,
+            "beyond_profile_speed_frames": g.beyond_speed_frames,
+            "beyond_profile_turn_frames": g.beyond_turn_frames,
+            "max_speed_m_s": round(g.max_speed_m_s, 3),
+            "max_turn_rate_deg_s": round(g.max_turn_rate_deg_s, 2),
+            "profile": {"max_speed_mps": max_speed_mps, "max_turn_rate_dps": max_turn_rate_dps},
+            "warnings": warnings,
+        }
+
     def held_shift(self, jitter_gain: float) -> np.ndarray:
         """The shift a held frame moves by: the recent speed while vibrating, else none."""
         return self.smooth_shift.copy() if jitter_gain > 0 else np.zeros(2)
@@ -226,7 +288,7 @@ class MotionGate:
         return shift
 
 
-def _agree(a: Step, b: Step, translation: bool) -> bool:
+def _agree(a: Step, b: Step, translation: bool, noise_m_s: float = 0.0) -> bool:
     if translation:
-        return agree(a, b)
+        return agree(a, b, noise_m_s)
     return agree(Step(np.zeros(2), a.dh, a.dt), Step(np.zeros(2), b.dh, b.dt))

@@ -22,7 +22,7 @@ from app.core.vo.jitter import JitterEstimator, JitterSnapshot
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
 from app.core.vo.status import FrameStatus
 
-KEYFRAME_STATUSES = (FrameStatus.OK, FrameStatus.STANDSTILL, FrameStatus.WARMING_UP)
+KEYFRAME_STATUSES = (FrameStatus.OK, FrameStatus.STANDSTILL)  # a healthy feature set
 MAX_KEY_FRAMES = 15  # frames between re-measurements at the latest (a second at 15 frames/s)
 MIN_PAIRS = 10  # keyframe features needed for a re-measurement
 MAX_REFINE_PX = 1.5  # the re-tracked match may move this far from the chain's prediction

@@ -12,12 +12,18 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from app.core.vo.features import REGION_SKY, FeatureTracker, Preset, TrackStep
+from app.core.vo.features import (
+    GREEN_AGE,
+    REGION_GROUND,
+    REGION_SKY,
+    FeatureTracker,
+    Preset,
+    TrackStep,
+)
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.heading import SkyRotation, sky_rotation
 from app.core.vo.odometry import (
@@ -30,9 +36,13 @@ from app.core.vo.odometry import (
 from app.core.vo.robust import median_rows
 
 MIN_SKY = 6  # sky features for a rotation
+MIN_GREEN_GROUND = 8  # fewer: younger ground features stand in (warming up)
+MIN_GREEN_SKY = 6
 MIN_GROUND = 3  # ground pairs for a rigid fit
 SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit below this
 REFERENCE_FPS = 15.0
+DRIFT_FROM_M = 0.15  # forward step a frame from which sky features' own parallax is removed
+DRIFT_FULL_M = 0.3  # ... and fully from here
 MIN_SKY_PIN = 10  # sky features for their rotation to overrule a disagreeing ground
 SKY_PIN_SIGMAS = 6.0  # ... when the two differ by this many of the sky's standard errors
 SKY_PIN_MIN_RAD = math.radians(
@@ -65,10 +75,21 @@ class SkyParallax:
     def rise(self, inv_d: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
         return self.last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(az)
 
+    def drift_weight(self) -> float:
+        """How much of each feature's own parallax to remove: none at a roller's pace (its
+        few centimetres a frame make the features' own distances noisier than the common
+        fit of `heading.sky_rotation`), all of it from DRIFT_FULL_M a frame on (a car in a
+        street: buildings 10-60 m away drift by tenths of a degree a frame, each its own)."""
+        s = abs(self.last_forward)
+        return min(max((s - DRIFT_FROM_M) / (DRIFT_FULL_M - DRIFT_FROM_M), 0.0), 1.0)
+
     def drift(self, inv_d: np.ndarray, az: np.ndarray) -> np.ndarray:
         """How far each feature's azimuth drifts outwards this frame because the camera comes
         closer (rad): what a close building shows and a truly distant feature does not."""
-        return self.last_forward * inv_d * np.sin(az)
+        w = self.drift_weight()
+        if w == 0.0:
+            return np.zeros(len(az))
+        return w * self.last_forward * inv_d * np.sin(az)
 
     def learn(
         self,
@@ -84,7 +105,8 @@ class SkyParallax:
             return
         if math.isfinite(rot_sky.inv_dist):
             # the fit saw what the per-feature correction left of the common drift
-            common = float(np.mean(inv_d_used)) if len(inv_d_used) else 0.0
+            w = self.drift_weight()
+            common = w * float(np.mean(inv_d_used)) if len(inv_d_used) and w > 0 else 0.0
             self.inv_dist_common = 0.95 * self.inv_dist_common + 0.05 * (
                 common + rot_sky.inv_dist / s
             )
@@ -200,30 +222,39 @@ def measure_ground(
     return out
 
 
-def motion_predictor(
-    geo: ViewGeometry, ground_h: np.ndarray, shift_m: np.ndarray, dheading_rad: float
-) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
-    """Where each feature should appear after a step (shift, turn) of the camera: a ground
-    point moves rigidly on the ground plane (p_cur = R(dh)^T (p_prev - d)), a distant one
-    only turns with the heading (its azimuth grows by dh). Both are one 3x3 map of
-    undistorted pixels; the result is raw pixels (distorted again) for Lucas-Kanade's start."""
-    c, s = math.cos(dheading_rad), math.sin(dheading_rad)
-    d0, d1 = float(shift_m[0]), float(shift_m[1])
-    rigid = np.array([[c, s, -(c * d0 + s * d1)], [-s, c, s * d0 - c * d1], [0.0, 0.0, 1.0]])
-    h_ground = np.linalg.inv(ground_h) @ rigid @ ground_h
-    turn = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    h_sky = geo.K @ geo.R @ turn @ geo.R.T @ geo.Kinv
-    cam = geo.camera
+@dataclass
+class Selection:
+    """The features of one tracking step used for this frame's motion."""
 
-    def predict(und: np.ndarray, region: np.ndarray) -> np.ndarray | None:
-        if not len(und):
-            return None
-        sky = region == REGION_SKY
-        out = np.empty((len(und), 2))
-        out[sky] = geo.apply(h_sky, und[sky])
-        out[~sky] = geo.apply(h_ground, und[~sky])
-        bad = ~np.isfinite(out).all(axis=1)
-        out[bad] = und[bad]
-        return cam.distort_points(out) if cam.has_distortion else out
+    step: TrackStep
+    sky: np.ndarray  # bool masks over the step's pairs
+    ground: np.ndarray
+    warming: bool  # younger ground features stand in for too few green ones
 
-    return predict
+
+def select_features(step: TrackStep) -> Selection:
+    """Green features of each region; until enough have matured (start, after a bad
+    frame), younger ones stand in rather than losing the motion of those frames."""
+    green = step.age >= GREEN_AGE
+    sky = green & (step.region == REGION_SKY)
+    gnd = green & (step.region == REGION_GROUND)
+    warming = False
+    if np.count_nonzero(gnd) < MIN_GREEN_GROUND:
+        gnd = step.region == REGION_GROUND
+        warming = True
+    if np.count_nonzero(sky) < MIN_GREEN_SKY:
+        sky = (step.region == REGION_SKY) & (step.age >= 3)
+    return Selection(step, sky, gnd, warming)
+
+
+def jitter_pairs(sel: Selection) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Ground pairs for the jitter fit: every ground pair (a young feature's one step is
+    as good as an old one's; at night the green ones alone are too few)."""
+    step = sel.step
+    if int(np.count_nonzero(sel.ground)) < 3 or step.prev_und is None:
+        return None, None
+    assert step.cur_und is not None
+    all_gnd = step.region == REGION_GROUND
+    if np.count_nonzero(all_gnd) > np.count_nonzero(sel.ground):
+        return step.prev_und[all_gnd], step.cur_und[all_gnd]
+    return step.prev_und[sel.ground], step.cur_und[sel.ground]

@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -35,14 +34,12 @@ import numpy as np
 from app.core.camera import CameraModel
 from app.core.vo.edgefix import EdgeFixer, reference_edges
 from app.core.vo.features import (
-    GREEN_AGE,
     PRESETS,
     REGION_GROUND,
     REGION_SKY,
     FeatureTracker,
     Preset,
     PresetName,
-    TrackStep,
     maturity_of,
 )
 from app.core.vo.fpn import FixedPatternFilter
@@ -53,20 +50,22 @@ from app.core.vo.frame import (
     TrackerError,
     preset_for,
     to_grey,
+    work_view,
 )
 from app.core.vo.gate import MotionGate, Step, compose
-from app.core.vo.geometry import ViewGeometry
 from app.core.vo.heading import EdgeFix, PoseFilter, SkyRotation
 from app.core.vo.jitter import JitterEstimator
 from app.core.vo.keyframe import KeyframeCorrector
 from app.core.vo.measure import (
     GroundMeasurement,
     SkyParallax,
+    jitter_pairs,
     measure_ground,
     measure_sky,
-    motion_predictor,
+    select_features,
 )
 from app.core.vo.odometry import PoseIntegrator
+from app.core.vo.predict import motion_predictor, pyramid_levels
 from app.core.vo.status import FrameStatus
 
 __all__ = [
@@ -83,19 +82,7 @@ __all__ = [
 
 DEFAULT_FPS = 15.0
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
-MIN_GREEN_GROUND = 8  # fewer: younger ground features stand in (warming up)
-MIN_GREEN_SKY = 6
 BEYOND_PROFILE_CONFIDENCE = 0.4  # motion beyond the roller profile: tracked, low confidence
-
-
-@dataclass
-class _Selection:
-    """The features of one tracking step used for this frame's motion."""
-
-    step: TrackStep
-    sky: np.ndarray  # bool masks over the step's pairs
-    ground: np.ndarray
-    warming: bool  # younger ground features stand in for too few green ones
 
 
 class Tracker:
@@ -115,7 +102,13 @@ class Tracker:
         self.image_width, self.image_height = w, h
         self._preset_name, base = preset_for(config.preset)
         self._preset = base.with_overrides(dict(config.overrides))
-        self._setup_work_geometry(camera, np.asarray(ground.homography, np.float64))
+        # Large frames are processed at a reduced size (a factor of 2 per pyramid level)
+        self._levels, self.geometry = work_view(
+            camera, np.asarray(ground.homography, np.float64), self._preset.max_work_width
+        )
+        self._scale = float(2**self._levels)
+        self.width = self.geometry.camera.image_width
+        self.height = self.geometry.camera.image_height
         sky = config.sky_row if config.sky_row is not None else ground.sky_row
         gr = config.ground_row if config.ground_row is not None else ground.ground_row
         self._set_rows(sky, gr)
@@ -141,7 +134,11 @@ class Tracker:
         self.axis_rad = self.geometry.pan_rad - math.radians(config.mount_yaw_deg)
         self._low_frames = 0
         # the fastest profile motion in one frame, at most 1 m (what LK is built for)
-        self._deep_levels = self._pyramid_for(min(config.max_speed_mps / DEFAULT_FPS, 1.0))
+        self._deep_levels = pyramid_levels(
+            self.geometry,
+            self.features,
+            min(config.max_speed_mps / DEFAULT_FPS, 1.0),
+        )
         self._frames = 0
         self.parallax = SkyParallax()
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
@@ -155,31 +152,6 @@ class Tracker:
         self._display_frame: np.ndarray | None = None
         self._edge_segments = np.zeros((0, 4), np.float32)
         self._pool = np.zeros(0)
-
-    def _setup_work_geometry(self, camera: CameraModel, homography: np.ndarray) -> None:
-        """Large frames are processed at a reduced size (a factor of 2 per pyramid level, so
-        that u' = u / 2 exactly): the whole method is scale-free and 640 px across already
-        resolves the road better than the study's 320x240 camera."""
-        w, h = camera.image_width, camera.image_height
-        self._levels = 0
-        while (w >> self._levels) > max(int(self._preset.max_work_width), 160):
-            self._levels += 1
-        self._scale = float(2**self._levels)
-        work_cam = camera
-        if self._levels:
-            k = camera.camera_matrix.copy()
-            k[:2] /= self._scale
-            work_cam = CameraModel(
-                w >> self._levels,
-                h >> self._levels,
-                k,
-                camera.distortion_coefficients,
-                camera.avg_reprojection_error,
-                camera.camera_name,
-            )
-            homography = homography @ np.diag([self._scale, self._scale, 1.0])
-        self.width, self.height = work_cam.image_width, work_cam.image_height
-        self.geometry = ViewGeometry(work_cam, homography)
 
     def _set_rows(self, sky_row: int, ground_row: int) -> None:
         h = self.image_height
@@ -220,48 +192,13 @@ class Tracker:
     def stats(self) -> dict:
         """What the run's tracking was like: held frames, low confidence, and warnings that
         name the profile limit when the motion went beyond it (never a silent freeze)."""
-        g = self.gate.stats
         cfg = self.config
-        warnings: list[str] = []
-        if g.beyond_speed_frames:
-            warnings.append(
-                f"The motion was faster than the roller profile's maximum speed "
-                f"({cfg.max_speed_mps:g} m/s, {cfg.max_speed_mps * 3.6:.0f} km/h) on "
-                f"{g.beyond_speed_frames} frames (up to {g.max_speed_m_s:.1f} m/s): tracked "
-                "with low confidence. Check the video, or raise the profile's maximum speed."
-            )
-        if g.beyond_turn_frames:
-            warnings.append(
-                f"The roller turned faster than the profile's maximum turn rate "
-                f"({cfg.max_turn_rate_dps:g} deg/s) on {g.beyond_turn_frames} frames (up to "
-                f"{g.max_turn_rate_deg_s:.0f} deg/s): tracked with low confidence. Check the "
-                "video, or raise the profile's maximum turn rate."
-            )
-        if g.held_frames - g.holds_taken > 0:
-            warnings.append(
-                f"{g.held_frames - g.holds_taken} single-frame jump(s) held and dropped (a "
-                "bumped camera or a bad frame: the step disagreed with the frames around it)."
-            )
-        return {
-            "frames": self._frames,
-            "held_frames": g.held_frames,
-            "held_seconds": round(g.held_seconds, 3),
-            "longest_hold_s": round(g.longest_hold_s, 3),
-            "holds_taken": g.holds_taken,
-            "spikes_dropped": g.spikes_dropped,
-            "beyond_profile_speed_frames": g.beyond_speed_frames,
-            "beyond_profile_turn_frames": g.beyond_turn_frames,
-            "max_speed_m_s": round(g.max_speed_m_s, 3),
-            "max_turn_rate_deg_s": round(g.max_turn_rate_deg_s, 2),
-            "low_confidence_frames": self._low_frames,
-            "profile": {
-                "max_speed_mps": cfg.max_speed_mps,
-                "max_turn_rate_dps": cfg.max_turn_rate_dps,
-                "mount_yaw_deg": cfg.mount_yaw_deg,
-            },
-            "start_heading_deg": round(math.degrees(self.axis_rad), 4),
-            "warnings": warnings,
-        }
+        out = self.gate.report(cfg.max_speed_mps, cfg.max_turn_rate_dps)
+        out["frames"] = self._frames
+        out["low_confidence_frames"] = self._low_frames
+        out["profile"]["mount_yaw_deg"] = cfg.mount_yaw_deg
+        out["start_heading_deg"] = round(math.degrees(self.axis_rad), 4)
+        return out
 
     # ------------------------------------------------------------------ per frame
     def process(self, image: np.ndarray, time_s: float | None = None) -> FrameResult:
@@ -282,10 +219,12 @@ class Tracker:
             and index % max(1, self._preset.detect_every) == 0
         ):
             self._update_edge_exclusion()
-        sel = self._select(self.features.step(lk_img, *self._prediction(dt)))
+        step = self.features.step(lk_img, *self._prediction(dt))
+        self._auto_adapt()
+        sel = select_features(step)
         # 3. vibration (the sky's fit is also step 4's rotation)
         rot_sky = measure_sky(self.geometry, sel.step, sel.sky, self.parallax, self.features)
-        self.jitter.update(rot_sky, *self._jitter_pairs(sel), self._preset)
+        self.jitter.update(rot_sky, *jitter_pairs(sel), self._preset)
         # 4. rotation and translation, and the mat edges' absolute fixes
         ground = measure_ground(
             self.geometry,
@@ -359,46 +298,6 @@ class Tracker:
             return None, None  # standing: the plain search is the same and cheaper
         h = self.jitter.current_homography()
         return motion_predictor(self.geometry, h, last.shift * k, last.dh * k), None
-
-    def _pyramid_for(self, travel_m: float) -> int:
-        """Pyramid levels for `travel_m` of forward travel in one frame (the largest image
-        shift is at the bottom row: f h / (y (y - travel)) pixels per metre)."""
-        geo = self.geometry
-        g = geo.to_ground(geo.undistort(np.array([[self.width / 2.0, self.height - 1.0]])))
-        y = float(g[0, 1]) if np.isfinite(g[0, 1]) and g[0, 1] > 0 else 3.0
-        travel = min(travel_m, 0.5 * y)
-        shift_px = geo.fy * geo.height_m * travel / (y * (y - travel))
-        half = self.features.lk_window // 2
-        need = math.ceil(math.log2(max(shift_px / max(half, 1), 1.0)))
-        return int(min(max(need, self.features.lk_levels), 5))
-
-    def _select(self, step: TrackStep) -> _Selection:
-        """Green features of each region; until enough have matured (start, after a bad
-        frame), younger ones stand in rather than losing the motion of those frames."""
-        self._auto_adapt()
-        green = step.age >= GREEN_AGE
-        sky = green & (step.region == REGION_SKY)
-        gnd = green & (step.region == REGION_GROUND)
-        warming = False
-        if np.count_nonzero(gnd) < MIN_GREEN_GROUND:
-            gnd = step.region == REGION_GROUND
-            warming = True
-        if np.count_nonzero(sky) < MIN_GREEN_SKY:
-            sky = (step.region == REGION_SKY) & (step.age >= 3)
-        return _Selection(step, sky, gnd, warming)
-
-    @staticmethod
-    def _jitter_pairs(sel: _Selection) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Ground pairs for the jitter fit: every ground pair (a young feature's one step is
-        as good as an old one's; at night the green ones alone are too few)."""
-        step = sel.step
-        if int(np.count_nonzero(sel.ground)) < 3 or step.prev_und is None:
-            return None, None
-        assert step.cur_und is not None
-        all_gnd = step.region == REGION_GROUND
-        if np.count_nonzero(all_gnd) > np.count_nonzero(sel.ground):
-            return step.prev_und[all_gnd], step.cur_und[all_gnd]
-        return step.prev_und[sel.ground], step.cur_und[sel.ground]
 
     def _decide(
         self,
@@ -485,15 +384,9 @@ class Tracker:
         return pose.x - x_before, pose.y - y_before, pose.heading - h_before
 
     def _update_edge_exclusion(self) -> None:
-        band = self.edges.exclusion_band(
+        self.features.exclude_mask = self.edges.exclusion_mask(
             self.pose, self.jitter, self.ground_row, self._preset.edge_exclusion_m
         )
-        if band is None:
-            self.features.exclude_mask = None
-            return
-        full = np.full((self.height, self.width), 255, np.uint8)
-        full[self.ground_row :][band > 0] = 0
-        self.features.exclude_mask = full
 
     # ------------------------------------------------------------------ helpers
     def _work_image(self, grey: np.ndarray) -> np.ndarray:
