@@ -292,3 +292,14 @@ def test_recording_time_text_round_trips_in_any_zone():
         utc = local_time_input(epoch)  # no zone: UTC text with a Z
         assert parse_recorded_at(utc) == epoch
     assert checked >= 295
+
+
+def test_a_guessed_recording_time_stays_a_guess_until_changed(tmp_path):
+    with Archive.open(tmp_path / "a.sqlite") as archive:
+        guess = time.time() - 3600
+        _job(archive, "video", recorded_at=guess, recorded_at_guessed=True)
+        # the tracking form saves all details after a run, the time unchanged
+        assert archive.update_job("video", lot="3", recorded_at=guess).recorded_at_guessed
+        # a time someone typed is not a guess any more
+        job = archive.update_job("video", recorded_at=guess - 60)
+        assert not job.recorded_at_guessed and job.recorded_at == pytest.approx(guess - 60)

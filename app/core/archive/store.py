@@ -315,8 +315,12 @@ class Archive:
         checked first and written in one transaction: one wrong value writes nothing."""
         job = self.get_job(name_or_id)
         values = check_details(fields, time_zone=job.time_zone)
-        if "recorded_at" in fields and "recorded_at_guessed" not in fields:
-            values["recorded_at_guessed"] = 0  # a time someone gave is no longer a guess
+        new_time = values.get("recorded_at", job.recorded_at)
+        moved = (new_time is None) != (job.recorded_at is None) or (
+            new_time is not None and abs(new_time - (job.recorded_at or 0.0)) > 1e-3
+        )
+        if "recorded_at_guessed" not in fields and moved:
+            values["recorded_at_guessed"] = 0  # a time someone changed is no longer a guess
         if not values:
             return job
         sets = ", ".join(f"{key} = ?" for key in values)
