@@ -138,7 +138,7 @@ def test_real_ir_chessboard(shared_data):
     views = load_views([shared_data / "ir_chessboard_11x8_20mm"])
     result = calibrate_views(views, PatternSpec("chessboard", 11, 8, 20.0), CalibrationOptions())
     assert result.views_total == 18 and result.views_used == 18
-    assert result.rms_px <= 0.78  # plain OpenCV's figure on these images
+    assert result.rms_px <= 0.5  # plain OpenCV's figure on these images: 0.78 px
     assert result.fx == pytest.approx(473.4, rel=0.03) and result.cx == pytest.approx(324.4, abs=8)
 
 
@@ -151,7 +151,11 @@ def test_real_dots_grid(shared_data):
     assert result.fy == pytest.approx(543.5, abs=4)
     assert result.cx == pytest.approx(320.5, abs=3)
     assert result.cy == pytest.approx(226.0, abs=3)
-    assert result.quality == "good"
+    assert result.quality == "good" and result.rms_px <= 0.5
+    # a square grid: one orientation in every view, shown by the larger origin dot, which
+    # sits at the same board position (the first of the last row) in every view
+    for d in result.detections:
+        assert int(np.nanargmax(d.areas_px)) == 90
 
 
 # --------------------------------------------------------------------- bad input

@@ -72,6 +72,19 @@ def _edge_distance(xx, yy, centre, axes, angle_deg: float) -> np.ndarray:
     return d * (1.0 - 1.0 / rho)
 
 
+def _edge_blur(win: np.ndarray, cover: np.ndarray, contrast: float) -> float:
+    """The rim's blur (Gaussian sigma, px) from its steepest gradients: a blurred step of height
+    C and sigma s has a largest slope of C / (s sqrt(2 pi)). Not cut short by the mask, so it
+    tells a soft view from a sharp one however far the blur reaches."""
+    gx = cv2.Sobel(win, cv2.CV_64F, 1, 0, ksize=3) / 8.0
+    gy = cv2.Sobel(win, cv2.CV_64F, 0, 1, ksize=3) / 8.0
+    rim = (cover > 0.2) & (cover < 0.8)
+    if rim.sum() < 4 or contrast <= 0:
+        return float("nan")
+    steep = float(np.percentile(np.hypot(gx, gy)[rim], 90))
+    return float(np.clip(contrast / (np.sqrt(2 * np.pi) * max(steep, 1e-6)), 0.3, 50.0))
+
+
 def coverage_centroid(
     dark: np.ndarray,
     index: int,
@@ -163,7 +176,7 @@ def coverage_centroid(
         a, b = max(ax[0] / 2.0, 0.5), max(ax[1] / 2.0, 0.5)
         perimeter = np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
         sigma = float(np.clip(np.sqrt(np.pi) * (cover * (1.0 - cover)).sum() / perimeter, 0.3, 25))
-        result = (new, total, sigma)
+        result = (new, total, _edge_blur(win, cover, float(np.median(contrast[core]))))
         if moved < 0.01 and abs(grow - 1.0) < 0.01:
             break
     return result
