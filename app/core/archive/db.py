@@ -125,6 +125,16 @@ def held_open_error(path: Path, exc: OSError, doing: str) -> ArchiveError:
 
 
 # --------------------------------------------------------------------------- file checks
+def same_file(a: Path, b: Path) -> bool:
+    """`a` and `b` name one file (the same file through links, or one path not yet created)."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
+
+
 def folder_writable(folder: Path) -> bool:
     try:
         fd, probe = tempfile.mkstemp(prefix=".rollerpath-probe-", dir=folder)

@@ -28,6 +28,7 @@ from app.core.archive.db import (
     check_new_location,
     db_error,
     held_open_error,
+    same_file,
     transaction,
 )
 from app.core.archive.records import JobInfo
@@ -45,15 +46,6 @@ class MergeResult:
     @property
     def renamed(self) -> list[tuple[str, str]]:
         return [(a, b) for a, b in self.added if a != b]
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-    except OSError:
-        pass
-    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
 
 
 def _columns(conn: sqlite3.Connection, table: str) -> list[str]:
@@ -95,7 +87,7 @@ def export_job_archive(archive: Archive, name_or_id: str | int | JobInfo, out: P
 
     job = archive.get_job(name_or_id)
     out = Path(out).expanduser()
-    if _same_file(out, archive.path):
+    if same_file(out, archive.path):
         raise ArchiveError(f"--out {out} is the archive the job comes from; give a new file name.")
     if out.exists():
         raise ArchiveError(
@@ -147,7 +139,7 @@ def _open_other(path: Path) -> sqlite3.Connection:
 def merge_archive(archive: Archive, other: Path) -> MergeResult:
     """Add every finished job of the archive `other` to `archive`, in one transaction."""
     other = Path(other).expanduser()
-    if _same_file(other, archive.path):
+    if same_file(other, archive.path):
         raise ArchiveError(f"{other} is this archive itself; merging it would copy every job.")
     if not other.is_file():
         raise ArchiveError(f"There is no archive at {other}.")
