@@ -185,7 +185,7 @@ def test_merge_keeps_both_jobs_of_one_name(tmp_path, capsys):
         _job(archive, "lot 12", operator="B")
         _job(archive, "lot 13", operator="B")
         archive.set_job_meta("lot 13", "stationing", {"start_station_m": 100.0})
-        archive.start_job("still rolling")  # being recorded: not merged
+        rolling = archive.start_job("still rolling")  # being recorded: not merged
     there_before = _digest(there)
     assert main(["archive", "merge", str(there), "--archive", str(here), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -195,6 +195,7 @@ def test_merge_keeps_both_jobs_of_one_name(tmp_path, capsys):
     ]
     assert out["skipped"] == ["still rolling"]
     assert _digest(there) == there_before  # the other archive is only read
+    rolling.close("stopped")
     with Archive.open(here) as archive:
         ops = {j.name: j.operator for j in archive.list_jobs()}
         assert ops == {"lot 12": "A", "lot 12 (2)": "B", "lot 13": "B"}
