@@ -169,7 +169,6 @@ class FeatureTracker:
         last motion): Lucas-Kanade then starts there, so fast motion is found within the
         window instead of relying on the pyramid alone. `max_level` overrides
         the pyramid depth (for a large expected shift without a prediction)."""
-        p = self.preset
         pyr = grey  # (the Python binding cannot take a pre-built pyramid)
         step = TrackStep(
             np.zeros((0, 2), np.float32),
@@ -180,42 +179,7 @@ class FeatureTracker:
             cur_und=np.zeros((0, 2)),
         )
         if self._prev_pyr is not None and len(self.pts):
-            p0 = self.pts.reshape(-1, 1, 2)
-            win = (self.lk_window, self.lk_window)
-            crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
-            flow = predict(self.und, self.region) if predict is not None and len(self.und) else None
-            levels = self.lk_levels if max_level is None else int(max_level)
-            if flow is not None and len(flow) == len(p0):
-                guess = (self.pts + flow).astype(np.float32).reshape(-1, 1, 2)
-                p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-                    self._prev_pyr,
-                    pyr,
-                    p0,
-                    guess,
-                    winSize=win,
-                    maxLevel=levels,
-                    criteria=crit,
-                    flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-                )
-            else:
-                p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-                    self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=levels, criteria=crit
-                )
-            # Backward check started at the original position: cheap (the base level only)
-            # and it still fails when the patch at p1 does not match the one at p0.
-            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
-                pyr,
-                self._prev_pyr,
-                p1,
-                p0.copy(),
-                winSize=win,
-                maxLevel=0,
-                criteria=crit,
-                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-            )
-            p1 = p1.reshape(-1, 2)
-            fb = np.abs(p0b.reshape(-1, 2) - self.pts).max(axis=1)
-            ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < p.fb_threshold_px)
+            p1, ok, err1 = self._track(pyr, predict, max_level)
             # A window that sticks out of the image sees the border (static): drop the feature.
             u, v = p1[:, 0], p1[:, 1]
             m = self.lk_window // 2 + 1
@@ -248,6 +212,53 @@ class FeatureTracker:
             self._detect(grey)
             self._after_detect = len(self.pts)
         return step
+
+    def _track(
+        self,
+        pyr: np.ndarray,
+        predict: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None,
+        max_level: int | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """LK of the live features from the previous image into `pyr` with the
+        forward-backward check: (new px (N,2), ok mask, LK errors)."""
+        assert self._prev_pyr is not None
+        p0 = self.pts.reshape(-1, 1, 2)
+        win = (self.lk_window, self.lk_window)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        flow = predict(self.und, self.region) if predict is not None and len(self.und) else None
+        levels = self.lk_levels if max_level is None else int(max_level)
+        if flow is not None and len(flow) == len(p0):
+            guess = (self.pts + flow).astype(np.float32).reshape(-1, 1, 2)
+            p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+                self._prev_pyr,
+                pyr,
+                p0,
+                guess,
+                winSize=win,
+                maxLevel=levels,
+                criteria=crit,
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            )
+        else:
+            p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+                self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=levels, criteria=crit
+            )
+        # Backward check started at the original position: cheap (the base level only)
+        # and it still fails when the patch at p1 does not match the one at p0.
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            pyr,
+            self._prev_pyr,
+            p1,
+            p0.copy(),
+            winSize=win,
+            maxLevel=0,
+            criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        p1 = p1.reshape(-1, 2)
+        fb = np.abs(p0b.reshape(-1, 2) - self.pts).max(axis=1)
+        ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < self.preset.fb_threshold_px)
+        return p1, ok, err1
 
     def _detect(self, grey: np.ndarray) -> None:
         """Top up each grid cell that has fewer corners than its budget."""
