@@ -70,8 +70,13 @@ def run(args: argparse.Namespace) -> int:
     truth, config = load_truth(Path(args.truth))
     estimate = load_trajectory(args.trajectory)
     metrics = evaluate(estimate, truth, config)
+    from app.core.thermal.evaluate import metrics_for  # temperatures, when both sides have them
+
+    thermal = metrics_for(Path(args.trajectory), Path(args.truth))
     if args.json:
-        print(json.dumps(metrics.as_dict()))
+        print(json.dumps({**metrics.as_dict(), **(thermal or {})}))
     else:
         print(metrics.table())
+        for key, value in (thermal or {}).items():
+            print(f"{key:34s}{value}")
     return 0

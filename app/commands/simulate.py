@@ -97,6 +97,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--frames", type=int, default=300, help="frames to render with --benchmark (default 300)"
     )
+    parser.add_argument(
+        "--radiometric",
+        action="store_true",
+        help="also write frames16/ (16-bit PNG counts), radiometric.yaml (counts -> C) and "
+        "truth_temperature.csv (each cell's true temperature at each pass): a cooling mat",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object as result")
 
 
@@ -193,6 +199,11 @@ def run(args: argparse.Namespace) -> int:
 
     stats: dict = {}
     out = write_scenario(scenario, args.out, progress=progress, stats=stats)
+    thermal = None
+    if getattr(args, "radiometric", False):
+        from app.core.simulate.thermal import write_radiometric
+
+        thermal = write_radiometric(scenario, out, progress=progress)
     print(file=sys.stderr)
     fps = stats["frames"] / stats["render_s"] if stats.get("render_s") else float("nan")
     result = {
@@ -205,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         "mount_yaw_deg": scenario.setup["mount_yaw_deg"],
         "render_fps": round(fps, 1),
     }
+    if thermal is not None:
+        result["radiometric"] = {"passes": thermal["passes"], "tau_s": round(thermal["tau_s"], 1)}
     if args.json:
         print(json.dumps(result))
     else:

@@ -198,6 +198,8 @@ class JobRun:
         self.inputs: Any = None  # set by app.core.jobs.setup.open_job: what was found
         self.recorded_in = "not recorded"  # where the run is recorded, in words
         self.archive_recorder: Any = None  # the archive's recorder, when recording there
+        # per-frame observers (the thermal recorder): on_frame(frame, result) after the pass map
+        self.observers: list[Any] = []
         try:
             check_sizes(camera, ground, source.size)  # fail before anything is recorded
         except CameraError:
@@ -430,6 +432,8 @@ class JobRun:
         result = self.tracker.process(frame.image, frame.time_s)
         summary.processing_s += time.perf_counter() - t0
         self.passmap.update(result.x_m, result.y_m, result.heading_deg)
+        for observer in self.observers:
+            observer.on_frame(frame, result)
         if self.recorder is not None:
             self.recorder.on_frame(result)
         summary.frames += 1

@@ -95,6 +95,7 @@ class JobPlan:
     tracker_factory: Callable[..., Any] | None = None
     progress: Progress | None = None  # while the demo scene renders
     should_stop: Callable[[], bool] | None = None
+    radiometric: Any = None  # counts -> C conversion (R.yaml or Conversion): temperatures
 
 
 @dataclass
@@ -113,6 +114,7 @@ class JobInputs:
     scene: dict = field(default_factory=dict)  # the simulator setup (setup.json), if any
     scene_file: Path | None = None
     warnings: list[str] = field(default_factory=list)
+    thermal: Any = None  # the radiometric conversion in use (app.core.thermal), or None
 
     @property
     def sky_row(self) -> int:
@@ -139,9 +141,13 @@ def open_frames(plan: JobPlan) -> FrameSource:
     elif is_demo(spec):
         source = open_demo(plan.progress, plan.should_stop, fps=plan.fps)
     else:
+        from app.core.thermal import attach
+
         backend = plan.backend or plan.settings.camera_backend
         kw = {"fps": plan.fps} if plan.fps else {}
-        source = open_source(spec, backend=backend, **kw)
+        source = attach.open_source(
+            spec, plan.radiometric, plan.fps, lambda: open_source(spec, backend=backend, **kw), []
+        )
     return limit_frames(source, plan.max_frames)
 
 
@@ -257,6 +263,9 @@ def _resolve_with(plan: JobPlan, source: FrameSource) -> JobInputs:
     passmap_config = passmap_config_for(plan, scene)
     tracker_config = tracker_config_for(plan, camera, ground)
     check_sizes(camera, ground, source.size)
+    from app.core.thermal import attach
+
+    thermal = attach.resolve(plan.radiometric, source, plan.source, warnings)
     return JobInputs(
         source=source,
         camera=camera,
@@ -270,6 +279,7 @@ def _resolve_with(plan: JobPlan, source: FrameSource) -> JobInputs:
         scene=scene,
         scene_file=scene_file,
         warnings=warnings,
+        thermal=thermal,
     )
 
 
@@ -406,6 +416,9 @@ def open_job(plan: JobPlan, inputs: JobInputs | None = None) -> JobRun:
 
         # applied before the first frame (requests are taken between frames)
         job.set_preset(PRESETS[inputs.preset].with_overrides(dict(plan.overrides)))
+    from app.core.thermal import attach
+
+    attach.attach(job, inputs.thermal, plan.settings)
     job.inputs = inputs
     job.recorded_in = where
     job.archive_recorder = archive_recorder

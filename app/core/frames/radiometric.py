@@ -1,0 +1,278 @@
+"""Radiometric (16-bit) sources: the tracker gets an 8-bit view, the raw counts ride along.
+
+A radiometric thermal camera (FLIR A-series, Lepton 3.5, Optris, Seek) gives counts that a
+conversion (`app.core.thermal.conversion`) turns into degrees C. The sources here yield
+`RadiometricFrame`s: `image` is the usual grey uint8 frame for the tracker, a contrast stretch
+of the counts (1st-99th percentile of the frame, smoothed over time like a camera's automatic
+gain, so features keep their brightness from frame to frame), and `raw` the untouched uint16
+counts from which the temperatures are read.
+
+* `RadiometricFolderSource`: 16-bit PNG or TIFF images of a folder (a simulator folder's
+  frames16/) or a glob pattern, in natural order, at a nominal frame rate.
+* `RadiometricVideoSource`: a video file (e.g. FFV1 gray16le in .mkv) or a camera whose OpenCV
+  driver hands over raw 16-bit frames (CAP_PROP_CONVERT_RGB = 0; for cameras also
+  CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as bytes).
+
+`open_radiometric(spec)` picks one. A source that turns out to deliver 8-bit frames raises
+`NotRadiometricError` (a `SourceError`): the caller then tracks the ordinary source without
+temperatures.
+"""
+
+from __future__ import annotations
+
+import glob
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.core.errors import SourceError
+from app.core.frames.base import (
+    DEFAULT_FPS,
+    IMAGE_SUFFIXES,
+    VIDEO_SUFFIXES,
+    Frame,
+    FrameSource,
+    SourceEvent,
+    natural_key,
+)
+
+RADIOMETRIC_SUFFIXES = (".png", ".tif", ".tiff", ".pgm")
+RAW_FOLDER = "frames16"
+
+
+class NotRadiometricError(SourceError):
+    """The source gives 8-bit frames: no temperatures can be read from it."""
+
+
+@dataclass(frozen=True)
+class RadiometricFrame(Frame):
+    raw: np.ndarray | None = None  # uint16 counts, HxW
+
+
+class Stretch:
+    """Counts -> 8 bits: the frame's 1st-99th percentile range, smoothed over frames."""
+
+    def __init__(self, smoothing: float = 0.3, low_pct: float = 1.0, high_pct: float = 99.0):
+        self.smoothing = float(smoothing)
+        self.low_pct = low_pct
+        self.high_pct = high_pct
+        self._lo: float | None = None
+        self._hi: float | None = None
+
+    def __call__(self, raw: np.ndarray) -> np.ndarray:
+        sub = raw[::4, ::4]
+        lo, hi = (float(v) for v in np.percentile(sub, (self.low_pct, self.high_pct)))
+        if self._lo is None or self._hi is None:
+            self._lo, self._hi = lo, hi
+        else:
+            a = self.smoothing
+            self._lo += a * (lo - self._lo)
+            self._hi += a * (hi - self._hi)
+        span = max(self._hi - self._lo, 1.0)
+        scale = 255.0 / span
+        return cv2.convertScaleAbs(raw, alpha=scale, beta=-self._lo * scale)
+
+
+def as_counts(image: np.ndarray | None, what: str) -> np.ndarray:
+    """A decoded image as uint16 counts; NotRadiometricError for 8-bit images."""
+    if image is None:
+        raise SourceError(f"{what} cannot be read: it is damaged or not an image.")
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    if img.dtype == np.uint8:
+        raise NotRadiometricError(
+            f"{what} is an 8-bit image: it holds grey levels, not radiometric counts, so no "
+            "temperatures can be read from it."
+        )
+    if img.ndim != 2:
+        raise NotRadiometricError(
+            f"{what} has {img.shape[2] if img.ndim == 3 else '?'} channels: radiometric frames "
+            "are single-channel 16-bit images."
+        )
+    if img.dtype != np.uint16:
+        raise NotRadiometricError(
+            f"{what} holds {img.dtype} values; radiometric frames are 16-bit unsigned counts."
+        )
+    return np.ascontiguousarray(img)
+
+
+def _imread(path: Path) -> np.ndarray | None:
+    try:
+        data = np.fromfile(str(path), dtype=np.uint8)  # non-ASCII Windows paths
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except (OSError, cv2.error):
+        return None
+
+
+class RadiometricFolderSource(FrameSource):
+    """16-bit images of a folder or pattern, in natural order."""
+
+    bit_depth = 16
+
+    def __init__(self, files: list[Path], description: str, fps: float | None = None):
+        super().__init__()
+        if not files:
+            raise SourceError(f"{description} holds no 16-bit PNG or TIFF images.")
+        self.files = files
+        self.description = description
+        self.fps = float(fps) if fps and fps > 0 else DEFAULT_FPS
+        self.frame_count = len(files)
+        self.stretch = Stretch()
+        self._index = 0
+        first = self._load(0)
+        self.size = (first.shape[1], first.shape[0])
+        self._pending: np.ndarray | None = first
+
+    def _load(self, index: int) -> np.ndarray:
+        path = self.files[index]
+        raw = as_counts(_imread(path), f"The image {path}")
+        size = (raw.shape[1], raw.shape[0])
+        if self.size is not None and size != self.size:
+            raise SourceError(
+                f"The image {path} is {size[0]}x{size[1]} pixels but the frames before it are "
+                f"{self.size[0]}x{self.size[1]}."
+            )
+        return raw
+
+    def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
+        if self._index >= len(self.files):
+            return None
+        raw, self._pending = (self._pending, None) if self._pending is not None else (None, None)
+        if raw is None:
+            raw = self._load(self._index)
+        frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
+        self._index += 1
+        return frame
+
+
+class RadiometricVideoSource(FrameSource):
+    """Raw 16-bit frames of a video file or camera, where OpenCV's driver offers them."""
+
+    bit_depth = 16
+
+    def __init__(self, spec: str | int, fps: float | None = None, api: int = cv2.CAP_ANY):
+        super().__init__()
+        camera = isinstance(spec, int)
+        self.description = f"camera {spec}" if camera else str(spec)
+        if camera:
+            cap = cv2.VideoCapture(int(spec), api)
+        else:
+            cap = cv2.VideoCapture(str(spec), cv2.CAP_FFMPEG)
+        if not cap.isOpened():
+            raise SourceError(f"{self.description} cannot be opened as a radiometric source.")
+        cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        if camera:
+            cap.set(cv2.CAP_PROP_FORMAT, -1)
+        self._cap = cap
+        self._camera = camera
+        w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0)
+        h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0)
+        self._wh = (w, h)
+        ok, first = cap.read()
+        if not ok or first is None:
+            cap.release()
+            raise SourceError(f"{self.description} gives no frame.")
+        try:
+            raw = self._counts(first)
+        except SourceError:
+            cap.release()
+            raise
+        self.size = (raw.shape[1], raw.shape[0])
+        rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = float(fps) if fps and fps > 0 else (rate if 0 < rate < 1000 else DEFAULT_FPS)
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        self.frame_count = n if n > 0 and not camera else None
+        self.is_live = camera
+        self.stretch = Stretch()
+        self._pending: np.ndarray | None = raw
+        self._index = 0
+
+    def _counts(self, frame: np.ndarray) -> np.ndarray:
+        w, h = self._wh
+        if frame.dtype == np.uint8 and frame.ndim == 2 and frame.shape[0] == 1 and w and h:
+            # V4L2 with CAP_PROP_FORMAT = -1: the driver's Y16 buffer as bytes
+            if frame.size == w * h * 2:
+                return frame.view(np.uint16).reshape(h, w).copy()
+        return as_counts(
+            frame,
+            f"{self.description} (its driver gives 8-bit video through OpenCV, not raw counts)",
+        )
+
+    def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
+        raw, self._pending = self._pending, None
+        if raw is None:
+            ok, img = self._cap.read()
+            if not ok or img is None:
+                return None
+            raw = self._counts(img)
+        frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
+        self._index += 1
+        return frame
+
+    def _close(self) -> None:
+        self._cap.release()
+
+
+def _files(folder: Path) -> list[Path]:
+    return sorted(
+        (p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in RADIOMETRIC_SUFFIXES),
+        key=natural_key,
+    )
+
+
+def open_radiometric(spec: str | int | Path, fps: float | None = None) -> FrameSource:
+    """A radiometric source for spec: a simulator folder (its frames16/), a folder or pattern
+    of 16-bit images, a video file or a camera index. NotRadiometricError when it gives 8-bit
+    frames, SourceError when it cannot be opened."""
+    if isinstance(spec, int) or (isinstance(spec, str) and spec.strip().isdigit()):
+        return RadiometricVideoSource(int(spec), fps)
+    path = Path(str(spec)).expanduser()
+    if path.is_dir():
+        if (path / RAW_FOLDER).is_dir():
+            path = path / RAW_FOLDER
+        files = _files(path)
+        if not files:
+            videos = [p for p in path.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES]
+            if len(videos) == 1:
+                return RadiometricVideoSource(str(videos[0]), fps)
+            raise NotRadiometricError(
+                f"The folder {path} holds no 16-bit PNG or TIFF frames (and no {RAW_FOLDER}/ "
+                "folder): no temperatures can be read from it."
+            )
+        return RadiometricFolderSource(files, str(path), fps)
+    if path.is_file():
+        if path.suffix.lower() in IMAGE_SUFFIXES:
+            raise SourceError(f"{path} is a single image; give its folder.")
+        return RadiometricVideoSource(str(path), fps)
+    if any(ch in str(spec) for ch in "*?["):
+        files = sorted(
+            (
+                Path(p)
+                for p in glob.glob(str(spec))
+                if Path(p).suffix.lower() in RADIOMETRIC_SUFFIXES
+            ),
+            key=natural_key,
+        )
+        return RadiometricFolderSource(files, str(spec), fps)
+    raise SourceError(f"{spec} does not exist.")
+
+
+def looks_16bit(spec: object) -> bool:
+    """True when spec is a folder (or simulator folder) whose first image is 16-bit: tracking
+    it without a radiometric calibration throws the temperatures away (worth a warning)."""
+    if isinstance(spec, FrameSource) or not isinstance(spec, str | Path):
+        return False
+    path = Path(str(spec)).expanduser()
+    if not path.is_dir():
+        return False
+    try:
+        files = _files(path)
+    except OSError:
+        return False
+    if not files:
+        return (path / RAW_FOLDER).is_dir()
+    img = _imread(files[0])
+    return img is not None and img.dtype == np.uint16

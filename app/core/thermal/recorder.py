@@ -1,0 +1,357 @@
+"""The per-cell temperature recorder: each cell measured ahead of the drum, carried to its passes.
+
+Per frame (`on_frame(frame, result)`), with the raw 16-bit counts and the tracked pose:
+
+1. The *measured region* is a fixed set of raw pixels: ground pixels between `near_m` (and at
+   least 0.5 m ahead of the drum's reference line) and `far_m` ahead of the camera's foot
+   point. Their ground points in the first frame's camera (undistorted, through the ground
+   homography) are computed once.
+2. The pose (x, y, heading) moves them to the ground frame: cell = round(point / cell size).
+3. The pixels' counts go through a 65536-entry table (counts -> surface temperature after
+   emissivity and reflected temperature; NaN outside the calibrated range). A cell's reading
+   in a frame is the mean of its valid pixels; a cell whose pixels are mostly out of range is
+   flagged `out_of_range` and that reading is never turned into a temperature.
+4. Each cell keeps running sums for a cooling fit: ln(T - T_env) = a + b (t - t_mean), a
+   straight-line least-squares fit of its readings with a ridge towards the prior cooling rate
+   (b0 = -1 / prior_tau_s), so a cell seen for a few seconds gets its level from its readings
+   and its slope mostly from the prior, a cell seen over minutes (several approaches) its own.
+5. A `TimedPassMap` fed with the same poses gives the time of every pass; `results()` carries
+   each cell's fitted curve to those times.
+
+Nothing per frame is kept beyond the sums, so memory grows with the rolled area only.
+Surface temperatures: the camera sees the top of the mat.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.core.passmap import PassMapConfig
+from app.core.thermal.conversion import Conversion
+from app.core.thermal.passes import TimedPassMap
+
+TILE = 128
+# sums per cell: n readings, St, Stt, Sy, Sty, ST (plain temperature), n out-of-range, t first,
+# t last
+_N, _ST, _STT, _SY, _STY, _STEMP, _BAD, _T0, _T1 = range(9)
+_FIELDS = 9
+
+
+@dataclass(frozen=True)
+class ThermalConfig:
+    emissivity: float = 0.95
+    reflected_temp_c: float = 20.0
+    cessation_temp_c: float = 80.0
+    # a pass is flagged below cessation when colder than cessation + margin: the flag errs on
+    # the safe side by about the measurement's uncertainty (pose error x temperature gradient)
+    cessation_margin_c: float = 0.3
+    env_temp_c: float = 20.0  # the temperature the mat cools towards (air)
+    near_m: float = 1.0
+    far_m: float = 20.0
+    prior_tau_s: float = 1800.0
+    ridge_readings: float = 50.0  # the prior slope weighs like this many readings ...
+    ridge_span_s: float = 60.0  # ... spread +- this far in time
+    bad_fraction: float = 0.5  # a reading with more out-of-range pixels is flagged
+
+    @classmethod
+    def from_settings(cls, settings: Any, conversion: Conversion | None = None) -> ThermalConfig:
+        eps = getattr(settings, "emissivity", 0.95)
+        refl = getattr(settings, "reflected_temp_c", 20.0)
+        if conversion is not None and conversion.emissivity is not None:
+            eps = conversion.emissivity
+        if conversion is not None and conversion.reflected_temp_c is not None:
+            refl = conversion.reflected_temp_c
+        return cls(
+            emissivity=float(eps),
+            reflected_temp_c=float(refl),
+            cessation_temp_c=float(getattr(settings, "cessation_temp_c", 80.0)),
+            cessation_margin_c=float(getattr(settings, "cessation_margin_c", 0.3)),
+        )
+
+
+@dataclass
+class PassTemperatures:
+    """Every pass with the cell's temperature then (NaN where none could be given)."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    number: np.ndarray
+    time_s: np.ndarray
+    temp_c: np.ndarray
+    flag: np.ndarray  # object array: "ok" | "no_reading" | "out_of_range"
+    cessation_c: float
+    cell_size_m: float
+    margin_c: float = 0.0
+
+    @property
+    def below(self) -> np.ndarray:
+        """Passes flagged below cessation (colder than cessation + margin)."""
+        return np.isfinite(self.temp_c) & (self.temp_c < self.cessation_c + self.margin_c)
+
+
+@dataclass
+class CellLayers:
+    """Per-cell map layers (one row per rolled cell)."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    passes: np.ndarray
+    first_c: np.ndarray
+    last_c: np.ndarray
+    below_count: np.ndarray
+    flag: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+
+class ThermalRecorder:
+    """Attach to a JobRun (`job.observers`): `on_frame(frame, result)` per tracked frame."""
+
+    def __init__(
+        self,
+        camera: Any,
+        ground: Any,
+        conversion: Conversion,
+        passmap_config: PassMapConfig,
+        config: ThermalConfig | None = None,
+    ) -> None:
+        self.conversion = conversion
+        self.config = config or ThermalConfig()
+        self.passmap_config = passmap_config
+        self.cell = float(passmap_config.cell_size_m)
+        self.lut = conversion.lookup_table(self.config.emissivity, self.config.reflected_temp_c)
+        self._tiles: dict[tuple[int, int], np.ndarray] = {}
+        self.passes = TimedPassMap(passmap_config)
+        self._h0: float | None = None
+        self._t_ref: float | None = None
+        self.frames = 0
+        self.frames_without_raw = 0
+        self.warnings: list[str] = []
+        self._region(camera, ground)
+
+    # ------------------------------------------------------------------ set-up
+    def _region(self, camera: Any, ground: Any) -> None:
+        w, h = int(camera.image_width), int(camera.image_height)
+        vv, uu = np.mgrid[0:h, 0:w]
+        raw = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64)
+        g = ground.to_ground(camera.undistort_points(raw))
+        fwd = np.hypot(g[:, 0], g[:, 1])
+        near = max(self.config.near_m, self.passmap_config.reference_offset_m + 0.5)
+        ok = np.isfinite(g).all(axis=1) & (fwd >= near) & (fwd <= self.config.far_m)
+        self.pixels = np.flatnonzero(ok)
+        self.local = g[ok].T.copy()  # 2 x N, ground metres in the first frame's camera
+        self.image_size = (w, h)
+        if self.pixels.size == 0:
+            self.warnings.append(
+                f"no ground pixels lie {near:.1f}-{self.config.far_m:.1f} m ahead of the camera: "
+                "no temperatures can be measured with this ground plane"
+            )
+
+    # ------------------------------------------------------------------ per frame
+    def on_frame(self, frame: Any, result: Any) -> None:
+        x, y, hd = float(result.x_m), float(result.y_m), float(result.heading_deg)
+        t = float(result.time_s)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(hd)):
+            return
+        if self._h0 is None:
+            self._h0 = hd
+            self._t_ref = t
+        self.passes.update_at(t, x, y, hd)
+        raw = getattr(frame, "raw", None)
+        if raw is None or self.pixels.size == 0:
+            self.frames_without_raw += 1
+            return
+        self.frames += 1
+        temps = self.lut[np.asarray(raw).reshape(-1)[self.pixels]]
+        a = math.radians(hd - self._h0)
+        ca, sa = math.cos(a), math.sin(a)
+        lx, ly = self.local
+        wx = ca * lx - sa * ly + x
+        wy = sa * lx + ca * ly + y
+        ix = np.rint(wx / self.cell).astype(np.int64)
+        iy = np.rint(wy / self.cell).astype(np.int64)
+        ix0, iy0 = int(ix.min()), int(iy.min())
+        nx = int(ix.max()) - ix0 + 1
+        ny = int(iy.max()) - iy0 + 1
+        flat = (iy - iy0) * nx + (ix - ix0)
+        valid = np.isfinite(temps)
+        size = nx * ny
+        n_all = np.bincount(flat, minlength=size)
+        n_ok = np.bincount(flat[valid], minlength=size)
+        s_t = np.bincount(flat[valid], weights=temps[valid].astype(np.float64), minlength=size)
+        seen = np.flatnonzero(n_all)
+        bad = (n_all[seen] - n_ok[seen]) > self.config.bad_fraction * n_all[seen]
+        cy, cx = np.divmod(seen, nx)
+        gx, gy = cx + ix0, cy + iy0
+        mean = np.where(n_ok[seen] > 0, s_t[seen] / np.maximum(n_ok[seen], 1), np.nan)
+        good = ~bad & np.isfinite(mean)
+        self._accumulate(gx, gy, mean, good, bad, t - (self._t_ref or 0.0))
+
+    def _accumulate(self, gx, gy, mean, good, bad, t: float) -> None:
+        env = self.config.env_temp_c
+        ln = np.log(np.maximum(np.where(good, mean, env + 1.0) - env, 1.0))
+        tx, ty = np.floor_divide(gx, TILE), np.floor_divide(gy, TILE)
+        keys = ty * (1 << 32) + tx
+        for key in np.unique(keys):
+            sel = keys == key
+            k = (int(ty[sel][0]), int(tx[sel][0]))
+            tile = self._tiles.get(k)
+            if tile is None:
+                tile = np.zeros((_FIELDS, TILE, TILE))
+                tile[_T0] = np.inf
+                tile[_T1] = -np.inf
+                self._tiles[k] = tile
+            ly = gy[sel] - k[0] * TILE
+            lx = gx[sel] - k[1] * TILE
+            g = good[sel]
+            b = bad[sel]
+            gl, gxl = ly[g], lx[g]
+            tile[_N, gl, gxl] += 1.0
+            tile[_ST, gl, gxl] += t
+            tile[_STT, gl, gxl] += t * t
+            tile[_SY, gl, gxl] += ln[sel][g]
+            tile[_STY, gl, gxl] += t * ln[sel][g]
+            tile[_STEMP, gl, gxl] += mean[sel][g]
+            tile[_T0, gl, gxl] = np.minimum(tile[_T0, gl, gxl], t)
+            tile[_T1, gl, gxl] = np.maximum(tile[_T1, gl, gxl], t)
+            tile[_BAD, ly[b], lx[b]] += 1.0
+
+    # ------------------------------------------------------------------ results
+    def _sums(self, ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
+        out = np.zeros((_FIELDS, ix.size))
+        tx, ty = np.floor_divide(ix, TILE), np.floor_divide(iy, TILE)
+        for k, tile in self._tiles.items():
+            sel = (ty == k[0]) & (tx == k[1])
+            if sel.any():
+                out[:, sel] = tile[:, iy[sel] - k[0] * TILE, ix[sel] - k[1] * TILE]
+        return out
+
+    def predict(self, ix: np.ndarray, iy: np.ndarray, time_s: np.ndarray):
+        """Temperature of cells (ix, iy) at times time_s (run time); (temp, flag)."""
+        s = self._sums(ix, iy)
+        t = np.asarray(time_s, np.float64) - (self._t_ref or 0.0)
+        n = s[_N]
+        cfg = self.config
+        b0 = -1.0 / cfg.prior_tau_s
+        lam = cfg.ridge_readings * cfg.ridge_span_s**2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tm = s[_ST] / n
+            ym = s[_SY] / n
+            stt = s[_STT] - s[_ST] * tm
+            sty = s[_STY] - s[_ST] * ym
+            slope = (sty + lam * b0) / (stt + lam)
+            fitted = cfg.env_temp_c + np.exp(ym + slope * (t - tm))
+            plain = s[_STEMP] / n
+        # near the environment's temperature the log fit means nothing: the plain mean
+        temp = np.where(plain - cfg.env_temp_c > 5.0, fitted, plain)
+        flag = np.full(ix.size, "ok", dtype=object)
+        none = n <= 0
+        temp = np.where(none, np.nan, temp)
+        flag[none & (s[_BAD] > 0)] = "out_of_range"
+        flag[none & (s[_BAD] <= 0)] = "no_reading"
+        return temp, flag
+
+    def results(self) -> PassTemperatures:
+        table = self.passes.pass_table()
+        temp, flag = self.predict(table.ix, table.iy, table.time_s)
+        return PassTemperatures(
+            table.x_m,
+            table.y_m,
+            table.number,
+            table.time_s,
+            temp,
+            flag,
+            self.config.cessation_temp_c,
+            self.cell,
+            self.config.cessation_margin_c,
+        )
+
+    def layers(self, res: PassTemperatures | None = None) -> CellLayers:
+        return cell_layers(res if res is not None else self.results())
+
+    def statistics(self, res: PassTemperatures | None = None) -> dict[str, Any]:
+        res = res if res is not None else self.results()
+        return temperature_statistics(res, self.passmap_config.required_passes)
+
+
+def cell_layers(res: PassTemperatures) -> CellLayers:
+    """First-pass and last-pass temperature and passes below cessation, per cell."""
+    c = res.cell_size_m
+    ix = np.rint(res.x_m / c).astype(np.int64)
+    iy = np.rint(res.y_m / c).astype(np.int64)
+    if ix.size == 0:
+        e = np.empty(0)
+        return CellLayers(e, e, e.astype(int), e, e, e.astype(int), e.astype(object))
+    key = iy * (1 << 32) + ix
+    order = np.lexsort((res.number, key))
+    key, temp, num = key[order], res.temp_c[order], res.number[order]
+    flag = res.flag[order]
+    below = res.below[order]
+    new = np.ones(key.size, bool)
+    new[1:] = key[1:] != key[:-1]
+    first = np.flatnonzero(new)
+    last = np.r_[first[1:] - 1, key.size - 1]
+    group = np.cumsum(new) - 1
+    below_count = np.bincount(group, weights=below.astype(float)).astype(int)
+    return CellLayers(
+        x_m=res.x_m[order][first],
+        y_m=res.y_m[order][first],
+        passes=num[last].astype(int),
+        first_c=temp[first],
+        last_c=temp[last],
+        below_count=below_count,
+        flag=flag[first],
+    )
+
+
+def temperature_statistics(
+    res: PassTemperatures, required_passes: int, bin_c: float = 5.0
+) -> dict[str, Any]:
+    """Coverage with temperatures: % of the rolled area compacted above cessation (reached the
+    required passes while above it), % whose every pass was above it, and a histogram of the
+    temperature at each pass."""
+    lay = cell_layers(res)
+    cells = int(lay.x_m.size)
+    measured = np.isfinite(lay.first_c)
+    c = res.cell_size_m
+    ix = np.rint(res.x_m / c).astype(np.int64)
+    iy = np.rint(res.y_m / c).astype(np.int64)
+    key = iy * (1 << 32) + ix
+    above = np.isfinite(res.temp_c) & ~res.below
+    uniq, inv = np.unique(key, return_inverse=True)
+    above_count = np.bincount(inv, weights=above.astype(float), minlength=uniq.size)
+    compacted = above_count >= required_passes
+    ok_temps = res.temp_c[np.isfinite(res.temp_c)]
+    hist: list[dict[str, float]] = []
+    if ok_temps.size:
+        lo = math.floor(float(ok_temps.min()) / bin_c) * bin_c
+        hi = math.ceil(float(ok_temps.max()) / bin_c) * bin_c + bin_c
+        counts, edges = np.histogram(ok_temps, bins=np.arange(lo, hi + 0.5 * bin_c, bin_c))
+        hist = [
+            {"from_c": float(edges[k]), "to_c": float(edges[k + 1]), "passes": int(counts[k])}
+            for k in range(len(counts))
+        ]
+    passes = int(res.temp_c.size)
+    return {
+        "cessation_temp_c": res.cessation_c,
+        "cessation_margin_c": res.margin_c,
+        "cells_rolled": cells,
+        "cells_with_temperature": int(measured.sum()),
+        "cells_out_of_range": int(np.sum(lay.flag == "out_of_range")),
+        "passes": passes,
+        "passes_with_temperature": int(ok_temps.size),
+        "passes_below_cessation": int(res.below.sum()),
+        "pct_area_compacted_above_cessation": round(
+            100.0 * float(compacted.sum()) / cells if cells else 0.0, 2
+        ),
+        "pct_area_all_passes_above_cessation": round(
+            100.0 * float(np.sum(measured & (lay.below_count == 0))) / cells if cells else 0.0, 2
+        ),
+        "area_rolled_m2": round(cells * c * c, 2),
+        "histogram_bin_c": bin_c,
+        "histogram": hist,
+        "note": "surface temperatures (infrared): the core of the lift is hotter",
+    }
