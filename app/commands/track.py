@@ -132,6 +132,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "default for a video file: its modification time minus its length, marked as a guess",
     )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    from app.commands._thermal_options import add_radiometric_argument
+
+    add_radiometric_argument(parser)  # --radiometric R.yaml (app.core.thermal)
 
 
 def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
@@ -246,6 +249,7 @@ def _plan(args: argparse.Namespace, settings: Any) -> Any:
         archive=args.archive,
         job_name=args.job,
         details=details,
+        radiometric=getattr(args, "radiometric", None),
     )
 
 
@@ -435,6 +439,9 @@ def _write_outputs(args, job, inputs, folder, last_result, last_event, as_asked,
     if args.archive:
         result["archive"] = str(args.archive)
         result["job"] = args.job
+    from app.commands._thermal_options import write_thermal
+
+    write_thermal(job, folder, result)  # temperatures, when the run had them
     atomic_write_text(folder.path("summary.json"), json.dumps(result, indent=2) + "\n")
     folder.commit(replace=as_asked)
     return result
