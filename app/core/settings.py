@@ -111,6 +111,10 @@ RANGES: dict[str, Range] = {
     "epsg": Range(1024, 32767, "EPSG code", integer=True),
     "coordinate_m": Range(-1e8, 1e8, "coordinate", "m"),
     "bearing_deg": Range(-360.0, 360.0, "bearing", "degrees"),
+    # thermal (radiometric camera): surface temperatures
+    "emissivity": Range(0.1, 1.0, "emissivity"),
+    "reflected_temp_c": Range(-100.0, 200.0, "reflected temperature", "C"),
+    "cessation_temp_c": Range(0.0, 200.0, "cessation temperature", "C"),
 }
 
 
@@ -130,6 +134,11 @@ class Settings:
     last_homography: str = ""
     archive_path: str = ""  # empty: the default archive in the user's data folder
     camera_backend: str = "auto"  # OpenCV capture backend; DirectShow / Media Foundation on Windows
+    # radiometric camera (app.core.thermal): asphalt emissivity, the reflected (sky /
+    # surroundings) temperature, and the cessation temperature below which passes are flagged
+    emissivity: float = 0.95
+    reflected_temp_c: float = 20.0
+    cessation_temp_c: float = 80.0
 
     def validate(self) -> None:
         problems = []
@@ -141,6 +150,9 @@ class Settings:
             "cell_size_m",
             "roller_max_speed_kmh",
             "roller_max_turn_rate_dps",
+            "emissivity",
+            "reflected_temp_c",
+            "cessation_temp_c",
         ):
             problem = RANGES[name].problem(getattr(self, name))
             if problem:
