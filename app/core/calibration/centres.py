@@ -96,9 +96,10 @@ def coverage_centroid(
     """(centroid, area px^2, edge blur sigma px) of dot `index` in `dark` (dots darker than the
     board), or None.
 
-    `follow_blur`: the dot's mask reaches 2.5 measured blur widths beyond its edge (for
-    rectified views, where the whole blurred dot is symmetric); otherwise a fixed few pixels,
-    which keeps the blur of a tilted or distorted dot's rim, which is not symmetric, mostly out.
+    `follow_blur`: the dot's mask reaches 2.5 measured blur widths beyond its edge, so the
+    whole blurred dot is measured (its area is then the dot's true area, which the distorted-
+    conic correction needs, and its centroid that of the dot's region); otherwise a fixed few
+    pixels (less noise, but the area of a soft dot comes out too small).
 
     `centres` (N,2), `axes` (N,2) full ellipse axes (major, minor) and `angles` (N,) deg are the
     rough ellipses of all the grid's dots. A pixel belongs to the dot it is closest to (distance

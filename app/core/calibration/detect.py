@@ -340,7 +340,7 @@ def find_circle_grid(
         axes = np.array([b.axes for b in chosen], dtype=np.float64) / scale
         angles = np.array([b.angle_deg for b in chosen], dtype=np.float64)
         img = grey if dark else 255 - grey
-        pts, areas, blur, ok = measure_centroids(img, rough, axes, angles)
+        pts, areas, blur, ok = measure_centroids(img, rough, axes, angles, follow_blur=True)
         # the other orders of the same dots (board symmetries), as point arrays
         pos = {int(j): i for i, j in enumerate(match.order)}
         alternatives = [pts[[pos[int(j)] for j in alt]] for alt in match.alternatives]

@@ -273,6 +273,7 @@ def calibration_steps(
         sol, points, history = yield from _rectify_rounds(
             used, pattern, image_size, options, sol, views, should_stop
         )
+    settled = {d.name: d for d in used}
     std = {n: float(v) for n, v in zip(STD_NAMES, sol.std_intrinsics[: len(STD_NAMES)])}
     heat, pct = coverage(points, image_size)
     tilts = [
@@ -292,7 +293,8 @@ def calibration_steps(
         rvecs=sol.rvecs,
         tvecs=sol.tvecs,
         image_points=points,
-        detections=list(detections),
+        # the used views in the order the calibration settled on (orientation)
+        detections=[settled.get(d.name, d) for d in detections],
         excluded=[n for n in exclude if n in found_names],
         rms_before_correction_px=rms_plain,
         refine_rms_history_px=history,
