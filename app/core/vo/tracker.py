@@ -294,10 +294,12 @@ class Tracker:
         if last is None:
             return None, self._deep_levels
         k = dt / last.dt if last.dt > 0 else 1.0
-        if not np.any(last.shift) and last.dh == 0.0:
+        # while vibrating, the smoothed velocity (each raw step shakes by centimetres)
+        shift = self.gate.smooth_shift if self.jitter.active else last.shift
+        if not np.any(shift) and last.dh == 0.0:
             return None, None  # standing: the plain search is the same and cheaper
         h = self.jitter.current_homography()
-        return motion_predictor(self.geometry, h, last.shift * k, last.dh * k), None
+        return motion_predictor(self.geometry, h, shift * k, last.dh * k), None
 
     def _decide(
         self,
