@@ -1,0 +1,266 @@
+"""Radiometric sources, the per-cell temperature recorder and the CLI slice, on one short
+simulated radiometric scene (a cooling mat; 13 s, written once for the module)."""
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.core.camera import load_camera
+from app.core.evaluation.metrics import load_trajectory
+from app.core.frames.radiometric import (
+    NotRadiometricError,
+    RadiometricFrame,
+    open_radiometric,
+)
+from app.core.jobs.output import ground_from_setup, load_setup
+from app.core.passmap import PassMapConfig
+from app.core.thermal.conversion import Conversion, load_conversion
+from app.core.thermal.evaluate import load_truth, temperature_metrics
+from app.core.thermal.recorder import ThermalConfig, ThermalRecorder
+
+SECONDS = "13"
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("thermal") / "scene"
+    code = main(
+        [
+            "simulate",
+            "freeway-day-a",
+            "--radiometric",
+            "--seconds",
+            SECONDS,
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def _replay(scene: Path, conv: Conversion, frames: int | None = None) -> ThermalRecorder:
+    """The recorder fed with the TRUE poses (measurement alone, no tracking error)."""
+    cam = load_camera(scene / "calibration.yaml")
+    setup = load_setup(scene / "setup.json")
+    ground = ground_from_setup(cam, setup)
+    tr = load_trajectory(scene / "truth.csv")
+    cfg = ThermalConfig(emissivity=0.95, reflected_temp_c=float(conv.reflected_temp_c or 20))
+    rec = ThermalRecorder(
+        cam, ground, conv, PassMapConfig(roller_width_m=setup["roller_width_m"]), cfg
+    )
+    src = open_radiometric(str(scene))
+    for i, f in enumerate(src.frames()):
+        if frames is not None and i >= frames:
+            break
+        rec.on_frame(
+            f,
+            SimpleNamespace(
+                x_m=tr.x_m[i], y_m=tr.y_m[i], heading_deg=tr.heading_deg[i], time_s=tr.time_s[i]
+            ),
+        )
+    src.close()
+    return rec
+
+
+def test_scene_files_and_truth(scene):
+    files = sorted((scene / "frames16").iterdir())
+    assert len(files) == int(float(SECONDS) * 15) + 1
+    img = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+    assert img.dtype == np.uint16 and img.shape == (240, 320)
+    conv = load_conversion(scene / "radiometric.yaml")
+    temps = conv.apparent_c(img)
+    assert np.nanmax(temps) > 60 and np.nanmin(temps) < 0  # hot mat, cold sky
+    truth = load_truth(scene / "truth_temperature.csv")
+    mat = truth["on_mat"] > 0.5
+    assert mat.sum() > 1000
+    # the mat laid longest ago (smallest y) is the coldest
+    y, t = truth["y_m"][mat], truth["temp_c"][mat]
+    assert np.median(t[y < 4]) < np.median(t[y > 8]) - 1.0
+    info = json.loads((scene / "thermal.json").read_text())
+    assert info["spec"]["emissivity"] == 0.95 and info["tau_s"] > 600
+
+
+def test_source_gives_stretched_view_and_raw(scene):
+    src = open_radiometric(str(scene))
+    f = src.read()
+    assert isinstance(f, RadiometricFrame)
+    assert f.image.dtype == np.uint8 and f.raw.dtype == np.uint16
+    first = sorted((scene / "frames16").iterdir())[0]
+    assert np.array_equal(f.raw, cv2.imread(str(first), cv2.IMREAD_UNCHANGED))
+    assert f.image.std() > 20  # contrast-stretched, not a flat image
+    src.close()
+
+
+def test_8bit_folder_and_video_refused(tmp_path):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((48, 64), 100, np.uint8))
+    with pytest.raises(NotRadiometricError, match="8-bit"):
+        open_radiometric(str(tmp_path))
+
+
+def test_raw16_video_round_trip(tmp_path):
+    path = tmp_path / "raw16.mkv"
+    w = cv2.VideoWriter(
+        str(path),
+        cv2.CAP_FFMPEG,
+        cv2.VideoWriter.fourcc(*"FFV1"),
+        15,
+        (64, 48),
+        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0],
+    )
+    if not w.isOpened():
+        pytest.skip("this OpenCV build cannot write 16-bit FFV1")
+    frames = [
+        (np.arange(64 * 48).reshape(48, 64) * 7 + 1000 * i).astype(np.uint16) for i in range(3)
+    ]
+    for f in frames:
+        w.write(f)
+    w.release()
+    src = open_radiometric(str(path))
+    got = [f.raw for f in src.frames()]
+    assert len(got) == 3 and all(np.array_equal(a, b) for a, b in zip(got, frames))
+
+
+def test_recorder_on_true_poses_within_half_a_degree(scene):
+    conv = load_conversion(scene / "radiometric.yaml")
+    rec = _replay(scene, conv)
+    res = rec.results()
+    est = {"x_m": res.x_m, "y_m": res.y_m, "pass": res.number, "temp_c": res.temp_c}
+    m = temperature_metrics(est, load_truth(scene / "truth_temperature.csv"))
+    assert m["temperature_passes_matched"] > 500
+    assert m["temperature_error_c_p95"] < 1.0
+    stats = rec.statistics(res)
+    assert (
+        stats["histogram"]
+        and sum(b["passes"] for b in stats["histogram"]) == stats["passes_with_temperature"]
+    )
+
+
+def test_counts_outside_the_range_flagged_never_converted(scene):
+    good = load_conversion(scene / "radiometric.yaml")
+    # the calibrated range ends at 50 C: the mat (60-100 C) is out of it
+    top = int((50.0 - good.offset) / good.gain)
+    narrow = Conversion.linear(
+        good.gain,
+        good.offset,
+        min_counts=good.min_counts,
+        max_counts=top,
+        emissivity=0.95,
+        reflected_temp_c=-10.0,
+    )
+    rec = _replay(scene, narrow)
+    res = rec.results()
+    lay = rec.layers(res)
+    flagged = lay.flag == "out_of_range"
+    assert flagged.sum() > 500
+    assert np.all(np.isnan(lay.first_c[flagged]))
+    assert np.all(np.isnan(res.temp_c[res.flag == "out_of_range"]))
+    assert rec.statistics(res)["cells_out_of_range"] == int(flagged.sum())
+
+
+def test_track_radiometric_and_evaluate(scene, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "track",
+                str(scene),
+                "--radiometric",
+                str(scene / "radiometric.yaml"),
+                "--out",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["temperature"]["passes_with_temperature"] > 100
+    for name in ("cell_temperatures.csv", "temperature_map.csv", "temperature_summary.json"):
+        assert (out / name).is_file()
+    assert main(["evaluate", str(out / "trajectory.csv"), "--truth", str(scene), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    for key in ("temperature_error_c_p95", "cessation_recall_pct", "cessation_false_alarm_pct"):
+        assert key in m
+    assert m["temperature_error_c_p95"] < 3.0
+
+
+def _track_warns(args, capsys) -> str:
+    assert main(args) == 0
+    return capsys.readouterr().err
+
+
+def test_16bit_without_calibration_tracks_without_temperatures(scene, tmp_path, capsys):
+    out = tmp_path / "a"
+    err = _track_warns(
+        [
+            "track",
+            str(scene / "frames16"),
+            "--calibration",
+            str(scene / "calibration.yaml"),
+            "--homography",
+            str(_homography(scene, tmp_path)),
+            "--out",
+            str(out),
+            "--max-frames",
+            "20",
+        ],
+        capsys,
+    )
+    assert "16-bit" in err and "without temperatures" in err
+    assert (out / "trajectory.csv").is_file() and not (out / "cell_temperatures.csv").exists()
+
+
+def test_8bit_source_with_radiometric_tracks_without_temperatures(scene, tmp_path, capsys):
+    out = tmp_path / "b"
+    err = _track_warns(
+        [
+            "track",
+            str(scene / "video.avi"),
+            "--calibration",
+            str(scene / "calibration.yaml"),
+            "--homography",
+            str(_homography(scene, tmp_path)),
+            "--radiometric",
+            str(scene / "radiometric.yaml"),
+            "--out",
+            str(out),
+            "--max-frames",
+            "20",
+        ],
+        capsys,
+    )
+    assert "8-bit" in err and "without temperatures" in err
+    assert (out / "trajectory.csv").is_file() and not (out / "cell_temperatures.csv").exists()
+
+
+def test_reversed_two_point_tracks_without_temperatures(scene, tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "%YAML:1.0\n---\nmodel: two_point\ncounts_1: 9000\ntemp_1_c: 20.\n"
+        "counts_2: 8000\ntemp_2_c: 200.\n"
+    )
+    out = tmp_path / "c"
+    err = _track_warns(
+        ["track", str(scene), "--radiometric", str(bad), "--out", str(out), "--max-frames", "20"],
+        capsys,
+    )
+    assert "reversed" in err and "without temperatures" in err
+    assert (out / "trajectory.csv").is_file() and not (out / "cell_temperatures.csv").exists()
+
+
+def _homography(scene: Path, tmp_path: Path) -> Path:
+    from app.core.ground import save_ground
+
+    cam = load_camera(scene / "calibration.yaml")
+    path = tmp_path / "h.yaml"
+    if not path.exists():
+        save_ground(ground_from_setup(cam, load_setup(scene / "setup.json")), path)
+    return path
