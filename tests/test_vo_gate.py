@@ -3,6 +3,7 @@ the first frame's heading is the camera's pan against the picked rectangle."""
 
 from __future__ import annotations
 
+import json
 import math
 from types import SimpleNamespace
 
@@ -184,3 +185,4 @@ def test_stats_report_holds_and_low_confidence():
     assert st["frames"] == 3 and st["low_confidence_frames"] == 3
     assert st["held_frames"] == 0 and st["held_seconds"] == 0.0 and st["longest_hold_s"] == 0.0
     assert st["warnings"] == []
+    assert json.loads(json.dumps(st)) == st  # (it goes into summary.json as it is)
