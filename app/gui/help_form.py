@@ -15,6 +15,7 @@ TOPICS = (
     ("tracking.md", "3. Track a job"),
     ("archive.md", "4. Review and export"),
     ("inspector.md", "5. QC records for the inspector"),
+    ("thermal.md", "6. Mat temperature at every pass"),
     ("working-day.md", "Keys, night mode, opening files"),
     ("troubleshooting.md", "Troubleshooting"),
 )
