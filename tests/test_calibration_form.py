@@ -218,3 +218,24 @@ def test_missing_camera_is_reported_not_crashed(qtbot, form, monkeypatch):
     assert any("Could not open camera 15" in m for m in shown)
     assert not form.start_button.isChecked()
     assert not form.grab_button.isEnabled()
+
+
+def test_high_rms_says_recalibrate_and_names_the_worst_views(qtbot, form):
+    from app.core.calibration import CalibrationOptions, Detection, calibrate_detections
+    from app.core.simulate.targets import random_poses
+
+    pattern, scene = PatternSpec("circles", 7, 6, 30.0), TargetScene(seed=6)
+    rng = np.random.default_rng(3)
+    dets = []
+    for i, (rvec, tvec) in enumerate(random_poses(pattern, scene, 6, seed=6)):
+        pts, _ = cv2.projectPoints(
+            pattern.object_points(), rvec, tvec, scene.camera_matrix, scene.distortion_coefficients
+        )
+        noisy = pts.reshape(-1, 2) + rng.normal(0, 2.2 if i == 1 else 1.3, (42, 2))
+        dets.append(Detection(f"view_{i}.png", True, noisy.astype(np.float32)))
+    result = calibrate_detections(dets, pattern, CalibrationOptions(), (640, 480))
+    assert result.quality == "recalibrate"
+    form._show_result(result)
+    text = form.results.summary.text()
+    assert "Recalibrate" in text and "Good" not in text
+    assert "Worst views: view_1.png" in text
