@@ -25,8 +25,8 @@ SCRIPT = textwrap.dedent(
     marker = Path(sys.argv[1])
 
     def run(args):
-        print("ready", flush=True)
         try:
+            print("ready", flush=True)  # inside the try: a signal right after it is caught
             while True:
                 time.sleep(0.05)
         except KeyboardInterrupt:

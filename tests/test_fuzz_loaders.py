@@ -15,6 +15,7 @@ import json
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -77,9 +78,17 @@ def damaged(valid: bytes) -> st.SearchStrategy[bytes]:
     )  # fmt: skip
 
 
-def run_cli(argv: list[str]) -> tuple[int, str, str]:
+def run_cli(argv: list[str], strict: bool = True) -> tuple[int, str, str]:
+    """The command in-process; `strict`: a warning (numpy overflow...) counts as a failure,
+    as it would print to the user's console."""
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    with (
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+        warnings.catch_warnings(),
+    ):
+        if strict:
+            warnings.simplefilter("error")
         try:
             code = main(argv)
         except SystemExit as exc:  # argparse
@@ -105,7 +114,9 @@ def valid_files(tmp_path_factory) -> dict[str, bytes]:
     folder = tmp_path_factory.mktemp("valid")
     cam = _camera()
     cal = save_camera(cam, folder / "cal.yaml")
-    hom = write_ground(ground_from_height_tilt(cam, 2.8, 9.0), folder / "h.yaml")
+    plane = ground_from_height_tilt(cam, 2.8, 9.0)
+    plane.inputs["created"] = "2026-01-01T00:00:00"  # the same bytes every run: reproducible
+    hom = write_ground(plane, folder / "h.yaml")
     rows = ["frame,time_s,x_m,y_m,heading_deg"] + [
         f"{i},{i / 15:.4f},{0.01 * i:.4f},{0.1 * i:.4f},{0.05 * i:.3f}" for i in range(40)
     ]
@@ -161,7 +172,9 @@ def test_fuzz_homography_yaml(tmp_path, valid_files, data):
     raw = data.draw(damaged(valid_files["homography"]))
     path = _fresh(tmp_path, "h.yaml", raw)
     try:
-        plane = load_ground(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            plane = load_ground(path)
     except GroundPlaneError as exc:
         assert str(path) in str(exc) or "homography" in str(exc)
     else:
@@ -210,7 +223,7 @@ def test_fuzz_trajectory_csv_through_evaluate(tmp_path, valid_files, data):
         truth.write_bytes(valid_files["trajectory"])
     raw = data.draw(damaged(valid_files["trajectory"]))
     est = _fresh(tmp_path, "est.csv", raw)
-    code, out, err = run_cli(["evaluate", str(est), "--truth", str(truth), "--json"])
+    code, out, err = run_cli(["evaluate", str(est), "--truth", str(truth), "--json"], strict=False)
     assert_clean(code, err)
     assert est.read_bytes() == raw
     assert truth.read_bytes() == valid_files["trajectory"]

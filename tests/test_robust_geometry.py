@@ -178,6 +178,25 @@ def test_condition_threshold_scale_free(camera):
     )
 
 
+def test_huge_entries_are_refused_not_a_linalg_error(camera):
+    """A homography with entries near the float limit: 'SVD did not converge' escaped before."""
+    import warnings
+
+    good = ground_from_height_tilt(camera, 2.8, 9.0).homography
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning reaches the console either
+        scaled = GroundPlane(good * 1e300, 320, 240)
+        assert np.allclose(
+            scaled.to_ground([[160, 200]]), GroundPlane(good, 320, 240).to_ground([[160, 200]])
+        )
+        with pytest.raises(GroundPlaneError):
+            GroundPlane(np.array([[1e308, 1, 1], [1, -1e308, 1], [1, 1, 1e-308]]), 320, 240)
+    huge = good.copy()
+    huge[0, 0] = 1e308
+    with pytest.raises(GroundPlaneError):
+        GroundPlane(huge, 320, 240)
+
+
 def test_zero_and_rank_one_homographies_refused():
     for h in (np.zeros((3, 3)), np.outer([1.0, 2.0, 3.0], [0.0, 1.0, 1.0])):
         with pytest.raises(GroundPlaneError, match="singular"):

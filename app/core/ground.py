@@ -83,6 +83,10 @@ def normalised_condition(h: np.ndarray, image_width: int, image_height: int) -> 
     h = np.asarray(h, dtype=np.float64).reshape(3, 3)
     if not np.all(np.isfinite(h)):
         return math.inf
+    biggest = float(np.max(np.abs(h)))
+    if biggest == 0.0:
+        return math.inf
+    h = h / biggest  # (entries of 1e300 would overflow below)
     to_unit = np.array(
         [[2.0 / image_width, 0.0, -1.0], [0.0, 2.0 / image_height, -1.0], [0.0, 0.0, 1.0]]
     )
@@ -91,7 +95,12 @@ def normalised_condition(h: np.ndarray, image_width: int, image_height: int) -> 
     if top == 0 or bottom == 0:
         return math.inf
     m = np.diag([bottom / top, bottom / top, 1.0]) @ m
-    s = np.linalg.svd(m, compute_uv=False)
+    if not np.all(np.isfinite(m)):
+        return math.inf
+    try:
+        s = np.linalg.svd(m, compute_uv=False)
+    except np.linalg.LinAlgError:
+        return math.inf
     return float(s[0] / s[2]) if s[2] > 0 else math.inf
 
 
@@ -143,13 +152,19 @@ class GroundPlane:
         # Scale so that the third coordinate is positive below the horizon (the road side,
         # where image rows grow) and the matrix has unit Frobenius norm. The sign matters:
         # it is how `to_ground` tells road pixels from sky pixels.
+        h = h / np.max(np.abs(h))  # first to about 1: a norm of entries near 1e308 overflows
         h = h / np.linalg.norm(h)
         if h[2, 1] < 0 or (h[2, 1] == 0 and h[2, 2] < 0):
             h = -h
         self.homography = h
         self.image_width = int(self.image_width)
         self.image_height = int(self.image_height)
-        self._inverse = np.linalg.inv(h)
+        try:
+            self._inverse = np.linalg.inv(h)
+        except np.linalg.LinAlgError as exc:
+            raise GroundPlaneError(
+                "The homography is singular; compute the ground plane again."
+            ) from exc
         if check:
             self.check_usable()
 
