@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import getpass
+import json
 import os
 import shutil
 import socket
@@ -149,3 +150,13 @@ def grid_counter(grid: PassGrid) -> Counter:
             for r, c in zip(rows.tolist(), cols.tolist())
         }
     )
+
+
+def combined(out) -> Counter:
+    """The site map's counts by site-frame cell (passmap.csv is relative to its origin)."""
+    origin = json.loads((out / "summary.json").read_text())["origin_m"]
+    di, dj = round(origin["easting"] / 0.1), round(origin["northing"] / 0.1)
+    from app.core.passmap import load_passmap_csv
+
+    local = grid_counter(load_passmap_csv(out / "passmap.csv"))
+    return Counter({(i + di, j + dj): v for (i, j), v in local.items()})

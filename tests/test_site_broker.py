@@ -18,14 +18,13 @@ from site_helpers import (
     GEO_A,
     GEO_B,
     Mosquitto,
+    combined,
     finish,
     grid_counter,
     spawn,
     true_counts,
     write_trajectory,
 )
-
-from app.core.passmap import load_passmap_csv
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -56,6 +55,8 @@ def site_map(broker, out, *extra):
         "--seconds",
         "60",
         "--json",
+        "--rollers",
+        "A,B",
         *extra,
     )
     time.sleep(1.0)  # subscribed before the rollers start (a real site map runs all day)
@@ -75,14 +76,6 @@ def replay(broker, traj, roller, geo, *extra):
         *geo,
         *extra,
     )
-
-
-def combined(out) -> Counter:
-    """The site map's counts by site-frame cell (passmap.csv is relative to its origin)."""
-    origin = json.loads((out / "summary.json").read_text())["origin_m"]
-    di, dj = round(origin["easting"] / 0.1), round(origin["northing"] / 0.1)
-    local = grid_counter(load_passmap_csv(out / "passmap.csv"))
-    return Counter({(i + di, j + dj): v for (i, j), v in local.items()})
 
 
 def spooled(path) -> int:

@@ -38,6 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=float, default=None, metavar="N", help="end after N seconds"
     )
+    parser.add_argument(
+        "--rollers",
+        default="",
+        metavar="A,B,...",
+        help="also wait for these rollers to finish (not only those seen so far)",
+    )
     parser.add_argument("--required-passes", type=int, default=None, metavar="N")
     parser.add_argument(
         "--name", default=None, help="subscriber name (fixed client id: a persistent session)"
@@ -58,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         raise RollerPathError("--seconds must be more than 0.")
     config = broker_config(args.broker, args)
     sitemap = SiteMap(site, required_passes=args.required_passes or 0)
+    for name in filter(None, (r.strip() for r in args.rollers.split(","))):
+        sitemap.expect(check_name(name, "roller"))
     sub = SiteSubscriber(config, sitemap, name=args.name or f"cli-{site}")
     t0 = time.monotonic()
     reason = "stopped"

@@ -132,8 +132,13 @@ class SiteMap:
         self.notes: list[str] = []  # problems not tied to one roller
         self.rejected = 0
         self.delays_s: list[float] = []  # pass message creation -> counted here
+        self.expected: set[str] = set()
         self.version = 0  # bumped on every change (a form redraws when it moved)
         self._lock = threading.RLock()
+
+    def expect(self, name: str) -> None:
+        """Count `complete` only once this roller has finished too."""
+        self.expected.add(name)
 
     # ---- feeding
     def roller(self, name: str) -> RollerView:
@@ -244,7 +249,9 @@ class SiteMap:
     @property
     def complete(self) -> bool:
         with self._lock:
-            return bool(self.rollers) and all(v.done for v in self.rollers.values() if v.messages)
+            if not self.rollers or not self.expected <= set(self.rollers):
+                return False
+            return all(v.done for v in self.rollers.values() if v.messages)
 
     def grid(self) -> PassGrid:
         """The combined count (site frame, metres); shape (0, 0) before any pass."""
