@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from app.commands._site_options import add_publish_arguments, attach_publisher, report_publisher
+
 NAME = "track"
 HELP = "track a video file, image folder/pattern, camera or the demo; write trajectory and pass map"
 DESCRIPTION = """\
@@ -135,6 +137,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.commands._thermal_options import add_radiometric_argument
 
     add_radiometric_argument(parser)  # --radiometric R.yaml (app.core.thermal)
+    add_publish_arguments(parser)  # --publish mqtt://HOST:PORT, --crs, --point (app.core.site)
 
 
 def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
@@ -294,6 +297,7 @@ def _track(args: argparse.Namespace, settings: Any) -> int:
             save_ground(inputs.ground, folder.path("homography.yaml"))
             inputs.homography_file = folder.path("homography.yaml")
         plan.recorders = (TrajectoryCsvWriter(folder.path("trajectory.csv")),)
+        args.site_publisher = attach_publisher(args, plan, inputs.passmap_config)
     except BaseException:
         inputs.source.close()
         if folder is not None:
@@ -369,6 +373,7 @@ def _run_job(args: argparse.Namespace, job: Any, inputs: Any, folder: Any) -> in
         )
         raise failure
     _report(args, result, bar)
+    report_publisher(getattr(args, "site_publisher", None))
     if signalled is not None:
         sys.stderr.write(f"stopped: {signalled}; the outputs are complete.\n")
         return graceful.exit_code
