@@ -18,8 +18,10 @@ import _thread
 import argparse
 import contextlib
 import importlib
+import importlib.util
 import logging
 import pkgutil
+import re
 import signal
 import sys
 import threading
@@ -155,6 +157,17 @@ class _Unavailable:
         )
 
 
+def _declared_name(module_name: str) -> str | None:
+    """The NAME a command module declares, read from its source (it failed to import)."""
+    try:
+        spec = importlib.util.find_spec(f"{commands.__name__}.{module_name}")
+        text = Path(spec.origin).read_text(encoding="utf-8") if spec and spec.origin else ""
+    except (ImportError, OSError, ValueError):
+        return None
+    match = re.search(r"^NAME\s*=\s*[\"']([\w-]+)[\"']", text, re.MULTILINE)
+    return match.group(1) if match else None
+
+
 def discover_commands() -> dict[str, object]:
     found: dict[str, object] = {}
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
@@ -163,7 +176,9 @@ def discover_commands() -> dict[str, object]:
         try:
             module = importlib.import_module(f"{commands.__name__}.{info.name}")
         except Exception as exc:  # a broken command must not break the others (logged on use)
-            found[info.name] = _Unavailable(info.name, exc)
+            name = _declared_name(info.name)
+            if name:  # a helper module (no NAME) that fails is simply not a command
+                found[name] = _Unavailable(name, exc)
             continue
         name = getattr(module, "NAME", None)
         if name and callable(getattr(module, "run", None)):

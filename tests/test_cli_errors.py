@@ -50,7 +50,7 @@ def test_a_command_that_fails_to_import_does_not_break_the_others(monkeypatch, c
     real = cli.discover_commands
 
     def broken_import(name, *a, **k):
-        if name.endswith(".simulate"):
+        if name.endswith((".simulate", ".options")):  # a command, and a helper module
             raise ModuleNotFoundError("No module named 'app.core.simulate.city'")
         return importlib_import(name, *a, **k)
 
@@ -60,6 +60,7 @@ def test_a_command_that_fails_to_import_does_not_break_the_others(monkeypatch, c
     monkeypatch.setattr(cli.importlib, "import_module", broken_import)
     found = real()
     assert "evaluate" in found and "homography" in found
+    assert "options" not in found  # a helper without NAME is not listed as a command
     monkeypatch.setattr(cli, "discover_commands", lambda: found)
     code = cli.main(["simulate", "--list"])
     text = capsys.readouterr().err
