@@ -264,3 +264,56 @@ def _homography(scene: Path, tmp_path: Path) -> Path:
     if not path.exists():
         save_ground(ground_from_setup(cam, load_setup(scene / "setup.json")), path)
     return path
+
+
+def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, capsys):
+    from app.core.archive.store import Archive
+
+    db = tmp_path / "jobs.rollerpath"
+    out = tmp_path / "arch"
+    assert (
+        main(
+            [
+                "track",
+                str(scene),
+                "--radiometric",
+                str(scene / "radiometric.yaml"),
+                "--out",
+                str(out),
+                "--archive",
+                str(db),
+                "--job",
+                "hot mat",
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    with Archive.open(db) as archive:
+        meta = archive.job_meta("hot mat")["thermal"]
+    lay = meta["cells"]
+    assert len(lay["x_m"]) == len(lay["last_pass_c"]) == len(lay["pass_temps_c"]) > 100
+    assert meta["summary"]["passes_with_temperature"] > 100
+    veta = tmp_path / "v.csv"
+    assert (
+        main(
+            [
+                "archive",
+                "export",
+                "hot mat",
+                "--archive",
+                str(db),
+                "--format",
+                "veta",
+                "--out",
+                str(veta),
+            ]
+        )
+        == 0
+    )
+    lines = veta.read_text().splitlines()
+    col = lines[0].split(",").index("LastTemp_c")
+    temps = [r.split(",")[col] for r in lines[1:]]
+    known = [float(t) for t in temps if t != "?"]
+    assert len(known) > 100 and all(0 < t < 200 for t in known)
+    assert "?" in temps  # cells rolled before the camera saw them stay unknown

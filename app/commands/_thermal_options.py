@@ -40,7 +40,7 @@ def _to_archive(job: Any, rec: Any) -> None:
     if arch is None or path is None or name is None:
         return
     from app.core.archive.store import Archive
-    from app.core.thermal.output import archive_payload
+    from app.core.thermal.output import ARCHIVE_KEY, archive_payload
 
     with Archive.open(path) as archive:
-        archive.set_job_meta(name, "thermal", archive_payload(rec))
+        archive.set_job_meta(name, ARCHIVE_KEY, archive_payload(rec))

@@ -308,6 +308,9 @@ def veta_table(
     side: list[list[str]] = []
     sample_text: dict[int, tuple[str, str]] = {}
     note = ""
+    from app.core.thermal.output import pass_temperature, temperature_lookup
+
+    temps = temperature_lookup(data.meta)  # None: the job has no temperatures
     for zone in data.zones:
         grid = data.grids[zone]
         counts = np.asarray(grid.counts)
@@ -375,7 +378,11 @@ def veta_table(
                         ),  # CMV, target CMV, MDP, target MDP, RMV, freq, amp, thickness
                         gear,
                         UNKNOWN,  # vibration state
-                        UNKNOWN,  # temperature
+                        _temp_text(  # surface temperature at this pass (radiometric camera)
+                            pass_temperature(
+                                temps, ix0 + cc[k], iy0 + rr[k], number if all_passes else -1
+                            )
+                        ),
                     ]
                 )
                 side.append(
@@ -394,6 +401,10 @@ def veta_table(
     if side:
         side[0][-1] = note
     return VetaTable(veta_columns(all_passes, feet), rows, side, note)
+
+
+def _temp_text(value: float | None) -> str:
+    return f"{value:.1f}" if value is not None else UNKNOWN
 
 
 def _csv_text(columns: Sequence[str], rows: list[list[str]]) -> str:

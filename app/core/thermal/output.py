@@ -22,6 +22,7 @@ from app.core.thermal.recorder import CellLayers, PassTemperatures, ThermalRecor
 PASS_FILE = "cell_temperatures.csv"
 MAP_FILE = "temperature_map.csv"
 SUMMARY_FILE = "temperature_summary.json"
+ARCHIVE_KEY = "thermal"  # the archive's job metadata key
 
 
 def _c(v: float) -> str:
@@ -107,6 +108,19 @@ def archive_payload(rec: ThermalRecorder) -> dict[str, Any]:
     def r1(a: np.ndarray) -> list:
         return [round(float(v), 1) if math.isfinite(v) else None for v in a]
 
+    # every pass's temperature, per cell in the layers' order
+    c = res.cell_size_m
+    keys = np.rint(res.y_m / c).astype(np.int64) * (1 << 32) + np.rint(res.x_m / c).astype(np.int64)
+    order = np.lexsort((res.number, keys))
+    cell_keys = np.rint(lay.y_m / c).astype(np.int64) * (1 << 32) + np.rint(lay.x_m / c).astype(
+        np.int64
+    )
+    sk = keys[order]
+    lo = np.searchsorted(sk, cell_keys, side="left")
+    hi = np.searchsorted(sk, cell_keys, side="right")
+    temps = res.temp_c[order]
+    per_pass = [r1(temps[a:b]) for a, b in zip(lo.tolist(), hi.tolist())]
+
     return {
         "summary": rec.statistics(res),
         "cell_size_m": res.cell_size_m,
@@ -116,5 +130,37 @@ def archive_payload(rec: ThermalRecorder) -> dict[str, Any]:
             "first_pass_c": r1(lay.first_c),
             "last_pass_c": r1(lay.last_c),
             "passes_below_cessation": [int(v) for v in lay.below_count],
+            "pass_temps_c": per_pass,
         },
     }
+
+
+def temperature_lookup(meta: dict) -> dict[tuple[int, int], list] | None:
+    """From an archived job's metadata: (ix, iy) -> the temperature of each pass (C or None),
+    or None when the job has no temperatures (the exports then leave them unknown)."""
+    stored = meta.get(ARCHIVE_KEY) if isinstance(meta, dict) else None
+    if not isinstance(stored, dict):
+        return None
+    try:
+        c = float(stored["cell_size_m"])
+        cells = stored["cells"]
+        out = {}
+        for x, y, temps in zip(cells["x_m"], cells["y_m"], cells["pass_temps_c"]):
+            out[(int(round(x / c)), int(round(y / c)))] = list(temps)
+        return out
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return None
+
+
+def pass_temperature(lookup: dict | None, ix: int, iy: int, number: int) -> float | None:
+    """The temperature of pass `number` (1-based; -1 = the last) of cell (ix, iy), or None."""
+    if not lookup:
+        return None
+    temps = lookup.get((int(ix), int(iy)))
+    if not temps:
+        return None
+    k = len(temps) - 1 if number < 0 else number - 1
+    if not 0 <= k < len(temps):
+        return None
+    v = temps[k]
+    return float(v) if v is not None else None
