@@ -57,14 +57,18 @@ def broker_config(url: str | None, args: argparse.Namespace) -> Any:
     from app.core.site.link import BrokerConfig
 
     settings, _warning = load_settings_or_defaults()
-    s_url = getattr(settings, "site_broker_url", "") or "mqtt://127.0.0.1:1883"
     return BrokerConfig.parse(
-        url or s_url,
-        username=getattr(args, "mqtt_user", None) or getattr(settings, "site_broker_user", ""),
-        password=getattr(args, "mqtt_password", None)
-        or getattr(settings, "site_broker_password", ""),
-        ca_file=getattr(args, "mqtt_ca", None) or getattr(settings, "site_broker_ca_file", ""),
+        url or settings_url(settings),
+        username=getattr(args, "mqtt_user", None) or settings.site_broker_user,
+        password=getattr(args, "mqtt_password", None) or settings.site_broker_password,
+        ca_file=getattr(args, "mqtt_ca", None) or settings.site_broker_ca_file,
     )
+
+
+def settings_url(settings: Any) -> str:
+    """The broker of the settings as mqtt(s)://HOST:PORT."""
+    scheme = "mqtts" if settings.site_broker_tls else "mqtt"
+    return f"{scheme}://{settings.site_broker_host or '127.0.0.1'}:{settings.site_broker_port}"
 
 
 def georeference_of(args: argparse.Namespace) -> Any:
@@ -100,13 +104,17 @@ def attach_publisher(args: argparse.Namespace, plan: Any, passmap_config: Any) -
     if not getattr(args, "publish", None):
         return None
     from app.core.errors import RollerPathError
+    from app.core.settings import load_settings_or_defaults
     from app.core.site.messages import SiteError, check_name
     from app.core.site.publisher import SitePublisher
 
-    if not args.site or not args.roller:
-        raise RollerPathError("--publish needs --site S and --roller R.")
+    settings, _warning = load_settings_or_defaults()
+    site_name = args.site or settings.site_name
+    roller_id = args.roller or settings.site_roller_id
+    if not site_name or not roller_id:
+        raise RollerPathError("--publish needs --site S and --roller R (or both in the settings).")
     try:
-        site, roller = check_name(args.site, "site"), check_name(args.roller, "roller")
+        site, roller = check_name(site_name, "site"), check_name(roller_id, "roller")
     except SiteError as exc:  # the local job goes on, unpublished
         sys.stderr.write(
             f"warning: not publishing to the site: {exc} The job is tracked locally.\n"

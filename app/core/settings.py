@@ -115,6 +115,8 @@ RANGES: dict[str, Range] = {
     "emissivity": Range(0.1, 1.0, "emissivity"),
     "reflected_temp_c": Range(-100.0, 200.0, "reflected temperature", "C"),
     "cessation_temp_c": Range(0.0, 200.0, "cessation temperature", "C"),
+    # the site link (app.core.site): the MQTT broker every roller publishes to
+    "site_broker_port": Range(1, 65535, "broker port", integer=True),
 }
 
 
@@ -139,6 +141,16 @@ class Settings:
     emissivity: float = 0.95
     reflected_temp_c: float = 20.0
     cessation_temp_c: float = 80.0
+    # the site link (app.core.site): broker, login (the password is kept here in plain text,
+    # like any MQTT client's; use a broker account for the rollers only), site and roller
+    site_broker_host: str = "127.0.0.1"
+    site_broker_port: int = 1883
+    site_broker_tls: bool = False
+    site_broker_ca_file: str = ""  # the site CA's certificate (PEM); empty = the system's
+    site_broker_user: str = ""
+    site_broker_password: str = ""
+    site_name: str = ""
+    site_roller_id: str = ""
 
     def validate(self) -> None:
         problems = []
@@ -153,6 +165,7 @@ class Settings:
             "emissivity",
             "reflected_temp_c",
             "cessation_temp_c",
+            "site_broker_port",
         ):
             problem = RANGES[name].problem(getattr(self, name))
             if problem:
