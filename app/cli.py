@@ -30,7 +30,7 @@ from pathlib import Path
 
 from app import __version__, commands
 from app.core.errors import RollerPathError
-from app.core.fileio import DISK_ERRNOS, describe_os_error
+from app.core.fileio import USER_ERRNOS, describe_os_error
 from app.core.logs import setup_logging, user_message
 from app.core.settings import ARCHIVE_SUFFIX
 
@@ -265,7 +265,7 @@ def _run_command(module: object, args: argparse.Namespace) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except OSError as exc:
-        if exc.errno not in DISK_ERRNOS and getattr(exc, "winerror", None) not in (32, 33, 112):
+        if exc.errno not in USER_ERRNOS and getattr(exc, "winerror", None) not in (32, 33, 112):
             log.exception("command %s failed", args.command)
             print(f"error: {user_message(exc)}", file=sys.stderr)
             return 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import types
+from pathlib import Path
 
 import pytest
 
@@ -26,15 +27,21 @@ def _run(monkeypatch, capsys, run):
         (errno.ENOSPC, "The disk is full"),
         (errno.EFBIG, "too large"),
         (errno.EROFS, "No permission"),
+        (errno.EEXIST, "a file, not a folder"),
     ],
 )
-def test_a_full_or_read_only_disk_is_a_user_error(monkeypatch, capsys, err, words):
+def test_a_full_or_read_only_disk_is_a_user_error(monkeypatch, capsys, tmp_path, err, words):
+    monkeypatch.chdir(tmp_path)
+
     def run(_args):
+        if err == errno.EEXIST:  # mkdir of an output folder where a file is
+            Path("out").write_text("a file")
+            Path("out").mkdir()
         raise OSError(err, "boom", "out/trajectory.csv")
 
     code, text = _run(monkeypatch, capsys, run)
     assert code == 2
-    assert text.startswith("error: ") and words in text and "out/trajectory.csv" in text
+    assert text.startswith("error: ") and words in text and "out" in text
     assert "Unexpected" not in text
 
 

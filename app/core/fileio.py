@@ -30,6 +30,8 @@ _WIN_IN_USE = {5, 32, 33}
 
 #: errors of the disk or the file system, not of the program: reported as a user error
 DISK_ERRNOS = _FULL | {errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+#: and those of an output path that cannot be (a file where a folder must go, and so on)
+USER_ERRNOS = DISK_ERRNOS | {errno.EEXIST, errno.ENOTDIR, errno.EISDIR, errno.ENAMETOOLONG}
 
 
 def describe_os_error(exc: OSError, path: Path | None = None) -> str:
@@ -50,7 +52,7 @@ def describe_os_error(exc: OSError, path: Path | None = None) -> str:
     ):
         return f"Could not write {path}: a folder of that name is in the way. Choose another name."
     if exc.errno in (errno.ENOTDIR, errno.EEXIST):
-        blocker = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+        blocker = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
         where = f"{blocker} is a file, not a folder" if blocker else "a part of the path is a file"
         return f"Could not write {path}: {where}. Choose another folder."
     if exc.errno == errno.ENAMETOOLONG:
