@@ -164,16 +164,11 @@ def write_outputs(
 def site_origin_grid(grid: Any) -> tuple[Any, tuple[float, float]]:
     """The combined grid in a frame with a round origin (a whole number of cells and of 100 m),
     so that the numbers stay small; returns (grid, (origin east m, origin north m))."""
-    from app.core.passmap import PassGrid
+    from app.core.site.sitemap import round_origin, shifted
 
+    oi, oj = round_origin(grid)
     cell = grid.cell_size_m
-    ix0, iy0 = grid.index_origin()
-    step = max(1, int(round(100.0 / cell)))
-    oi, oj = (ix0 // step) * step, (iy0 // step) * step
-    if not grid.counts.size:
-        oi = oj = 0
-    local = PassGrid(grid.counts, round((ix0 - oi) * cell, 9), round((iy0 - oj) * cell, 9), cell)
-    return local, (round(oi * cell, 9), round(oj * cell, 9))
+    return shifted(grid, (oi, oj)), (round(oi * cell, 9), round(oj * cell, 9))
 
 
 def _georef(crs: str, origin: tuple[float, float]) -> dict | None:

@@ -49,6 +49,12 @@ FORMS: dict[str, FormInfo] = {
             "app.gui.archive_form",
             "Browse recorded jobs, replay them, and export QC/QA reports.",
         ),
+        FormInfo(
+            "site_map",
+            "Site Map",
+            "app.gui.site_map_form",
+            "Every roller of the site on one map, live from the site's MQTT broker.",
+        ),
         FormInfo("help", "Help", "app.gui.help_form", "How to calibrate, set up and track a job."),
     )
 }

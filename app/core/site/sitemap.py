@@ -301,3 +301,22 @@ def counter_grid(counts: Counter, cell: float) -> PassGrid:
     grid = np.zeros((j1 - j0 + 1, i1 - i0 + 1), dtype=np.int32)
     grid[keys[:, 1] - j0, keys[:, 0] - i0] = vals
     return PassGrid(grid, round(i0 * cell, 9), round(j0 * cell, 9), cell)
+
+
+def round_origin(grid: PassGrid, metres: float = 100.0) -> tuple[int, int]:
+    """Cell indices of a round origin at or below the grid (a whole number of `metres`), so
+    that a map of the site frame can be shown and stored with small numbers."""
+    if not grid.counts.size:
+        return 0, 0
+    step = max(1, int(round(metres / grid.cell_size_m)))
+    ix0, iy0 = grid.index_origin()
+    return (ix0 // step) * step, (iy0 // step) * step
+
+
+def shifted(grid: PassGrid, origin: tuple[int, int]) -> PassGrid:
+    """The grid in the frame whose (0, 0) is the cell `origin` of the site frame."""
+    cell = grid.cell_size_m
+    ix0, iy0 = grid.index_origin()
+    return PassGrid(
+        grid.counts, round((ix0 - origin[0]) * cell, 9), round((iy0 - origin[1]) * cell, 9), cell
+    )
