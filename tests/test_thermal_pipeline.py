@@ -317,3 +317,56 @@ def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, ca
     known = [float(t) for t in temps if t != "?"]
     assert len(known) > 100 and all(0 < t < 200 for t in known)
     assert "?" in temps  # cells rolled before the camera saw them stay unknown
+    gj = tmp_path / "g.geojson"
+    assert (
+        main(
+            [
+                "archive",
+                "export",
+                "hot mat",
+                "--archive",
+                str(db),
+                "--format",
+                "geojson",
+                "--out",
+                str(gj),
+            ]
+        )
+        == 0
+    )
+    from app.core.archive.gis import validate_geojson
+
+    doc = json.loads(gj.read_text())
+    assert validate_geojson(doc) == []
+    temp = [f["properties"] for f in doc["features"] if f["properties"]["kind"] == "temperature"]
+    layers = {p["layer"] for p in temp}
+    assert {"first_pass", "last_pass"} <= layers
+    last = [p for p in temp if p["layer"] == "last_pass"]
+    assert sum(p["cells"] for p in last) == sum(t is not None for t in lay["last_pass_c"])
+    assert all(p["temp_from_c"] <= p["mean_temp_c"] < p["temp_to_c"] for p in last)
+    # KML (needs a georeference): a hidden folder of temperature bands
+    import xml.etree.ElementTree as ET
+
+    from app.core.archive.exports import load_job_data
+    from app.core.archive.gis import export_kml
+    from app.core.georef import ControlPoint, fit_georeference
+
+    geo = fit_georeference(
+        [
+            ControlPoint(0.0, 0.0, 500_000.0, 4_100_000.0),
+            ControlPoint(0.0, 8.0, 500_000.0, 4_100_008.0),
+        ],
+        "EPSG:32615",
+    )
+    with Archive.open(db) as archive:
+        data = load_job_data(archive, "hot mat")
+    root = ET.parse(export_kml(data, tmp_path / "j.kml", geo)).getroot()
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    folders = [
+        f
+        for f in root.findall(".//k:Folder", ns)
+        if f.find("k:name", ns).text == "Surface temperature"
+    ]
+    assert len(folders) == 1
+    names = [m.find("k:name", ns).text for m in folders[0].findall("k:Placemark", ns)]
+    assert any(n.startswith("last pass") for n in names)

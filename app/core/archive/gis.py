@@ -230,6 +230,20 @@ def geojson_document(data: JobData, georef: Georeference | None = None) -> dict:
                     },
                 }
             )
+        from app.core.thermal.gis import temperature_layers  # radiometric jobs only
+
+        for props, polys in temperature_layers(data.meta, grid, merge_cells):
+            multi = [
+                [_positions(georef, *_lattice_to_local(grid, r)) for r in [p.outer, *p.holes]]
+                for p in polys
+            ]
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "MultiPolygon", "coordinates": multi},
+                    "properties": {"zone": int(zone), **props},
+                }
+            )
     name = (
         data.job.name if georef else f"{data.job.name} (local coordinates, not longitude/latitude)"
     )
@@ -405,6 +419,7 @@ def kml_document(data: JobData, georef: Georeference | None) -> str:
                         w("</coordinates></LinearRing></innerBoundaryIs>")
                     w("</Polygon>\n")
                 w("</MultiGeometry></Placemark>\n")
+            _kml_temperatures(w, data, grid, georef)
         mask = (s.zone == zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
         if mask.sum() >= 2:
             w("<Placemark><name>Roller path</name><styleUrl>#path</styleUrl><LineString>")
@@ -414,6 +429,39 @@ def kml_document(data: JobData, georef: Georeference | None) -> str:
         w("</Folder>\n")
     w("</Document>\n</kml>\n")
     return out.getvalue()
+
+
+def _kml_temperatures(w: Any, data: JobData, grid: PassGrid, georef: Georeference | None) -> None:
+    """The temperature layers of a radiometric job (app.core.thermal.gis), one folder."""
+    from app.core.thermal.gis import band_colour, temperature_layers
+
+    layers = list(temperature_layers(data.meta, grid, merge_cells))
+    if not layers:
+        return
+    w("<Folder><name>Surface temperature</name><visibility>0</visibility>\n")
+    for props, polys in layers:
+        if "temp_from_c" in props:
+            name = f"{props['layer'].replace('_', ' ')} {props['temp_from_c']:g}-{props['temp_to_c']:g} C"
+            rgb = band_colour(props["temp_from_c"] + 2.5)
+        else:
+            name = f"passes below cessation ({props['cessation_temp_c']:g} C)"
+            rgb = (120, 0, 160)
+        w(
+            f"<Placemark><name>{escape(name)}</name><visibility>0</visibility><Style><PolyStyle>"
+            f"<color>{_kml_colour(rgb)}</color><outline>0</outline></PolyStyle></Style>"
+            "<MultiGeometry>\n"
+        )
+        for poly in polys:
+            w("<Polygon><outerBoundaryIs><LinearRing><coordinates>")
+            w(_kml_coords(_positions(georef, *_lattice_to_local(grid, poly.outer))))
+            w("</coordinates></LinearRing></outerBoundaryIs>")
+            for hole in poly.holes:
+                w("<innerBoundaryIs><LinearRing><coordinates>")
+                w(_kml_coords(_positions(georef, *_lattice_to_local(grid, hole))))
+                w("</coordinates></LinearRing></innerBoundaryIs>")
+            w("</Polygon>\n")
+        w("</MultiGeometry></Placemark>\n")
+    w("</Folder>\n")
 
 
 def export_kml(data: JobData, path: str | os.PathLike, georef: Georeference | None = None) -> Path:
