@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--session", default=None, help="session name (default: from the roller and the file)"
     )
+    parser.add_argument(
+        "--seconds", type=float, default=None, metavar="S", help="only the first S s of it"
+    )
     parser.add_argument("--linger", type=float, default=30.0, metavar="S")
     parser.add_argument("--json", action="store_true", help="print the link summary as JSON")
 
@@ -88,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         wall0 = time.monotonic()
         t0 = float(traj.time_s[0]) if len(traj.time_s) else 0.0
         for i in range(len(traj.x_m)):
+            if args.seconds is not None and float(traj.time_s[i]) - t0 > args.seconds:
+                break
             if args.speed > 0 and not publisher.resuming:
                 due = wall0 + (float(traj.time_s[i]) - t0) / args.speed
                 delay = due - time.monotonic()

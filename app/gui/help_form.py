@@ -16,6 +16,7 @@ TOPICS = (
     ("archive.md", "4. Review and export"),
     ("inspector.md", "5. QC records for the inspector"),
     ("thermal.md", "6. Mat temperature at every pass"),
+    ("site.md", "7. Several rollers, one site map"),
     ("working-day.md", "Keys, night mode, opening files"),
     ("troubleshooting.md", "Troubleshooting"),
 )
