@@ -370,3 +370,24 @@ def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, ca
     assert len(folders) == 1
     names = [m.find("k:name", ns).text for m in folders[0].findall("k:Placemark", ns)]
     assert any(n.startswith("last pass") for n in names)
+    # the PDF gains a temperature page (map + histogram)
+    import re
+
+    pdf = tmp_path / "r.pdf"
+    assert (
+        main(
+            [
+                "archive",
+                "export",
+                "hot mat",
+                "--archive",
+                str(db),
+                "--format",
+                "pdf",
+                "--out",
+                str(pdf),
+            ]
+        )
+        == 0
+    )
+    assert len(re.findall(rb"/Type\s*/Page[^s]", pdf.read_bytes())) == 2

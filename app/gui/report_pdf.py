@@ -285,7 +285,12 @@ def paint_report(
             f"Archive: {data.archive_path}", Qt.TextElideMode.ElideMiddle, int(width - 40)
         ),
     )
-    painter.drawText(QRectF(x0, page_h - 28, width, 11), Qt.AlignmentFlag.AlignRight, "page 1 of 1")
+    from app.gui.report_thermal import has_temperatures  # radiometric jobs: a temperature page
+
+    of = 2 if has_temperatures(data) else 1
+    painter.drawText(
+        QRectF(x0, page_h - 28, width, 11), Qt.AlignmentFlag.AlignRight, f"page 1 of {of}"
+    )
     return tf
 
 
@@ -403,10 +408,16 @@ def write_pdf_report(
     pdf = _pdf_bytes(
         f"RollerPath report: {data.job.name}",
         paper,
-        [lambda p, page: paint_report(p, data, zone, georef, units, page)],
+        [lambda p, page: paint_report(p, data, zone, georef, units, page), *_thermal(data)],
     )
     write_files([(path, pdf)], protect=(data.archive_path,))
     return path
+
+
+def _thermal(data: JobData) -> list:
+    from app.gui.report_thermal import thermal_pages
+
+    return thermal_pages(data)
 
 
 def render_report_image(
