@@ -142,7 +142,12 @@ def test_two_rollers_give_the_sum_of_their_true_maps(broker, trajectories, tmp_p
     with Archive.open(db):
         png = export_job(data, "png", tmp_path / "site.png", georef=data.georeference)
         gj = export_job(data, "geojson", tmp_path / "site.geojson", georef=data.georeference)
+    veta = export_job(data, "veta", tmp_path / "site_veta.csv", georef=data.georeference)
     assert png.stat().st_size > 0
+    rows = veta.read_text().splitlines()
+    assert rows[0].startswith("Time,CellN_m,CellE_m") and len(rows) - 1 == len(combined(out))
+    north, east = (float(v.rstrip("m")) for v in rows[1].split(",")[1:3])
+    assert 4_000_000 < north < 4_000_020 and 499_990 < east < 500_010  # real coordinates
     lon = json.loads(gj.read_text())["features"][0]["geometry"]["coordinates"][0][0][0]
     assert -94 < lon[0] < -92  # UTM 15N near its central meridian (-93)
 
