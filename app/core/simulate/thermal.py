@@ -1,7 +1,9 @@
 """Radiometric truth for a simulated roller scene: a cooling mat seen by a 16-bit camera.
 
-The mat was laid by a paver moving ahead at the scenario's paving speed, so a point y of the
-mat was laid at t_lay(y) = (y - y_paver0) / v_paver (seconds; negative = before frame 0). Its
+The mat was laid by a paver at 3.6 m/min that passed y = 0 `age_at_start_s` (30 minutes)
+before the scene starts, so a point y of the mat was laid at t_lay(y) = y / v - age_at_start_s
+(seconds; negative = before frame 0); beyond the paver's 30 minutes of work (108 m) the mat is
+fresh (age 0). A drawn paver (--moving-objects) stands further ahead, where the scene puts it. Its
 surface then cools towards the air as a single layer (Newton's law; a lumped model of one
 lift):
 
@@ -52,6 +54,10 @@ class ThermalSpec:
     pavement_c: float = 22.0  # the old pavement beside the mat
     sky_c: float = -25.0
     lift_m: float = 0.06
+    # age of the mat at y = 0 when the scene starts: the paver laid the lane from there to its
+    # position ahead in this time (so the rolled lane spans the cessation temperature)
+    age_at_start_s: float = 1800.0
+    paving_speed_m_s: float = 0.06  # 3.6 m/min
     wind_m_s: float = 3.0
     base_w_m2k: float = 45.0  # conduction into a cold base
     edge_width_m: float = 0.3
@@ -89,8 +95,9 @@ class ThermalScene:
         self.scenario = scenario
         self.spec = spec or ThermalSpec()
         self.conversion = self.spec.conversion()
-        self.paver_y0 = float(getattr(scenario, "_paver_y0", 100.0))
-        self.paver_speed = float(getattr(scenario, "_paver_speed", 0.06))
+        # the paver passed y = 0 age_at_start_s before the scene, at paving_speed_m_s
+        self.paver_speed = float(self.spec.paving_speed_m_s)
+        self.paver_y0 = self.spec.age_at_start_s * self.paver_speed
         self.x_left, self.x_right = scenario.mat_edges_x()
         self._rng = np.random.default_rng([int(scenario.seed), 2121])
 
