@@ -25,6 +25,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from app.core.calibration.patterns import PatternSpec
@@ -197,6 +198,18 @@ def _predict(
         return None, 0.0
     lat = np.array([k for k, _ in near], dtype=np.float64)
     img = pts[[j for _, j in near]]
+    if len(near) >= 5 and np.linalg.matrix_rank(lat - lat.mean(axis=0)) == 2:
+        # a local homography follows a steep perspective, where the spacing grows from one
+        # node to the next (an affine fit would fall short of the near, large dots)
+        hom, _ = cv2.findHomography(lat, img, 0)
+        if hom is not None and np.all(np.isfinite(hom)):
+            q = np.array(
+                [target, (target[0] + 1, target[1]), (target[0], target[1] + 1)], np.float64
+            )
+            proj = cv2.perspectiveTransform(q.reshape(-1, 1, 2), hom).reshape(-1, 2)
+            step = float(min(np.hypot(*(proj[1] - proj[0])), np.hypot(*(proj[2] - proj[0]))))
+            if np.all(np.isfinite(proj)) and step > 0:
+                return proj[0], step
     if len(near) >= 3 and np.linalg.matrix_rank(lat - lat.mean(axis=0)) == 2:
         # local affine fit, weighted towards the closest nodes
         w = 1.0 / (np.abs(lat - np.asarray(target)).sum(axis=1))
