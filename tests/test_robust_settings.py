@@ -101,3 +101,14 @@ def test_corrupt_copies_kept_aside_never_replace_each_other(tmp_path):
         settings.save_settings(settings.Settings(), path)
     kept = sorted(p.read_bytes() for p in tmp_path.glob("settings.json.corrupt-*"))
     assert kept == sorted(f"broken {i}".encode("utf-16") for i in range(3))
+
+
+def test_a_huge_settings_file_is_not_read(tmp_path):
+    path = tmp_path / "settings.json"
+    with open(path, "wb") as fh:
+        fh.truncate(settings.MAX_SETTINGS_BYTES + 1)
+    loaded, warning = settings.load_settings_or_defaults(path)
+    assert loaded == settings.Settings() and "too large" in warning
+    settings.save_settings(settings.Settings(units="imperial"), path)
+    assert len(list(tmp_path.glob("settings.json.corrupt-*"))) == 1
+    assert settings.load_settings(path).units == "imperial"

@@ -28,6 +28,8 @@ PRESETS = ("auto", "low", "medium", "high")
 ARCHIVE_SUFFIX = ".rollerpath"
 
 log = logging.getLogger(__name__)
+#: a settings file is well under a kilobyte; anything this large is not one
+MAX_SETTINGS_BYTES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -248,6 +250,13 @@ def load_settings(path: Path | None = None) -> Settings:
     if not path.exists():
         return Settings()
     try:
+        size = path.stat().st_size
+        if size > MAX_SETTINGS_BYTES:
+            raise SettingsError(
+                f"The settings file {path} is {size / 1e6:.0f} MB, far too large to be settings; "
+                "using the defaults. The file is kept and renamed aside when the settings are "
+                "next saved."
+            )
         raw = path.read_bytes()
     except OSError as exc:
         raise SettingsError(
@@ -280,6 +289,8 @@ def save_settings(settings: Settings, path: Path | None = None) -> Path:
     path = path or settings_file()
     if path.exists():
         try:
+            if path.stat().st_size > MAX_SETTINGS_BYTES:
+                raise SettingsError("too large")
             _from_dict(json.loads(_decode(path.read_bytes(), path)), path)
         except (SettingsError, ValueError, OSError, RecursionError):
             stamp = time.strftime("%Y%m%d-%H%M%S")
