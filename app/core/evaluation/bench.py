@@ -88,9 +88,14 @@ def _simulate():
     return simulate
 
 
+# simulator modules that no scene is rendered with (the calibration targets): a change there
+# does not make the cached scenes stale
+_NOT_SCENE_CODE = frozenset({"targets.py"})
+
+
 @functools.lru_cache(maxsize=1)
 def simulator_version() -> str:
-    """The simulator's declared version plus a hash of its source files.
+    """The simulator's declared version plus a hash of the source files scenes come from.
 
     Hashed once per process, right after the import, so the key names the code that renders.
     """
@@ -99,6 +104,8 @@ def simulator_version() -> str:
     digest = hashlib.sha256()
     folder = Path(sim.__file__).parent
     for path in sorted(folder.rglob("*.py")):
+        if path.name in _NOT_SCENE_CODE:
+            continue
         digest.update(path.relative_to(folder).as_posix().encode())
         digest.update(path.read_bytes())
     return f"{declared}+{digest.hexdigest()[:12]}"
