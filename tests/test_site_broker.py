@@ -9,6 +9,7 @@ restart, a killed roller and a duplicated message.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import time
 from collections import Counter
@@ -27,6 +28,8 @@ from site_helpers import (
 )
 
 pytestmark = pytest.mark.timeout(180)
+# the outage is 10 s; the suite uses 3 s (RP_SITE_OUTAGE_S=10 for the full one)
+OUTAGE_S = float(os.environ.get("RP_SITE_OUTAGE_S", "3"))
 
 
 @pytest.fixture
@@ -159,7 +162,7 @@ def test_broker_restart_mid_run_loses_and_doubles_nothing(broker, trajectories, 
     rb = replay(broker, trajectories[1], "B", GEO_B, "--speed", "12")
     time.sleep(1.2)
     broker.stop()
-    time.sleep(3.0)  # the rollers go on and spool
+    time.sleep(OUTAGE_S)  # the rollers go on and spool
     broker.start()
     for p in (ra, rb):
         rc, _o, err = finish(p)

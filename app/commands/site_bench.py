@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rollers", type=int, default=10, metavar="N")
     parser.add_argument("--seconds", type=float, default=120.0, metavar="S")
     parser.add_argument("--fps", type=float, default=30.0, help="frame rate of the rollers")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="replay speed (1 = real time, 0 = flat out)"
+    )
     parser.add_argument("--broker", default=None, help="an existing broker (default: Mosquitto)")
     parser.add_argument("--embedded", action="store_true", help="run the embedded amqtt broker")
     parser.add_argument("--json", action="store_true")
@@ -132,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
                         name,
                         "--seconds",
                         str(args.seconds),
+                        "--speed",
+                        str(args.speed),
                         "--crs",
                         "EPSG:32615",
                         "--point",
@@ -145,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
                     text=True,
                 )
             )
-        roller_cpu = 0.0
         peak: dict[str, float] = {}
+        cpu_b, cpu_s = cpu0["broker"], cpu0["site_map"]
         while any(p.poll() is None for p in procs):
             for p in procs:
                 if p.poll() is None:
@@ -169,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
             "rollers": args.rollers,
             "seconds": round(wall, 1),
             "fps": args.fps,
+            "speed": args.speed,
             "broker": "amqtt" if args.embedded else ("given" if args.broker else "mosquitto"),
             "pass_messages": messages,
             "pass_messages_per_s": round(messages / wall, 1),
