@@ -55,3 +55,34 @@ def test_site_map_form_shows_the_combined_map_and_keeps_the_unreferenced_roller_
         form.disconnect_site()
     finally:
         broker.stop()
+
+
+def test_overlay_puts_the_site_cells_where_they_lie_in_the_jobs_own_frame(qtbot):
+    from PySide6.QtCore import QPointF
+
+    from app.core.georef import fit_georeference, parse_point
+    from app.core.site import messages as msg
+    from app.core.site.sitemap import SiteMap
+    from app.gui.map_view import MapView
+    from app.gui.site_map_form import SiteOverlay
+
+    # the job's frame is turned 180 deg against the site's (roller B of the other tests)
+    geo = fit_georeference(
+        [parse_point("0,0,500003.66,4000012"), parse_point("0,10,500003.66,4000002")],
+        "EPSG:32615",
+    )
+    site = SiteMap("mat")
+    cells = msg.encode_cells([5000030, 5000031], [40000100, 40000100])
+    site.handle(
+        msg.topic("mat", "A", "passes"),
+        msg.encode("passes", "A", "s", seq=1, frame="site", c=0.1, t=0.0, **cells),
+    )
+    view = MapView()
+    qtbot.addWidget(view)
+    overlay = SiteOverlay(view, site, geo)
+    overlay.start()
+    for col, (e, n) in enumerate(((500003.0, 4000010.0), (500003.1, 4000010.0))):
+        p = overlay.image.mapToParent(QPointF(col + 0.5, 0.5))  # the centre of that pixel
+        x, y = geo.to_local(e, n)
+        assert abs(p.x() - float(x)) < 1e-6 and abs(p.y() - float(y)) < 1e-6
+    overlay.stop()

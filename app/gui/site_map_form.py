@@ -295,3 +295,69 @@ class SiteMapForm(QWidget):
 
 def create(ctx: AppContext) -> SiteMapForm:
     return SiteMapForm(ctx)
+
+
+# ---------------------------------------------------------------------- the tracking map's overlay
+class SiteOverlay:
+    """The site's combined count drawn under another map (the tracking form's), in that job's
+    own local frame: the operator sees the passes of the other rollers as they come.
+
+    `SiteOverlay(tracking_form.map, sitemap, georef)`; the job's georeference maps the site
+    frame back onto the local one (rotation and shift: the overlay is turned, not resampled).
+    Refreshed once a second while `start()`ed; `stop()` hides it.
+    """
+
+    def __init__(self, map_view: MapView, sitemap: Any, georef: Any, opacity: float = 0.45):
+        self.map_view = map_view
+        self.sitemap = sitemap
+        self.georef = georef
+        self.image = pg.ImageItem(axisOrder="row-major")
+        self.image.setZValue(-20)  # under the job's own cells
+        self.image.setOpacity(opacity)
+        map_view.plot.addItem(self.image)
+        self.timer = QTimer(map_view)
+        self.timer.setInterval(1000)
+        self.timer.timeout.connect(self.refresh)
+        self._version = -1
+
+    def start(self) -> None:
+        self.image.setVisible(True)
+        self.refresh()
+        self.timer.start()
+
+    def stop(self) -> None:
+        self.timer.stop()
+        self.image.setVisible(False)
+
+    def refresh(self) -> None:
+        from app.core.passmap import colour_table
+
+        if self.sitemap.version == self._version:
+            return
+        self._version = self.sitemap.version
+        grid = self.sitemap.grid()
+        if not grid.counts.size:
+            self.image.clear()
+            return
+        lut = colour_table(self.sitemap.required_passes or 4, 2)
+        self.image.setImage(lut[np.clip(grid.counts, 0, len(lut) - 1)], autoLevels=False)
+        self.image.setLevels((0, 255))
+        self.image.setTransform(self.transform_for(grid))
+
+    def transform_for(self, grid: Any) -> Any:
+        """Image pixel (column, row) -> the job's local metres (an affine QTransform)."""
+        from PySide6.QtGui import QTransform
+
+        c = grid.cell_size_m
+        unit = self.georef.unit_m
+        xs = np.array([grid.x0_m - c / 2, grid.x0_m + c / 2, grid.x0_m - c / 2])
+        ys = np.array([grid.y0_m - c / 2, grid.y0_m - c / 2, grid.y0_m + c / 2])
+        lx, ly = self.georef.to_local(xs / unit, ys / unit)
+        return QTransform(
+            float(lx[1] - lx[0]),
+            float(ly[1] - ly[0]),
+            float(lx[2] - lx[0]),
+            float(ly[2] - ly[0]),
+            float(lx[0]),
+            float(ly[0]),
+        )
