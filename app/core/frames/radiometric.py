@@ -3,8 +3,8 @@
 A radiometric thermal camera (FLIR A-series, Lepton 3.5, Optris, Seek) gives counts that a
 conversion (`app.core.thermal.conversion`) turns into degrees C. The sources here yield
 `RadiometricFrame`s: `image` is the usual grey uint8 frame for the tracker, a contrast stretch
-of the counts (1st-99th percentile of the frame, smoothed over time like a camera's automatic
-gain, so features keep their brightness from frame to frame), and `raw` the untouched uint16
+of the counts (plateau histogram equalisation smoothed over time, like a camera's automatic
+gain: `Stretch`), and `raw` the untouched uint16
 counts from which the temperatures are read.
 
 * `RadiometricFolderSource`: 16-bit PNG or TIFF images of a folder (a simulator folder's
@@ -52,27 +52,56 @@ class RadiometricFrame(Frame):
 
 
 class Stretch:
-    """Counts -> 8 bits: the frame's 1st-99th percentile range, smoothed over frames."""
+    """Counts -> 8 bits for the tracker, like a thermal camera's automatic gain.
 
-    def __init__(self, smoothing: float = 0.3, low_pct: float = 1.0, high_pct: float = 99.0):
+    `plateau` (default): plateau histogram equalisation, as thermal cameras' own 8-bit video
+    does: the histogram of the counts between the frame's 0.5th and 99.5th percentile, each bin
+    clipped at `plateau` times the mean bin (so a large uniform area, the sky or the hot mat,
+    does not take all the grey levels), its cumulative sum as the grey-level curve. The curve
+    is smoothed over frames so a feature keeps its brightness from frame to frame (the
+    tracker follows brightness). `linear`: the 1st-99th percentile range, linearly.
+    """
+
+    BINS = 1024
+
+    def __init__(self, smoothing: float = 0.3, mode: str = "plateau", plateau: float = 2.0):
         self.smoothing = float(smoothing)
-        self.low_pct = low_pct
-        self.high_pct = high_pct
+        self.mode = mode
+        self.plateau = float(plateau)
         self._lo: float | None = None
         self._hi: float | None = None
+        self._cdf: np.ndarray | None = None
 
-    def __call__(self, raw: np.ndarray) -> np.ndarray:
-        sub = raw[::4, ::4]
-        lo, hi = (float(v) for v in np.percentile(sub, (self.low_pct, self.high_pct)))
+    def _range(self, sub: np.ndarray, pct: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = (float(v) for v in np.percentile(sub, pct))
         if self._lo is None or self._hi is None:
             self._lo, self._hi = lo, hi
         else:
             a = self.smoothing
             self._lo += a * (lo - self._lo)
             self._hi += a * (hi - self._hi)
-        span = max(self._hi - self._lo, 1.0)
-        scale = 255.0 / span
-        return cv2.convertScaleAbs(raw, alpha=scale, beta=-self._lo * scale)
+        return self._lo, max(self._hi, self._lo + 1.0)
+
+    def __call__(self, raw: np.ndarray) -> np.ndarray:
+        sub = raw[::4, ::4]
+        if self.mode == "linear":
+            lo, hi = self._range(sub, (1.0, 99.0))
+            scale = 255.0 / (hi - lo)
+            return cv2.convertScaleAbs(raw, alpha=scale, beta=-lo * scale)
+        lo, hi = self._range(sub, (0.5, 99.5))
+        step = (hi - lo) / self.BINS
+        idx = np.clip(((sub.astype(np.float32) - lo) / step).astype(np.int64), 0, self.BINS - 1)
+        hist = np.bincount(idx.ravel(), minlength=self.BINS).astype(np.float64)
+        hist = np.minimum(hist, self.plateau * hist.mean() + 1.0)
+        cdf = np.cumsum(hist)
+        cdf /= cdf[-1]
+        if self._cdf is None:
+            self._cdf = cdf
+        else:
+            self._cdf += self.smoothing * (cdf - self._cdf)
+        curve = np.clip(self._cdf * 255.0, 0, 255).astype(np.uint8)
+        pix = np.clip(((raw.astype(np.float32) - lo) / step).astype(np.int32), 0, self.BINS - 1)
+        return curve[pix]
 
 
 def as_counts(image: np.ndarray | None, what: str) -> np.ndarray:
