@@ -51,6 +51,14 @@ def motion_predictor(
     return predict
 
 
+def bottom_px_per_m(geo: ViewGeometry, features: FeatureTracker) -> float:
+    """Image shift (px) per metre of forward travel at the bottom row (the largest)."""
+    w, h = features.width, features.height
+    g = geo.to_ground(geo.undistort(np.array([[w / 2.0, h - 1.0]])))
+    y = float(g[0, 1]) if np.isfinite(g[0, 1]) and g[0, 1] > 0 else 3.0
+    return geo.fy * geo.height_m / (y * y)
+
+
 def pyramid_levels(geo: ViewGeometry, features: FeatureTracker, travel_m: float) -> int:
     """Pyramid levels for `travel_m` of forward travel in one frame. The largest image shift
     is at the bottom row: f h travel / (y (y - travel)) pixels for a ground point y ahead;

@@ -65,7 +65,7 @@ from app.core.vo.measure import (
     select_features,
 )
 from app.core.vo.odometry import PoseIntegrator
-from app.core.vo.predict import motion_predictor, pyramid_levels
+from app.core.vo.predict import bottom_px_per_m, motion_predictor, pyramid_levels
 from app.core.vo.status import FrameStatus
 
 __all__ = [
@@ -139,6 +139,8 @@ class Tracker:
             self.features,
             min(config.max_speed_mps / DEFAULT_FPS, 1.0),
         )
+        self._px_per_m = bottom_px_per_m(self.geometry, self.features)
+        self._lk_reach_px = (self.features.lk_window // 2) * 2.0**self.features.lk_levels
         self._frames = 0
         self.parallax = SkyParallax()
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
@@ -296,8 +298,11 @@ class Tracker:
         k = dt / last.dt if last.dt > 0 else 1.0
         # while vibrating, the smoothed velocity (each raw step shakes by centimetres)
         shift = self.gate.smooth_shift if self.jitter.active else last.shift
-        if not np.any(shift) and last.dh == 0.0:
-            return None, None  # standing: the plain search is the same and cheaper
+        # the largest image shift the step makes (the bottom row): within half its reach
+        # the plain pyramidal search finds it as well, and is cheaper
+        shift_px = (abs(float(shift[1])) * self._px_per_m + self.geometry.fx * abs(last.dh)) * k
+        if shift_px < 0.5 * self._lk_reach_px:
+            return None, None
         h = self.jitter.current_homography()
         return motion_predictor(self.geometry, h, shift * k, last.dh * k), None
 
