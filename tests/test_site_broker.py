@@ -231,3 +231,21 @@ def test_duplicates_and_bad_messages_change_nothing(broker, trajectories, tmp_pa
     assert any("format version 99 is newer" in n for n in rollers["A"]["notes"])
     assert any("not JSON" in n for n in rollers["X"]["notes"])
     assert summary["rejected_messages"] == 3
+
+
+def test_a_site_map_started_late_gets_the_earlier_passes_again(broker, trajectories, tmp_path):
+    out = tmp_path / "site"
+    spool = tmp_path / "a.spool"
+    ra = replay(broker, trajectories[0], "A", GEO_A, "--speed", "4", "--spool", str(spool))
+    rb = replay(broker, trajectories[1], "B", GEO_B, "--speed", "4")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and spooled(spool) < 60:  # A is well under way
+        time.sleep(0.05)
+    sm = site_map(broker, out)  # it missed those: it asks the rollers for them again
+    for p in (ra, rb):
+        rc, _o, err = finish(p)
+        assert rc == 0, err
+    rc, stdout, err = finish(sm)
+    assert rc == 0, err
+    check_truth(out, trajectories)
+    assert json.loads(stdout)["resend_requests"] >= 1

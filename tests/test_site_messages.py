@@ -93,3 +93,14 @@ def test_spool_keeps_order_and_ignores_a_stored_sequence_number(tmp_path):
     again = Spool(tmp_path / "s.sqlite")  # after a crash: what was not sent is still there
     assert [r.payload for r in again.unsent()] == [b"two", b"done"]
     again.close()
+
+
+def test_a_lasting_gap_is_asked_for_once_it_is_old_enough():
+    site = SiteMap("mat")
+    site.handle(*passes("A", 5, [(1, 1)]), now=100.0)  # 1..4 missed (a late start)
+    assert site.gaps(now=100.5) == []  # they may still be on their way
+    assert site.gaps(now=102.5) == [("A", "s1", 1, 4)]
+    assert site.gaps(now=103.0) == []  # asked: not again at once
+    for seq in range(1, 5):
+        site.handle(*passes("A", seq, [(1, 1)]))
+    assert site.gaps(now=110.0) == [] and site.grid().count_at(0.1, 0.1) == 5

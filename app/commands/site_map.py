@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         sub.stop()
     result = write_outputs(sitemap, Path(args.out), reason, config.url, args.archive, args.job)
+    result["resend_requests"] = sub.resend_requests
     if sub.fatal:
         result["link_problem"] = sub.problem
     if args.json:

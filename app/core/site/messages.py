@@ -6,6 +6,7 @@ Topics (MQTT, one tree per site)::
     rollerpath/<site>/<roller>/pose     QoS 0, a few per second: where the roller is
     rollerpath/<site>/<roller>/passes   QoS 1: the cells one step of the drum line swept
     rollerpath/<site>/<roller>/status   retained, QoS 1: running / finished / offline (last will)
+    rollerpath/<site>/<roller>/resend   QoS 1, from a site map: send passes from_seq..to_seq again
 
 Every payload is one JSON object with ``"v": FORMAT_VERSION``, the roller, and the publisher's
 ``session`` (one per run; a resumed replay keeps its session). Pass messages carry a sequence
@@ -31,7 +32,7 @@ from app.core.errors import RollerPathError
 
 FORMAT_VERSION = 1
 ROOT = "rollerpath"
-KINDS = ("job", "pose", "passes", "status")
+KINDS = ("job", "pose", "passes", "status", "resend")
 STATES = ("running", "finished", "offline", "stopped", "failed")
 MAX_CELLS = 200_000  # cells in one pass message: more is not one drum-line step
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\- ]{1,64}$")
@@ -161,6 +162,10 @@ def decode(topic_name: str, payload: bytes) -> Message:
             _int(body, "last_seq", 0)
     elif kind == "job":
         _validate_job(body)
+    elif kind == "resend":
+        lo, hi = _int(body, "from_seq", 1), _int(body, "to_seq", 1)
+        if hi < lo or hi - lo > 1_000_000:
+            raise MessageError(f"bad resend range {lo}..{hi}")
     return Message(kind, roller, session, body)
 
 

@@ -114,6 +114,8 @@ class SitePublisher(Link):
         self.sent_count = 0
         self.left_in_spool = 0
         self.client.on_publish = self._on_publish
+        self.client.on_message = self._on_message
+        self.resent = 0
         self.start()
 
     # ---- the recorder interface (the job's thread)
@@ -223,6 +225,7 @@ class SitePublisher(Link):
         with self._ack_lock:
             self._inflight.clear()
             self._sent_up_to = 0  # resend whatever was not acknowledged
+        self.client.subscribe(self.topics["resend"], qos=1)
         self.client.publish(self.topics["job"], self.job_payload(), qos=1, retain=True)
         if self.run_state == "running":
             self.client.publish(
@@ -246,6 +249,21 @@ class SitePublisher(Link):
             with self._ack_lock:
                 self._inflight[info.mid] = row.id
                 self._sent_up_to = row.id
+
+    def _on_message(self, client, userdata, message) -> None:
+        """A site map missed some passes (it joined late, or a broker lost them): resend."""
+        try:
+            m = msg.decode(message.topic, bytes(message.payload))
+        except msg.MessageError as exc:
+            log.warning("site publisher %s: resend request ignored: %s", self.roller, exc)
+            return
+        if m.kind != "resend":
+            return
+        n = self.spool.requeue(m.session, int(m.body["from_seq"]), int(m.body["to_seq"]))
+        if n:
+            self.resent += n
+            with self._ack_lock:
+                self._sent_up_to = 0  # the requeued rows lie behind the send pointer
 
     def _on_publish(self, client, userdata, mid, reason_code=None, properties=None) -> None:
         with self._ack_lock:

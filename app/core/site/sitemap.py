@@ -44,6 +44,7 @@ COLOURS = (
     (44, 160, 44),
 )
 MAX_NOTES = 20
+GAP_WAIT_S = 2.0  # a gap in a roller's sequence numbers this old is asked for again
 
 
 class _SeqSet:
@@ -52,6 +53,8 @@ class _SeqSet:
     def __init__(self) -> None:
         self.low = 0
         self.above: set[int] = set()
+        self.gap_since = 0.0  # when a gap was first seen (0: none)
+        self.asked_at = 0.0  # when its passes were last asked for again
 
     def add(self, seq: int) -> bool:
         if seq <= self.low or seq in self.above:
@@ -228,6 +231,29 @@ class SiteMap:
         view.cells_added += len(ix)
         self.delays_s.append(now - float(b["t"]))
         return "ok"
+
+    def _on_resend(self, view: RollerView, m: msg.Message, now: float) -> str:
+        return "ok"  # another site map's request to that roller
+
+    def gaps(self, now: float | None = None, wait_s: float = GAP_WAIT_S) -> list[tuple]:
+        """(roller, session, from_seq, to_seq) of the passes missing for more than wait_s
+        (a late start, or a broker that lost them): to ask the roller for them again."""
+        now = time.time() if now is None else now
+        out = []
+        with self._lock:
+            for v in self.rollers.values():
+                for session, seqs in v.sessions.items():
+                    top = max(seqs.highest, v.final_seq.get(session, 0))
+                    if top <= seqs.low:
+                        seqs.gap_since = 0.0
+                        continue
+                    if not seqs.gap_since:
+                        seqs.gap_since = now
+                    if now - seqs.gap_since >= wait_s and now - seqs.asked_at >= wait_s:
+                        seqs.asked_at = now
+                        hi = min(a for a in seqs.above) - 1 if seqs.above else top
+                        out.append((v.name, session, seqs.low + 1, hi))
+        return out
 
     def _on_pose(self, view: RollerView, m: msg.Message, now: float) -> str:
         b = m.body

@@ -92,6 +92,16 @@ class Spool:
             self._db.executemany("UPDATE site_spool SET sent = 1 WHERE id = ?", [(i,) for i in ids])
             self._db.commit()
 
+    def requeue(self, session: str, from_seq: int, to_seq: int) -> int:
+        """Mark pass messages of a session unsent again (a site map asked for them)."""
+        with self._lock:
+            cur = self._db.execute(
+                "UPDATE site_spool SET sent = 0 WHERE session = ? AND seq BETWEEN ? AND ?",
+                (session, int(from_seq), int(to_seq)),
+            )
+            self._db.commit()
+            return int(cur.rowcount)
+
     def pending(self) -> int:
         with self._lock:
             return int(
