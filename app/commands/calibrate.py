@@ -142,6 +142,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="bench: views per set (3-60; default: each set's own, 15-24)",
     )
+    parser.add_argument(
+        "--bench-seed",
+        type=ranged(0, 1_000_000, "--bench-seed", integer=True),
+        default=0,
+        help="bench: another draw of the poses and noise (0-1000000, default 0)",
+    )
 
 
 def _say(msg: str) -> None:
@@ -280,7 +286,7 @@ def _bench(args: argparse.Namespace) -> int:
             done[0] += 1
             bar.update_to(done[0], postfix=msg[:60])
 
-        report = run_bench(BENCH_SETS, args.bench_views, progress)
+        report = run_bench(BENCH_SETS, args.bench_views, progress, args.bench_seed)
     if args.json:
         print(json.dumps(report))
     else:

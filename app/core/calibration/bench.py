@@ -108,11 +108,14 @@ BENCH_SETS: tuple[BenchSet, ...] = (
 )
 
 
-def render_set(bench: BenchSet, views: int | None = None):
-    """The rendered views (`SyntheticViews`) of one set."""
+def render_set(bench: BenchSet, views: int | None = None, seed: int = 0):
+    """The rendered views (`SyntheticViews`) of one set (`seed`: another draw of its poses
+    and noise)."""
     from app.core.simulate.targets import TargetScene, random_poses, render_views
 
-    scene = TargetScene(**bench.scene_kwargs)
+    kwargs = dict(bench.scene_kwargs)
+    kwargs["seed"] = int(kwargs.get("seed", 0)) + int(seed)
+    scene = TargetScene(**kwargs)
     count = views or bench.views
     poses = random_poses(bench.pattern, scene, count, seed=scene.seed, **bench.pose_kwargs)
     return render_views(bench.pattern, count, scene, poses=poses, seed=scene.seed)
@@ -156,14 +159,15 @@ def run_bench(
     sets: tuple[BenchSet, ...] = BENCH_SETS,
     views: int | None = None,
     progress: Callable[[str], None] | None = None,
+    seed: int = 0,
 ) -> dict:
     """Render, detect and calibrate every set with every centre method; the report as a dict."""
     from app.core.calibration.solve import View, calibrate_detections, detect_views
 
-    report: dict = {"sets": []}
+    report: dict = {"sets": [], "seed": int(seed)}
     for bench in sets:
         t0 = time.process_time()
-        synth = render_set(bench, views)
+        synth = render_set(bench, views, seed)
         render_s = time.process_time() - t0
         scene = synth.scene
         pattern = bench.pattern
