@@ -271,3 +271,6 @@ class ResultsPanel(QWidget):
             self.table.setItem(row, 1, err_item)
             self.table.setItem(row, NOTE_COLUMN, note_item)
             self.table.setItem(row, REMOVE_COLUMN, remove)
+        # the notes wrap: a flagged view's reason is read in full, not cut off
+        self.table.setWordWrap(True)
+        self.table.resizeRowsToContents()
