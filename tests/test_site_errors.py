@@ -201,3 +201,72 @@ def test_track_publishes_to_an_unreachable_broker_and_keeps_the_job(tmp_path, ca
         assert arch.job_meta("j1")[GEOREF_KEY]["crs"] == "EPSG:32615"
     rows, unsent = _spool_rows(spool)
     assert unsent == rows >= 1  # at least the final status waits for the broker
+
+
+def test_the_embedded_broker_carries_a_site(tmp_path):
+    """`python -m app broker` (amqtt): a roller and the site map, exact."""
+    from site_helpers import free_port
+
+    port = free_port()
+    broker = spawn("broker", "--port", str(port), "--bind", "127.0.0.1")
+    try:
+        url = f"mqtt://127.0.0.1:{port}"
+        deadline = time.monotonic() + 20
+        import socket
+
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        traj = write_trajectory(tmp_path / "a.csv", seed=1)
+        sm = spawn(
+            "site-map",
+            "--broker",
+            url,
+            "--site",
+            "mat1",
+            "--out",
+            str(tmp_path / "site"),
+            "--seconds",
+            "30",
+            "--rollers",
+            "A",
+        )
+        time.sleep(1.0)
+        rc, _o, err = finish(
+            spawn(
+                "site-replay",
+                str(traj),
+                "--broker",
+                url,
+                "--site",
+                "mat1",
+                "--roller",
+                "A",
+                *GEO_A,
+                "--speed",
+                "0",
+            )
+        )
+        assert rc == 0, err
+        assert finish(sm)[0] == 0
+        assert combined(tmp_path / "site") == true_counts(traj, GEO_A)
+    finally:
+        broker.terminate()
+        broker.wait(10)
+
+
+def test_the_embedded_broker_names_a_port_in_use():
+    import socket
+
+    from app.core.site.embedded import EmbeddedBroker
+    from app.core.site.messages import SiteError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(SiteError, match=f"cannot listen on 127.0.0.1:{port}"):
+            EmbeddedBroker(port, "127.0.0.1").start()

@@ -86,3 +86,40 @@ def test_overlay_puts_the_site_cells_where_they_lie_in_the_jobs_own_frame(qtbot)
         x, y = geo.to_local(e, n)
         assert abs(p.x() - float(x)) < 1e-6 and abs(p.y() - float(y)) < 1e-6
     overlay.stop()
+
+
+def test_the_form_runs_the_embedded_broker_and_maps_through_it(qtbot, tmp_path):
+    from site_helpers import free_port
+
+    from app.core.settings import Settings
+    from app.gui.site_map_form import create
+
+    port = free_port()
+    form = create(AppContext(settings=Settings(site_broker_port=port, site_name="mat1")))
+    qtbot.addWidget(form)
+    assert form.toggle_broker()
+    assert f":{port}" in form.broker_edit.text() and "THIS-LAPTOP" in form.status.text()
+    assert form.connect_site()
+    qtbot.waitUntil(lambda: form.subscriber.connected.is_set(), timeout=10_000)
+    traj = write_trajectory(tmp_path / "a.csv", seed=1)
+    url = f"mqtt://127.0.0.1:{port}"
+    rc, _o, err = finish(
+        spawn(
+            "site-replay",
+            str(traj),
+            "--broker",
+            url,
+            "--site",
+            "mat1",
+            "--roller",
+            "A",
+            *GEO_A,
+            "--speed",
+            "0",
+        )
+    )
+    assert rc == 0, err
+    qtbot.waitUntil(lambda: form.sitemap.complete, timeout=20_000)
+    assert int(form.sitemap.grid().counts.sum()) == sum(true_counts(traj, GEO_A).values())
+    form.close()
+    assert form.embedded is None

@@ -69,27 +69,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_amqtt(port: int, bind: str) -> int:
-    import asyncio
+    import time
 
-    from amqtt.broker import Broker
+    from app.core.site.embedded import EmbeddedBroker
 
-    config = {
-        "listeners": {"default": {"type": "tcp", "bind": f"{bind}:{port}"}},
-        "plugins": {"amqtt.plugins.authentication.AnonymousAuthPlugin": {"allow_anonymous": True}},
-    }
-
-    async def main() -> None:
-        broker = Broker(config)
-        await broker.start()
-        sys.stderr.write(f"embedded broker (amqtt) on mqtt://{bind}:{port} (Ctrl-C stops it)\n")
-        try:
-            while True:
-                await asyncio.sleep(3600)
-        finally:
-            await broker.shutdown()
-
+    broker = EmbeddedBroker(port, bind).start()
+    sys.stderr.write(f"embedded broker (amqtt) on mqtt://{bind}:{port} (Ctrl-C stops it)\n")
     try:
-        asyncio.run(main())
+        while broker.running:
+            time.sleep(0.5)
     except KeyboardInterrupt:
         pass
+    finally:
+        broker.stop()
     return 0

@@ -81,6 +81,15 @@ class SiteMapForm(QWidget):
         self.record_button.clicked.connect(self.record)
         self.record_button.setEnabled(False)
         top.addWidget(self.record_button)
+        self.broker_button = QPushButton("Run the site broker here")
+        self.broker_button.setObjectName("run_broker")
+        self.broker_button.setToolTip(
+            "For a site without a broker: run the embedded one on this laptop (port of the "
+            "settings) and point every roller at this laptop's address"
+        )
+        self.broker_button.clicked.connect(self.toggle_broker)
+        top.addWidget(self.broker_button)
+        self.embedded: Any = None
 
         self.status = QLabel("Not connected.")
         self.status.setObjectName("status")
@@ -161,8 +170,37 @@ class SiteMapForm(QWidget):
         self.connect_button.setText("Connect")
         self.status.setText("Not connected.")
 
+    def toggle_broker(self) -> bool:
+        """Start (or stop) the embedded broker on the settings' port, all interfaces."""
+        from app.core.site.embedded import EmbeddedBroker
+
+        if self.embedded is not None:
+            self.disconnect_site()
+            self.embedded.stop()
+            self.embedded = None
+            self.broker_button.setText("Run the site broker here")
+            return False
+        port = self.ctx.settings.site_broker_port
+        try:
+            self.embedded = EmbeddedBroker(port).start()
+        except RollerPathError as exc:
+            self.status.setText(f"⚠ {exc}")
+            if not self.ctx.screenshot_mode:
+                QMessageBox.warning(self, "Site broker", str(exc))
+            return False
+        self.broker_edit.setText(f"mqtt://127.0.0.1:{port}")
+        self.broker_button.setText("Stop the site broker")
+        self.status.setText(
+            f"The site broker runs on this laptop, port {port}: point every roller at this "
+            f"laptop's address (mqtt://THIS-LAPTOP:{port})."
+        )
+        return True
+
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         self.disconnect_site()
+        if self.embedded is not None:
+            self.embedded.stop()
+            self.embedded = None
         super().closeEvent(event)
 
     # ---- the view
