@@ -62,7 +62,7 @@ class Stretch:
     tracker follows brightness). `linear`: the 1st-99th percentile range, linearly.
     """
 
-    BINS = 1024
+    BINS = 256
 
     def __init__(self, smoothing: float = 0.3, mode: str = "plateau", plateau: float = 2.0):
         self.smoothing = float(smoothing)
@@ -89,9 +89,10 @@ class Stretch:
             scale = 255.0 / (hi - lo)
             return cv2.convertScaleAbs(raw, alpha=scale, beta=-lo * scale)
         lo, hi = self._range(sub, (0.5, 99.5))
-        step = (hi - lo) / self.BINS
-        idx = np.clip(((sub.astype(np.float32) - lo) / step).astype(np.int64), 0, self.BINS - 1)
-        hist = np.bincount(idx.ravel(), minlength=self.BINS).astype(np.float64)
+        # the counts in 256 bins between lo and hi (saturating), then a grey-level curve
+        scale = (self.BINS - 1) / (hi - lo)
+        idx = cv2.convertScaleAbs(raw, alpha=scale, beta=-lo * scale)
+        hist = np.bincount(idx[::4, ::4].ravel(), minlength=self.BINS).astype(np.float64)
         hist = np.minimum(hist, self.plateau * hist.mean() + 1.0)
         cdf = np.cumsum(hist)
         cdf /= cdf[-1]
@@ -100,8 +101,7 @@ class Stretch:
         else:
             self._cdf += self.smoothing * (cdf - self._cdf)
         curve = np.clip(self._cdf * 255.0, 0, 255).astype(np.uint8)
-        pix = np.clip(((raw.astype(np.float32) - lo) / step).astype(np.int32), 0, self.BINS - 1)
-        return curve[pix]
+        return cv2.LUT(idx, curve)
 
 
 def as_counts(image: np.ndarray | None, what: str) -> np.ndarray:

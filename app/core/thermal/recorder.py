@@ -1,6 +1,7 @@
 """The per-cell temperature recorder: each cell measured ahead of the drum, carried to its passes.
 
-Per frame (`on_frame(frame, result)`), with the raw 16-bit counts and the tracked pose:
+Per frame (`on_frame(frame, result)`), with the raw 16-bit counts and the tracked pose (the
+temperatures are read on every `measure_every`-th frame, the passes followed on all):
 
 1. The *measured region* is a fixed set of raw pixels: ground pixels between `near_m` (and at
    least 0.5 m ahead of the drum's reference line) and `far_m` ahead of the camera's foot
@@ -56,6 +57,9 @@ class ThermalConfig:
     ridge_readings: float = 50.0  # the prior slope weighs like this many readings ...
     ridge_span_s: float = 60.0  # ... spread +- this far in time
     bad_fraction: float = 0.5  # a reading with more out-of-range pixels is flagged
+    # read the temperatures on every Nth frame (a cell stays in view for dozens of frames;
+    # the passes are followed on every frame)
+    measure_every: int = 2
 
     @classmethod
     def from_settings(cls, settings: Any, conversion: Conversion | None = None) -> ThermalConfig:
@@ -127,7 +131,8 @@ class ThermalRecorder:
         self.passes = TimedPassMap(passmap_config)
         self._h0: float | None = None
         self._t_ref: float | None = None
-        self.frames = 0
+        self.frames = 0  # frames measured
+        self._tick = 0
         self.frames_without_raw = 0
         self.warnings: list[str] = []
         self._region(camera, ground)
@@ -143,6 +148,7 @@ class ThermalRecorder:
         ok = np.isfinite(g).all(axis=1) & (fwd >= near) & (fwd <= self.config.far_m)
         self.pixels = np.flatnonzero(ok)
         self.local = g[ok].T.copy()  # 2 x N, ground metres in the first frame's camera
+        self.local_cells = self.local / self.cell
         self.image_size = (w, h)
         if self.pixels.size == 0:
             self.warnings.append(
@@ -164,15 +170,17 @@ class ThermalRecorder:
         if raw is None or self.pixels.size == 0:
             self.frames_without_raw += 1
             return
+        self._tick += 1
+        if (self._tick - 1) % max(1, int(self.config.measure_every)):
+            return
         self.frames += 1
-        temps = self.lut[np.asarray(raw).reshape(-1)[self.pixels]]
+        temps = self.lut[np.asarray(raw).reshape(-1)[self.pixels]].astype(np.float64)
         a = math.radians(hd - self._h0)
         ca, sa = math.cos(a), math.sin(a)
-        lx, ly = self.local
-        wx = ca * lx - sa * ly + x
-        wy = sa * lx + ca * ly + y
-        ix = np.rint(wx / self.cell).astype(np.int64)
-        iy = np.rint(wy / self.cell).astype(np.int64)
+        lx, ly = self.local_cells  # in cell sizes
+        inv = 1.0 / self.cell
+        ix = np.rint(ca * lx - sa * ly + x * inv).astype(np.int64)
+        iy = np.rint(sa * lx + ca * ly + y * inv).astype(np.int64)
         ix0, iy0 = int(ix.min()), int(iy.min())
         nx = int(ix.max()) - ix0 + 1
         ny = int(iy.max()) - iy0 + 1
@@ -181,43 +189,48 @@ class ThermalRecorder:
         size = nx * ny
         n_all = np.bincount(flat, minlength=size)
         n_ok = np.bincount(flat[valid], minlength=size)
-        s_t = np.bincount(flat[valid], weights=temps[valid].astype(np.float64), minlength=size)
-        seen = np.flatnonzero(n_all)
-        bad = (n_all[seen] - n_ok[seen]) > self.config.bad_fraction * n_all[seen]
-        cy, cx = np.divmod(seen, nx)
-        gx, gy = cx + ix0, cy + iy0
-        mean = np.where(n_ok[seen] > 0, s_t[seen] / np.maximum(n_ok[seen], 1), np.nan)
-        good = ~bad & np.isfinite(mean)
-        self._accumulate(gx, gy, mean, good, bad, t - (self._t_ref or 0.0))
+        s_t = np.bincount(flat[valid], weights=temps[valid], minlength=size)
+        # one reading per cell seen: the mean of its valid pixels; flagged when most of its
+        # pixels are outside the calibrated range
+        bad = (n_all - n_ok) > self.config.bad_fraction * n_all
+        good = (n_ok > 0) & ~bad
+        mean = s_t / np.maximum(n_ok, 1)
+        self._accumulate(iy0, ix0, ny, nx, good, bad, mean, t - (self._t_ref or 0.0))
 
-    def _accumulate(self, gx, gy, mean, good, bad, t: float) -> None:
+    def _accumulate(self, iy0, ix0, ny, nx, good, bad, mean, t: float) -> None:
+        """Add one frame's readings (dense over the frame's cell box) to the cells' sums."""
         env = self.config.env_temp_c
-        ln = np.log(np.maximum(np.where(good, mean, env + 1.0) - env, 1.0))
-        tx, ty = np.floor_divide(gx, TILE), np.floor_divide(gy, TILE)
-        keys = ty * (1 << 32) + tx
-        for key in np.unique(keys):
-            sel = keys == key
-            k = (int(ty[sel][0]), int(tx[sel][0]))
-            tile = self._tiles.get(k)
-            if tile is None:
-                tile = np.zeros((_FIELDS, TILE, TILE))
-                tile[_T0] = np.inf
-                tile[_T1] = -np.inf
-                self._tiles[k] = tile
-            ly = gy[sel] - k[0] * TILE
-            lx = gx[sel] - k[1] * TILE
-            g = good[sel]
-            b = bad[sel]
-            gl, gxl = ly[g], lx[g]
-            tile[_N, gl, gxl] += 1.0
-            tile[_ST, gl, gxl] += t
-            tile[_STT, gl, gxl] += t * t
-            tile[_SY, gl, gxl] += ln[sel][g]
-            tile[_STY, gl, gxl] += t * ln[sel][g]
-            tile[_STEMP, gl, gxl] += mean[sel][g]
-            tile[_T0, gl, gxl] = np.minimum(tile[_T0, gl, gxl], t)
-            tile[_T1, gl, gxl] = np.maximum(tile[_T1, gl, gxl], t)
-            tile[_BAD, ly[b], lx[b]] += 1.0
+        g = good.astype(np.float64).reshape(ny, nx)
+        ln = np.log(np.maximum(np.where(good, mean, env + 1.0) - env, 1.0)).reshape(ny, nx) * g
+        tm = (mean.reshape(ny, nx)) * g
+        b = bad.astype(np.float64).reshape(ny, nx)
+        t0 = np.where(g > 0, t, np.inf)
+        t1 = np.where(g > 0, t, -np.inf)
+        for ty in range(iy0 // TILE, (iy0 + ny - 1) // TILE + 1):
+            for tx in range(ix0 // TILE, (ix0 + nx - 1) // TILE + 1):
+                # the part of the box inside tile (ty, tx)
+                r0, r1 = max(iy0, ty * TILE), min(iy0 + ny, (ty + 1) * TILE)
+                c0, c1 = max(ix0, tx * TILE), min(ix0 + nx, (tx + 1) * TILE)
+                box = (slice(r0 - iy0, r1 - iy0), slice(c0 - ix0, c1 - ix0))
+                if not (g[box].any() or b[box].any()):
+                    continue
+                tile = self._tiles.get((ty, tx))
+                if tile is None:
+                    tile = np.zeros((_FIELDS, TILE, TILE))
+                    tile[_T0] = np.inf
+                    tile[_T1] = -np.inf
+                    self._tiles[(ty, tx)] = tile
+                at = (slice(r0 - ty * TILE, r1 - ty * TILE), slice(c0 - tx * TILE, c1 - tx * TILE))
+                gb = g[box]
+                tile[_N][at] += gb
+                tile[_ST][at] += gb * t
+                tile[_STT][at] += gb * (t * t)
+                tile[_SY][at] += ln[box]
+                tile[_STY][at] += ln[box] * t
+                tile[_STEMP][at] += tm[box]
+                tile[_BAD][at] += b[box]
+                np.minimum(tile[_T0][at], t0[box], out=tile[_T0][at])
+                np.maximum(tile[_T1][at], t1[box], out=tile[_T1][at])
 
     # ------------------------------------------------------------------ results
     def _sums(self, ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
