@@ -123,3 +123,46 @@ def test_the_form_runs_the_embedded_broker_and_maps_through_it(qtbot, tmp_path):
     assert int(form.sitemap.grid().counts.sum()) == sum(true_counts(traj, GEO_A).values())
     form.close()
     assert form.embedded is None
+
+
+def test_the_tracking_hook_subscribes_and_draws_the_others_passes(qtbot, tmp_path):
+    from app.core.georef import fit_georeference, parse_point
+    from app.core.settings import Settings
+    from app.gui.map_view import MapView
+    from app.gui.site_map_form import attach_site_overlay
+
+    broker = Mosquitto(tmp_path / "broker").start()
+    try:
+        settings = Settings(site_broker_port=broker.port, site_name="mat1", site_roller_id="B")
+        view = MapView()
+        qtbot.addWidget(view)
+        geo = fit_georeference([parse_point(p) for p in GEO_A[3::2]], "EPSG:32615")
+        assert attach_site_overlay(view, Settings(), geo) is None  # no site: the map as it was
+        overlay = attach_site_overlay(view, settings, geo)
+        qtbot.waitUntil(lambda: overlay.subscriber.connected.is_set(), timeout=10_000)
+        traj = write_trajectory(tmp_path / "a.csv", seed=1)
+        rc, _o, err = finish(
+            spawn(
+                "site-replay",
+                str(traj),
+                "--broker",
+                broker.url,
+                "--site",
+                "mat1",
+                "--roller",
+                "A",
+                *GEO_A,
+                "--speed",
+                "0",
+            )
+        )
+        assert rc == 0, err
+        qtbot.waitUntil(lambda: overlay.sitemap.complete, timeout=20_000)
+        overlay.refresh()
+        assert overlay.image.image is not None and overlay.image.image.shape[:2] == (
+            overlay.sitemap.grid().counts.shape
+        )
+        overlay.close()
+        assert overlay.subscriber is None
+    finally:
+        broker.stop()

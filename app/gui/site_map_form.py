@@ -357,6 +357,7 @@ class SiteOverlay:
         self.timer.setInterval(1000)
         self.timer.timeout.connect(self.refresh)
         self._version = -1
+        self.subscriber: Any = None
 
     def start(self) -> None:
         self.image.setVisible(True)
@@ -366,6 +367,13 @@ class SiteOverlay:
     def stop(self) -> None:
         self.timer.stop()
         self.image.setVisible(False)
+
+    def close(self) -> None:
+        """Stop drawing and end the subscription (when `attach_site_overlay` made one)."""
+        self.stop()
+        if self.subscriber is not None:
+            self.subscriber.stop()
+            self.subscriber = None
 
     def refresh(self) -> None:
         from app.core.passmap import colour_table
@@ -399,3 +407,27 @@ class SiteOverlay:
             float(lx[0]),
             float(ly[0]),
         )
+
+
+def attach_site_overlay(map_view: MapView, settings: Any, georef: Any) -> SiteOverlay | None:
+    """The one-line hook of a tracking map: subscribe to the settings' site and draw its
+    combined count under `map_view`, in the job's frame (None without a site name or a
+    georeference: the local map stays as it is). `overlay.close()` ends the subscription."""
+    from app.core.site.link import BrokerConfig
+    from app.core.site.sitemap import SiteMap
+    from app.core.site.subscriber import SiteSubscriber
+
+    if georef is None or not settings.site_name:
+        return None
+    scheme = "mqtts" if settings.site_broker_tls else "mqtt"
+    config = BrokerConfig.parse(
+        f"{scheme}://{settings.site_broker_host}:{settings.site_broker_port}",
+        username=settings.site_broker_user,
+        password=settings.site_broker_password,
+        ca_file=settings.site_broker_ca_file,
+    )
+    sitemap = SiteMap(settings.site_name)
+    overlay = SiteOverlay(map_view, sitemap, georef)
+    overlay.subscriber = SiteSubscriber(config, sitemap, name=f"track-{settings.site_roller_id}")
+    overlay.start()
+    return overlay
