@@ -59,7 +59,7 @@ class ThermalConfig:
     bad_fraction: float = 0.5  # a reading with more out-of-range pixels is flagged
     # read the temperatures on every Nth frame (a cell stays in view for dozens of frames;
     # the passes are followed on every frame)
-    measure_every: int = 2
+    measure_every: int = 4
 
     @classmethod
     def from_settings(cls, settings: Any, conversion: Conversion | None = None) -> ThermalConfig:
