@@ -75,6 +75,7 @@ def sky_rotation(
     min_features: int = 4,
     cos_tilt: float = 1.0,
     el_parallax: np.ndarray | None = None,
+    travel_az: float = 0.0,
 ) -> SkyRotation:
     """Rotation of the camera between two frames from distant features' level-frame angles.
 
@@ -95,8 +96,11 @@ def sky_rotation(
     mad = float(median(np.abs(daz - med))) + 1e-6
     keep = np.abs(daz - med) < 4.0 * 1.4826 * mad + 2e-4
     daz_k, az_k = daz[keep], az0[keep]
-    # Forward-motion parallax: outward drift ~ sin(2 az). Fit it when both sides are covered.
-    s = np.sin(2.0 * az_k)
+    # Forward-motion parallax: outward drift ~ sin(2 az'), az' the azimuth from the direction
+    # of travel (`travel_az`: the roller's axis is rarely the set-up's +y, and a feature dead
+    # ahead of the camera but off the travel direction drifts too). Fit it when both sides
+    # are covered.
+    s = np.sin(2.0 * (az_k - travel_az))
     per = daz_k
     inv_dist = 0.0  # forward step / distance of the features (their common parallax)
     nk = len(daz_k)
@@ -124,7 +128,7 @@ def sky_rotation(
         # sin(el) cos(el) cos(az) step / D: a per-frame bias of the pitch that has the sign of
         # the driving direction (and would scale every distance by a per cent or two).
         el_k = el0[keep]
-        del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * caz
+        del_ = del_ - inv_dist * np.sin(el_k) * np.cos(el_k) * np.cos(az_k - travel_az)
     droll = sig_r = nan
     fit = None
     if len(az_k) >= 6 and float(az_k.max() - az_k.min()) > 0.1:

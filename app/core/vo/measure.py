@@ -38,6 +38,9 @@ from app.core.vo.robust import median_rows
 MIN_SKY = 6  # sky features for a rotation
 MIN_GREEN_GROUND = 8  # fewer: younger ground features stand in (warming up)
 MIN_GREEN_SKY = 6
+# fewer green ground features than this while most are younger (car speed: a feature crosses
+# the ground region in a few frames): every ground feature tracked for 2 frames or more counts
+MIN_FULL_GROUND = 20
 MIN_GROUND = 3  # ground pairs for a rigid fit
 SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit below this
 REFERENCE_FPS = 15.0
@@ -61,9 +64,12 @@ class SkyParallax:
 
     PRIOR_W = 2e-4  # the common value counts as a few frames of one feature's drift
 
-    def __init__(self) -> None:
+    def __init__(self, travel_az: float = 0.0) -> None:
         self.last_forward = 0.0  # the last frame's forward step (m)
         self.inv_dist_common = 0.0  # the sky features' common 1 / distance (1/m)
+        # the direction of travel as a level-frame azimuth (rad, positive right): the
+        # roller's axis against the set-up's +y. Parallax grows with the angle from it.
+        self.travel_az = float(travel_az)
 
     def inverse_distances(self, features: FeatureTracker, idx: np.ndarray) -> np.ndarray:
         """Each sky feature's 1 / distance (1/m): its own fit, drawn to the common value."""
@@ -73,7 +79,8 @@ class SkyParallax:
         )
 
     def rise(self, inv_d: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
-        return self.last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(az)
+        rel = az - self.travel_az
+        return self.last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(rel)
 
     def drift_weight(self) -> float:
         """How much of each feature's own parallax to remove: none at a roller's pace (its
@@ -89,7 +96,7 @@ class SkyParallax:
         w = self.drift_weight()
         if w == 0.0:
             return np.zeros(len(az))
-        return w * self.last_forward * inv_d * np.sin(az)
+        return w * self.last_forward * inv_d * np.sin(az - self.travel_az)
 
     def learn(
         self,
@@ -110,7 +117,7 @@ class SkyParallax:
             self.inv_dist_common = 0.95 * self.inv_dist_common + 0.05 * (
                 common + rot_sky.inv_dist / s
             )
-        x = np.sin(az0) * s
+        x = np.sin(az0 - self.travel_az) * s
         y = az1 - az0 - rot_sky.dheading_rad
         ok = np.abs(y) < 5e-3  # a moving object or a bad track would poison the sums
         par = features.parallax
@@ -142,6 +149,7 @@ def measure_sky(
         el1,
         cos_tilt=geo.cos_tilt,
         el_parallax=parallax.rise(inv_d, az0, el0),
+        travel_az=parallax.travel_az,
     )
     parallax.learn(features, idx, az0, az1, rot, inv_d)
     return rot
@@ -234,11 +242,17 @@ class Selection:
 
 def select_features(step: TrackStep) -> Selection:
     """Green features of each region; until enough have matured (start, after a bad
-    frame), younger ones stand in rather than losing the motion of those frames."""
+    frame, fast motion), younger ones stand in rather than losing the motion of those
+    frames."""
     green = step.age >= GREEN_AGE
     sky = green & (step.region == REGION_SKY)
     gnd = green & (step.region == REGION_GROUND)
     warming = False
+    all_gnd = step.region == REGION_GROUND
+    n_green = int(np.count_nonzero(gnd))
+    if n_green < MIN_FULL_GROUND and np.count_nonzero(all_gnd) > 2 * n_green:
+        # fast image motion: the features leave before they mature
+        gnd = all_gnd & (step.age >= 2)
     if np.count_nonzero(gnd) < MIN_GREEN_GROUND:
         gnd = step.region == REGION_GROUND
         warming = True

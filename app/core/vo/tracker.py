@@ -142,7 +142,9 @@ class Tracker:
         self._px_per_m = bottom_px_per_m(self.geometry, self.features)
         self._lk_reach_px = (self.features.lk_window // 2) * 2.0**self.features.lk_levels
         self._frames = 0
-        self.parallax = SkyParallax()
+        # distant features drift away from the direction of travel: the roller's axis
+        # (counter-clockwise) is azimuth -axis (positive right) in the level frame
+        self.parallax = SkyParallax(travel_az=-self.axis_rad)
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
         self._index = 0
         self._last_time: float | None = None
@@ -378,7 +380,9 @@ class Tracker:
             self._preset.vibration_smoothing,
         )
         pose.apply(shift, dh)
-        self.parallax.last_forward = float(shift[1])
+        # the step along the direction of travel (x right, y forward in the level frame)
+        taz = self.parallax.travel_az
+        self.parallax.last_forward = float(shift[0] * math.sin(taz) + shift[1] * math.cos(taz))
         self.keyframes.step(lk_img, status, pose, self.features, self.jitter, self._preset)
         moving = status in (FrameStatus.OK, FrameStatus.WARMING_UP)
         self.edges.correct(pose, fixes, moving)
