@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands._site_options import add_publish_arguments, attach_publisher, report_publisher
+from app.commands.options import number as in_range
 
 NAME = "track"
 HELP = "track a video file, image folder/pattern, camera or the demo; write trajectory and pass map"
@@ -45,49 +46,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=("auto", "low", "medium", "high"), default=None)
     parser.add_argument(
         "--sky-row",
-        type=int,
+        type=in_range("image_row", "--sky-row"),
         default=None,
         metavar="R",
         help="sky = the rows above R (default: the homography's suggestion)",
     )
     parser.add_argument(
         "--ground-row",
-        type=int,
+        type=in_range("image_row", "--ground-row"),
         default=None,
         metavar="R",
         help="ground = row R and below (default: the homography's suggestion)",
     )
     parser.add_argument(
         "--roller-width",
-        type=float,
+        type=in_range("roller_width_m", "--roller-width"),
         default=None,
         metavar="M",
         help="roller width (default: setup.json or the settings)",
     )
     parser.add_argument(
         "--required-passes",
-        type=int,
+        type=in_range("required_passes", "--required-passes"),
         default=None,
         metavar="N",
         help="target pass count (default: setup.json or the settings)",
     )
     parser.add_argument(
         "--cell-size",
-        type=float,
+        type=in_range("cell_size_m", "--cell-size"),
         default=None,
         metavar="M",
         help="pass-map cell size (default: setup.json or the settings)",
     )
     parser.add_argument(
         "--reference-offset",
-        type=float,
+        type=in_range("reference_offset_m", "--reference-offset"),
         default=None,
         metavar="M",
         help="roller reference line's distance ahead (+) of the camera foot point",
     )
     parser.add_argument(
         "--fps",
-        type=float,
+        type=in_range("fps", "--fps"),
         default=None,
         help="frame rate of an image folder (default 15) or to override a video's",
     )
@@ -107,11 +108,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="pace a file source at its frame rate (demos, tests)",
     )
     parser.add_argument(
-        "--max-frames", type=int, default=None, metavar="N", help="stop after N frames"
+        "--max-frames",
+        type=in_range("max_frames", "--max-frames"),
+        default=None,
+        metavar="N",
+        help="stop after N frames",
     )
     parser.add_argument(
         "--progress-every",
-        type=float,
+        type=in_range("progress_every_s", "--progress-every"),
         default=30.0,
         metavar="S",
         help="when stderr is a file or pipe: a progress line every S seconds (default 30)",

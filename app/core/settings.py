@@ -93,6 +93,7 @@ RANGES: dict[str, Range] = {
     "over_margin": Range(0, 20, "over-rolled margin", integer=True),
     "fps": Range(0.0, 1000.0, "frame rate", "frames/s", low_open=True),
     "max_frames": Range(1, INF, "max frames", integer=True),
+    "progress_every_s": Range(0.0, 86_400.0, "progress interval", "s"),
     "image_row": Range(0, 100_000, "row", integer=True),
     "camera_index": Range(0, 16, "camera index", integer=True),
     # calibration (calibration form)

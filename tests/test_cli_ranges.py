@@ -1,0 +1,46 @@
+"""Every numeric option of `track` gets the range the settings and forms enforce (one table,
+app.core.settings.RANGES), with a message naming it; before, --roller-width 100, --fps -5,
+--fps nan and --reference-offset 1e308 were accepted and tracked."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.cli import main
+from app.core.settings import RANGES
+
+
+@pytest.mark.parametrize(
+    "option, value, words",
+    [
+        ("--roller-width", "100", "--roller-width must be a number between 0.3 and 6 m; got 100.0"),
+        ("--roller-width", "nan", "between 0.3 and 6 m"),
+        ("--required-passes", "0", "whole number between 1 and 50"),
+        ("--required-passes", "2.5", "whole number between 1 and 50"),
+        ("--cell-size", "0", "between 0.01 and 2 m"),
+        ("--cell-size", "inf", "between 0.01 and 2 m"),
+        ("--reference-offset", "1e308", "between -10 and 10 m"),
+        ("--fps", "-5", "--fps must be a number more than 0 and at most 1000 frames/s"),
+        ("--fps", "nan", "frames/s"),
+        ("--max-frames", "0", "--max-frames must be a whole number at least 1"),
+        ("--sky-row", "-5", "--sky-row must be a whole number between 0 and 100000"),
+        ("--ground-row", "x", "--ground-row"),
+        ("--progress-every", "-1", "--progress-every"),
+    ],
+)
+def test_track_options_are_range_checked(tmp_path, capsys, option, value, words):
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "demo", "--out", str(tmp_path / "run"), option, value])
+    assert exc.value.code == 2
+    assert words in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_form_and_settings_share_the_ranges():
+    from app.core.settings import Settings
+
+    for name in ("roller_width_m", "required_passes", "cell_size_m"):
+        rng = RANGES[name]
+        Settings(**{name: rng.high}).validate()
+        with pytest.raises(Exception, match=rng.label):
+            Settings(**{name: type(rng.high)(rng.high * 2)}).validate()
