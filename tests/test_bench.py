@@ -13,12 +13,12 @@ from app.core.camera import CameraModel, load_camera, save_camera
 from app.core.evaluation.bench import (
     CaseResult,
     PingPongSource,
-    _scaled_inputs,
     format_table,
     held_frames,
     meets_target,
     rss_mb,
 )
+from app.core.evaluation.bench.perf import _scaled_inputs
 from app.core.jobs.output import ground_from_setup, load_setup
 
 

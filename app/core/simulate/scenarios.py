@@ -11,22 +11,16 @@ truth.csv and the true pass map.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
-import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Iterator
 
 import cv2
 import numpy as np
 
-from app.core.camera import CameraModel, save_camera
-from app.core.evaluation.metrics import Trajectory, save_trajectory
-from app.core.fileio import WriteError, atomic_path, atomic_write_text
+from app.core.camera import CameraModel
+from app.core.evaluation.metrics import Trajectory
 from app.core.simulate import textures as tx
-from app.core.simulate.city import CITY_SCENARIOS, CityScenario, CitySpec
+from app.core.simulate.city import CityScenario, CitySpec
 from app.core.simulate.common import (
     RENDERER_VERSION,
     SimulationCancelled,
@@ -36,7 +30,9 @@ from app.core.simulate.common import (
     seeded_start_yaw,
 )
 from app.core.simulate.render import Box, Pose, Renderer, project_world
+from app.core.simulate.specs import SCENARIOS, ScenarioSpec, scenario_names
 from app.core.simulate.trajectory import RollingPattern, rolling_trajectory
+from app.core.simulate.writer import write_scenario
 
 __all__ = [
     "RENDERER_VERSION",
@@ -53,102 +49,6 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class ScenarioSpec:
-    name: str
-    description: str
-    site: str = "freeway"  # freeway | county
-    concrete: bool = True  # old lanes of concrete slabs (freeway)
-    lighting: str = "day"  # day | night
-    lane_width_m: float = 3.66
-    roller_width_m: float = 2.0
-    pass_length_m: float = 63.0
-    passes: int = 10
-    strips: int = 2
-    passes_per_strip: int = 2
-    coverage_length_m: float | None = None
-    speed_kmh: tuple[float, float] = (3.2, 5.8)
-    pause_s: tuple[float, float] = (1.0, 3.0)
-    required_passes: int = 4
-    camera_height_m: float = 2.8
-    hfov_deg: float = 36.0
-    vfov_deg: float = 27.0
-    horizon_fraction: float = 1.0 / 3.0  # horizon row / image height
-    fps: float = 15.0
-    distortion: tuple[float, ...] = (-0.12, 0.02, 0.0, 0.0, 0.0)
-    joint_skew: float = 0.0
-    d2_m: float = 12.0  # rectangle for the homography picks: distance ahead ...
-    d3_m: float = 10.0  # ... and length
-    world_seed: int = 0
-    # heading of the roller against the mat at frame 0 (degrees, CCW positive); None: a seeded
-    # random value of 0.4-2 degrees either way (real rollers never start exactly parallel)
-    start_yaw_deg: float | None = None
-    # the camera's yaw against the roller's axis (degrees, CCW positive): its pan at frame 0
-    # is start yaw + mount yaw
-    mount_yaw_deg: float = 0.0
-
-
-SCENARIOS: dict[str, ScenarioSpec | CitySpec] = {
-    s.name: s
-    for s in (
-        ScenarioSpec(
-            "freeway-day-a",
-            "Freeway by day, concrete lanes beside the mat: 63 m passes, 631.5 m in all",
-            pass_length_m=63.0,
-            passes=10,
-            coverage_length_m=631.5,
-            world_seed=11,
-        ),
-        ScenarioSpec(
-            "freeway-day-b",
-            "Freeway by day, old asphalt lanes beside the mat: 88 m passes, 968 m in all",
-            concrete=False,
-            pass_length_m=88.0,
-            passes=11,
-            coverage_length_m=968.0,
-            world_seed=22,
-        ),
-        ScenarioSpec(
-            "county-day",
-            "County road by day, trees and houses close by: 140 m passes, 699 m in all",
-            site="county",
-            concrete=False,
-            lane_width_m=3.3,
-            pass_length_m=140.0,
-            passes=5,
-            coverage_length_m=699.0,
-            world_seed=33,
-        ),
-        ScenarioSpec(
-            "freeway-night",
-            "Freeway at night (thermally flat background, mat edges matter): 198 m passes, "
-            "1779 m in all",
-            lighting="night",
-            pass_length_m=198.0,
-            passes=9,
-            coverage_length_m=1779.0,
-            world_seed=44,
-        ),
-        ScenarioSpec(
-            "demo-night",
-            "Short night scene for the built-in demo: four 12 m passes on two strips",
-            lighting="night",
-            pass_length_m=12.0,
-            passes=4,
-            coverage_length_m=None,
-            speed_kmh=(5.0, 5.8),
-            pause_s=(1.0, 1.5),
-            world_seed=55,
-        ),
-    )
-}
-SCENARIOS.update(CITY_SCENARIOS)
-
-
-def scenario_names() -> list[str]:
-    return list(SCENARIOS)
-
-
 def _camera(spec: ScenarioSpec, width: int, height: int) -> CameraModel:
     cam = CameraModel.nominal(
         width, height, spec.hfov_deg, spec.vfov_deg, camera_name="simulated 320x240 LWIR"
@@ -161,6 +61,59 @@ def _camera(spec: ScenarioSpec, width: int, height: int) -> CameraModel:
         avg_reprojection_error=0.0,
         camera_name=f"simulated LWIR camera ({spec.name})",
         extra={"simulated": 1},
+    )
+
+
+def _rolling_pattern(spec: ScenarioSpec, start_yaw_deg: float) -> RollingPattern:
+    return RollingPattern(
+        lane_width_m=spec.lane_width_m,
+        roller_width_m=spec.roller_width_m,
+        pass_length_m=spec.pass_length_m,
+        passes=spec.passes,
+        strips=spec.strips,
+        passes_per_strip=spec.passes_per_strip,
+        speed_kmh=spec.speed_kmh,
+        pause_s=spec.pause_s,
+        coverage_length_m=spec.coverage_length_m,
+        start_yaw_deg=start_yaw_deg,
+    )
+
+
+def _roller_truth(
+    pattern: RollingPattern, fps: float, seed: int, vibration_deg: float, seconds: float | None
+) -> Trajectory:
+    """The rolling pattern's trajectory (cut to `seconds`) with the camera's pitch/roll jitter."""
+    truth = rolling_trajectory(pattern, fps, seed=seed)
+    if seconds is not None:
+        n = max(2, min(len(truth), int(math.floor(seconds * fps)) + 1))
+        truth = truth.slice(0, n)
+    rng = np.random.default_rng([seed, 555])
+    n = len(truth)
+    truth.extra["pitch_jitter_deg"] = jitter(n, vibration_deg, rng)
+    truth.extra["roll_jitter_deg"] = jitter(n, vibration_deg, rng)
+    # frame 0 is the reference (the user's picks): no jitter there
+    truth.extra["pitch_jitter_deg"][0] = 0.0
+    truth.extra["roll_jitter_deg"][0] = 0.0
+    return truth
+
+
+def _build_world(spec: ScenarioSpec, d1_m: float, height_m: float, seed: int) -> tx.World:
+    site = (
+        tx.county_site(spec.lane_width_m)
+        if spec.site == "county"
+        else tx.freeway_site(spec.lane_width_m, spec.concrete, spec.joint_skew)
+    )
+    look = tx.NIGHT if spec.lighting == "night" else tx.DAY
+    full_len = spec.pass_length_m + 2.0
+    y_range = (-45.0, full_len + 120.0)
+    return tx.build_world(
+        site,
+        look,
+        spec.lane_width_m,
+        -d1_m,
+        y_range,
+        height_m,
+        seed=spec.world_seed * 1000 + seed,
     )
 
 
@@ -204,51 +157,15 @@ class Scenario:
         )
         self.mount_yaw_deg = float(spec.mount_yaw_deg)
 
-        pattern = RollingPattern(
-            lane_width_m=spec.lane_width_m,
-            roller_width_m=spec.roller_width_m,
-            pass_length_m=spec.pass_length_m,
-            passes=spec.passes,
-            strips=spec.strips,
-            passes_per_strip=spec.passes_per_strip,
-            speed_kmh=spec.speed_kmh,
-            pause_s=spec.pause_s,
-            coverage_length_m=spec.coverage_length_m,
-            start_yaw_deg=self.start_yaw_deg,
-        )
+        pattern = _rolling_pattern(spec, self.start_yaw_deg)
         self.pattern = pattern
         self.d1_m = pattern.d1_m
-        truth = rolling_trajectory(pattern, self.fps, seed=self.seed)
-        if seconds is not None:
-            n = max(2, min(len(truth), int(math.floor(seconds * self.fps)) + 1))
-            truth = truth.slice(0, n)
-        rng = np.random.default_rng([self.seed, 555])
+        truth = _roller_truth(pattern, self.fps, self.seed, self.vibration_deg, seconds)
         n = len(truth)
-        truth.extra["pitch_jitter_deg"] = jitter(n, self.vibration_deg, rng)
-        truth.extra["roll_jitter_deg"] = jitter(n, self.vibration_deg, rng)
-        # frame 0 is the reference (the user's picks): no jitter there
-        truth.extra["pitch_jitter_deg"][0] = 0.0
-        truth.extra["roll_jitter_deg"][0] = 0.0
         self.truth: Trajectory = truth
         self.frame_count = n
 
-        site = (
-            tx.county_site(spec.lane_width_m)
-            if spec.site == "county"
-            else tx.freeway_site(spec.lane_width_m, spec.concrete, spec.joint_skew)
-        )
-        look = tx.NIGHT if spec.lighting == "night" else tx.DAY
-        full_len = spec.pass_length_m + 2.0
-        y_range = (-45.0, full_len + 120.0)
-        self.world = tx.build_world(
-            site,
-            look,
-            spec.lane_width_m,
-            -self.d1_m,
-            y_range,
-            self.height_m,
-            seed=spec.world_seed * 1000 + self.seed,
-        )
+        self.world = _build_world(spec, self.d1_m, self.height_m, self.seed)
         self.renderer = Renderer(
             self.camera, self.world, self.height_m, self.tilt_deg, seed=self.seed
         )
@@ -552,73 +469,3 @@ def _check_spec(spec: ScenarioSpec) -> None:
         problems.append("strips must be 1-6")
     if problems:
         raise SimulationError("Invalid scenario options: " + "; ".join(problems) + ".")
-
-
-# --------------------------------------------------------------------- writing
-def _open_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    fourcc = cv2.VideoWriter.fourcc(*"MJPG")
-    writer = cv2.VideoWriter(str(path), fourcc, fps, size, isColor=False)
-    if not writer.isOpened():
-        raise WriteError(f"OpenCV cannot write an MJPG video at {path}.")
-    try:
-        writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
-    except cv2.error:
-        pass
-    return writer
-
-
-def write_scenario(
-    scenario: Scenario | CityScenario,
-    out_dir: str | os.PathLike,
-    progress: Callable[[float, str], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
-    stats: dict | None = None,
-) -> Path:
-    """Render and write a scenario folder; returns the folder.
-
-    Files: video.avi (MJPG, grey), truth.csv, calibration.yaml, setup.json, truth_passmap.csv
-    and truth_passmap.png. Every file is written under a temporary name and renamed when done;
-    a stop request (should_stop() true) raises SimulationCancelled and leaves no video behind.
-    `stats` (optional dict) receives render_s, encode_s, frames.
-    """
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise SimulationError(f"Cannot create the folder {out}: {exc.strerror or exc}") from exc
-    n = scenario.frame_count
-    size = (scenario.camera.image_width, scenario.camera.image_height)
-    render_s = 0.0
-    encode_s = 0.0
-    report_every = max(1, n // 100)
-    with atomic_path(out / "video.avi") as tmp:
-        writer = _open_writer(tmp, scenario.fps, size)
-        try:
-            for i in range(n):
-                if should_stop is not None and should_stop():
-                    raise SimulationCancelled(f"Writing the scene {scenario.name} was stopped.")
-                t0 = time.perf_counter()
-                frame = scenario.render_frame(i)
-                t1 = time.perf_counter()
-                writer.write(frame)
-                t2 = time.perf_counter()
-                render_s += t1 - t0
-                encode_s += t2 - t1
-                if progress is not None and (i % report_every == 0 or i == n - 1):
-                    progress((i + 1) / n, f"rendering frame {i + 1} of {n}")
-        finally:
-            writer.release()
-    save_trajectory(scenario.truth, out / "truth.csv")
-    save_camera(scenario.camera, out / "calibration.yaml")
-    atomic_write_text(out / "setup.json", json.dumps(scenario.setup, indent=2) + "\n")
-    from app.core.passmap import passmap_from_trajectory, save_passmap_csv, save_passmap_png
-
-    tr = scenario.truth
-    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, scenario.passmap_config()).grid()
-    save_passmap_csv(grid, out / "truth_passmap.csv")
-    save_passmap_png(grid, out / "truth_passmap.png", scenario.spec.required_passes)
-    if progress is not None:
-        progress(1.0, f"wrote {n} frames to {out}")
-    if stats is not None:
-        stats.update({"render_s": render_s, "encode_s": encode_s, "frames": n})
-    return out

@@ -1,0 +1,217 @@
+"""One accuracy case: track a rendered scenario's video through the real pipeline and score it."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from app.core.camera import CameraModel, load_camera
+from app.core.errors import RollerPathError
+from app.core.evaluation.bench.cases import Progress, scenario_folder
+from app.core.evaluation.bench.report import _f, meets_target
+from app.core.frames.sources import FrameSource, open_source
+from app.core.jobs.output import ground_from_setup, load_setup
+from app.core.jobs.session import JobRun
+from app.core.passmap import PassMapConfig
+
+log = logging.getLogger(__name__)
+
+
+# ===================================================================== one case
+@dataclass
+class CaseResult:
+    scenario: str
+    variant: str
+    preset: str
+    frames: int = 0
+    frames_per_second: float = 0.0  # wall clock
+    frames_per_cpu_second: float = 0.0  # this thread's CPU time: one core, whatever the load
+    metrics: dict[str, Any] = field(default_factory=dict)
+    low_confidence_frames: int = 0
+    held_frames: int = 0  # frames whose motion the tracker held (Tracker.stats() or status)
+    start_yaw_deg: float = float("nan")  # the truth's heading at frame 0
+    error: str = ""
+
+    def as_dict(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "variant": self.variant,
+            "preset": self.preset,
+            "frames": self.frames,
+            "frames_per_second": round(self.frames_per_second, 1),
+            "frames_per_cpu_second": round(self.frames_per_cpu_second, 1),
+            "low_confidence_frames": self.low_confidence_frames,
+            "held_frames": self.held_frames,
+            "start_yaw_deg": None if not math.isfinite(self.start_yaw_deg) else self.start_yaw_deg,
+            "error": self.error,
+            "meets_target": meets_target(self),
+            **{k: v for k, v in self.metrics.items() if k != "per_pass"},
+        }
+
+
+def load_job_inputs(folder: Path) -> tuple[CameraModel, Any, dict, PassMapConfig]:
+    """Camera, ground plane, setup and pass-map configuration of a simulator folder."""
+    setup = load_setup(folder / "setup.json")
+    camera = load_camera(folder / "calibration.yaml")
+    ground = ground_from_setup(camera, setup, str(folder / "setup.json"))
+    config = PassMapConfig(
+        cell_size_m=float(setup.get("cell_size_m", 0.1)),
+        roller_width_m=float(setup.get("roller_width_m", 2.0)),
+        required_passes=int(setup.get("required_passes", 4)),
+        reference_offset_m=float(setup.get("reference_offset_m", 0.0)),
+    )
+    return camera, ground, setup, config
+
+
+def track_source(
+    source: FrameSource,
+    camera: CameraModel,
+    ground: Any,
+    preset: str,
+    passmap_config: PassMapConfig,
+    should_stop: Callable[[], bool] | None = None,
+    on_update: Callable[[Any], None] | None = None,
+    collect: bool = True,
+    mount_yaw_deg: float = 0.0,
+) -> tuple[dict[str, np.ndarray], JobRun, tuple[float, float]]:
+    """Run a source through JobRun: the estimated trajectory arrays, the run, and the wall
+    time and this thread's CPU time it took (decoding, tracking and pass map all run here).
+    `mount_yaw_deg` (the scene's camera mount yaw, known to the user) goes to the tracker
+    where its configuration has that field."""
+    import dataclasses
+
+    from app.core.vo.tracker import TrackerConfig
+
+    extra: dict[str, Any] = {}
+    if mount_yaw_deg and "mount_yaw_deg" in {f.name for f in dataclasses.fields(TrackerConfig)}:
+        extra["mount_yaw_deg"] = float(mount_yaw_deg)
+    config = TrackerConfig(
+        preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row), **extra
+    )
+    job = JobRun(source, camera, ground, config, passmap_config)
+    cols: dict[str, list[float]] = {k: [] for k in ("frame", "time_s", "x_m", "y_m", "heading_deg")}
+    held = 0
+    started = time.perf_counter()
+    cpu_started = time.thread_time()
+    for update in job.updates(should_stop):
+        r = update.result
+        if r is not None:
+            status = str(getattr(r, "status", "")).lower()
+            held += "held" in status or "jump" in status
+            if collect:
+                cols["frame"].append(r.index)
+                cols["time_s"].append(r.time_s)
+                cols["x_m"].append(r.x_m)
+                cols["y_m"].append(r.y_m)
+                cols["heading_deg"].append(r.heading_deg)
+        if on_update is not None:
+            on_update(update)
+    wall = time.perf_counter() - started
+    cpu = time.thread_time() - cpu_started
+    out = {k: np.asarray(v) for k, v in cols.items()}
+    out["held_by_status"] = np.asarray(held)
+    return out, job, (wall, cpu)
+
+
+def held_frames(job: Any, counted_from_status: int) -> int:
+    """Frames the tracker held: its stats() (held_frames) where it has one, else the frames
+    whose status said held or jump."""
+    stats_fn = getattr(getattr(job, "tracker", None), "stats", None)
+    if callable(stats_fn):
+        try:
+            stats = stats_fn()
+        except Exception:  # noqa: BLE001 - a tracker without usable stats: count statuses
+            stats = None
+        value = stats.get("held_frames") if isinstance(stats, dict) else None
+        if value is None and stats is not None:
+            value = getattr(stats, "held_frames", None)
+        if value is not None:
+            return int(value)
+    return int(counted_from_status)
+
+
+def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResult:
+    from app.core.evaluation.metrics import Trajectory, evaluate, load_trajectory
+
+    case = CaseResult(scenario, variant, preset)
+    try:
+        camera, ground, setup, pm_config = load_job_inputs(folder)
+        truth = load_trajectory(folder / "truth.csv")
+        source = open_source(folder / "video.avi")
+        est, job, (wall, cpu) = track_source(
+            source,
+            camera,
+            ground,
+            preset,
+            pm_config,
+            mount_yaw_deg=float(setup.get("mount_yaw_deg", 0.0) or 0.0),
+        )
+        case.frames = int(len(est["frame"]))
+        case.frames_per_second = case.frames / wall if wall > 0 else 0.0
+        case.frames_per_cpu_second = case.frames / cpu if cpu > 0 else 0.0
+        case.low_confidence_frames = job.summary.low_confidence_frames
+        case.held_frames = held_frames(job, int(est["held_by_status"]))
+        case.start_yaw_deg = float(truth.heading_deg[0])
+        estimate = Trajectory(
+            est["frame"], est["time_s"], est["x_m"], est["y_m"], est["heading_deg"]
+        )
+        case.metrics = evaluate(estimate, truth, pm_config).as_dict()
+    except RollerPathError as exc:
+        case.error = str(exc)
+    except Exception as exc:  # noqa: BLE001 - one broken case must not end the table
+        log.exception("bench case %s/%s/%s failed", scenario, variant, preset)
+        case.error = f"{type(exc).__name__}: {exc}"
+    return case
+
+
+@contextlib.contextmanager
+def single_threaded():
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+def run_accuracy(
+    scenarios: Iterable[str],
+    variants: Iterable[str],
+    presets: Iterable[str],
+    seconds: float | None = None,
+    progress: Progress | None = None,
+) -> list[CaseResult]:
+    out = []
+    presets = list(presets)
+    with single_threaded():
+        for name in scenarios:
+            for variant in variants:
+                folder = scenario_folder(name, variant, seconds=seconds, progress=progress)
+                for preset in presets:
+                    case = run_case(folder, name, variant, preset)
+                    if progress:
+                        m = case.metrics
+                        progress(
+                            f"{name:14s} {variant:9s} {preset:6s} "
+                            + (
+                                f"cum {_f(m.get('cumulative_error_pct'))} %  "
+                                f"lat {_f(m.get('max_lateral_error_m'), 3)} m  "
+                                f"hdg0 {_f(m.get('first_heading_error_deg'), 3)}  "
+                                f"hdgN {_f(m.get('final_heading_error_deg'))}  "
+                                f"held {case.held_frames}  "
+                                f"{case.frames_per_cpu_second:.0f} frames/CPU-s"
+                                if not case.error
+                                else f"FAILED: {case.error}"
+                            )
+                        )
+                    out.append(case)
+    return out
