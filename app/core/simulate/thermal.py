@@ -190,6 +190,17 @@ def save_temperature_truth(truth: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
+def check_radiometric(scenario: Any) -> None:
+    """Refuse a scene without a mat (the street scenes) before anything is written."""
+    from app.core.simulate.scenarios import SimulationError
+
+    if not hasattr(scenario, "mat_edges_x"):
+        raise SimulationError(
+            f"--radiometric needs a roller scene with a mat being rolled; {scenario.name} is a "
+            "street scene. Use one of the freeway-*, county-* or demo-* scenarios."
+        )
+
+
 def write_radiometric(
     scenario: Any,
     out_dir: str | Path,
@@ -200,6 +211,7 @@ def write_radiometric(
     """Write frames16/, radiometric.yaml, thermal.json and truth_temperature.csv."""
     from app.core.simulate.scenarios import SimulationCancelled
 
+    check_radiometric(scenario)
     out = Path(out_dir)
     scene = ThermalScene(scenario, spec)
     folder = out / "frames16"
