@@ -44,3 +44,21 @@ def test_the_form_and_settings_share_the_ranges():
         Settings(**{name: rng.high}).validate()
         with pytest.raises(Exception, match=rng.label):
             Settings(**{name: type(rng.high)(rng.high * 2)}).validate()
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--seed", "-1"], "--seed must be a whole number between 0 and 4294967295; got -1"),
+        (
+            ["--benchmark", "--frames", "0"],
+            "--frames must be a whole number between 1 and 10000000",
+        ),
+    ],
+)
+def test_simulate_options_are_range_checked(tmp_path, capsys, argv, words):
+    """--seed -1 ended in 'Unexpected error (ValueError)', --frames 0 was accepted."""
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "demo-night", "--out", str(tmp_path / "s"), *argv])
+    assert exc.value.code == 2
+    assert words in capsys.readouterr().err

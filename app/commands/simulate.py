@@ -7,6 +7,8 @@ import json
 import sys
 import time
 
+from app.commands.options import number as in_range
+
 NAME = "simulate"
 HELP = "render a synthetic IR roller scene (video, calibration, setup, truth, true pass map)"
 DESCRIPTION = (
@@ -37,7 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="add a paver ahead and a worker walking on the shoulder",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--seed", type=in_range("seed", "--seed"), default=0, help="random seed (default 0)"
+    )
     parser.add_argument(
         "--seconds",
         type=float,
@@ -95,7 +99,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="only measure rendering speed (frames/s, one core); writes nothing",
     )
     parser.add_argument(
-        "--frames", type=int, default=300, help="frames to render with --benchmark (default 300)"
+        "--frames",
+        type=in_range("frames", "--frames"),
+        default=300,
+        help="frames to render with --benchmark (default 300)",
     )
     parser.add_argument(
         "--radiometric",

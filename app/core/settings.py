@@ -32,6 +32,13 @@ log = logging.getLogger(__name__)
 MAX_SETTINGS_BYTES = 1_000_000
 
 
+def _number_text(value: float) -> str:
+    """10000000, not 1e+07; 0.3, not 0.30000000000000004."""
+    if math.isfinite(value) and value == int(value) and abs(value) < 1e15:
+        return str(int(value))
+    return f"{value:g}"
+
+
 @dataclass(frozen=True)
 class Range:
     """The allowed values of one number, shared by the settings, the forms and the command
@@ -46,11 +53,12 @@ class Range:
 
     def describe(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
+        low, high = _number_text(self.low), _number_text(self.high)
         if math.isinf(self.high):
-            return f"{'more than' if self.low_open else 'at least'} {self.low:g}{unit}"
+            return f"{'more than' if self.low_open else 'at least'} {low}{unit}"
         if self.low_open:
-            return f"more than {self.low:g} and at most {self.high:g}{unit}"
-        return f"between {self.low:g} and {self.high:g}{unit}"
+            return f"more than {low} and at most {high}{unit}"
+        return f"between {low} and {high}{unit}"
 
     def contains(self, value: float) -> bool:
         if isinstance(value, bool) or not isinstance(value, int | float):
