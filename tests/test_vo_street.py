@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from app.core.vo.features import REGION_GROUND, REGION_SKY, TrackStep
 from app.core.vo.heading import sky_rotation
@@ -74,3 +75,51 @@ def test_plenty_of_mature_ground_features_are_used_alone():
     sel = select_features(_step(ages, [REGION_GROUND] * 70))
     assert int(np.count_nonzero(sel.ground)) == 30
     assert np.all(sel.step.age[sel.ground] >= 5)
+
+
+def _level_ground():
+    """A 320x240 camera 2.8 m above the ground, tilted 12 degrees down: its exact
+    image -> ground homography."""
+    from types import SimpleNamespace
+
+    from app.core.camera import CameraModel
+
+    k = np.array([[420.0, 0, 160.0], [0, 420.0, 120.0], [0, 0, 1]])
+    cam = CameraModel(320, 240, k, np.zeros(5), 0.1, "synthetic")
+    t = math.radians(12.0)
+    fwd = np.array([0.0, math.cos(t), -math.sin(t)])
+    right = np.array([1.0, 0.0, 0.0])
+    r = np.stack([right, np.cross(fwd, right), fwd])
+    h_img = k @ np.column_stack([r[:, 0], r[:, 1], -r @ np.array([0.0, 0.0, 2.8])])
+    hom = np.linalg.inv(h_img)
+    ground = SimpleNamespace(
+        homography=hom / hom[2, 2],
+        image_width=320,
+        image_height=240,
+        sky_row=60,
+        ground_row=110,
+        inputs={},
+    )
+    return cam, ground
+
+
+def test_lucas_kanade_is_seeded_once_the_step_outruns_the_window():
+    from app.core.vo.gate import Step
+    from app.core.vo.tracker import Tracker, TrackerConfig
+
+    cam, ground = _level_ground()
+    tr = Tracker(cam, ground, TrackerConfig(preset="high"))
+    half = tr.features.lk_window // 2
+    px_per_m = tr._px_per_m  # the bottom row's shift per metre of travel
+    # a roller's creep: the base level finds it alone, no seeding
+    tr.gate.settle(Step(np.array([0.0, 0.5 * half / px_per_m]), 0.0, 1 / 15))
+    assert tr._prediction(1 / 15)[0] is None
+    # beyond the window's half-width (well within the pyramid's reach): seeded, and the
+    # seed moves a near ground point by the last step's shift
+    tr.gate.settle(Step(np.array([0.0, 1.5 * half / px_per_m]), 0.0, 1 / 15))
+    predict, levels = tr._prediction(1 / 15)
+    assert predict is not None and levels is None
+    assert 1.5 * half < tr._lk_reach_px
+    und = np.array([[160.0, 239.0]])
+    flow = predict(und, np.array([REGION_GROUND], np.uint8))
+    assert flow is not None and flow[0, 1] == pytest.approx(1.5 * half, rel=0.25)

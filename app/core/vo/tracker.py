@@ -300,10 +300,13 @@ class Tracker:
         k = dt / last.dt if last.dt > 0 else 1.0
         # while vibrating, the smoothed velocity (each raw step shakes by centimetres)
         shift = self.gate.smooth_shift if self.jitter.active else last.shift
-        # the largest image shift the step makes (the bottom row): within half its reach
-        # the plain pyramidal search finds it as well, and is cheaper
+        # the largest image shift the step makes (the bottom row): within the window's
+        # half-width the base level finds it alone, and the plain search is cheaper; beyond
+        # it the coarse levels must find it first, and on road texture (lane markings,
+        # cracks, repeated patches) they lock onto a near-match short of the true shift,
+        # which reads as travel lost: start each search where the last step predicts
         shift_px = (abs(float(shift[1])) * self._px_per_m + self.geometry.fx * abs(last.dh)) * k
-        if shift_px < 0.5 * self._lk_reach_px:
+        if shift_px < self.features.lk_window // 2:
             return None, None
         h = self.jitter.current_homography()
         return motion_predictor(self.geometry, h, shift * k, last.dh * k), None
