@@ -380,3 +380,29 @@ def test_vibration_and_backgrounds_as_specified():
         spread[name] = float(np.percentile(sky, 98) - np.percentile(sky, 2))
     assert spread["county-day"] > 25.0
     assert spread["freeway-night"] < 15.0
+
+
+def test_simulate_log_to_a_file_has_no_carriage_returns(tmp_path):
+    # `python -m app simulate ... > log 2>&1`: progress as plain lines, never '\r'
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    log = tmp_path / "log.txt"
+    out = tmp_path / "scene"
+    with open(log, "wb") as fh:
+        rc = subprocess.call(
+            [sys.executable, "-m", "app", "simulate", "freeway-day-a", "--seconds", "1"]
+            + ["--out", str(out)],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            cwd=root,
+            env={**os.environ, "QT_QPA_PLATFORM": "offscreen"},
+        )
+    text = log.read_bytes()
+    assert rc == 0, text
+    assert b"\r" not in text
+    assert b"wrote " in text and (out / "video.avi").is_file()
+    assert len(load_trajectory(out / "truth.csv")) == 16

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 
 NAME = "bench"
@@ -66,6 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.commands.progress import CliProgress
     from app.core.errors import RollerPathError
     from app.core.evaluation import bench
 
@@ -93,13 +93,13 @@ def run(args: argparse.Namespace) -> int:
     if args.memory_frames < 2000:
         raise RollerPathError("--memory-frames must be at least 2000.")
 
-    def progress(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
     started = time.perf_counter()
-    cases = bench.run_accuracy(scenarios, variants, presets, seconds=seconds, progress=progress)
-    speed = [] if args.no_speed else bench.run_speed(seconds=speed_seconds, progress=progress)
-    memory = bench.run_memory(args.memory_frames, progress=progress) if args.memory else None
+    n_cases = len(scenarios) * len(variants) * len(presets)
+    with CliProgress("bench", total=n_cases, unit="cases") as bar:
+        progress = bar.callback
+        cases = bench.run_accuracy(scenarios, variants, presets, seconds=seconds, progress=progress)
+        speed = [] if args.no_speed else bench.run_speed(seconds=speed_seconds, progress=progress)
+        memory = bench.run_memory(args.memory_frames, progress=progress) if args.memory else None
     elapsed = time.perf_counter() - started
 
     if args.json:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 
 from app.commands.options import number as in_range
@@ -114,10 +113,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import cv2
-
     from app.core.errors import RollerPathError
-    from app.core.simulate import SCENARIOS, make_scenario, write_scenario
+    from app.core.simulate import SCENARIOS, make_scenario
 
     if args.list:
         for name, spec in SCENARIOS.items():
@@ -155,63 +152,66 @@ def run(args: argparse.Namespace) -> int:
     )
     setup_s = time.perf_counter() - t0
     if args.benchmark:
-        threads = cv2.getNumThreads()
-        cv2.setNumThreads(1)
-        try:
-            n = min(scenario.frame_count, max(2, args.frames))
-            scenario.render_frame(0)  # warm the texture caches
-            t1 = time.perf_counter()
-            c1 = time.process_time()
-            for i in range(n):
-                scenario.render_frame(i)
-            dt = time.perf_counter() - t1
-            cpu = time.process_time() - c1
-        finally:
-            cv2.setNumThreads(threads)
-        result = {
-            "scenario": scenario.name,
-            "frames": n,
-            "width": scenario.camera.image_width,
-            "height": scenario.camera.image_height,
-            # frames per second of CPU time on one core (what the renderer costs), and per
-            # second of wall time (lower on a busy machine)
-            "render_fps": round(n / max(cpu, 1e-9), 1),
-            "ms_per_frame": round(1000 * cpu / n, 3),
-            "wall_fps": round(n / dt, 1),
-            "setup_s": round(setup_s, 3),
-            "threads": 1,
-        }
-        if args.json:
-            print(json.dumps(result))
-        else:
-            print(
-                f"{scenario.name}: {result['render_fps']} frames/s on one core "
-                f"({result['ms_per_frame']} ms CPU per {result['width']}x{result['height']} "
-                f"frame, {n} frames; {result['wall_fps']} frames/s wall clock; scene set up in "
-                f"{result['setup_s']} s)"
-            )
-        return 0
+        return _benchmark(args, scenario, setup_s)
+    return _write(args, scenario)
 
-    last = [-1.0]
 
-    def progress(fraction: float, message: str) -> None:
-        if fraction - last[0] >= 0.05 or fraction >= 1.0:
-            last[0] = fraction
-            print(
-                f"\r{scenario.name}: {100 * fraction:5.1f} % {message}   ",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
+def _benchmark(args: argparse.Namespace, scenario, setup_s: float) -> int:
+    """--benchmark: render frames on one core and report the speed; writes nothing."""
+    import cv2
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        n = min(scenario.frame_count, max(2, args.frames))
+        scenario.render_frame(0)  # warm the texture caches
+        t1 = time.perf_counter()
+        c1 = time.process_time()
+        for i in range(n):
+            scenario.render_frame(i)
+        dt = time.perf_counter() - t1
+        cpu = time.process_time() - c1
+    finally:
+        cv2.setNumThreads(threads)
+    result = {
+        "scenario": scenario.name,
+        "frames": n,
+        "width": scenario.camera.image_width,
+        "height": scenario.camera.image_height,
+        # frames per second of CPU time on one core (what the renderer costs), and per
+        # second of wall time (lower on a busy machine)
+        "render_fps": round(n / max(cpu, 1e-9), 1),
+        "ms_per_frame": round(1000 * cpu / n, 3),
+        "wall_fps": round(n / dt, 1),
+        "setup_s": round(setup_s, 3),
+        "threads": 1,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"{scenario.name}: {result['render_fps']} frames/s on one core "
+            f"({result['ms_per_frame']} ms CPU per {result['width']}x{result['height']} "
+            f"frame, {n} frames; {result['wall_fps']} frames/s wall clock; scene set up in "
+            f"{result['setup_s']} s)"
+        )
+    return 0
+
+
+def _write(args: argparse.Namespace, scenario) -> int:
+    """Write the scene folder (and with --radiometric its 16-bit frames) and report it."""
+    from app.commands.progress import CliProgress
+    from app.core.simulate import write_scenario
 
     stats: dict = {}
-    out = write_scenario(scenario, args.out, progress=progress, stats=stats)
+    with CliProgress(scenario.name, total=scenario.frame_count, unit="frames") as bar:
+        out = write_scenario(scenario, args.out, progress=bar.callback, stats=stats)
     thermal = None
     if getattr(args, "radiometric", False):
         from app.core.simulate.thermal import write_radiometric
 
-        thermal = write_radiometric(scenario, out, progress=progress)
-    print(file=sys.stderr)
+        with CliProgress(f"{scenario.name} radiometric", unit="") as bar:
+            thermal = write_radiometric(scenario, out, progress=bar.callback)
     fps = stats["frames"] / stats["render_s"] if stats.get("render_s") else float("nan")
     result = {
         "scenario": scenario.name,

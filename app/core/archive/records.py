@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from app.core.trajectory import POSE_COLUMNS
+
 STATUSES = ("recording", "complete", "interrupted", "stopped", "failed")
 FINAL_STATUSES = ("complete", "stopped", "failed", "interrupted")
 # the job details a user enters (app.core.archive.details checks them)
@@ -41,13 +43,12 @@ DETAIL_FIELDS = (
     "recorded_at_guessed",
 )
 
+# the per-frame samples kept: the pose columns of DESIGN.md (app.core.trajectory) with the
+# zone after the frame number, then what the tracker measured
 SAMPLE_FIELDS = (
-    "frame",
+    POSE_COLUMNS[0],
     "zone",
-    "time_s",
-    "x_m",
-    "y_m",
-    "heading_deg",
+    *POSE_COLUMNS[1:],
     "speed_m_s",
     "distance_m",
     "n_features",

@@ -29,6 +29,7 @@ from app.core.archive.jobdata import (
     write_files,
 )
 from app.core.trajectory import POSE_COLUMNS
+from app.core.units import mps_to_kmh
 
 VETA_COLUMNS = (
     "Time",
@@ -172,7 +173,7 @@ def cell_rows(
                     "Elevation_m": "0.000",
                     "PassCount": str(int(counts[r, c])),
                     "TargPassCount": str(target),
-                    "Speed_km/h": f"{v * 3.6:.2f}" if np.isfinite(v) else "",
+                    "Speed_km/h": f"{mps_to_kmh(v):.2f}" if np.isfinite(v) else "",
                     "Machine": machine,
                     "DesignName": design,
                     "Zone": str(zone),

@@ -30,8 +30,8 @@ import numpy as np
 
 from app.core.errors import RollerPathError
 from app.core.fileio import atomic_write_text
+from app.core.trajectory import POSE_COLUMNS
 
-TRAJECTORY_COLUMNS = ("frame", "time_s", "x_m", "y_m", "heading_deg")
 # A true pass shorter than this (metres) is a manoeuvre, not a pass: left out of per-pass errors.
 MIN_PASS_LENGTH_M = 1.0
 # Steps shorter than this (metres) count as standing still when finding reversals.
@@ -55,7 +55,7 @@ class Trajectory:
     def __post_init__(self) -> None:
         self.frame = np.asarray(self.frame, dtype=np.int64).reshape(-1)
         n = len(self.frame)
-        for name in TRAJECTORY_COLUMNS[1:]:
+        for name in POSE_COLUMNS[1:]:
             arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
             if len(arr) != n:
                 raise TrajectoryError(
@@ -112,7 +112,7 @@ def _format(value) -> str:
 def trajectory_to_csv(traj: Trajectory) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(list(TRAJECTORY_COLUMNS) + list(traj.extra))
+    writer.writerow(list(POSE_COLUMNS) + list(traj.extra))
     cols = [traj.frame, traj.time_s, traj.x_m, traj.y_m, traj.heading_deg] + list(
         traj.extra.values()
     )
@@ -141,11 +141,11 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
     if not rows:
         raise TrajectoryError(f"The trajectory file {path} is empty.")
     header = [c.strip() for c in rows[0]]
-    missing = [c for c in TRAJECTORY_COLUMNS if c not in header]
+    missing = [c for c in POSE_COLUMNS if c not in header]
     if missing:
         raise TrajectoryError(
             f"The trajectory file {path} lacks the column(s) {', '.join(missing)}; a trajectory "
-            f"CSV starts with the header {','.join(TRAJECTORY_COLUMNS)}."
+            f"CSV starts with the header {','.join(POSE_COLUMNS)}."
         )
     if len(rows) < 2:
         raise TrajectoryError(f"The trajectory file {path} has a header but no frames.")
@@ -160,7 +160,7 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
             try:
                 data[name].append(float(cell))
             except ValueError:
-                if name in TRAJECTORY_COLUMNS:
+                if name in POSE_COLUMNS:
                     raise TrajectoryError(
                         f"Line {line_no} of {path}: {name} = {cell!r} is not a number."
                     ) from None
@@ -175,9 +175,7 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         if not np.all(np.isfinite(data[name])):
             bad = int(np.argmin(np.isfinite(data[name]))) + 2
             raise TrajectoryError(f"Line {bad} of {path}: {name} is not a finite number.")
-    extra = {
-        name: np.asarray(values) for name, values in data.items() if name not in TRAJECTORY_COLUMNS
-    }
+    extra = {name: np.asarray(values) for name, values in data.items() if name not in POSE_COLUMNS}
     return Trajectory(
         frames.astype(np.int64),
         np.asarray(data["time_s"]),
@@ -408,7 +406,6 @@ def evaluate(estimate: Trajectory, truth: Trajectory, passmap_config=None) -> Me
 __all__ = [
     "Metrics",
     "PassError",
-    "TRAJECTORY_COLUMNS",
     "Trajectory",
     "TrajectoryError",
     "evaluate",

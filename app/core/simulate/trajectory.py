@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from app.core.evaluation.metrics import Trajectory
+from app.core.units import kmh_to_mps
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,7 @@ def _plan(pattern: RollingPattern, rng: np.random.Generator) -> list[_Pass]:
             y1 = pattern.pass_length_m + rng.uniform(-1, 1) * pattern.stagger_m
         else:
             y1 = rng.uniform(-1, 1) * pattern.stagger_m
-        speed = rng.uniform(*pattern.speed_kmh) / 3.6
+        speed = kmh_to_mps(rng.uniform(*pattern.speed_kmh))
         wobble = (
             pattern.wobble_m * rng.uniform(0.5, 1.0),
             rng.uniform(12.0, 30.0),

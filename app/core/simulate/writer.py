@@ -14,6 +14,7 @@ import cv2
 from app.core.camera import save_camera
 from app.core.evaluation.metrics import save_trajectory
 from app.core.fileio import WriteError, atomic_path, atomic_write_text
+from app.core.progress import Progress
 from app.core.simulate.city import CityScenario
 from app.core.simulate.common import (
     SimulationCancelled,
@@ -40,7 +41,7 @@ def _open_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWrit
 def write_scenario(
     scenario: Scenario | CityScenario,
     out_dir: str | os.PathLike,
-    progress: Callable[[float, str], None] | None = None,
+    progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
     stats: dict | None = None,
 ) -> Path:

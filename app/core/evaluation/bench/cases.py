@@ -8,12 +8,12 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from app.core import paths
 from app.core.errors import RollerPathError
+from app.core.progress import Progress
 
 SITE_SCENARIOS = ("freeway-day-a", "freeway-day-b", "county-day", "freeway-night")
 CAR_SCENARIOS = ("city-car", "city-roller")
@@ -32,8 +32,6 @@ QUICK_SCENARIOS = ("freeway-day-a", "freeway-night", "city-car")
 QUICK_VARIANTS = ("base", "vibration")
 QUICK_PRESETS = ("auto", "high")
 QUICK_SECONDS = 30.0
-
-Progress = Callable[[str], None]
 
 
 class BenchError(RollerPathError):
@@ -117,7 +115,7 @@ def scenario_folder(
     if (folder / "video.avi").is_file() and (folder / ".complete").is_file():
         return folder
     if progress:
-        progress(f"rendering {name} ({variant}, {tag}, {width}x{height}) ...")
+        progress(None, f"rendering {name} ({variant}, {tag}, {width}x{height}) ...")
     tmp = folder.with_name(folder.name + f".tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     started = time.perf_counter()
@@ -142,5 +140,5 @@ def scenario_folder(
         if old.is_dir() and not old.name.startswith(folder.name) and ".tmp-" not in old.name:
             shutil.rmtree(old, ignore_errors=True)
     if progress:
-        progress(f"  rendered in {time.perf_counter() - started:.0f} s")
+        progress(None, f"  rendered in {time.perf_counter() - started:.0f} s")
     return folder

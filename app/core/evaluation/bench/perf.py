@@ -13,10 +13,11 @@ import cv2
 import numpy as np
 
 from app.core.camera import CameraModel, load_camera, save_camera
-from app.core.evaluation.bench.cases import BenchError, Progress, scenario_folder
+from app.core.evaluation.bench.cases import BenchError, scenario_folder
 from app.core.evaluation.bench.run import load_job_inputs, run_case, single_threaded, track_source
 from app.core.frames.sources import FrameSource, open_source
 from app.core.jobs.output import load_setup
+from app.core.progress import Progress
 
 
 # ===================================================================== speed
@@ -96,8 +97,9 @@ def run_speed(
             )
             if progress:
                 progress(
+                    None,
                     f"speed {label}: {case.frames_per_cpu_second:.0f} frames/CPU-s, "
-                    f"{case.frames_per_second:.0f} frames/s wall ({case.frames} frames)"
+                    f"{case.frames_per_second:.0f} frames/s wall ({case.frames} frames)",
                 )
     return rows
 
@@ -170,7 +172,7 @@ def run_memory(
             samples.append((n, rss_mb()))
         if progress and time.monotonic() - last_print[0] > 10:
             last_print[0] = time.monotonic()
-            progress(f"memory check: {n}/{total_frames} frames, {rss_mb():.0f} MB")
+            progress(None, f"memory check: {n}/{total_frames} frames, {rss_mb():.0f} MB")
 
     start_mb = rss_mb()
     with single_threaded():

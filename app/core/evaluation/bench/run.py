@@ -16,12 +16,14 @@ import numpy as np
 
 from app.core.camera import CameraModel, load_camera
 from app.core.errors import RollerPathError
-from app.core.evaluation.bench.cases import Progress, scenario_folder
+from app.core.evaluation.bench.cases import scenario_folder
 from app.core.evaluation.bench.report import _f, meets_target
 from app.core.frames.sources import FrameSource, open_source
 from app.core.jobs.output import ground_from_setup, load_setup
 from app.core.jobs.session import JobRun
 from app.core.passmap import PassMapConfig
+from app.core.progress import Progress
+from app.core.trajectory import POSE_COLUMNS
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +100,7 @@ def track_source(
         preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row), **extra
     )
     job = JobRun(source, camera, ground, config, passmap_config)
-    cols: dict[str, list[float]] = {k: [] for k in ("frame", "time_s", "x_m", "y_m", "heading_deg")}
+    cols: dict[str, list[float]] = {k: [] for k in POSE_COLUMNS}
     held = 0
     started = time.perf_counter()
     cpu_started = time.thread_time()
@@ -190,8 +192,9 @@ def run_accuracy(
     seconds: float | None = None,
     progress: Progress | None = None,
 ) -> list[CaseResult]:
-    out = []
-    presets = list(presets)
+    out: list[CaseResult] = []
+    scenarios, variants, presets = list(scenarios), list(variants), list(presets)
+    total = len(scenarios) * len(variants) * len(presets)
     with single_threaded():
         for name in scenarios:
             for variant in variants:
@@ -201,6 +204,7 @@ def run_accuracy(
                     if progress:
                         m = case.metrics
                         progress(
+                            None,
                             f"{name:14s} {variant:9s} {preset:6s} "
                             + (
                                 f"cum {_f(m.get('cumulative_error_pct'))} %  "
@@ -211,7 +215,9 @@ def run_accuracy(
                                 f"{case.frames_per_cpu_second:.0f} frames/CPU-s"
                                 if not case.error
                                 else f"FAILED: {case.error}"
-                            )
+                            ),
                         )
                     out.append(case)
+                    if progress:
+                        progress(len(out) / max(1, total), "")
     return out

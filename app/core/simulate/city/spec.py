@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from app.core.units import kmh_to_mps
+
 MAP_RES_M = 0.1  # the world raster (albedo, texture amplitude, sunlit, street light)
 GRAIN_RES_M = 0.01
 GRAIN_SIZE = 1024
@@ -221,8 +223,8 @@ CITY_SCENARIOS: dict[str, CitySpec] = {
             "The city-car street at roller speeds (3-12 km/h, turns at 5 deg/s), same camera",
             lead_m=50.0,
             tail_m=40.0,
-            speeds_m_s=(12.0 / 3.6, 8.0 / 3.6, 10.0 / 3.6),
-            turn_speed_m_s=3.0 / 3.6,
+            speeds_m_s=(kmh_to_mps(12.0), kmh_to_mps(8.0), kmh_to_mps(10.0)),
+            turn_speed_m_s=kmh_to_mps(3.0),
             accel_m_s2=0.5,
             decel_m_s2=0.6,
         ),
