@@ -92,8 +92,21 @@ def install(form: QWidget, name: str, ctx: AppContext) -> None:
             insert_after(anchor, theme.night_mode_button(form))
     if name == "tracking":
         _remember_started_videos(form)
+        _recolour_banner_on_switch(form)
     if not ctx.screenshot_mode:
         keep_geometry(form, name)
+
+
+def _recolour_banner_on_switch(form: QWidget) -> None:
+    banner = getattr(form, "banner", None)
+    if banner is None or not hasattr(form, "state"):
+        return
+
+    def recolour(*_a) -> None:
+        banner.setStyleSheet(theme.banner_style(form.state))  # type: ignore[attr-defined]
+
+    theme.notifier().changed.connect(recolour)
+    form.destroyed.connect(lambda *_a: theme._disconnect(recolour))
 
 
 def _remember_started_videos(form: QWidget) -> None:

@@ -5,7 +5,7 @@ re-exported here so that a form imports one module for its look:
 - `caption(label)`: a dimmer caption (instead of `color: #555`);
 - `set_tone(label, "ok" | "warning" | "error" | "info" | "caption" | None)`: a message colour;
 - `tone(name)` / `status_colour(word)`: the hex colour, for rich text;
-- `banner_colours(state)`: (background, text) of a state banner;
+- `banner_colours(state)` / `banner_style(state)`: a state banner's colours or style sheet;
 - `plot_colours()` and `style_plot(widget)`: pyqtgraph backgrounds, axes, path and cursor;
 - `pass_colour(count, required, margin)`: pass colours in the user's palette (map, histograms);
 - `bad_row_background()`: a table row that needs attention.
@@ -22,6 +22,7 @@ from app.gui.pass_palette import pass_colour
 from app.gui.theme import (
     bad_row_background,
     banner_colours,
+    banner_style,
     caption,
     plot_colours,
     set_tone,
@@ -35,6 +36,7 @@ __all__ = [
     "app_icon",
     "bad_row_background",
     "banner_colours",
+    "banner_style",
     "caption",
     "icon_path",
     "pass_colour",

@@ -334,6 +334,8 @@ def restore_defaults() -> None:
 # ---------------------------------------------------------------------- helpers for forms
 def set_tone(label: QLabel, name: str | None) -> None:
     """Colour a label by a named tone that follows night mode (None: the normal text colour)."""
+    if label.property("tone") == (name or ""):
+        return  # cheap when a readout is refreshed many times a second
     label.setProperty("tone", name or "")
     label.style().unpolish(label)
     label.style().polish(label)
@@ -455,3 +457,9 @@ def status_colour(status: str) -> str:
 def bad_row_background() -> QColor:
     """Background of a table row that needs attention (a calibration view that fits badly)."""
     return QColor(96, 44, 44) if _state.night else QColor(250, 205, 200)
+
+
+def banner_style(state: str) -> str:
+    """Style sheet of a state banner (the tracking form's) in the current mode."""
+    bg, fg = banner_colours(state)
+    return f"background: {bg}; color: {fg}; padding: 5px 8px; border-radius: 4px;"
