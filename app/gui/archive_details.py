@@ -13,17 +13,17 @@ from PySide6.QtWidgets import QGroupBox, QLabel, QVBoxLayout, QWidget
 from app.core.archive.details import local_time_input
 from app.core.archive.exports import JobData
 from app.core.archive.records import JobInfo
-from app.core.passmap import pass_colour
 from app.gui.archive_format import ArchiveUnits, fmt_duration
-from app.gui.archive_jobs import STATUS_COLOURS
+from app.gui.style import pass_colour, plot_colours, status_colour, tone
 
 EMPTY_TEXT = "Select a job to see its details."
 
 
 def _style_plot(plot: pg.PlotWidget) -> None:
+    c = plot_colours()  # light or night
     for name in ("left", "bottom"):
-        plot.getAxis(name).setPen(pg.mkPen((90, 90, 90)))
-        plot.getAxis(name).setTextPen(pg.mkPen((50, 50, 50)))
+        plot.getAxis(name).setPen(pg.mkPen(c.axis))
+        plot.getAxis(name).setTextPen(pg.mkPen(c.text))
 
 
 def _text(value: object) -> str:
@@ -51,7 +51,7 @@ class JobDetails(QGroupBox):
         self.details.setTextFormat(Qt.TextFormat.RichText)
         self.details.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
         sv.addWidget(self.details)
-        self.histogram = pg.PlotWidget(background="w")
+        self.histogram = pg.PlotWidget(background=plot_colours().background)
         self.histogram.setObjectName("histogram")
         self.histogram.setMenuEnabled(False)
         self.histogram.setMouseEnabled(x=False, y=False)
@@ -76,9 +76,8 @@ class JobDetails(QGroupBox):
         stats = data.zone_stats(zone)
         cfg = data.config
         top = cfg.required_passes + cfg.over_margin
-        status_colour = STATUS_COLOURS.get(job.status, "#333")
         return [
-            ("Status", f"<b style='color:{status_colour}'>{job.status}</b>"),
+            ("Status", f"<b style='color:{status_colour(job.status)}'>{job.status}</b>"),
             ("Project / lot", f"{_text(job.project)} / {_text(job.lot)}"),
             ("Lift / lane / mix", f"{_text(job.lift)} / {_text(job.lane)} / {_text(job.mix)}"),
             ("Site / roller", f"{_text(job.site)} / {_text(job.roller)}"),
@@ -107,7 +106,7 @@ class JobDetails(QGroupBox):
         table = (
             "<table cellspacing='0' cellpadding='1'>"
             + "".join(
-                f"<tr><td style='color:#666; padding-right:8px'>{k}</td><td>{v}</td></tr>"
+                f"<tr><td style='color:{tone('caption')}; padding-right:8px'>{k}</td><td>{v}</td></tr>"
                 for k, v in self.rows(data, zone)
             )
             + "</table>"
@@ -137,5 +136,5 @@ class JobDetails(QGroupBox):
             self.histogram.setYRange(0, float(area.max()) * 1.1, padding=0)
         self.histogram.setLabel("left", f"area ({self.units.area_unit})")
         self.histogram.getPlotItem().setTitle(
-            "Pass histogram (area per pass count)", size="9pt", color="#333"
+            "Pass histogram (area per pass count)", size="9pt", color=plot_colours().text
         )

@@ -25,6 +25,7 @@ from app.core.archive.details import local_time_input
 from app.core.archive.records import JobInfo
 from app.core.archive.store import Archive
 from app.core.errors import RollerPathError
+from app.gui.style import set_tone
 
 TEXT_FIELDS = {
     "project": "Project",
@@ -98,7 +99,7 @@ class DetailsEditor(QDialog):
         self.error = QLabel()
         self.error.setObjectName("error")
         self.error.setWordWrap(True)
-        self.error.setStyleSheet("color: #b00020;")
+        set_tone(self.error, "error")
         layout.addWidget(self.error)
         buttons = QDialogButtonBox(
             QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel

@@ -49,6 +49,7 @@ from app.gui.archive_plots import JobPlots
 from app.gui.archive_replay_panel import ReplayPanel
 from app.gui.context import AppContext
 from app.gui.errors import show_error, show_exception
+from app.gui.style import set_tone
 from app.gui.worker import FunctionWorker
 
 log = logging.getLogger(__name__)
@@ -144,7 +145,7 @@ class ArchiveForm(QWidget):
         self.exports.set_buttons_enabled(enabled)
 
     def _say(self, text: str, error: bool = False) -> None:
-        self.status.setStyleSheet("color: #b00020;" if error else "color: #333;")
+        set_tone(self.status, "error" if error else None)
         self.status.setText(text)
 
     # ------------------------------------------------------------------ archive

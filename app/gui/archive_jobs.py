@@ -31,6 +31,7 @@ from app.core.archive.records import JobInfo
 from app.core.errors import RollerPathError
 from app.core.fileio import atomic_write_text
 from app.gui.archive_format import ArchiveUnits
+from app.gui.style import status_colour
 
 log = logging.getLogger(__name__)
 
@@ -48,13 +49,6 @@ COLUMNS = (
 )
 SORT_ROLE = Qt.ItemDataRole.UserRole + 1
 NAME_ROLE = Qt.ItemDataRole.UserRole + 2
-STATUS_COLOURS = {
-    "complete": "#1e7b34",
-    "interrupted": "#b35c00",
-    "recording": "#1f5fbf",
-    "stopped": "#555555",
-    "failed": "#b00020",
-}
 
 
 class _Item(QStandardItem):
@@ -150,7 +144,7 @@ class JobTable(QWidget):
     def _row(self, job: JobInfo) -> list[QStandardItem]:
         started = job.started_iso.replace("T", " ")[:16]
         status = _Item(job.status, name=job.name)
-        status.setForeground(pg.mkColor(STATUS_COLOURS.get(job.status, "#333")))
+        status.setForeground(pg.mkColor(status_colour(job.status)))  # light or night
         dist = job.distance_m
         name = _Item(job.name, name=job.name)
         name.setToolTip(f"{job.name}\n{job.source}" if job.source else job.name)

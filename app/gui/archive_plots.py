@@ -9,13 +9,15 @@ import pyqtgraph as pg
 
 from app.core.archive.records import Samples
 from app.gui.archive_format import ArchiveUnits
+from app.gui.style import plot_colours
 
 
 class JobPlots(pg.GraphicsLayoutWidget):
     def __init__(self, units: ArchiveUnits) -> None:
         super().__init__()
         self.units = units
-        self.setBackground("w")
+        c = plot_colours()  # light or night
+        self.setBackground(c.background)
         self.setObjectName("plots")
         self.curves: dict[str, pg.PlotDataItem] = {}
         self.cursors: list[pg.InfiniteLine] = []
@@ -29,12 +31,12 @@ class JobPlots(pg.GraphicsLayoutWidget):
             )
         ):
             plot = self.addPlot(row=i, col=0)
-            plot.setTitle(title, size="9pt", color="#333")
+            plot.setTitle(title, size="9pt", color=c.text)
             plot.showGrid(x=True, y=True, alpha=0.25)
             plot.setMenuEnabled(False)
             for name in ("left", "bottom"):
-                plot.getAxis(name).setPen(pg.mkPen((90, 90, 90)))
-                plot.getAxis(name).setTextPen(pg.mkPen((50, 50, 50)))
+                plot.getAxis(name).setPen(pg.mkPen(c.axis))
+                plot.getAxis(name).setTextPen(pg.mkPen(c.text))
             if first is None:
                 first = plot
             else:
@@ -42,7 +44,7 @@ class JobPlots(pg.GraphicsLayoutWidget):
             if i == 3:
                 plot.setLabel("bottom", "time (s)")
             self.curves[key] = plot.plot(pen=pg.mkPen(colour, width=1.2))
-            cursor = pg.InfiniteLine(angle=90, pen=pg.mkPen((200, 30, 30), width=1))
+            cursor = pg.InfiniteLine(angle=90, pen=pg.mkPen(c.cursor, width=1))
             plot.addItem(cursor)
             self.cursors.append(cursor)
         assert first is not None

@@ -28,6 +28,7 @@ from app.core.archive.replay import Replay
 from app.core.passmap import PassGrid
 from app.gui.archive_format import ArchiveUnits
 from app.gui.map_view import MapView
+from app.gui.style import plot_colours
 
 REPLAY_SPEEDS = (1, 4, 16, 64)
 SETTLE_MS = 120
@@ -67,7 +68,7 @@ class ReplayPanel(QWidget):
         self.map_view = MapView()
         self.map_view.follow.setChecked(False)
         self.map_view.set_units(units)
-        self.travelled = pg.PlotCurveItem(pen=pg.mkPen((20, 30, 110), width=2.5))
+        self.travelled = pg.PlotCurveItem(pen=pg.mkPen(plot_colours().path, width=2.5))
         self.map_view.plot.addItem(self.travelled)
         mv.addWidget(self.map_view, 1)
         replay = QHBoxLayout()

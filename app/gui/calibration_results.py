@@ -28,10 +28,10 @@ from PySide6.QtWidgets import (
 
 from app.core.calibration import CENTRE_LABELS, CalibrationResult
 from app.core.camera import CameraModel
+from app.gui.style import bad_row_background, status_colour, tone
 
-QUALITY_COLOURS = {"good": "#1e8c3a", "acceptable": "#b07800", "recalibrate": "#c0392b"}
 VERDICTS = {"good": "Good", "acceptable": "Acceptable", "recalibrate": "Recalibrate"}
-BAD_ROW = QColor(250, 205, 200)
+BAD_ROW = QColor(250, 205, 200)  # by day; theme.bad_row_background() follows night mode
 NOTE_COLUMN = 2
 REMOVE_COLUMN = 3
 
@@ -196,7 +196,7 @@ class ResultsPanel(QWidget):
     # ----------------------------------------------------------------- pieces
     @staticmethod
     def _summary_html(result: CalibrationResult) -> str:
-        colour = QUALITY_COLOURS[result.quality]
+        colour = status_colour(result.quality)  # light or night
         s = result.std_intrinsics
         lines = [
             f"<span style='font-size:15pt; font-weight:600; color:{colour}'>"
@@ -260,13 +260,13 @@ class ResultsPanel(QWidget):
                 tip = f"{name}: {note}"
             note_item = QTableWidgetItem(note)
             remove = QTableWidgetItem("✕ Remove")
-            remove.setForeground(QColor("#c0392b"))
+            remove.setForeground(QColor(tone("error")))
             for item in (name_item, err_item, note_item):
                 item.setToolTip(tip)
             remove.setToolTip(f"Remove {name} and recalibrate")
             for item in (name_item, err_item, note_item, remove):
                 if name in bad or name not in result.view_names:
-                    item.setBackground(BAD_ROW)
+                    item.setBackground(bad_row_background())
             self.table.setItem(row, 0, name_item)
             self.table.setItem(row, 1, err_item)
             self.table.setItem(row, NOTE_COLUMN, note_item)

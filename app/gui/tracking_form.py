@@ -53,12 +53,13 @@ from PySide6.QtWidgets import (
 from app.core import units as U
 from app.core.errors import RollerPathError
 from app.core.jobs.live import LiveChange, LiveRun
-from app.core.passmap import PassMapConfig, pass_colour
+from app.core.passmap import PassMapConfig
 from app.core.vo.features import PRESETS
 from app.gui.context import AppContext
 from app.gui.errors import show_exception
 from app.gui.job_setup import JobSetup, RunRequest, SourceChoice
 from app.gui.map_view import MapView
+from app.gui.style import banner_style, pass_colour, set_tone
 from app.gui.tracking_run import JobReady, RunControl, UpdateBatch, run_tracking
 from app.gui.tracking_settings import CAPTION_STYLE, TrackingSettingsPanel
 from app.gui.video_view import VideoView
@@ -68,18 +69,6 @@ log = logging.getLogger(__name__)
 
 GIL_SWITCH_S = 0.001
 MAP_INTERVAL_S = 1 / 15
-
-
-BANNER_STYLES = {
-    "idle": ("#e8e8e8", "#333"),
-    "preparing": ("#dde8f7", "#123"),
-    "running": ("#d9f2dd", "#0b4d18"),
-    "paused": ("#fff1c9", "#5a4300"),
-    "lost": ("#f8d0d0", "#7a0000"),
-    "stalled": ("#ffe0b8", "#6b3500"),
-    "finished": ("#dde8f7", "#123"),
-    "failed": ("#f8d0d0", "#7a0000"),
-}
 
 
 # ---------------------------------------------------------------------- the form
@@ -718,7 +707,7 @@ class TrackingForm(QWidget):
         if r.low_confidence or r.status != "ok":
             conf += f" · {r.status}"
         ro["confidence"].setText(conf)
-        ro["confidence"].setStyleSheet("color: #a00000;" if r.low_confidence else "")
+        set_tone(ro["confidence"], "error" if r.low_confidence else None)
 
     def _draw_coverage(self) -> None:
         s = self.last_stats
@@ -748,10 +737,7 @@ class TrackingForm(QWidget):
     def _set_state(self, state: str, text: str) -> None:
         self.state = state
         self.state_history.append((state, text))
-        bg, fg = BANNER_STYLES.get(state, BANNER_STYLES["idle"])
-        self.banner.setStyleSheet(
-            f"background: {bg}; color: {fg}; padding: 5px 8px; border-radius: 4px;"
-        )
+        self.banner.setStyleSheet(banner_style(state))  # light or night
         self.banner.setText(text)
 
     def _update_buttons(self) -> None:
