@@ -62,3 +62,25 @@ def test_simulate_options_are_range_checked(tmp_path, capsys, argv, words):
         main(["simulate", "demo-night", "--out", str(tmp_path / "s"), *argv])
     assert exc.value.code == 2
     assert words in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["site-replay", "t.csv", "--site", "s", "--roller", "r", "--linger", "nan"], "--linger"),
+        (["site-replay", "t.csv", "--site", "s", "--roller", "r", "--roller-width", "100"],
+         "roller width must be a number between 0.3 and 6 m"),
+        (["site-map", "--site", "s", "--out", "o", "--required-passes", "0"],
+         "required passes must be a whole number between 1 and 50"),
+        (["screenshot", "startup", "o.png", "--width", "-100"],
+         "--width must be a whole number between 0 and 20000 px"),
+    ],
+)  # fmt: skip
+def test_site_and_screenshot_options_are_range_checked(tmp_path, capsys, monkeypatch, argv, words):
+    """--linger nan, --roller-width 100, --required-passes 0 and --width -100 were accepted."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert words in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from app.commands.options import number as in_range
+
 NAME = "screenshot"
 HELP = (
     "render a form offscreen to a PNG (startup, help, calibration, homography, tracking, archive)"
@@ -14,8 +16,15 @@ HELP = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("form", help="which form to render")
     parser.add_argument("out", help="PNG file to write")
-    parser.add_argument("--width", type=int, default=0, help="window width in pixels")
-    parser.add_argument("--height", type=int, default=0, help="window height in pixels")
+    parser.add_argument(
+        "--width", type=in_range("window_px", "--width"), default=0, help="window width in pixels"
+    )
+    parser.add_argument(
+        "--height",
+        type=in_range("window_px", "--height"),
+        default=0,
+        help="window height in pixels",
+    )
     parser.add_argument(
         "--units", choices=("metric", "imperial"), default=None, help="unit system to show"
     )

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands._site_options import add_broker_arguments, broker_config
+from app.commands.options import number as in_range
 
 NAME = "site-map"
 HELP = "combine the passes of every roller of a site (MQTT) into one map; write and record it"
@@ -44,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="A,B,...",
         help="also wait for these rollers to finish (not only those seen so far)",
     )
-    parser.add_argument("--required-passes", type=int, default=None, metavar="N")
+    parser.add_argument(
+        "--required-passes", type=in_range("required_passes"), default=None, metavar="N"
+    )
     parser.add_argument(
         "--name", default=None, help="subscriber name (fixed client id: a persistent session)"
     )

@@ -16,6 +16,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from app.commands._site_options import add_broker_arguments, broker_config
+from app.commands.options import number as in_range
 
 NAME = "site-replay"
 HELP = "publish a trajectory CSV to a site broker as if a roller drove it (tests, demos, load)"
@@ -29,10 +30,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--roller", required=True, help="roller ID (one MQTT topic level)")
     parser.add_argument("--crs", default=None, metavar="EPSG:N", help="georeference system")
     parser.add_argument("--point", action="append", default=[], metavar="X_M,Y_M,E,N")
-    parser.add_argument("--roller-width", type=float, default=2.0, metavar="M")
-    parser.add_argument("--cell-size", type=float, default=0.1, metavar="M")
-    parser.add_argument("--required-passes", type=int, default=4, metavar="N")
-    parser.add_argument("--reference-offset", type=float, default=0.0, metavar="M")
+    parser.add_argument("--roller-width", type=in_range("roller_width_m"), default=2.0, metavar="M")
+    parser.add_argument("--cell-size", type=in_range("cell_size_m"), default=0.1, metavar="M")
+    parser.add_argument(
+        "--required-passes", type=in_range("required_passes"), default=4, metavar="N"
+    )
+    parser.add_argument(
+        "--reference-offset", type=in_range("reference_offset_m"), default=0.0, metavar="M"
+    )
     parser.add_argument(
         "--speed",
         type=float,
@@ -49,7 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=float, default=None, metavar="S", help="only the first S s of it"
     )
-    parser.add_argument("--linger", type=float, default=30.0, metavar="S")
+    parser.add_argument(
+        "--linger", type=in_range("linger_s", "--linger"), default=30.0, metavar="S"
+    )
     parser.add_argument("--json", action="store_true", help="print the link summary as JSON")
 
 

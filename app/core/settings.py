@@ -102,6 +102,8 @@ RANGES: dict[str, Range] = {
     "fps": Range(0.0, 1000.0, "frame rate", "frames/s", low_open=True),
     "max_frames": Range(1, INF, "max frames", integer=True),
     "progress_every_s": Range(0.0, 86_400.0, "progress interval", "s"),
+    "linger_s": Range(0.0, 86_400.0, "linger", "s"),
+    "window_px": Range(0, 20_000, "window size", "px", integer=True),
     "image_row": Range(0, 100_000, "row", integer=True),
     "camera_index": Range(0, 16, "camera index", integer=True),
     # calibration (calibration form)
