@@ -254,3 +254,25 @@ def test_a_video_started_from_the_tracking_form_joins_the_recent_videos(window, 
     assert recent.recent_files("video") == [str(video.resolve())]
     qtbot.waitUntil(lambda: not form.running, timeout=60_000)  # 3 frames, or refused
     form.close()
+
+
+def test_ctrl_e_exports_the_shown_job_in_the_chosen_format(window, qtbot, tmp_path, monkeypatch):
+    from PySide6.QtWidgets import QFileDialog
+
+    from app.gui.archive_demo import make_demo_archive
+
+    db = make_demo_archive(tmp_path)
+    viewer = window.open_form("archive", archive_path=str(db))
+    name = viewer.job_names()[0]
+    with qtbot.waitSignal(viewer.job_loaded, timeout=20000):
+        viewer.select_job(name)
+    out = tmp_path / "map.png"
+    # the user picks the PNG picture in the save dialog
+    monkeypatch.setattr(
+        QFileDialog, "getSaveFileName", staticmethod(lambda *a, **k: (str(out), "Map PNG (*.png)"))
+    )
+    viewer.activateWindow()
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is viewer, timeout=5000)
+    with qtbot.waitSignal(viewer.export_done, timeout=30000):
+        qtbot.keyClick(viewer, Qt.Key.Key_E, Qt.KeyboardModifier.ControlModifier)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

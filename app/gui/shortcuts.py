@@ -126,13 +126,15 @@ def ask_open(form: QWidget, name: str, ctx: AppContext) -> list[str]:
     return dragdrop.open_paths(ctx, paths, target=target)
 
 
-EXPORT_FILTERS = {
-    "pdf": "PDF report (*.pdf)",
-    "png": "Pass-count map picture (*.png)",
-    "csv": "Veta cell CSV (*.csv)",
-    "trajectory": "Trajectory CSV (*.csv)",
-    "geojson": "GeoJSON (*.geojson)",
-}
+def export_filters() -> dict[str, str]:
+    """Format -> file-dialog filter, from the archive viewer's own list of exports."""
+    from app.gui.archive_exports_panel import EXPORT_LABELS
+
+    filters = {}
+    for fmt, (label, file_filter) in EXPORT_LABELS.items():
+        patterns = file_filter[file_filter.find("(") :]
+        filters[fmt] = f"{label.rstrip('…').strip()} {patterns}"
+    return filters
 
 
 def export(form: QWidget, name: str, ctx: AppContext) -> bool:
@@ -141,11 +143,13 @@ def export(form: QWidget, name: str, ctx: AppContext) -> bool:
     if name == "archive":
         if getattr(form, "data", None) is None:
             return False
-        filters = ";;".join(EXPORT_FILTERS.values())
-        path, chosen = QFileDialog.getSaveFileName(form, "Export the job", "", filters)
+        filters = export_filters()
+        path, chosen = QFileDialog.getSaveFileName(
+            form, "Export the job", "", ";;".join(filters.values()), filters.get("pdf", "")
+        )
         if not path:
             return False
-        fmt = next((f for f, text in EXPORT_FILTERS.items() if text == chosen), "pdf")
+        fmt = next((f for f, text in filters.items() if text == chosen), "pdf")
         form.export(fmt, path)  # type: ignore[attr-defined]
         return True
     if name in ("calibration", "homography"):
