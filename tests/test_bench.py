@@ -165,3 +165,25 @@ def test_mount_variant_renders_a_yawed_camera_and_scores_the_heading():
         assert m[key] is not None and math.isfinite(m[key]), key
     row = format_table([case]).splitlines()[2]
     assert row.startswith("| demo-night | mount | high |")
+
+
+def test_a_case_is_set_up_by_the_job_set_up_with_the_scenes_mount_yaw(tmp_path):
+    # the bench builds its jobs through app.core.jobs.setup: the simulator folder's calibration,
+    # setup.json (ground picks, pass-map figures) and the camera's mount yaw reach the run
+    from app.core.evaluation.bench import load_job_inputs, open_case_job
+    from app.core.simulate import make_scenario, write_scenario
+
+    scenario = make_scenario("freeway-day-a", seconds=1.0, mount_yaw_deg=1.5)
+    folder = write_scenario(scenario, tmp_path / "scene")
+    job = open_case_job(folder / "video.avi", "high")
+    try:
+        inputs = job.inputs
+        assert inputs.tracker_config.mount_yaw_deg == 1.5
+        assert inputs.preset == "high"
+        assert inputs.calibration_file == folder / "calibration.yaml"
+        camera, ground, setup, pm_config = load_job_inputs(folder)
+        assert inputs.passmap_config == pm_config
+        assert pm_config.roller_width_m == setup["roller_width_m"]
+        assert np.allclose(inputs.ground.homography, ground.homography)
+    finally:
+        inputs.source.close()

@@ -213,7 +213,9 @@ def passmap_config_for(plan: JobPlan, scene: dict) -> PassMapConfig:
     return config
 
 
-def tracker_config_for(plan: JobPlan, camera: CameraModel, ground: GroundPlane) -> Any:
+def tracker_config_for(
+    plan: JobPlan, camera: CameraModel, ground: GroundPlane, scene: dict | None = None
+) -> Any:
     from app.core.vo.tracker import TrackerConfig
 
     preset = plan.preset or plan.settings.preset
@@ -234,6 +236,8 @@ def tracker_config_for(plan: JobPlan, camera: CameraModel, ground: GroundPlane) 
         ground_row=ground_row,
         max_speed_mps=kmh_to_mps(float(s.roller_max_speed_kmh)),
         max_turn_rate_dps=float(s.roller_max_turn_rate_dps),
+        # the camera's yaw on its mount, known to the user (a simulator setup records it)
+        mount_yaw_deg=float((scene or {}).get("mount_yaw_deg") or 0.0),
     )
 
 
@@ -261,7 +265,7 @@ def _resolve_with(plan: JobPlan, source: FrameSource) -> JobInputs:
         camera = load_camera(cal_path)
     ground, hom_path, ground_source = _ground(plan, camera, scene, scene_file)
     passmap_config = passmap_config_for(plan, scene)
-    tracker_config = tracker_config_for(plan, camera, ground)
+    tracker_config = tracker_config_for(plan, camera, ground, scene)
     check_sizes(camera, ground, source.size)
     from app.core.thermal import attach
 

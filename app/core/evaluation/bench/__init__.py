@@ -59,10 +59,11 @@ from app.core.evaluation.bench.run import (
     CaseResult,
     held_frames,
     load_job_inputs,
+    open_case_job,
     run_accuracy,
     run_case,
     single_threaded,
-    track_source,
+    track_job,
 )
 
 __all__ = [
@@ -90,6 +91,7 @@ __all__ = [
     "held_frames",
     "is_car_case",
     "load_job_inputs",
+    "open_case_job",
     "meets_target",
     "native_size",
     "rss_mb",
@@ -101,5 +103,5 @@ __all__ = [
     "scenario_key",
     "simulator_version",
     "single_threaded",
-    "track_source",
+    "track_job",
 ]

@@ -14,7 +14,13 @@ import numpy as np
 
 from app.core.camera import CameraModel, load_camera, save_camera
 from app.core.evaluation.bench.cases import BenchError, scenario_folder
-from app.core.evaluation.bench.run import load_job_inputs, run_case, single_threaded, track_source
+from app.core.evaluation.bench.run import (
+    load_job_inputs,
+    open_case_job,
+    run_case,
+    single_threaded,
+    track_job,
+)
 from app.core.frames.sources import FrameSource, open_source
 from app.core.jobs.output import load_setup
 from app.core.progress import Progress
@@ -157,7 +163,7 @@ def run_memory(
 ) -> dict:
     """Stream `total_frames` frames through JobRun; resident memory at start, middle and end."""
     folder = scenario_folder(scenario, "base", seconds=clip_seconds, progress=progress)
-    camera, ground, _setup, pm_config = load_job_inputs(folder)
+    camera, ground, setup, _pm_config = load_job_inputs(folder)
     with open_source(folder / "video.avi") as video:
         clip = [f.image for f in video.frames()]
         fps = video.fps
@@ -177,9 +183,8 @@ def run_memory(
     start_mb = rss_mb()
     with single_threaded():
         # collect=False: the bench itself keeps nothing per frame, so growth is the pipeline's
-        _est, job, (wall, _cpu) = track_source(
-            source, camera, ground, preset, pm_config, on_update=watch, collect=False
-        )
+        job = open_case_job(source, preset, camera=camera, ground=ground, scene=setup)
+        _est, (wall, _cpu) = track_job(job, on_update=watch, collect=False)
     by_frame = dict(samples)
     first = by_frame.get(1000, start_mb)
     middle = by_frame.get(total_frames // 2, float("nan"))

@@ -18,9 +18,9 @@ from app.core.camera import CameraModel, load_camera
 from app.core.errors import RollerPathError
 from app.core.evaluation.bench.cases import scenario_folder
 from app.core.evaluation.bench.report import _f, meets_target
-from app.core.frames.sources import FrameSource, open_source
 from app.core.jobs.output import ground_from_setup, load_setup
 from app.core.jobs.session import JobRun
+from app.core.jobs.setup import JobPlan, open_job, passmap_config_for
 from app.core.passmap import PassMapConfig
 from app.core.progress import Progress
 from app.core.trajectory import POSE_COLUMNS
@@ -61,45 +61,30 @@ class CaseResult:
 
 
 def load_job_inputs(folder: Path) -> tuple[CameraModel, Any, dict, PassMapConfig]:
-    """Camera, ground plane, setup and pass-map configuration of a simulator folder."""
+    """Camera, ground plane, setup and pass-map configuration of a simulator folder, by the
+    job set-up's rules (app.core.jobs.setup)."""
     setup = load_setup(folder / "setup.json")
     camera = load_camera(folder / "calibration.yaml")
     ground = ground_from_setup(camera, setup, str(folder / "setup.json"))
-    config = PassMapConfig(
-        cell_size_m=float(setup.get("cell_size_m", 0.1)),
-        roller_width_m=float(setup.get("roller_width_m", 2.0)),
-        required_passes=int(setup.get("required_passes", 4)),
-        reference_offset_m=float(setup.get("reference_offset_m", 0.0)),
-    )
-    return camera, ground, setup, config
+    return camera, ground, setup, passmap_config_for(JobPlan(source=folder), setup)
 
 
-def track_source(
-    source: FrameSource,
-    camera: CameraModel,
-    ground: Any,
-    preset: str,
-    passmap_config: PassMapConfig,
+def open_case_job(source: Any, preset: str, **plan: Any) -> JobRun:
+    """The `JobRun` of a bench case through the one job set-up (`JobPlan` -> `open_job`): a
+    simulator video finds its calibration.yaml and setup.json (ground picks, pass-map figures,
+    camera mount yaw) beside it; a ready-made source takes `camera`, `ground` and `scene`.
+    The settings are the defaults (never the user's settings file), nothing is recorded."""
+    return open_job(JobPlan(source=source, preset=preset, **plan))
+
+
+def track_job(
+    job: JobRun,
     should_stop: Callable[[], bool] | None = None,
     on_update: Callable[[Any], None] | None = None,
     collect: bool = True,
-    mount_yaw_deg: float = 0.0,
-) -> tuple[dict[str, np.ndarray], JobRun, tuple[float, float]]:
-    """Run a source through JobRun: the estimated trajectory arrays, the run, and the wall
-    time and this thread's CPU time it took (decoding, tracking and pass map all run here).
-    `mount_yaw_deg` (the scene's camera mount yaw, known to the user) goes to the tracker
-    where its configuration has that field."""
-    import dataclasses
-
-    from app.core.vo.tracker import TrackerConfig
-
-    extra: dict[str, Any] = {}
-    if mount_yaw_deg and "mount_yaw_deg" in {f.name for f in dataclasses.fields(TrackerConfig)}:
-        extra["mount_yaw_deg"] = float(mount_yaw_deg)
-    config = TrackerConfig(
-        preset=preset, sky_row=int(ground.sky_row), ground_row=int(ground.ground_row), **extra
-    )
-    job = JobRun(source, camera, ground, config, passmap_config)
+) -> tuple[dict[str, np.ndarray], tuple[float, float]]:
+    """Run a job: the estimated trajectory arrays, and the wall time and this thread's CPU
+    time it took (decoding, tracking and pass map all run here)."""
     cols: dict[str, list[float]] = {k: [] for k in POSE_COLUMNS}
     held = 0
     started = time.perf_counter()
@@ -121,7 +106,7 @@ def track_source(
     cpu = time.thread_time() - cpu_started
     out = {k: np.asarray(v) for k, v in cols.items()}
     out["held_by_status"] = np.asarray(held)
-    return out, job, (wall, cpu)
+    return out, (wall, cpu)
 
 
 def held_frames(job: Any, counted_from_status: int) -> int:
@@ -146,17 +131,10 @@ def run_case(folder: Path, scenario: str, variant: str, preset: str) -> CaseResu
 
     case = CaseResult(scenario, variant, preset)
     try:
-        camera, ground, setup, pm_config = load_job_inputs(folder)
         truth = load_trajectory(folder / "truth.csv")
-        source = open_source(folder / "video.avi")
-        est, job, (wall, cpu) = track_source(
-            source,
-            camera,
-            ground,
-            preset,
-            pm_config,
-            mount_yaw_deg=float(setup.get("mount_yaw_deg", 0.0) or 0.0),
-        )
+        job = open_case_job(folder / "video.avi", preset)
+        pm_config = job.inputs.passmap_config
+        est, (wall, cpu) = track_job(job)
         case.frames = int(len(est["frame"]))
         case.frames_per_second = case.frames / wall if wall > 0 else 0.0
         case.frames_per_cpu_second = case.frames / cpu if cpu > 0 else 0.0
