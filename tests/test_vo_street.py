@@ -123,3 +123,42 @@ def test_lucas_kanade_is_seeded_once_the_step_outruns_the_window():
     und = np.array([[160.0, 239.0]])
     flow = predict(und, np.array([REGION_GROUND], np.uint8))
     assert flow is not None and flow[0, 1] == pytest.approx(1.5 * half, rel=0.25)
+
+
+def _edge_and_corner_image():
+    """A bright square (corners) and a long straight bright stripe edge on a dark ground."""
+    img = np.full((120, 200), 40, np.uint8)
+    img[20:60, 20:60] = 200  # a square: corners at (20, 20), (59, 20), ...
+    img[:, 120:] = 180  # a long straight edge at column 120 (a kerb, a shadow line)
+    return img
+
+
+def test_aperture_ratio_tells_an_edge_from_a_corner():
+    from app.core.vo.features import aperture_ratio
+
+    img = _edge_and_corner_image()
+    pts = np.array([[20.0, 20.0], [59.0, 59.0], [120.0, 90.0], [119.5, 30.0]], np.float32)
+    r = aperture_ratio(img, pts, 13)
+    assert r[0] > 0.2 and r[1] > 0.2  # corners pin the motion both ways
+    assert r[2] < 0.01 and r[3] < 0.01  # on the edge nothing pins it along the edge
+    assert len(aperture_ratio(img, np.zeros((0, 2), np.float32), 13)) == 0
+
+
+def test_edge_features_leave_the_ground_fit_while_enough_others_remain():
+    from app.core.vo.measure import Selection, drop_edge_like
+
+    img = _edge_and_corner_image()
+    corners = [[20.0, 20.0], [59.0, 20.0], [20.0, 59.0], [59.0, 59.0]] * 3
+    edges = [[120.0, 15.0 + 10 * i] for i in range(6)]
+    pts = np.array(corners + edges, np.float32)
+    n = len(pts)
+    step = TrackStep(pts, pts, np.full(n, 6, np.int32), np.full(n, REGION_GROUND, np.uint8))
+    sel = Selection(step, np.zeros(n, bool), np.ones(n, bool), False)
+    out = drop_edge_like(sel, img, 13)
+    assert out.ground[:12].all() and not out.ground[12:].any()
+    assert sel.ground.all()  # the input selection is left as it was
+    # with too few corners left, the edge features stay (the fit still needs points)
+    few = Selection(
+        step, np.zeros(n, bool), np.r_[np.ones(4, bool), np.zeros(8, bool), np.ones(6, bool)], False
+    )
+    assert np.array_equal(drop_edge_like(few, img, 13).ground, few.ground)

@@ -438,3 +438,36 @@ class FeatureTracker:
 
     def maturity(self) -> np.ndarray:
         return maturity_of(self.age)
+
+
+def aperture_ratio(grey: np.ndarray, pts: np.ndarray, window: int) -> np.ndarray:
+    """How well each point's patch pins motion in every direction: the smaller over the
+    larger eigenvalue of the gradient structure tensor over `window` pixels (1 for an even
+    corner, near 0 on a straight edge: a kerb, a long shadow line, a lane line's side). On
+    an edge Lucas-Kanade cannot see motion along it (the aperture problem) and returns the
+    start, which on a road edge parallel to the travel reads as travel lost."""
+    n = len(pts)
+    out = np.ones(n)
+    if not n:
+        return out
+    h, w = grey.shape[:2]
+    half = max(window // 2, 1)
+    # each point's (window + 2)^2 patch, gathered at once (cheaper than filtering the image)
+    r = np.arange(-half - 1, half + 2)
+    xs = np.clip(np.rint(pts[:, 0]).astype(np.intp), 0, w - 1)
+    ys = np.clip(np.rint(pts[:, 1]).astype(np.intp), 0, h - 1)
+    rows = np.clip(ys[:, None] + r[None, :], 0, h - 1)
+    cols = np.clip(xs[:, None] + r[None, :], 0, w - 1)
+    patch = grey[rows[:, :, None], cols[:, None, :]].astype(np.float32)
+    gx = patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]  # central differences
+    gy = patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]
+    sxx = (gx * gx).sum(axis=(1, 2))
+    syy = (gy * gy).sum(axis=(1, 2))
+    sxy = (gx * gy).sum(axis=(1, 2))
+    tr = sxx + syy
+    disc = np.sqrt(np.maximum((sxx - syy) ** 2 + 4.0 * sxy * sxy, 0.0))
+    big = 0.5 * (tr + disc)
+    small = 0.5 * (tr - disc)
+    ok = big > 1e-6
+    out[ok] = np.maximum(small[ok], 0.0) / big[ok]
+    return out

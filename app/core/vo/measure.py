@@ -23,6 +23,7 @@ from app.core.vo.features import (
     FeatureTracker,
     Preset,
     TrackStep,
+    aperture_ratio,
 )
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.heading import SkyRotation, sky_rotation
@@ -42,6 +43,10 @@ MIN_GREEN_SKY = 6
 # the ground region in a few frames): every ground feature tracked for 2 frames or more counts
 MIN_FULL_GROUND = 20
 MIN_GROUND = 3  # ground pairs for a rigid fit
+# a ground feature whose patch is an edge (smaller / larger structure-tensor eigenvalue below
+# this) cannot show motion along the edge: dropped from the ground fit while enough remain
+APERTURE_MIN_RATIO = 0.05
+MIN_AFTER_APERTURE = 8
 SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit below this
 REFERENCE_FPS = 15.0
 DRIFT_FROM_M = 0.15  # forward step a frame from which sky features' own parallax is removed
@@ -259,6 +264,22 @@ def select_features(step: TrackStep) -> Selection:
     if np.count_nonzero(sky) < MIN_GREEN_SKY:
         sky = (step.region == REGION_SKY) & (step.age >= 3)
     return Selection(step, sky, gnd, warming)
+
+
+def drop_edge_like(sel: Selection, grey: np.ndarray, window: int) -> Selection:
+    """The selection without ground features that sit on a straight edge (`aperture_ratio`):
+    a kerb, a long shadow line or a lane line's side runs along the travel, and Lucas-Kanade
+    cannot see motion along it, so those features read as standing still and shorten every
+    step they join. Kept when too few others remain (the rigid fit still needs its points)."""
+    gi = np.flatnonzero(sel.ground)
+    if len(gi) <= MIN_AFTER_APERTURE:
+        return sel
+    edge = aperture_ratio(grey, sel.step.cur_px[gi], window) < APERTURE_MIN_RATIO
+    if len(gi) - int(np.count_nonzero(edge)) < MIN_AFTER_APERTURE:
+        return sel
+    ground = sel.ground.copy()
+    ground[gi[edge]] = False
+    return Selection(sel.step, sel.sky, ground, sel.warming)
 
 
 def jitter_pairs(sel: Selection) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -59,6 +59,7 @@ from app.core.vo.keyframe import KeyframeCorrector
 from app.core.vo.measure import (
     GroundMeasurement,
     SkyParallax,
+    drop_edge_like,
     jitter_pairs,
     measure_ground,
     measure_sky,
@@ -225,7 +226,7 @@ class Tracker:
             self._update_edge_exclusion()
         step = self.features.step(lk_img, *self._prediction(dt))
         self._auto_adapt()
-        sel = select_features(step)
+        sel = drop_edge_like(select_features(step), lk_img, self.features.lk_window)
         # 3. vibration (the sky's fit is also step 4's rotation)
         rot_sky = measure_sky(self.geometry, sel.step, sel.sky, self.parallax, self.features)
         self.jitter.update(rot_sky, *jitter_pairs(sel), self._preset)
