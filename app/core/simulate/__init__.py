@@ -7,7 +7,7 @@
     frame = sc.render_frame(0)      # grey uint8 H x W, deterministic for the seed
     write_scenario(sc, "out/")      # video.avi, truth.csv, calibration.yaml, setup.json, pass map
 
-What is modelled (render.py, textures.py): a ray-cast flat ground with world-fixed textures
+What is modelled (render/, textures/): a ray-cast flat ground with world-fixed textures
 (hot smooth mat with ragged, cooler edges and cold spots; old concrete or asphalt lanes with
 joints, cracks, patches, worn paint, a rumble strip; shoulders, gravel, grass), pre-filtered
 per image row so the far field does not alias; a background on a cylinder (tree crowns,
@@ -31,10 +31,15 @@ mount_yaw_deg and camera_pan_deg. The truth's extra columns: speed_m_s, pass (1-
 before the first), direction (+1 forward, -1 back, 0 standing), pitch_jitter_deg,
 roll_jitter_deg.
 
-Street scenes (city.py; city-car, city-roller, city-car-overcast/-dusk/-night): a car-like
+Street scenes (city/; city-car, city-roller, city-car-overcast/-dusk/-night): a car-like
 camera (1.65 m, 1226x370, fx 707, 10 frames/s) on a street with two 90-degree turns, lane
 markings, cracks, patches, shadows, kerbs, parked cars, buildings and trees at 10-60 m; the
 picked rectangle is the car's lane on the first road. Same interface (CityScenario).
+
+Modules: specs (ScenarioSpec, SCENARIOS), scenarios (Scenario, make_scenario), writer
+(write_scenario), common (what both kinds of scene share), trajectory (rolling patterns),
+render/ (the roller scene renderer), textures/ (its world), city/ (the street scenes), targets
+(calibration targets), thermal (the radiometric scene).
 """
 
 from app.core.simulate.city import CityScenario, CitySpec

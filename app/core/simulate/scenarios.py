@@ -25,9 +25,16 @@ from app.core.simulate.common import (
     RENDERER_VERSION,
     SimulationCancelled,
     SimulationError,
+    check_image_size,
+    check_run_options,
     check_yaws,
+    cut_to,
     jitter,
-    seeded_start_yaw,
+    passmap_config_of,
+    rectangle_picks,
+    run_options,
+    start_yaw_of,
+    truth_pose,
 )
 from app.core.simulate.render import Box, Pose, Renderer, project_world
 from app.core.simulate.specs import SCENARIOS, ScenarioSpec, scenario_names
@@ -83,10 +90,7 @@ def _roller_truth(
     pattern: RollingPattern, fps: float, seed: int, vibration_deg: float, seconds: float | None
 ) -> Trajectory:
     """The rolling pattern's trajectory (cut to `seconds`) with the camera's pitch/roll jitter."""
-    truth = rolling_trajectory(pattern, fps, seed=seed)
-    if seconds is not None:
-        n = max(2, min(len(truth), int(math.floor(seconds * fps)) + 1))
-        truth = truth.slice(0, n)
+    truth = cut_to(rolling_trajectory(pattern, fps, seed=seed), seconds, fps)
     rng = np.random.default_rng([seed, 555])
     n = len(truth)
     truth.extra["pitch_jitter_deg"] = jitter(n, vibration_deg, rng)
@@ -130,14 +134,8 @@ class Scenario:
         width: int = 320,
         height: int = 240,
     ) -> None:
-        if not (vibration_deg >= 0 and vibration_deg <= 5):
-            raise SimulationError(
-                f"Vibration must be between 0 and 5 degrees RMS (got {vibration_deg})."
-            )
-        if seconds is not None and not (seconds > 0):
-            raise SimulationError(f"--seconds must be positive (got {seconds}).")
-        if not (64 <= width <= 4096 and 48 <= height <= 4096):
-            raise SimulationError(f"Image size {width}x{height} is not supported.")
+        check_run_options(vibration_deg, seconds)
+        check_image_size(width, height)
         self.spec = spec
         self.name = spec.name
         self.vibration_deg = float(vibration_deg)
@@ -150,11 +148,7 @@ class Scenario:
         self.tilt_deg = math.degrees(math.atan((self.camera.cy - horizon_v) / self.camera.fy))
         self.height_m = float(spec.camera_height_m)
         check_yaws(spec.start_yaw_deg, spec.mount_yaw_deg)
-        self.start_yaw_deg = (
-            float(spec.start_yaw_deg)
-            if spec.start_yaw_deg is not None
-            else seeded_start_yaw(spec.world_seed, self.seed)
-        )
+        self.start_yaw_deg = start_yaw_of(spec, self.seed)
         self.mount_yaw_deg = float(spec.mount_yaw_deg)
 
         pattern = _rolling_pattern(spec, self.start_yaw_deg)
@@ -181,14 +175,7 @@ class Scenario:
     def pose(self, i: int) -> Pose:
         """The camera's pose at frame i: the roller's position, its heading plus the mount yaw
         (the truth's heading is the roller's), the vibration."""
-        tr = self.truth
-        return Pose(
-            float(tr.x_m[i]),
-            float(tr.y_m[i]),
-            float(tr.heading_deg[i]) + self.mount_yaw_deg,
-            float(tr.extra["pitch_jitter_deg"][i]),
-            float(tr.extra["roll_jitter_deg"][i]),
-        )
+        return truth_pose(self.truth, i, self.mount_yaw_deg)
 
     def project(self, i: int, points_xyz: np.ndarray) -> np.ndarray:
         """World points -> raw pixels of frame i (NaN behind the camera)."""
@@ -335,25 +322,19 @@ class Scenario:
         # and the mount yaw: the homography they give is the mat's frame
         nominal = self.pose(0)
         iw, ih = self.camera.image_width, self.camera.image_height
-        margin = 4.0  # pixels: picks a user can see and click
         # the nearest rectangle whose corners are all in view (a wide lane needs it further)
-        for d2 in (spec.d2_m, spec.d2_m * 1.25, spec.d2_m * 1.5, spec.d2_m * 2.0):
-            ground = np.array(
-                [[-d1, d2, 0.0], [w - d1, d2, 0.0], [w - d1, d2 + d3, 0.0], [-d1, d2 + d3, 0.0]]
-            )
-            picks, _ = project_world(self.camera, nominal, self.height_m, self.tilt_deg, ground)
-            if (
-                np.all(np.isfinite(picks))
-                and np.all(picks >= margin)
-                and np.all(picks[:, 0] < iw - margin)
-                and np.all(picks[:, 1] < ih - margin)
-            ):
-                break
-        else:
-            raise SimulationError(
-                f"The mat edges of a {w:g} m lane do not fit in the camera's view for the "
-                "homography picks; use a narrower lane."
-            )
+        picks, d2 = rectangle_picks(
+            lambda ground: project_world(
+                self.camera, nominal, self.height_m, self.tilt_deg, ground
+            )[0],
+            d1,
+            w,
+            spec.d2_m,
+            d3,
+            (iw, ih),
+            f"The mat edges of a {w:g} m lane do not fit in the camera's view for the "
+            "homography picks; use a narrower lane.",
+        )
         horizon_und = self.camera.cy - self.camera.fy * math.tan(math.radians(self.tilt_deg))
         horizon_raw = float(
             self.camera.distort_points(np.array([[self.camera.cx, horizon_und]]))[0, 1]
@@ -389,27 +370,14 @@ class Scenario:
             "duration_s": round(float(self.truth.time_s[-1]), 4),
             "lighting": spec.lighting,
             "site": spec.site,
-            "vibration_deg": self.vibration_deg,
-            "moving_objects": self.moving_objects,
-            "seed": self.seed,
-            "start_yaw_deg": round(self.start_yaw_deg, 6),
-            "mount_yaw_deg": self.mount_yaw_deg,
-            "camera_pan_deg": round(self.start_yaw_deg + self.mount_yaw_deg, 6),
+            **run_options(self),
             "ground_frame": "homography: y along the picked mat edges, x right, origin at the "
             "camera foot point at frame 0; heading CCW from +y, the roller's",
             "renderer_version": RENDERER_VERSION,
         }
 
     def passmap_config(self):
-        from app.core.passmap import PassMapConfig
-
-        s = self.setup
-        return PassMapConfig(
-            cell_size_m=s["cell_size_m"],
-            roller_width_m=s["roller_width_m"],
-            required_passes=s["required_passes"],
-            reference_offset_m=s["reference_offset_m"],
-        )
+        return passmap_config_of(self.setup)
 
 
 def make_scenario(

@@ -24,9 +24,16 @@ from app.core.simulate.city.world import Solid
 from app.core.simulate.common import (
     RENDERER_VERSION,
     SimulationError,
+    check_image_size,
+    check_run_options,
     check_yaws,
+    cut_to,
     jitter,
-    seeded_start_yaw,
+    passmap_config_of,
+    rectangle_picks,
+    run_options,
+    start_yaw_of,
+    truth_pose,
 )
 from app.core.simulate.render import Pose, camera_rotation
 
@@ -57,16 +64,10 @@ class CityScenario:
         self.camera = _car_camera(spec, width, height)
         self.tilt_deg = float(spec.tilt_deg)
         self.height_m = float(spec.camera_height_m)
-        self.start_yaw_deg = (
-            float(spec.start_yaw_deg)
-            if spec.start_yaw_deg is not None
-            else seeded_start_yaw(spec.world_seed, self.seed)
-        )
+        self.start_yaw_deg = start_yaw_of(spec, self.seed)
         self.mount_yaw_deg = float(spec.mount_yaw_deg)
         truth, start = city_trajectory(spec, self.start_yaw_deg)
-        if seconds is not None:
-            n = max(2, min(len(truth), int(math.floor(seconds * self.fps)) + 1))
-            truth = truth.slice(0, n)
+        truth = cut_to(truth, seconds, self.fps)
         n = len(truth)
         _add_body_motion(truth, spec, self.vibration_deg, self.seed)
         self.truth = truth
@@ -82,14 +83,7 @@ class CityScenario:
 
     def pose(self, i: int) -> Pose:
         """The camera's pose at frame i in the homography frame (heading + mount yaw)."""
-        tr = self.truth
-        return Pose(
-            float(tr.x_m[i]),
-            float(tr.y_m[i]),
-            float(tr.heading_deg[i]) + self.mount_yaw_deg,
-            float(tr.extra["pitch_jitter_deg"][i]),
-            float(tr.extra["roll_jitter_deg"][i]),
-        )
+        return truth_pose(self.truth, i, self.mount_yaw_deg)
 
     def world_pose(self, i: int) -> Pose:
         p = self.pose(i)
@@ -171,22 +165,15 @@ class CityScenario:
         w = 2 * LANE_HALF_M
         d1, d3 = self.d1_m, spec.d3_m
         iw, ih = self.camera.image_width, self.camera.image_height
-        for d2 in (spec.d2_m, spec.d2_m * 1.25, spec.d2_m * 1.5, spec.d2_m * 2.0):
-            ground = np.array(
-                [[-d1, d2, 0.0], [w - d1, d2, 0.0], [w - d1, d2 + d3, 0.0], [-d1, d2 + d3, 0.0]]
-            )
-            picks = self.project(0, ground)
-            if (
-                np.all(np.isfinite(picks))
-                and np.all(picks >= 4)
-                and np.all(picks[:, 0] < iw - 4)
-                and np.all(picks[:, 1] < ih - 4)
-            ):
-                break
-        else:
-            raise SimulationError(
-                "The lane's edges do not fit in the camera's view for the homography picks."
-            )
+        picks, d2 = rectangle_picks(
+            lambda ground: self.project(0, ground),
+            d1,
+            w,
+            spec.d2_m,
+            d3,
+            (iw, ih),
+            "The lane's edges do not fit in the camera's view for the homography picks.",
+        )
         horizon = self.camera.cy - self.camera.fy * math.tan(math.radians(self.tilt_deg))
         return {
             "scenario": spec.name,
@@ -220,36 +207,18 @@ class CityScenario:
             "surfaces": list(spec.surfaces),
             "max_speed_m_s": round(float(np.max(self.truth.extra["speed_m_s"])), 3),
             "turn_rate_deg_s": round(float(np.max(np.abs(self.truth.extra["yaw_rate_deg_s"]))), 3),
-            "vibration_deg": self.vibration_deg,
-            "moving_objects": self.moving_objects,
-            "seed": self.seed,
-            "start_yaw_deg": round(self.start_yaw_deg, 6),
-            "mount_yaw_deg": self.mount_yaw_deg,
-            "camera_pan_deg": round(self.start_yaw_deg + self.mount_yaw_deg, 6),
+            **run_options(self),
             "ground_frame": "homography: y along the picked lane edges, x right, origin at the "
             "camera foot point at frame 0; heading CCW from +y, the vehicle's",
             "renderer_version": RENDERER_VERSION,
         }
 
     def passmap_config(self):
-        from app.core.passmap import PassMapConfig
-
-        s = self.setup
-        return PassMapConfig(
-            cell_size_m=s["cell_size_m"],
-            roller_width_m=s["roller_width_m"],
-            required_passes=s["required_passes"],
-            reference_offset_m=s["reference_offset_m"],
-        )
+        return passmap_config_of(self.setup)
 
 
 def _check_options(spec: CitySpec, vibration_deg: float, seconds: float | None) -> None:
-    if not (0 <= vibration_deg <= 5):
-        raise SimulationError(
-            f"Vibration must be between 0 and 5 degrees RMS (got {vibration_deg})."
-        )
-    if seconds is not None and not (seconds > 0):
-        raise SimulationError(f"--seconds must be positive (got {seconds}).")
+    check_run_options(vibration_deg, seconds)
     if spec.look not in LOOKS:
         raise SimulationError(f"Unknown look {spec.look!r}; choose one of {', '.join(LOOKS)}.")
     bad = [s for s in spec.surfaces if s not in SURFACES]
@@ -266,8 +235,7 @@ def _image_size(spec: CitySpec, width: int | None, height: int | None) -> tuple[
     iw, ih = spec.image_size
     width = iw if width is None else int(width)
     height = ih if height is None else int(height)
-    if not (64 <= width <= 4096 and 48 <= height <= 4096):
-        raise SimulationError(f"Image size {width}x{height} is not supported.")
+    check_image_size(width, height)
     return width, height
 
 

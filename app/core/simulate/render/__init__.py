@@ -3,7 +3,7 @@
 Every raw pixel has a fixed ray through the lens (its undistorted direction, computed once, so
 the lens distortion is exact). Per frame the rays are rotated into the world by the camera's
 pose and intersected with the flat ground (z = 0) and with the background cylinder. The ground
-is sampled from world-fixed textures (see textures.py) at a level pre-filtered for each image
+is sampled from world-fixed textures (see textures/) at a level pre-filtered for each image
 row's footprint on the ground (rip-maps: the footprint is much longer along the road than
 across, so the two directions are filtered separately), so the far field does not alias.
 Then: moving objects and poles, the optics' blur, the camera's automatic gain drift, fixed-

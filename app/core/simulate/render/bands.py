@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -25,6 +26,21 @@ class _LayerBand:
     img0: np.ndarray
     img1: np.ndarray | None  # the next coarser level along (None: no blending)
     weight: np.ndarray | None  # (rows, 1) float32 share of img1
+
+
+def _row_runs(rows: np.ndarray, key: np.ndarray) -> Iterator[tuple[int, int]]:
+    """The runs [r0, r1) of consecutive selected rows (`rows` true) with the same key."""
+    r = 0
+    n = len(rows)
+    while r < n:
+        if not rows[r]:
+            r += 1
+            continue
+        r1 = r + 1
+        while r1 < n and rows[r1] and key[r1] == key[r]:
+            r1 += 1
+        yield r, r1
+        r = r1
 
 
 def _layer_bands(
@@ -53,15 +69,7 @@ def _layer_bands(
         base_v = np.clip(np.floor(lam_v + 0.5), 0, max_v).astype(int)
     w_v = np.where(base_v >= max_v, 0.0, w_v)
     key = lu * 100 + (base_v if not one_d or layer == "ragged" else 0)
-    r = 0
-    n = len(rows)
-    while r < n:
-        if not rows[r]:
-            r += 1
-            continue
-        r1 = r + 1
-        while r1 < n and rows[r1] and key[r1] == key[r]:
-            r1 += 1
+    for r, r1 in _row_runs(rows, key):
         u, v = int(lu[r]), int(base_v[r]) if not one_d or layer == "ragged" else 0
         if layer == "ragged":
             img0 = world.level(layer, v)
@@ -76,7 +84,6 @@ def _layer_bands(
                 img1 = world.level(layer, u, v + 1)
                 weight = w_v[r:r1].astype(np.float32)[:, None]
             out.append(_LayerBand(r, r1, res * 2**u, res * 2**v, img0, img1, weight))
-        r = r1
     return out
 
 
@@ -103,15 +110,7 @@ def _grain_bands(world: World, f_across, f_along, rows) -> list[_GrainBand]:
     wu = np.clip(lam_u - lu, 0.0, 1.0)
     wv = np.clip(lam_v - lv, 0.0, 1.0)
     out = []
-    r = 0
-    n = len(rows)
-    while r < n:
-        if not rows[r]:
-            r += 1
-            continue
-        r1 = r + 1
-        while r1 < n and rows[r1] and lu[r1] == lu[r] and lv[r1] == lv[r]:
-            r1 += 1
+    for r, r1 in _row_runs(rows, lu * 16 + lv):  # lu, lv <= 8: one key per pair
         u, v = int(lu[r]), int(lv[r])
         imgs = {}
         for du in (0, 1):
@@ -132,7 +131,6 @@ def _grain_bands(world: World, f_across, f_along, rows) -> list[_GrainBand]:
                     wv[r:r1].astype(np.float32)[:, None],
                 )
             )
-        r = r1
     return out
 
 
