@@ -48,6 +48,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="cut the scene short after S seconds",
     )
+    _add_overrides(parser)
+    parser.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="only measure rendering speed (frames/s, one core); writes nothing",
+    )
+    parser.add_argument(
+        "--frames",
+        type=in_range("frames", "--frames"),
+        default=300,
+        help="frames to render with --benchmark (default 300)",
+    )
+    parser.add_argument(
+        "--radiometric",
+        action="store_true",
+        help="also write frames16/ (16-bit PNG counts), radiometric.yaml (counts -> C) and "
+        "truth_temperature.csv (each cell's true temperature at each pass): a cooling mat",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object as result")
+
+
+def _add_overrides(parser: argparse.ArgumentParser) -> None:
+    """The options that override the scenario's own figures (sizes, passes, yaws)."""
     parser.add_argument(
         "--pass-length",
         type=float,
@@ -92,24 +115,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DEG",
         help="the camera's yaw against the roller's axis, degrees, CCW positive (default 0)",
     )
-    parser.add_argument(
-        "--benchmark",
-        action="store_true",
-        help="only measure rendering speed (frames/s, one core); writes nothing",
-    )
-    parser.add_argument(
-        "--frames",
-        type=in_range("frames", "--frames"),
-        default=300,
-        help="frames to render with --benchmark (default 300)",
-    )
-    parser.add_argument(
-        "--radiometric",
-        action="store_true",
-        help="also write frames16/ (16-bit PNG counts), radiometric.yaml (counts -> C) and "
-        "truth_temperature.csv (each cell's true temperature at each pass): a cooling mat",
-    )
-    parser.add_argument("--json", action="store_true", help="print one JSON object as result")
 
 
 def run(args: argparse.Namespace) -> int:
