@@ -26,7 +26,7 @@ def window(qtbot):
             w.close()
 
 
-def test_title_and_five_entries(window):
+def test_title_and_the_entries(window):
     assert window.windowTitle() == "Path Count Mapping"
     labels = [window.buttons[n].text().replace("&", "") for n in ENTRIES]  # Alt+letter marks
     assert labels == [
@@ -34,6 +34,7 @@ def test_title_and_five_entries(window):
         "Ground Plane (homography)",
         "Start Tracking",
         "View the Archive",
+        "Site Map",
         "Help",
     ]
     assert not window.windowIcon().isNull()
@@ -197,3 +198,40 @@ def test_screenshot_command_renders_night_mode(tmp_path):
     assert pictures["day"].mean() > 180  # white pages
     assert pictures["night"].mean() < 70  # dark pages, light text
     assert pictures["night"].std() > 5
+
+
+def test_settings_dialog_site_link_and_roller_profile_are_saved(qtbot, private_home, tmp_path):
+    from app.core.settings import load_settings, settings_file
+    from app.gui.settings_dialog import SettingsDialog
+
+    ctx = make_context(screenshot_mode=True)
+    dialog = SettingsDialog(ctx)
+    qtbot.addWidget(dialog)
+    assert [dialog.tabs.tabText(i).replace("&", "") for i in range(dialog.tabs.count())] == [
+        "General",
+        "Roller  temperature",
+        "Site link",
+    ]
+    dialog.broker_host.setText("10.0.0.5")
+    dialog.broker_port.setValue(8883)
+    dialog.broker_tls.setChecked(True)
+    dialog.site_name.setText("I-80 lot 12")
+    dialog.roller_id.setText("breakdown-1")
+    dialog.max_speed.setValue(30.0)
+    dialog.cessation.setValue(85.0)
+    dialog.max_turn.setValue(dialog.max_turn.maximum() + 100)  # clamped to the settings' range
+    dialog.tabs.setCurrentIndex(2)
+    dialog.grab().save(str(tmp_path / "settings_site.png"))
+    import shutil
+
+    shutil.copy(tmp_path / "settings_site.png", "/tmp/settings_site.png")
+    dialog.accept()
+    saved = load_settings(settings_file())
+    assert (saved.site_broker_host, saved.site_broker_port, saved.site_broker_tls) == (
+        "10.0.0.5",
+        8883,
+        True,
+    )
+    assert (saved.site_name, saved.site_roller_id) == ("I-80 lot 12", "breakdown-1")
+    assert (saved.roller_max_speed_kmh, saved.cessation_temp_c) == (30.0, 85.0)
+    assert saved.roller_max_turn_rate_dps == 360.0

@@ -1,5 +1,9 @@
-"""The Settings dialog: units, job defaults, tracking preset, camera backend, archive location,
-and how the program looks here (night mode, large controls, pass colours; `app.gui.theme`)."""
+"""The Settings dialog, in three tabs: General (units, job defaults, tracking preset, camera
+backend, archive location, and how the program looks: night mode, large controls, pass colours;
+`app.gui.theme`), Roller & temperature (the roller profile the tracker's motion gate uses, and
+the radiometric camera's emissivity, reflected and cessation temperatures) and Site link (the
+MQTT broker several rollers share; `app.core.site`). Number limits come from
+`app.core.settings.RANGES`, the same table the command line checks its options against."""
 
 from __future__ import annotations
 
@@ -18,11 +22,13 @@ from PySide6.QtWidgets import (
     QLineEdit,
     QPushButton,
     QSpinBox,
+    QTabWidget,
+    QVBoxLayout,
     QWidget,
 )
 
 from app.core.errors import SettingsError
-from app.core.settings import ARCHIVE_SUFFIX, CAMERA_BACKENDS, PRESETS, UNITS, Settings
+from app.core.settings import ARCHIVE_SUFFIX, CAMERA_BACKENDS, PRESETS, RANGES, UNITS, Settings
 from app.gui import theme
 from app.gui.context import AppContext
 from app.gui.errors import show_error
@@ -44,7 +50,12 @@ class SettingsDialog(QDialog):
         self.ctx = ctx
         self.setWindowTitle("RollerPath Settings")
         s = ctx.settings
-        form = QFormLayout(self)
+        outer = QVBoxLayout(self)
+        self.tabs = QTabWidget()
+        outer.addWidget(self.tabs)
+        general = QWidget()
+        form = QFormLayout(general)
+        self.tabs.addTab(general, "&General")
 
         self.units = QComboBox()
         self.units.addItems(UNITS)
@@ -118,13 +129,81 @@ class SettingsDialog(QDialog):
         self.pass_palette.setCurrentIndex(max(0, self.pass_palette.findData(ui.pass_palette)))
         form.addRow("Pass colours", self.pass_palette)
 
+        self._build_roller_tab(s)
+        self._build_site_tab(s)
+
         buttons = QDialogButtonBox(
             QDialogButtonBox.StandardButton.Save | QDialogButtonBox.StandardButton.Cancel
         )
         buttons.accepted.connect(self.accept)
         buttons.rejected.connect(self.reject)
-        form.addRow(buttons)
+        outer.addWidget(buttons)
         add_mnemonics(self)
+
+    def _build_roller_tab(self, s: Settings) -> None:
+        tab = QWidget()
+        form = QFormLayout(tab)
+        self.tabs.addTab(tab, "&Roller && temperature")
+        self.max_speed = _number_box("roller_max_speed_kmh", s.roller_max_speed_kmh, 1)
+        self.max_speed.setToolTip(
+            "Faster image motion than this is still tracked, with low confidence and a "
+            "warning naming this limit. Keep it well above the roller's real top speed."
+        )
+        form.addRow("Roller maximum speed", self.max_speed)
+        self.max_turn = _number_box("roller_max_turn_rate_dps", s.roller_max_turn_rate_dps, 1)
+        self.max_turn.setToolTip("Turn rate above which a step is treated as implausible.")
+        form.addRow("Roller maximum turn rate", self.max_turn)
+        self.emissivity = _number_box("emissivity", s.emissivity, 2, step=0.01)
+        form.addRow("Mat emissivity (radiometric camera)", self.emissivity)
+        self.reflected = _number_box("reflected_temp_c", s.reflected_temp_c, 1)
+        form.addRow("Reflected temperature", self.reflected)
+        self.cessation = _number_box("cessation_temp_c", s.cessation_temp_c, 1)
+        form.addRow("Cessation temperature", self.cessation)
+        note = QLabel(
+            "Temperatures from a radiometric camera are surface temperatures: the mat's core "
+            "is hotter. Asphalt's emissivity is about 0.95."
+        )
+        note.setWordWrap(True)
+        theme.caption(note)
+        form.addRow("", note)
+
+    def _build_site_tab(self, s: Settings) -> None:
+        tab = QWidget()
+        form = QFormLayout(tab)
+        self.tabs.addTab(tab, "&Site link")
+        self.broker_host = QLineEdit(s.site_broker_host)
+        self.broker_host.setObjectName("site_broker_host")
+        form.addRow("Broker host", self.broker_host)
+        self.broker_port = QSpinBox(minimum=1, maximum=65535)
+        self.broker_port.setValue(s.site_broker_port)
+        form.addRow("Broker port", self.broker_port)
+        self.broker_tls = QCheckBox("Use TLS (mqtts://)")
+        self.broker_tls.setChecked(s.site_broker_tls)
+        form.addRow("", self.broker_tls)
+        self.broker_ca = QLineEdit(s.site_broker_ca_file)
+        self.broker_ca.setPlaceholderText("the system's certificates")
+        form.addRow("CA certificate (PEM)", self.broker_ca)
+        self.broker_user = QLineEdit(s.site_broker_user)
+        form.addRow("User", self.broker_user)
+        self.broker_password = QLineEdit(s.site_broker_password)
+        self.broker_password.setEchoMode(QLineEdit.EchoMode.Password)
+        form.addRow("Password", self.broker_password)
+        self.site_name = QLineEdit(s.site_name)
+        self.site_name.setObjectName("site_name")
+        self.site_name.setPlaceholderText("e.g. I-80 lot 12 (no + # or /)")
+        form.addRow("Site name", self.site_name)
+        self.roller_id = QLineEdit(s.site_roller_id)
+        self.roller_id.setPlaceholderText("e.g. breakdown-1")
+        form.addRow("This roller's ID", self.roller_id)
+        note = QLabel(
+            "Every roller of a site publishes to one broker. Without a site server, run the "
+            "embedded broker on one laptop (Site Map form, or python -m app broker) and point "
+            "the rollers at that laptop's address. The password is stored in plain text in "
+            "the settings file: use a broker account made for the rollers."
+        )
+        note.setWordWrap(True)
+        theme.caption(note)
+        form.addRow("", note)
 
     def _browse_archive(self) -> None:
         path, _ = QFileDialog.getSaveFileName(
@@ -147,6 +226,19 @@ class SettingsDialog(QDialog):
             preset=self.preset.currentText(),
             camera_backend=self.backend.currentData(),
             archive_path=self.archive.text().strip(),
+            roller_max_speed_kmh=self.max_speed.value(),
+            roller_max_turn_rate_dps=self.max_turn.value(),
+            emissivity=self.emissivity.value(),
+            reflected_temp_c=self.reflected.value(),
+            cessation_temp_c=self.cessation.value(),
+            site_broker_host=self.broker_host.text().strip(),
+            site_broker_port=self.broker_port.value(),
+            site_broker_tls=self.broker_tls.isChecked(),
+            site_broker_ca_file=self.broker_ca.text().strip(),
+            site_broker_user=self.broker_user.text().strip(),
+            site_broker_password=self.broker_password.text(),
+            site_name=self.site_name.text().strip(),
+            site_roller_id=self.roller_id.text().strip(),
         )
 
     def accept(self) -> None:
@@ -172,3 +264,14 @@ class SettingsDialog(QDialog):
             large_controls=self.large_controls.isChecked(),
             pass_palette=self.pass_palette.currentData(),
         )
+
+
+def _number_box(key: str, value: float, decimals: int, step: float = 1.0) -> QDoubleSpinBox:
+    """A spin box limited to the settings' range for `key`, with its unit as the suffix."""
+    rng = RANGES[key]
+    box = QDoubleSpinBox(decimals=decimals, minimum=rng.low, maximum=rng.high, singleStep=step)
+    if rng.unit:
+        box.setSuffix(" " + {"C": "°C", "deg/s": "°/s"}.get(rng.unit, rng.unit))
+    box.setValue(value)
+    box.setObjectName(key)
+    return box

@@ -37,7 +37,7 @@ from app.gui.style import app_icon, icon_path
 
 log = logging.getLogger(__name__)
 
-ENTRIES = ("calibration", "homography", "tracking", "archive", "help")
+ENTRIES = ("calibration", "homography", "tracking", "archive", "site_map", "help")
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,7 @@ class StartupWindow(QMainWindow):
             button.setIconSize(button.iconSize() * 1.5)
             button.clicked.connect(lambda _=False, n=name: self.open_form(n))
             self.buttons[name] = button
-            number = QLabel(f"{step}." if name != "help" else "?")
+            number = QLabel({"help": "?", "site_map": "+"}.get(name, f"{step}."))
             number.setFixedWidth(22)
             number.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
             row.addWidget(number)
