@@ -16,7 +16,9 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check app tests
+	$(PY) -m ruff format --check app tests
 	$(VENV)/bin/lint-imports
+	$(PY) -m mypy app/core
 	QT_QPA_PLATFORM=offscreen $(PY) -m pytest -q
 
 lint: $(STAMP)
