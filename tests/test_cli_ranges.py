@@ -72,6 +72,8 @@ def test_simulate_options_are_range_checked(tmp_path, capsys, argv, words):
          "roller width must be a number between 0.3 and 6 m"),
         (["site-map", "--site", "s", "--out", "o", "--required-passes", "0"],
          "required passes must be a whole number between 1 and 50"),
+        (["track", "demo", "--out", "o", "--publish", "mqtt://127.0.0.1:1", "--site", "s",
+          "--roller", "r", "--publish-linger", "nan"], "--publish-linger must be a number"),
         (["screenshot", "startup", "o.png", "--width", "-100"],
          "--width must be a whole number between 0 and 20000 px"),
     ],

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.commands.options import number as in_range
+
 
 def add_broker_arguments(parser: argparse.ArgumentParser, url_option: str = "--broker") -> None:
     parser.add_argument(
@@ -45,7 +47,7 @@ def add_publish_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--publish-linger",
-        type=float,
+        type=in_range("linger_s", "--publish-linger"),
         default=10.0,
         metavar="S",
         help="at the end, wait up to S seconds for the broker to take what is spooled",
