@@ -126,11 +126,13 @@ def test_lucas_kanade_is_seeded_once_the_step_outruns_the_window():
 
 
 def _edge_and_corner_image():
-    """A bright square (corners) and a long straight bright stripe edge on a dark ground."""
-    img = np.full((120, 200), 40, np.uint8)
+    """A bright square (corners) and a long straight bright edge on a dark ground, with a
+    little sensor noise (so Lucas-Kanade still follows the edge features)."""
+    img = np.full((120, 200), 40.0)
     img[20:60, 20:60] = 200  # a square: corners at (20, 20), (59, 20), ...
     img[:, 120:] = 180  # a long straight edge at column 120 (a kerb, a shadow line)
-    return img
+    img += np.random.default_rng(5).normal(0.0, 2.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
 
 
 def test_aperture_ratio_tells_an_edge_from_a_corner():
@@ -162,3 +164,24 @@ def test_edge_features_leave_the_ground_fit_while_enough_others_remain():
         step, np.zeros(n, bool), np.r_[np.ones(4, bool), np.zeros(8, bool), np.ones(6, bool)], False
     )
     assert np.array_equal(drop_edge_like(few, img, 13).ground, few.ground)
+
+
+def test_keyframe_re_measurement_leaves_out_edge_features():
+    from app.core.vo.features import PRESETS, FeatureTracker
+    from app.core.vo.keyframe import Keyframe, KeyframeCorrector
+
+    img = _edge_and_corner_image()
+    ft = FeatureTracker(200, 120, 5, 10, PRESETS["high"])
+    corners = [[20.0, 20.0], [59.0, 20.0], [20.0, 59.0], [59.0, 59.0]] * 3
+    edges = [[120.0, 15.0 + 10 * i] for i in range(6)]
+    ft.pts = np.array(corners + edges, np.float32)
+    ft.key_px = ft.pts.copy()
+    ft.region = np.full(len(ft.pts), REGION_GROUND, np.uint8)
+    kc = KeyframeCorrector(None)  # type: ignore[arg-type]  (only the re-tracking is used)
+    key = Keyframe(img, 0.0, 0.0, 0.0, None)  # type: ignore[arg-type]
+    pairs = kc._retrack(img, key, ft)
+    assert pairs is not None and len(pairs[0]) == 12  # the corners only
+    # with fewer than 10 corners, the edge features stay in
+    ft.region[:4] = 0
+    pairs = kc._retrack(img, key, ft)
+    assert pairs is not None and len(pairs[0]) == 14

@@ -440,6 +440,11 @@ class FeatureTracker:
         return maturity_of(self.age)
 
 
+# a ground feature whose patch is an edge (smaller / larger structure-tensor eigenvalue below
+# this) cannot show motion along the edge (the motion fits drop it)
+APERTURE_MIN_RATIO = 0.05
+
+
 def aperture_ratio(grey: np.ndarray, pts: np.ndarray, window: int) -> np.ndarray:
     """How well each point's patch pins motion in every direction: the smaller over the
     larger eigenvalue of the gradient structure tensor over `window` pixels (1 for an even

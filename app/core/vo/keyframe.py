@@ -16,7 +16,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from app.core.vo.features import REGION_GROUND, FeatureTracker, Preset
+from app.core.vo.features import (
+    APERTURE_MIN_RATIO,
+    REGION_GROUND,
+    FeatureTracker,
+    Preset,
+    aperture_ratio,
+)
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.jitter import JitterEstimator, JitterSnapshot
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
@@ -123,6 +129,12 @@ class KeyframeCorrector:
         ok = (st.ravel() == 1) & (np.abs(pn - pc.reshape(-1, 2)).max(axis=1) < MAX_REFINE_PX)
         if np.count_nonzero(ok) < MIN_PAIRS:
             return None
+        # features on a straight edge (a kerb, a shadow line) cannot show motion along it:
+        # they would keep the chain's along-road travel whatever it was (kept when too few
+        # others remain, as on a dim night road)
+        corner = ok & (aperture_ratio(lk_img, pn, ft.lk_window) >= APERTURE_MIN_RATIO)
+        if np.count_nonzero(corner) >= MIN_PAIRS:
+            ok = corner
         return pk.reshape(-1, 2)[ok], pn[ok]
 
     def correction(

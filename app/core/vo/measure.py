@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.core.vo.features import (
+    APERTURE_MIN_RATIO,
     GREEN_AGE,
     REGION_GROUND,
     REGION_SKY,
@@ -43,10 +44,7 @@ MIN_GREEN_SKY = 6
 # the ground region in a few frames): every ground feature tracked for 2 frames or more counts
 MIN_FULL_GROUND = 20
 MIN_GROUND = 3  # ground pairs for a rigid fit
-# a ground feature whose patch is an edge (smaller / larger structure-tensor eigenvalue below
-# this) cannot show motion along the edge: dropped from the ground fit while enough remain
-APERTURE_MIN_RATIO = 0.05
-MIN_AFTER_APERTURE = 8
+MIN_AFTER_APERTURE = 8  # ground features left after the edge-like ones are dropped
 SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit below this
 REFERENCE_FPS = 15.0
 DRIFT_FROM_M = 0.15  # forward step a frame from which sky features' own parallax is removed
