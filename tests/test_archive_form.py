@@ -10,8 +10,8 @@ import pytest
 
 from app.core.archive.store import Archive
 from app.core.passmap import passmap_from_trajectory
-from app.gui.archive_demo import make_demo_archive
-from app.gui.archive_form import ArchiveForm
+from app.gui.archive.demo import make_demo_archive
+from app.gui.archive.form import ArchiveForm
 from app.gui.context import AppContext
 
 
@@ -225,7 +225,7 @@ def test_details_editor_saves_checks_and_the_search_finds_them(qtbot, form):
 def test_georeference_button_stores_and_reloads(qtbot, form, monkeypatch):
     from app.core.archive.exports import GEOREF_KEY
     from app.core.georef import ControlPoint, fit_georeference
-    from app.gui import georef_dialog
+    from app.gui.reports import georef_dialog as georef_dialog
 
     def fake_dialog(parent, archive, job):  # what the modal dialog does on OK
         geo = fit_georeference(

@@ -11,7 +11,8 @@ from PySide6.QtCore import Qt
 from app.core.calibration import PatternSpec
 from app.core.camera import load_camera
 from app.core.simulate.targets import TargetScene, render_views
-from app.gui import calibration_form, calibration_results
+from app.gui.calibration import form as calibration_form
+from app.gui.calibration import results as calibration_results
 from app.gui.context import AppContext
 
 pg.setConfigOptions(imageAxisOrder="row-major")

@@ -191,7 +191,7 @@ def test_dialog_fits_shows_residuals_and_stores(qtbot, tmp_path):
     from app.core.archive.exports import GEOREF_KEY
     from app.core.archive.store import Archive
     from app.core.archive.trajectories import record_trajectory, synthetic_pattern
-    from app.gui.georef_dialog import GeorefDialog
+    from app.gui.reports.georef_dialog import GeorefDialog
 
     dialog = GeorefDialog(None, None, "Demo")
     qtbot.addWidget(dialog)

@@ -259,7 +259,7 @@ def test_a_video_started_from_the_tracking_form_joins_the_recent_videos(window, 
 def test_ctrl_e_exports_the_shown_job_in_the_chosen_format(window, qtbot, tmp_path, monkeypatch):
     from PySide6.QtWidgets import QFileDialog
 
-    from app.gui.archive_demo import make_demo_archive
+    from app.gui.archive.demo import make_demo_archive
 
     db = make_demo_archive(tmp_path)
     viewer = window.open_form("archive", archive_path=str(db))

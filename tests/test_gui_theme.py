@@ -9,7 +9,8 @@ from PySide6.QtGui import QPalette
 from PySide6.QtWidgets import QLabel
 
 from app.core.passmap import PassGrid
-from app.gui import pass_palette, prefs, theme
+from app.gui import prefs, theme
+from app.gui.widgets import pass_palette as pass_palette
 
 # Machado, Oliveira & Fernandes (2009), severity 1.0, applied to linear RGB
 CVD = {
@@ -127,7 +128,7 @@ def qtbot_app_palette_window():
 
 
 def test_the_map_goes_dark_and_follows_the_palette_at_once(qtbot, restore_mode):
-    from app.gui.map_view import MapView
+    from app.gui.widgets.map_view import MapView
 
     theme.set_night_mode(False)
     view = MapView()
@@ -148,7 +149,7 @@ def test_the_map_goes_dark_and_follows_the_palette_at_once(qtbot, restore_mode):
 
 
 def test_palette_choice_is_kept_and_applied(qtbot, restore_mode):
-    from app.gui.map_view import MapView
+    from app.gui.widgets.map_view import MapView
 
     view = MapView()
     qtbot.addWidget(view)

@@ -10,7 +10,7 @@ from PySide6.QtCore import QPointF, Qt
 
 from app.core.ground import ground_from_picks, load_ground
 from app.gui.context import AppContext
-from app.gui.homography_form import HomographyForm, synthetic_road_frame
+from app.gui.ground.form import HomographyForm, synthetic_road_frame
 
 pg.setConfigOptions(imageAxisOrder="row-major")
 
@@ -208,7 +208,7 @@ def test_top_down_preview_has_parallel_edges(form, scene):
 
 
 def test_screenshot_state(qtbot):
-    from app.gui import homography_form
+    from app.gui.ground import form as homography_form
 
     ctx = AppContext(screenshot_mode=True)
     w = homography_form.create(ctx)

@@ -228,7 +228,7 @@ def test_png_has_map_legend_and_expected_size(archived, tmp_path):
 
 
 def test_pdf_report_is_one_page(archived, tmp_path):
-    from app.gui.report_pdf import render_report_image, write_pdf_report
+    from app.gui.reports.pdf import render_report_image, write_pdf_report
 
     _, data = archived
     out = write_pdf_report(data, tmp_path / "report.pdf", paper="a4")
@@ -245,7 +245,7 @@ def test_pdf_report_is_one_page(archived, tmp_path):
 def test_paper_follows_the_locale():
     from PySide6.QtCore import QLocale
 
-    from app.gui.report_pdf import default_paper
+    from app.gui.reports.pdf import default_paper
 
     assert (
         default_paper(QLocale(QLocale.Language.English, QLocale.Country.UnitedStates)) == "letter"
@@ -267,7 +267,7 @@ def _straight_job(tmp_path, length_m=30.0):
 @pytest.mark.parametrize("length_m", [30.0, 47.3])
 def test_printed_map_shows_every_rolled_cell(tmp_path, length_m):
     """The white-stripes bug: the printed map must show each rolled cell in its colour."""
-    from app.gui.report_pdf import render_report
+    from app.gui.reports.pdf import render_report
 
     data = _straight_job(tmp_path, length_m)
     grid = data.grid()
@@ -300,7 +300,7 @@ def test_printed_pdf_has_no_white_rows(tmp_path):
     import shutil
     import subprocess
 
-    from app.gui.report_pdf import render_report, write_pdf_report
+    from app.gui.reports.pdf import render_report, write_pdf_report
 
     if shutil.which("pdftoppm") is None:
         pytest.skip("pdftoppm (poppler-utils) not installed")
@@ -460,7 +460,7 @@ def test_locked_file_is_named_and_nothing_written(archived, tmp_path, monkeypatc
 
 
 def test_daily_summary_pdf(tmp_path):
-    from app.gui.daily_report import daily_jobs, lot_coverage, write_daily_report
+    from app.gui.reports.daily import daily_jobs, lot_coverage, write_daily_report
 
     p = synthetic_pattern(pass_length_m=6.0, lanes=1, passes_per_lane=4)
     june3 = datetime(2026, 6, 3, 14, 0, tzinfo=UTC).timestamp()
@@ -537,7 +537,7 @@ def test_printed_pdf_has_no_seams_between_cells(tmp_path):
     import shutil
     import subprocess
 
-    from app.gui.report_pdf import render_report, write_pdf_report
+    from app.gui.reports.pdf import render_report, write_pdf_report
 
     if shutil.which("pdftoppm") is None:
         pytest.skip("pdftoppm (poppler-utils) not installed")

@@ -17,7 +17,7 @@ def test_site_map_form_shows_the_combined_map_and_keeps_the_unreferenced_roller_
     from app.core.archive.jobdata import load_job_data
     from app.core.archive.store import Archive
     from app.core.settings import Settings
-    from app.gui.site_map_form import create
+    from app.gui.site.form import create
 
     broker = Mosquitto(tmp_path / "broker").start()
     try:
@@ -63,8 +63,8 @@ def test_overlay_puts_the_site_cells_where_they_lie_in_the_jobs_own_frame(qtbot)
     from app.core.georef import fit_georeference, parse_point
     from app.core.site import messages as msg
     from app.core.site.sitemap import SiteMap
-    from app.gui.map_view import MapView
-    from app.gui.site_map_form import SiteOverlay
+    from app.gui.site.form import SiteOverlay
+    from app.gui.widgets.map_view import MapView
 
     # the job's frame is turned 180 deg against the site's (roller B of the other tests)
     geo = fit_georeference(
@@ -92,7 +92,7 @@ def test_the_form_runs_the_embedded_broker_and_maps_through_it(qtbot, tmp_path):
     from site_helpers import free_port
 
     from app.core.settings import Settings
-    from app.gui.site_map_form import create
+    from app.gui.site.form import create
 
     port = free_port()
     form = create(AppContext(settings=Settings(site_broker_port=port, site_name="mat1")))
@@ -128,8 +128,8 @@ def test_the_form_runs_the_embedded_broker_and_maps_through_it(qtbot, tmp_path):
 def test_the_tracking_hook_subscribes_and_draws_the_others_passes(qtbot, tmp_path):
     from app.core.georef import fit_georeference, parse_point
     from app.core.settings import Settings
-    from app.gui.map_view import MapView
-    from app.gui.site_map_form import attach_site_overlay
+    from app.gui.site.form import attach_site_overlay
+    from app.gui.widgets.map_view import MapView
 
     broker = Mosquitto(tmp_path / "broker").start()
     try:

@@ -168,7 +168,7 @@ def test_parse_station():
 
 
 def test_stationing_dialog(qtbot, tmp_path):
-    from app.gui.georef_dialog import StationingDialog
+    from app.gui.reports.georef_dialog import StationingDialog
 
     dialog = StationingDialog(None, None, {"kind": "line", "start_station_m": 1234.5})
     qtbot.addWidget(dialog)

@@ -18,7 +18,7 @@ from app.core.ground import ground_from_height_tilt
 from app.core.passmap import PassMapConfig, passmap_from_trajectory
 from app.core.settings import Settings
 from app.gui.context import AppContext
-from app.gui.job_setup import JobSetup
+from app.gui.tracking.job_setup import JobSetup
 
 pg.setConfigOptions(imageAxisOrder="row-major")
 
@@ -89,7 +89,7 @@ def _wait_finished(qtbot, form, timeout=120_000):
 
 def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
     from app.core.archive.store import Archive
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture()
     opened = []
@@ -162,7 +162,7 @@ class _Dead:
 
 def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
     from app.core.archive.store import Archive
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture(1)
     thaw = threading.Event()
@@ -206,7 +206,7 @@ def test_stalled_source_shows_a_message_and_stop_ends_cleanly(qtbot, ctx):
 
 def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
     from app.core.archive.store import Archive
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture(2)
     thaw = threading.Event()
@@ -261,7 +261,7 @@ def test_closing_the_window_mid_run_stops_the_worker(qtbot, ctx):
 
 
 def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     form = create(ctx, max_frames=150, realtime=False)
     qtbot.addWidget(form)
@@ -325,7 +325,7 @@ def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):
 def test_a_video_without_a_ground_plane_is_refused_with_directions(tmp_path):
     from app.core.errors import RollerPathError, SourceError
     from app.core.jobs.setup import open_job
-    from app.gui.job_setup import RunRequest, SourceChoice, job_plan
+    from app.gui.tracking.job_setup import RunRequest, SourceChoice, job_plan
 
     video = tmp_path / "clip.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 15, (W, H), False)
@@ -349,7 +349,7 @@ def test_a_video_without_a_ground_plane_is_refused_with_directions(tmp_path):
 
 
 def test_frames_that_do_not_fit_the_calibration_fail_with_a_message(qtbot, ctx):
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture(3)
     camera = CameraModel.nominal(640, 480, 36.0, 27.0)  # the frames are 320x240
@@ -372,7 +372,7 @@ def test_frames_that_do_not_fit_the_calibration_fail_with_a_message(qtbot, ctx):
 
 def test_map_view_draws_cells_north_up_and_follows_the_roller(qtbot):
     from app.core.passmap import PassGrid, pass_colour
-    from app.gui.map_view import MapView, legend_entries
+    from app.gui.widgets.map_view import MapView, legend_entries
 
     view = MapView()
     qtbot.addWidget(view)
@@ -401,7 +401,7 @@ def test_map_view_draws_cells_north_up_and_follows_the_roller(qtbot):
 
 
 def test_video_view_shows_features_by_maturity_and_keeps_the_sky_above_the_ground(qtbot):
-    from app.gui.video_view import VideoView
+    from app.gui.widgets.video_view import VideoView
 
     view = VideoView()
     qtbot.addWidget(view)
@@ -420,7 +420,7 @@ def test_video_view_shows_features_by_maturity_and_keeps_the_sky_above_the_groun
 
 
 def test_tuned_preset_parameters_reach_the_tracker_before_and_during_the_run(qtbot, ctx):
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture(4)
     thaw = threading.Event()
@@ -454,7 +454,7 @@ def test_tuned_preset_parameters_reach_the_tracker_before_and_during_the_run(qtb
 
 def test_job_details_go_to_the_archive_before_and_after_a_run(qtbot, ctx):
     from app.core.archive.store import Archive
-    from app.gui.tracking_form import create
+    from app.gui.tracking.form import create
 
     tex = _texture(5)
     opened = []
@@ -493,7 +493,7 @@ def test_job_details_go_to_the_archive_before_and_after_a_run(qtbot, ctx):
 def test_a_video_source_asks_when_it_was_recorded_with_a_guess(qtbot, tmp_path):
     import os
 
-    from app.gui.tracking_settings import TrackingSettingsPanel
+    from app.gui.tracking.settings_panel import TrackingSettingsPanel
 
     video = tmp_path / "clip.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48), False)

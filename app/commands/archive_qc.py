@@ -140,7 +140,7 @@ def export(archive: Any, args: argparse.Namespace) -> int:
     georef = data.georeference
     if args.format == "pdf":
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-        from app.gui.report_pdf import write_pdf_report
+        from app.gui.reports.pdf import write_pdf_report
 
         path = write_pdf_report(
             data, out, zone=args.zone, georef=georef, units=units, paper=args.paper
@@ -294,7 +294,7 @@ def daily_report(archive: Any, args: argparse.Namespace) -> int:
     out = Path(args.out)
     _refuse(out, archive)
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from app.gui.daily_report import write_daily_report
+    from app.gui.reports.daily import write_daily_report
 
     path, n_jobs = write_daily_report(
         archive, args.site, day, out, units=_units(args), paper=args.paper

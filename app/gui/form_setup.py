@@ -41,8 +41,8 @@ def keep_geometry(window: QWidget, key: str, restore: bool = True) -> GeometryKe
 
 def style_plots(form: QWidget) -> int:
     """Night/day colours for the pyqtgraph plots of a form that do not theme themselves."""
-    from app.gui.map_view import MapView
-    from app.gui.video_view import VideoView
+    from app.gui.widgets.map_view import MapView
+    from app.gui.widgets.video_view import VideoView
 
     count = 0
     for view in form.findChildren(pg.GraphicsView):

@@ -128,7 +128,7 @@ def ask_open(form: QWidget, name: str, ctx: AppContext) -> list[str]:
 
 def export_filters() -> dict[str, str]:
     """Format -> file-dialog filter, from the archive viewer's own list of exports."""
-    from app.gui.archive_exports_panel import EXPORT_LABELS
+    from app.gui.archive.exports_panel import EXPORT_LABELS
 
     filters = {}
     for fmt, (label, file_filter) in EXPORT_LABELS.items():

@@ -18,7 +18,6 @@ from __future__ import annotations
 from PySide6.QtGui import QIcon
 
 from app.core.paths import resources_dir
-from app.gui.pass_palette import pass_colour
 from app.gui.theme import (
     bad_row_background,
     banner_colours,
@@ -30,6 +29,7 @@ from app.gui.theme import (
     style_plot,
     tone,
 )
+from app.gui.widgets.pass_palette import pass_colour
 
 __all__ = [
     "MATURITY_COLOURS",

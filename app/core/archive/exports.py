@@ -6,7 +6,7 @@ The formats and where they are made:
 * `geojson`, `kml`: GIS layers on WGS84 (app.core.archive.gis);
 * `csv`, `trajectory`: RollerPath's cell table and per-frame path (app.core.archive.tables);
 * `png`: the map picture (app.core.archive.mapimage);
-* `pdf`: drawn with Qt in app/gui/report_pdf.py (Qt is not allowed in app/core).
+* `pdf`: drawn with Qt in app/gui/reports/pdf.py (Qt is not allowed in app/core).
 
 The job itself, its georeference and safe writing are in app.core.archive.jobdata; their names
 are re-exported here for the callers that import them from this module.
@@ -95,7 +95,7 @@ def export_job(
     zone: int | None = None,
     feet: bool = False,
 ) -> Path:
-    """Write one export (all but the PDF, which needs Qt: app.gui.report_pdf).
+    """Write one export (all but the PDF, which needs Qt: app.gui.reports.pdf).
 
     georef: None uses the job's stored georeference (local coordinates when it has none).
     feet: the Veta files in US survey feet.
@@ -128,7 +128,7 @@ def export_job(
 
         return export_kml(data, path, fitted)
     if fmt == "pdf":
-        raise ReportError("The PDF report is drawn by app.gui.report_pdf.write_pdf_report.")
+        raise ReportError("The PDF report is drawn by app.gui.reports.pdf.write_pdf_report.")
     raise ReportError(f"Unknown export format {fmt!r}; use one of {', '.join(FORMATS)}.")
 
 

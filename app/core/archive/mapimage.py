@@ -1,7 +1,7 @@
 """The map picture of a job: pass-count colours with legend, arrow and scale bar (OpenCV).
 
 Used by the PNG export and the archive form; the PDF draws its own vector map
-(app/gui/report_pdf.py) with the same colours and legend entries.
+(app/gui/reports/pdf.py) with the same colours and legend entries.
 """
 
 from __future__ import annotations
