@@ -239,3 +239,22 @@ def test_log_survives_a_rollover_another_process_prevents(tmp_path):
     log.info("after the lock")
     assert setup.path.with_name(setup.path.name + ".1").exists()  # rolls over once it can
     logs.setup_logging(tmp_path / "again")  # detach from tmp_path
+
+
+def test_new_archives_go_to_documents_and_an_old_default_archive_stays_in_use(tmp_path):
+    from app.core import paths
+    from app.core.settings import Settings
+
+    docs = paths.user_documents_dir()
+    assert docs.name == "documents" or docs.name == paths.APP_NAME
+    assert Settings().archive_file() == docs / "jobs.rollerpath"
+    old = paths.user_data_dir() / "jobs.rollerpath"
+    old.parent.mkdir(parents=True, exist_ok=True)
+    old.write_bytes(b"")  # an archive from before, in the application-data folder
+    assert Settings().archive_file() == old  # nothing is lost or hidden by the new default
+    (docs).mkdir(parents=True, exist_ok=True)
+    (docs / "jobs.rollerpath").write_bytes(b"")
+    assert Settings().archive_file() == docs / "jobs.rollerpath"
+    assert Settings(archive_path=str(tmp_path / "x.rollerpath")).archive_file() == tmp_path / (
+        "x.rollerpath"
+    )

@@ -54,16 +54,36 @@ def user_log_dir() -> Path:
     return Path(platformdirs.user_log_dir(APP_NAME, APP_NAME))
 
 
+def user_documents_dir() -> Path:
+    """`Documents/RollerPath`: where the user's records go (job archives, calibrations), so
+    that they are found, backed up and copied like any other document, not hidden in the
+    application-data folder. Not created here."""
+    home = os.environ.get("ROLLERPATH_HOME")
+    if home:
+        return Path(home) / "documents"
+    return Path(platformdirs.user_documents_dir()) / APP_NAME
+
+
+def default_archive_file(name: str) -> Path:
+    """The default job archive `name` in `Documents/RollerPath`; an archive already kept in the
+    older default place (the application-data folder) stays in use until the user moves it."""
+    new = user_documents_dir() / name
+    old = user_data_dir() / name
+    if not new.exists() and old.is_file():
+        return old
+    return new
+
+
 def calibration_dir() -> Path:
     """Where new calibration and homography files are saved by default.
 
     The checkout's `calibration_files/` when it is writable (a developer or a portable install),
-    otherwise a `calibration_files` folder in the user's data folder.
+    otherwise `Documents/RollerPath/calibration_files`.
     """
     shipped = shipped_calibration_dir()
     if shipped.is_dir() and os.access(shipped, os.W_OK) and not getattr(sys, "frozen", False):
         return shipped
-    return user_data_dir() / "calibration_files"
+    return user_documents_dir() / "calibration_files"
 
 
 def default_calibration_file() -> Path:

@@ -193,7 +193,7 @@ class Settings:
     def archive_file(self) -> Path:
         if self.archive_path:
             return Path(self.archive_path)
-        return paths.user_data_dir() / f"jobs{ARCHIVE_SUFFIX}"
+        return paths.default_archive_file(f"jobs{ARCHIVE_SUFFIX}")
 
 
 def settings_file() -> Path:
