@@ -409,15 +409,7 @@ def kml_document(data: JobData, georef: Georeference | None) -> str:
                     f"({_coverage(k, required, top)})</name><styleUrl>#pass{k}</styleUrl>"
                     "<MultiGeometry>\n"
                 )
-                for poly in polys:
-                    w("<Polygon><outerBoundaryIs><LinearRing><coordinates>")
-                    w(_kml_coords(_positions(georef, *_lattice_to_local(grid, poly.outer))))
-                    w("</coordinates></LinearRing></outerBoundaryIs>")
-                    for hole in poly.holes:
-                        w("<innerBoundaryIs><LinearRing><coordinates>")
-                        w(_kml_coords(_positions(georef, *_lattice_to_local(grid, hole))))
-                        w("</coordinates></LinearRing></innerBoundaryIs>")
-                    w("</Polygon>\n")
+                _kml_polygons(w, polys, grid, georef)
                 w("</MultiGeometry></Placemark>\n")
             _kml_temperatures(w, data, grid, georef)
         mask = (s.zone == zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
@@ -429,6 +421,19 @@ def kml_document(data: JobData, georef: Georeference | None) -> str:
         w("</Folder>\n")
     w("</Document>\n</kml>\n")
     return out.getvalue()
+
+
+def _kml_polygons(w: Any, polys: Any, grid: PassGrid, georef: Georeference | None) -> None:
+    """KML <Polygon> elements (outer ring and holes) of lattice polygons on `grid`."""
+    for poly in polys:
+        w("<Polygon><outerBoundaryIs><LinearRing><coordinates>")
+        w(_kml_coords(_positions(georef, *_lattice_to_local(grid, poly.outer))))
+        w("</coordinates></LinearRing></outerBoundaryIs>")
+        for hole in poly.holes:
+            w("<innerBoundaryIs><LinearRing><coordinates>")
+            w(_kml_coords(_positions(georef, *_lattice_to_local(grid, hole))))
+            w("</coordinates></LinearRing></innerBoundaryIs>")
+        w("</Polygon>\n")
 
 
 def _kml_temperatures(w: Any, data: JobData, grid: PassGrid, georef: Georeference | None) -> None:
@@ -451,15 +456,7 @@ def _kml_temperatures(w: Any, data: JobData, grid: PassGrid, georef: Georeferenc
             f"<color>{_kml_colour(rgb)}</color><outline>0</outline></PolyStyle></Style>"
             "<MultiGeometry>\n"
         )
-        for poly in polys:
-            w("<Polygon><outerBoundaryIs><LinearRing><coordinates>")
-            w(_kml_coords(_positions(georef, *_lattice_to_local(grid, poly.outer))))
-            w("</coordinates></LinearRing></outerBoundaryIs>")
-            for hole in poly.holes:
-                w("<innerBoundaryIs><LinearRing><coordinates>")
-                w(_kml_coords(_positions(georef, *_lattice_to_local(grid, hole))))
-                w("</coordinates></LinearRing></innerBoundaryIs>")
-            w("</Polygon>\n")
+        _kml_polygons(w, polys, grid, georef)
         w("</MultiGeometry></Placemark>\n")
     w("</Folder>\n")
 

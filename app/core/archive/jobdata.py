@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.archive.db import same_file
 from app.core.archive.records import Event, JobInfo, Samples
 from app.core.archive.store import Archive
 from app.core.errors import RollerPathError
@@ -231,15 +232,6 @@ def local_time_text(epoch_s: float | None, tz_name: str) -> str:
 
 
 # --------------------------------------------------------------------------------- safe writing
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-    except OSError:
-        pass
-    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
-
-
 def write_files(
     files: list[tuple[Path, bytes]], protect: tuple[str | os.PathLike, ...] = ()
 ) -> None:
@@ -253,7 +245,7 @@ def write_files(
     targets = [Path(p) for p, _ in files]
     for t in targets:
         for prot in protect:
-            if prot and _same_file(t, Path(prot)):
+            if prot and same_file(t, Path(prot)):
                 raise ReportError(
                     f"The export file {t} is the archive or an input of this export; writing "
                     "there would destroy it. Choose another file name."
