@@ -31,27 +31,31 @@ class BenchSet:
     about: str = ""
 
 
+# the 640x512 camera (k1 -0.45) two sets share, and the image degradations all three share
+_CAMERA_640x512: dict = dict(
+    image_width=640,
+    image_height=512,
+    fx=520.0,
+    fy=518.0,
+    cx=322.0,
+    cy=258.0,
+    distortion=(-0.45, 0.12, 0.0005, -0.0003, 0.0),
+)
+_BOARD_NOISE: dict = dict(
+    noise_sigma=2.5, vignetting=0.4, gradient=0.35, hot_pixels=8, jpeg_quality=80
+)
+
 BENCH_SETS: tuple[BenchSet, ...] = (
     BenchSet(
         "4x3 large circles, k1 -0.45",
         PatternSpec("circles", 4, 3, 40.0),
         24,
         dict(
-            image_width=640,
-            image_height=512,
-            fx=520.0,
-            fy=518.0,
-            cx=322.0,
-            cy=258.0,
-            distortion=(-0.45, 0.12, 0.0005, -0.0003, 0.0),
+            **_CAMERA_640x512,
             dot_radius_frac=0.40,
             heat_blur_mm_frac=0.06,
             optical_blur_px=1.5,
-            noise_sigma=2.5,
-            vignetting=0.4,
-            gradient=0.35,
-            hot_pixels=8,
-            jpeg_quality=80,
+            **_BOARD_NOISE,
             seed=1,
         ),
         dict(width_frac=(0.6, 1.25), max_tilt_deg=50.0, cut_board=True),
@@ -71,11 +75,7 @@ BENCH_SETS: tuple[BenchSet, ...] = (
             distortion=(-0.30, 0.08, 0.0006, -0.0004, 0.0),
             dot_radius_frac=0.2,
             dark_dots=True,
-            noise_sigma=2.5,
-            vignetting=0.4,
-            gradient=0.35,
-            hot_pixels=8,
-            jpeg_quality=80,
+            **_BOARD_NOISE,
             seed=2,
         ),
         dict(width_frac=(0.45, 0.8)),
@@ -86,20 +86,10 @@ BENCH_SETS: tuple[BenchSet, ...] = (
         PatternSpec("circles", 7, 6, 30.0),
         15,
         dict(
-            image_width=640,
-            image_height=512,
-            fx=520.0,
-            fy=518.0,
-            cx=322.0,
-            cy=258.0,
-            distortion=(-0.45, 0.12, 0.0005, -0.0003, 0.0),
+            **_CAMERA_640x512,
             dot_radius_frac=0.32,
             optical_blur_px=1.3,
-            noise_sigma=2.5,
-            vignetting=0.4,
-            gradient=0.35,
-            hot_pixels=8,
-            jpeg_quality=80,
+            **_BOARD_NOISE,
             seed=3,
         ),
         dict(width_frac=(0.5, 0.95), max_tilt_deg=45.0, cut_board=True),
