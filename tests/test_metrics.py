@@ -129,6 +129,16 @@ def test_csv_round_trip_and_errors(truth, tmp_path):
         load_trajectory(bad)
     with pytest.raises(TrajectoryError, match="does not exist"):
         load_trajectory(tmp_path / "missing.csv")
+    # Values that are numbers but would overflow every distance (an ATE of inf, exit 0 before)
+    for row, name in (
+        ("1,inf,0,0,0", "time_s"),
+        ("1,0.1,1e308,0,0", "x_m"),
+        ("1,1e400,0,0,0", "time_s"),
+        ("1,0.1,0,-2e6,0", "y_m"),
+    ):
+        bad.write_text(f"frame,time_s,x_m,y_m,heading_deg\n0,0,0,0,0\n{row}\n")
+        with pytest.raises(TrajectoryError, match=f"Line 3.*{name}.*within"):
+            load_trajectory(bad)
 
 
 def _brute_force_counts(xs, ys, hs, centres, width, substeps=8):

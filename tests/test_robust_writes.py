@@ -198,3 +198,33 @@ def test_failing_log_writes_print_no_traceback(tmp_path):
     )  # fmt: skip
     assert "Logging error" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert proc.returncode == 2 and "error:" in proc.stderr
+
+
+def test_trajectory_writer_on_a_full_disk_leaves_no_partial_file_and_names_it(tmp_path):
+    """A full disk shows when the buffered rows are flushed at close: the temporary file goes,
+    nothing is renamed into place, and the error names trajectory.csv."""
+    import errno
+
+    import pytest
+
+    from app.core.fileio import WriteError
+    from app.core.jobs.output import TrajectoryCsvWriter
+
+    path = tmp_path / "trajectory.csv"
+    writer = TrajectoryCsvWriter(path)
+
+    class FullDisk:
+        def __init__(self, fh):
+            self.fh = fh
+
+        def flush(self):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+
+    writer._fh = FullDisk(writer._fh)
+    with pytest.raises(WriteError, match="trajectory.csv"):
+        writer.close("complete")
+    assert not path.exists()
+    assert list(tmp_path.iterdir()) == []

@@ -128,6 +128,10 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
     return path
 
 
+MAX_TIME_S = 1e7  # about 115 days
+MAX_COORD_M = 1e6  # 1,000 km from the job's origin
+
+
 def load_trajectory(path: str | os.PathLike) -> Trajectory:
     """Read a trajectory CSV; a TrajectoryError names the problem (file, line, column)."""
     path = Path(path)
@@ -171,10 +175,20 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
     if np.any(np.diff(frames) <= 0):
         bad = int(np.argmax(np.diff(frames) <= 0)) + 3
         raise TrajectoryError(f"The frame numbers in {path} must increase (line {bad} does not).")
-    for name in ("x_m", "y_m", "heading_deg"):
-        if not np.all(np.isfinite(data[name])):
-            bad = int(np.argmin(np.isfinite(data[name]))) + 2
-            raise TrajectoryError(f"Line {bad} of {path}: {name} is not a finite number.")
+    # Finite is not enough: a coordinate of 1e308 overflows every distance computed from it.
+    # No job is longer than a few days, nor a site wider than a few hundred kilometres.
+    for name, limit in (("time_s", MAX_TIME_S), ("x_m", MAX_COORD_M), ("y_m", MAX_COORD_M)):
+        col = np.asarray(data[name])
+        ok = np.isfinite(col) & (np.abs(col) <= limit)
+        if not np.all(ok):
+            bad = int(np.argmin(ok)) + 2
+            raise TrajectoryError(
+                f"Line {bad} of {path}: {name} = {col[bad - 2]!r} is not a finite number "
+                f"within +-{limit:g}."
+            )
+    if not np.all(np.isfinite(data["heading_deg"])):
+        bad = int(np.argmin(np.isfinite(data["heading_deg"]))) + 2
+        raise TrajectoryError(f"Line {bad} of {path}: heading_deg is not a finite number.")
     extra = {name: np.asarray(values) for name, values in data.items() if name not in POSE_COLUMNS}
     return Trajectory(
         frames.astype(np.int64),

@@ -119,10 +119,18 @@ class TrajectoryCsvWriter:
         if self.closed:
             return
         self.closed = True
-        self._fh.flush()
-        with contextlib.suppress(OSError):
-            os.fsync(self._fh.fileno())
-        self._fh.close()
+        try:
+            self._fh.flush()
+            with contextlib.suppress(OSError):
+                os.fsync(self._fh.fileno())
+            self._fh.close()
+        except OSError as exc:
+            # A full disk shows here, when the buffered rows reach it: the temporary file is
+            # removed (never renamed into place half-written) and the message names the file.
+            with contextlib.suppress(OSError):
+                self._fh.close()
+            self._stack.__exit__(type(exc), exc, exc.__traceback__)
+            raise WriteError(f"Could not write {self.path}: {exc.strerror or exc}") from exc
         self._stack.close()
 
 
