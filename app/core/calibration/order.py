@@ -71,28 +71,15 @@ def grid_coordinates(pattern: PatternSpec) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-@lru_cache(maxsize=32)
-def _symmetries(kind: str, cols: int, rows: int) -> tuple[tuple[int, ...], ...]:
+@lru_cache(maxsize=64)
+def _permutations(kind: str, cols: int, rows: int, mirrors: bool) -> tuple[tuple[int, ...], ...]:
+    """The point permutations of the turns (and with `mirrors`, the reflections: the board
+    seen from behind) that map the grid onto itself."""
     pattern = PatternSpec(kind, cols, rows, 1.0)
     g = grid_coordinates(pattern)
     index = {tuple(p): i for i, p in enumerate(g)}
     perms = []
-    for m in _DIHEDRAL[:4]:  # rotations only: a mirror is the board seen from behind
-        q = g @ m.T
-        q = q - q.min(axis=0) + g.min(axis=0)
-        perm = [index.get(tuple(p), -1) for p in q]
-        if -1 not in perm:
-            perms.append(tuple(perm))
-    return tuple(perms)
-
-
-@lru_cache(maxsize=32)
-def _relabelings(kind: str, cols: int, rows: int) -> tuple[tuple[int, ...], ...]:
-    pattern = PatternSpec(kind, cols, rows, 1.0)
-    g = grid_coordinates(pattern)
-    index = {tuple(p): i for i, p in enumerate(g)}
-    perms = []
-    for m in _DIHEDRAL:
+    for m in _DIHEDRAL if mirrors else _DIHEDRAL[:4]:
         q = g @ m.T
         q = q - q.min(axis=0) + g.min(axis=0)
         perm = [index.get(tuple(p), -1) for p in q]
@@ -103,13 +90,13 @@ def _relabelings(kind: str, cols: int, rows: int) -> tuple[tuple[int, ...], ...]
 
 def board_relabelings(pattern: PatternSpec) -> list[np.ndarray]:
     """Like `board_symmetries`, with the mirrors too (the board seen from behind)."""
-    return [np.array(p) for p in _relabelings(pattern.kind, *pattern.size)]
+    return [np.array(p) for p in _permutations(pattern.kind, *pattern.size, True)]
 
 
 def board_symmetries(pattern: PatternSpec) -> list[np.ndarray]:
     """Permutations p (identity first) with point i of one order = point p[i] of the other,
     for every turn of the board onto itself."""
-    return [np.array(p) for p in _symmetries(pattern.kind, *pattern.size)]
+    return [np.array(p) for p in _permutations(pattern.kind, *pattern.size, False)]
 
 
 def _lattice_basis(pattern: PatternSpec) -> np.ndarray:
