@@ -138,10 +138,7 @@ def _paint_daily(
     )
     y = 86.0
     if index == 0:
-        painter.setFont(_font(11, True))
-        painter.setPen(_INK)
-        painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Coverage per lot")
-        y += 18
+        y = _heading(painter, x0, y, width, "Coverage per lot")
         cols = [
             ("Lot", 0),
             ("Jobs", 110),
@@ -167,10 +164,7 @@ def _paint_daily(
                 ],
             )
         y += 14
-    painter.setFont(_font(11, True))
-    painter.setPen(_INK)
-    painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, "Jobs")
-    y += 18
+    y = _heading(painter, x0, y, width, "Jobs")
     cols = [
         ("Job", 0),
         ("Lot", 100),
@@ -233,6 +227,14 @@ def _stations(data: JobData, units: str) -> str:
         return "-"
     imperial = units == "imperial"
     return f"{format_station(rng[0], imperial, 1)}–{format_station(rng[1], imperial, 1)}"
+
+
+def _heading(painter: QPainter, x0: float, y: float, width: float, title: str) -> float:
+    """A section title; the y below it."""
+    painter.setFont(_font(11, True))
+    painter.setPen(_INK)
+    painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, title)
+    return y + 18
 
 
 def _row(

@@ -49,6 +49,22 @@ def _font(size: float, bold: bool = False) -> QFont:
     return font
 
 
+def _label_lines(
+    painter: QPainter, x: float, y: float, width: float, label_w: float, lines: list
+) -> float:
+    """(label, value) rows: grey labels in a `label_w` column, values after; the y below."""
+    for label, value in lines:
+        painter.setFont(_font(9.5))
+        painter.setPen(_GREY)
+        painter.drawText(QRectF(x, y, label_w, 14), Qt.AlignmentFlag.AlignLeft, label)
+        painter.setPen(_INK)
+        painter.drawText(
+            QRectF(x + label_w, y, width - label_w, 14), Qt.AlignmentFlag.AlignLeft, value
+        )
+        y += 15
+    return y
+
+
 # ------------------------------------------------------------------------------------ the map
 @dataclass(frozen=True)
 class MapTransform:

@@ -61,7 +61,7 @@ from app.core.archive.exports import (
 from app.core.passmap import pass_colour
 from app.core.stationing import format_station
 from app.core.units import format_area
-from app.gui.reports.map import _GREY, _INK, MapTransform, _font, paint_map
+from app.gui.reports.map import _GREY, _INK, MapTransform, _font, _label_lines, paint_map
 
 PAPERS = {
     "a4": (595, 842, QPageSize.PageSizeId.A4),
@@ -223,13 +223,7 @@ def paint_report(
             )
         )
     y = top + 18
-    for label, value in lines:
-        painter.setFont(_font(9.5))
-        painter.setPen(_GREY)
-        painter.drawText(QRectF(sx, y, 80, 14), Qt.AlignmentFlag.AlignLeft, label)
-        painter.setPen(_INK)
-        painter.drawText(QRectF(sx + 80, y, sw - 80, 14), Qt.AlignmentFlag.AlignLeft, value)
-        y += 15
+    y = _label_lines(painter, sx, y, sw, 80, lines)
     bar = QRectF(sx, y + 4, sw, 12)
     x = bar.left()
     for pct, count in ((stats.pct_below, 1), (stats.pct_at, required), (stats.pct_above, over + 1)):

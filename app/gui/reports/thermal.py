@@ -15,7 +15,7 @@ from PySide6.QtGui import QColor, QImage, QPainter, QPen
 
 from app.core.thermal.gis import band_colour
 from app.core.thermal.output import ARCHIVE_KEY
-from app.gui.reports.map import _GREY, _INK, _font
+from app.gui.reports.map import _GREY, _INK, _font, _label_lines
 
 MARGIN = 36
 
@@ -88,13 +88,7 @@ def paint_temperature_page(painter: QPainter, data: Any, page: tuple[int, int]) 
         ),
     ]
     y = 90
-    for label, value in lines:
-        painter.setFont(_font(9.5))
-        painter.setPen(_GREY)
-        painter.drawText(QRectF(x0, y, 150, 14), Qt.AlignmentFlag.AlignLeft, label)
-        painter.setPen(_INK)
-        painter.drawText(QRectF(x0 + 150, y, width - 150, 14), Qt.AlignmentFlag.AlignLeft, value)
-        y += 15
+    y = _label_lines(painter, x0, y, width, 150, lines)
     painter.setFont(_font(8.5))
     painter.setPen(QColor(170, 20, 20))
     painter.drawText(
