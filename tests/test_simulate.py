@@ -406,3 +406,34 @@ def test_simulate_log_to_a_file_has_no_carriage_returns(tmp_path):
     assert b"\r" not in text
     assert b"wrote " in text and (out / "video.avi").is_file()
     assert len(load_trajectory(out / "truth.csv")) == 16
+
+
+def test_a_short_video_from_a_full_disk_is_refused_and_replaces_nothing(tmp_path, monkeypatch):
+    """OpenCV's video writer says nothing when the disk fills: the frame count read back
+    catches it, and an earlier scene's video.avi stays as it was."""
+    from app.core.fileio import WriteError
+    from app.core.simulate import writer as writer_mod
+
+    sc = make_scenario("demo-night", seconds=1.0)
+    out = tmp_path / "scene"
+    out.mkdir()
+    (out / "video.avi").write_bytes(b"the earlier scene")
+    real_open = writer_mod._open_writer
+
+    class DiskFillsAfterFive:
+        def __init__(self, *args):
+            self.w = real_open(*args)
+            self.n = 0
+
+        def write(self, frame):
+            self.n += 1
+            if self.n <= 5:
+                self.w.write(frame)
+
+        def release(self):
+            self.w.release()
+
+    monkeypatch.setattr(writer_mod, "_open_writer", DiskFillsAfterFive)
+    with pytest.raises(WriteError, match=rf"5 of {sc.frame_count} frames"):
+        writer_mod.write_scenario(sc, out)
+    assert (out / "video.avi").read_bytes() == b"the earlier scene"

@@ -62,7 +62,21 @@ def write_scenario(
     render_s = 0.0
     encode_s = 0.0
     report_every = max(1, n // 100)
-    with atomic_path(out / "video.avi") as tmp:
+
+    def complete_video(path: Path) -> None:
+        # OpenCV's writer does not report a full disk: it leaves a short file. Read the
+        # container's frame count back before the video replaces anything.
+        cap = cv2.VideoCapture(str(path))
+        try:
+            found = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+        finally:
+            cap.release()
+        if found != n:
+            raise WriteError(
+                f"Could not write {out / 'video.avi'}: {found} of {n} frames came out (disk full?)."
+            )
+
+    with atomic_path(out / "video.avi", verify=complete_video) as tmp:
         writer = _open_writer(tmp, scenario.fps, size)
         try:
             for i in range(n):
