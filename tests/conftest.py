@@ -40,3 +40,23 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared data folder {SHARED_DATA} not present")
     return SHARED_DATA
+
+
+@pytest.fixture
+def startup_window(qtbot):
+    """The start window, shown; afterwards its forms and any message box are closed."""
+    from PySide6.QtWidgets import QApplication, QMessageBox
+
+    from app.gui.application import make_context
+    from app.gui.startup import StartupWindow
+
+    ctx = make_context(screenshot_mode=True)
+    win = StartupWindow(ctx)
+    qtbot.addWidget(win)
+    win.show()
+    yield win
+    for w in list(win.forms.values()):
+        w.close()
+    for w in QApplication.topLevelWidgets():
+        if isinstance(w, QMessageBox):
+            w.close()

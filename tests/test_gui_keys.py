@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QMimeData, QPoint, QPointF, Qt, QUrl
 from PySide6.QtGui import QAction, QDragEnterEvent, QDropEvent
-from PySide6.QtWidgets import QApplication, QMessageBox
+from PySide6.QtWidgets import QApplication
 
 from app.gui import recent
 from app.gui.application import make_context
@@ -17,17 +17,8 @@ from app.gui.startup import StartupWindow
 
 
 @pytest.fixture
-def window(qtbot):
-    ctx = make_context(screenshot_mode=True)
-    win = StartupWindow(ctx)
-    qtbot.addWidget(win)
-    win.show()
-    yield win
-    for w in list(win.forms.values()):
-        w.close()
-    for w in QApplication.topLevelWidgets():
-        if isinstance(w, QMessageBox):
-            w.close()
+def window(startup_window):
+    return startup_window
 
 
 def _video(path: Path, frames: int = 6) -> Path:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from PySide6.QtWidgets import QApplication, QMessageBox, QWidget
+from PySide6.QtWidgets import QApplication, QWidget
 
 from app.gui import forms
 from app.gui.application import make_context
@@ -13,17 +13,8 @@ from app.gui.startup import ENTRIES, StartupWindow
 
 
 @pytest.fixture
-def window(qtbot):
-    ctx = make_context(screenshot_mode=True)
-    win = StartupWindow(ctx)
-    qtbot.addWidget(win)
-    win.show()
-    yield win
-    for w in list(win.forms.values()):
-        w.close()
-    for w in QApplication.topLevelWidgets():
-        if isinstance(w, QMessageBox):
-            w.close()
+def window(startup_window):
+    return startup_window
 
 
 def test_title_and_the_entries(window):
