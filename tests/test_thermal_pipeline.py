@@ -197,46 +197,37 @@ def _track_warns(args, capsys) -> str:
     return capsys.readouterr().err
 
 
+def _explicit_track(scene: Path, tmp_path: Path, source: Path, out: Path, *extra: str) -> list:
+    """`track` arguments: `source` with the scene's calibration and homography named on the
+    command line, then `extra`, 20 frames into `out`."""
+    return [
+        "track",
+        str(source),
+        "--calibration",
+        str(scene / "calibration.yaml"),
+        "--homography",
+        str(_homography(scene, tmp_path)),
+        *extra,
+        "--out",
+        str(out),
+        "--max-frames",
+        "20",
+    ]
+
+
 def test_16bit_without_calibration_tracks_without_temperatures(scene, tmp_path, capsys):
     out = tmp_path / "a"
-    err = _track_warns(
-        [
-            "track",
-            str(scene / "frames16"),
-            "--calibration",
-            str(scene / "calibration.yaml"),
-            "--homography",
-            str(_homography(scene, tmp_path)),
-            "--out",
-            str(out),
-            "--max-frames",
-            "20",
-        ],
-        capsys,
-    )
+    err = _track_warns(_explicit_track(scene, tmp_path, scene / "frames16", out), capsys)
     assert "16-bit" in err and "without temperatures" in err
     assert (out / "trajectory.csv").is_file() and not (out / "cell_temperatures.csv").exists()
 
 
 def test_8bit_source_with_radiometric_tracks_without_temperatures(scene, tmp_path, capsys):
     out = tmp_path / "b"
-    err = _track_warns(
-        [
-            "track",
-            str(scene / "video.avi"),
-            "--calibration",
-            str(scene / "calibration.yaml"),
-            "--homography",
-            str(_homography(scene, tmp_path)),
-            "--radiometric",
-            str(scene / "radiometric.yaml"),
-            "--out",
-            str(out),
-            "--max-frames",
-            "20",
-        ],
-        capsys,
+    args = _explicit_track(
+        scene, tmp_path, scene / "video.avi", out, "--radiometric", str(scene / "radiometric.yaml")
     )
+    err = _track_warns(args, capsys)
     assert "8-bit" in err and "without temperatures" in err
     assert (out / "trajectory.csv").is_file() and not (out / "cell_temperatures.csv").exists()
 
