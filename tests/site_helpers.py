@@ -104,6 +104,37 @@ def spawn(*args: str, **kw) -> subprocess.Popen:
     )
 
 
+def spawn_replay(broker_url: str, traj: Path, roller: str, *extra: str) -> subprocess.Popen:
+    """`site-replay` of one roller's trajectory to site mat1."""
+    return spawn(
+        "site-replay",
+        str(traj),
+        "--broker",
+        broker_url,
+        "--site",
+        "mat1",
+        "--roller",
+        roller,
+        *extra,
+    )
+
+
+def spawn_site_map(broker_url: str, out: Path, seconds: int, *extra: str) -> subprocess.Popen:
+    """`site-map` of site mat1 into `out`, for at most `seconds`."""
+    return spawn(
+        "site-map",
+        "--broker",
+        broker_url,
+        "--site",
+        "mat1",
+        "--out",
+        str(out),
+        "--seconds",
+        str(seconds),
+        *extra,
+    )
+
+
 def finish(proc: subprocess.Popen, timeout: float = 90) -> tuple[int, str, str]:
     out, err = proc.communicate(timeout=timeout)
     return proc.returncode, out, err

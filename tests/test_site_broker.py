@@ -22,7 +22,8 @@ from site_helpers import (
     combined,
     finish,
     grid_counter,
-    spawn,
+    spawn_replay,
+    spawn_site_map,
     true_counts,
     write_trajectory,
 )
@@ -47,38 +48,13 @@ def trajectories(tmp_path):
 
 
 def site_map(broker, out, *extra):
-    proc = spawn(
-        "site-map",
-        "--broker",
-        broker.url,
-        "--site",
-        "mat1",
-        "--out",
-        str(out),
-        "--seconds",
-        "60",
-        "--json",
-        "--rollers",
-        "A,B",
-        *extra,
-    )
+    proc = spawn_site_map(broker.url, out, 60, "--json", "--rollers", "A,B", *extra)
     time.sleep(1.0)  # subscribed before the rollers start (a real site map runs all day)
     return proc
 
 
 def replay(broker, traj, roller, geo, *extra):
-    return spawn(
-        "site-replay",
-        str(traj),
-        "--broker",
-        broker.url,
-        "--site",
-        "mat1",
-        "--roller",
-        roller,
-        *geo,
-        *extra,
-    )
+    return spawn_replay(broker.url, traj, roller, *geo, *extra)
 
 
 def spooled(path) -> int:

@@ -14,6 +14,8 @@ from site_helpers import (
     combined,
     finish,
     spawn,
+    spawn_replay,
+    spawn_site_map,
     true_counts,
     write_trajectory,
 )
@@ -49,16 +51,10 @@ def test_refused_login_keeps_every_pass_in_the_spool_until_the_login_works(tmp_p
         assert rows > 100 and unsent == rows  # nothing lost, all waiting
         assert json.loads(out)["left_in_spool"] == rows
         # the right password: the site map gets exactly the true map from the spool
-        sm = spawn(
-            "site-map",
-            "--broker",
+        sm = spawn_site_map(
             broker.url,
-            "--site",
-            "mat1",
-            "--out",
-            str(tmp_path / "site"),
-            "--seconds",
-            "30",
+            tmp_path / "site",
+            30,
             "--mqtt-user",
             "roller",
             "--mqtt-password",
@@ -104,20 +100,8 @@ def test_tls_certificate_error_is_named(tmp_path):
         traj = write_trajectory(tmp_path / "a.csv", seed=1)
         url = f"mqtts://127.0.0.1:{broker.port}"
         rc, out, err = finish(
-            spawn(
-                "site-replay",
-                str(traj),
-                "--broker",
-                url,
-                "--site",
-                "mat1",
-                "--roller",
-                "A",
-                "--speed",
-                "0",
-                "--spool",
-                str(tmp_path / "a.spool"),
-                "--json",
+            spawn_replay(
+                url, traj, "A", "--speed", "0", "--spool", str(tmp_path / "a.spool"), "--json"
             )
         )
         assert rc == 0, err
@@ -221,35 +205,9 @@ def test_the_embedded_broker_carries_a_site(tmp_path):
             except OSError:
                 time.sleep(0.1)
         traj = write_trajectory(tmp_path / "a.csv", seed=1)
-        sm = spawn(
-            "site-map",
-            "--broker",
-            url,
-            "--site",
-            "mat1",
-            "--out",
-            str(tmp_path / "site"),
-            "--seconds",
-            "30",
-            "--rollers",
-            "A",
-        )
+        sm = spawn_site_map(url, tmp_path / "site", 30, "--rollers", "A")
         time.sleep(1.0)
-        rc, _o, err = finish(
-            spawn(
-                "site-replay",
-                str(traj),
-                "--broker",
-                url,
-                "--site",
-                "mat1",
-                "--roller",
-                "A",
-                *GEO_A,
-                "--speed",
-                "0",
-            )
-        )
+        rc, _o, err = finish(spawn_replay(url, traj, "A", *GEO_A, "--speed", "0"))
         assert rc == 0, err
         assert finish(sm)[0] == 0
         assert combined(tmp_path / "site") == true_counts(traj, GEO_A)

@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 import pytest
-from site_helpers import GEO_A, Mosquitto, finish, spawn, true_counts, write_trajectory
+from site_helpers import (
+    GEO_A,
+    Mosquitto,
+    finish,
+    spawn,
+    spawn_replay,
+    true_counts,
+    write_trajectory,
+)
 
 from app.gui.context import AppContext
 
@@ -103,21 +111,7 @@ def test_the_form_runs_the_embedded_broker_and_maps_through_it(qtbot, tmp_path):
     qtbot.waitUntil(lambda: form.subscriber.connected.is_set(), timeout=10_000)
     traj = write_trajectory(tmp_path / "a.csv", seed=1)
     url = f"mqtt://127.0.0.1:{port}"
-    rc, _o, err = finish(
-        spawn(
-            "site-replay",
-            str(traj),
-            "--broker",
-            url,
-            "--site",
-            "mat1",
-            "--roller",
-            "A",
-            *GEO_A,
-            "--speed",
-            "0",
-        )
-    )
+    rc, _o, err = finish(spawn_replay(url, traj, "A", *GEO_A, "--speed", "0"))
     assert rc == 0, err
     qtbot.waitUntil(lambda: form.sitemap.complete, timeout=20_000)
     assert int(form.sitemap.grid().counts.sum()) == sum(true_counts(traj, GEO_A).values())
@@ -141,21 +135,7 @@ def test_the_tracking_hook_subscribes_and_draws_the_others_passes(qtbot, tmp_pat
         overlay = attach_site_overlay(view, settings, geo)
         qtbot.waitUntil(lambda: overlay.subscriber.connected.is_set(), timeout=10_000)
         traj = write_trajectory(tmp_path / "a.csv", seed=1)
-        rc, _o, err = finish(
-            spawn(
-                "site-replay",
-                str(traj),
-                "--broker",
-                broker.url,
-                "--site",
-                "mat1",
-                "--roller",
-                "A",
-                *GEO_A,
-                "--speed",
-                "0",
-            )
-        )
+        rc, _o, err = finish(spawn_replay(broker.url, traj, "A", *GEO_A, "--speed", "0"))
         assert rc == 0, err
         qtbot.waitUntil(lambda: overlay.sitemap.complete, timeout=20_000)
         overlay.refresh()

@@ -6,7 +6,7 @@ import json
 import time
 
 import pytest
-from site_helpers import GEO_A, GEO_B, Mosquitto, combined, finish, spawn
+from site_helpers import GEO_A, GEO_B, Mosquitto, combined, finish, spawn, spawn_site_map
 
 from app.core.passmap import load_passmap_csv
 
@@ -20,20 +20,7 @@ def test_two_tracked_rollers_are_combined_within_the_tracking_figures(tmp_path):
     broker = Mosquitto(tmp_path / "broker").start()
     try:
         out = tmp_path / "site"
-        sm = spawn(
-            "site-map",
-            "--broker",
-            broker.url,
-            "--site",
-            "mat1",
-            "--out",
-            str(out),
-            "--seconds",
-            "90",
-            "--rollers",
-            "A,B",
-            "--json",
-        )
+        sm = spawn_site_map(broker.url, out, 90, "--rollers", "A,B", "--json")
         time.sleep(1.0)
         runs = {}
         for name, geo in (("A", GEO_A), ("B", GEO_B)):
