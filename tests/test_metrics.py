@@ -160,6 +160,19 @@ def _brute_force_counts(xs, ys, hs, centres, width, substeps=8):
     return counts
 
 
+def _map_and_brute_force(tr, config: PassMapConfig):
+    """The pass map of `tr`, its cell centres, and the brute-force and the map's counts there."""
+    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, config).grid()
+    rows, cols = grid.counts.shape
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    centres = np.stack(
+        [grid.x0_m + xx.ravel() * grid.cell_size_m, grid.y0_m + yy.ravel() * grid.cell_size_m],
+        axis=1,
+    )
+    brute = _brute_force_counts(tr.x_m, tr.y_m, tr.heading_deg, centres, config.roller_width_m)
+    return grid, centres, brute, grid.counts.ravel()
+
+
 def test_true_pass_map_matches_an_independent_count():
     # a short two-strip pattern with straight passes (wobble off) keeps the brute force small
     pattern = RollingPattern(
@@ -168,15 +181,7 @@ def test_true_pass_map_matches_an_independent_count():
     tr = rolling_trajectory(pattern, 15.0, seed=2)
     # a drum width whose ends do not fall on cell centres (no boundary convention involved)
     config = PassMapConfig(cell_size_m=0.1, roller_width_m=1.95)
-    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, config).grid()
-    rows, cols = grid.counts.shape
-    yy, xx = np.mgrid[0:rows, 0:cols]
-    centres = np.stack(
-        [grid.x0_m + xx.ravel() * grid.cell_size_m, grid.y0_m + yy.ravel() * grid.cell_size_m],
-        axis=1,
-    )
-    brute = _brute_force_counts(tr.x_m, tr.y_m, tr.heading_deg, centres, 1.95)
-    mine = grid.counts.ravel()
+    grid, centres, brute, mine = _map_and_brute_force(tr, config)
     # away from the drum ends (a cell-size band of ambiguity) both counts agree
     rolled = (brute > 0) | (mine > 0)
     agree = np.mean(brute[rolled] == mine[rolled])
@@ -201,15 +206,7 @@ def test_true_pass_map_follows_the_start_yaw():
     tr = rolling_trajectory(pattern, 15.0, seed=3)
     assert tr.heading_deg[0] == 2.0
     config = PassMapConfig(cell_size_m=0.1, roller_width_m=1.95)
-    grid = passmap_from_trajectory(tr.x_m, tr.y_m, tr.heading_deg, config).grid()
-    rows, cols = grid.counts.shape
-    yy, xx = np.mgrid[0:rows, 0:cols]
-    centres = np.stack(
-        [grid.x0_m + xx.ravel() * grid.cell_size_m, grid.y0_m + yy.ravel() * grid.cell_size_m],
-        axis=1,
-    )
-    brute = _brute_force_counts(tr.x_m, tr.y_m, tr.heading_deg, centres, 1.95)
-    mine = grid.counts.ravel()
+    grid, centres, brute, mine = _map_and_brute_force(tr, config)
     rolled = (brute > 0) | (mine > 0)
     assert np.mean(brute[rolled] == mine[rolled]) > 0.995
     # the same path with a zero heading paints a different (unrotated) footprint at the start
