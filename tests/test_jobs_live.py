@@ -76,3 +76,16 @@ def test_pose_track_grows_past_its_buffer():
         track.append(i, -i, 0.5)
     arr = track.array()
     assert len(track) == 3000 and arr.shape == (3000, 3) and arr[-1, 0] == 2999
+
+
+def test_progress_text_gives_the_fraction_rate_and_time_left():
+    live = LiveRun()
+    live.apply(update(done=300, total=1200))  # at 15 frames/s: 900 frames are 60 s
+    assert live.fraction_done == 0.25
+    assert live.seconds_left == 60.0
+    assert live.progress_text() == "25 % · 15 frames/s · 1:00 left"
+    live.apply(update(done=10, total=None))  # a camera: no end, no time left
+    assert live.seconds_left is None
+    assert live.progress_text() == "10 frames · 15 frames/s"
+    live.apply(update(done=0, total=18000 * 15))
+    assert live.progress_text().endswith("5:00:00 left")

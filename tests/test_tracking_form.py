@@ -290,6 +290,19 @@ def test_demo_job_map_statistics_equal_the_engines(qtbot, ctx):
     assert isinstance(cfg, PassMapConfig)
     assert form.map.cells.image is not None
     assert form.map.cells.image.shape[:2] == final.grid.counts.shape
+    # a source of known length shows its progress: fraction, rate and time left
+    assert form.progress.isVisibleTo(form) and form.progress.value() == 1000
+    assert form.progress.format().startswith("100 % · ")
+    assert form.progress.format().endswith("0:00 left")
+
+
+def test_recorded_files_run_at_full_speed_unless_demo_pacing_is_asked(qtbot, ctx):
+    from app.gui.tracking.form import create
+
+    form = create(ctx)
+    qtbot.addWidget(form)
+    assert not form.realtime.isChecked()
+    assert not form.progress.isVisibleTo(form)  # nothing to show before a run
 
 
 def test_folder_recorder_keeps_the_job_without_the_archive(tmp_path):

@@ -110,7 +110,31 @@ class LiveRun:
             return None
         return min(1.0, self.frames_done / self.frames_total)
 
+    @property
+    def seconds_left(self) -> float | None:
+        """Time left at the recent rate (None while unknown: a camera, or no rate yet)."""
+        if not self.frames_total or self.fps <= 0:
+            return None
+        return max(0.0, (self.frames_total - self.frames_done) / self.fps)
+
+    def progress_text(self) -> str:
+        """'42 % · 388 frames/s · 1:05 left', or the frame count for a source of unknown
+        length. The same words on the tracking form's bar and in its tests."""
+        if self.fraction_done is None:
+            return f"{self.frames_done} frames · {self.fps:.0f} frames/s"
+        left = self.seconds_left
+        eta = "time left unknown" if left is None else f"{_clock(left)} left"
+        return f"{100 * self.fraction_done:.0f} % · {self.fps:.0f} frames/s · {eta}"
+
     def trajectory(self, zone: int | None = None) -> np.ndarray:
         """(N, 3) x_m, y_m, heading_deg of the frames received for a zone (default: current)."""
         track = self.trajectories.get(self.zone if zone is None else zone)
         return track.array().copy() if track is not None else np.zeros((0, 3))
+
+
+def _clock(seconds: float) -> str:
+    """h:mm:ss or m:ss."""
+    s = int(round(seconds))
+    h, rem = divmod(s, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"

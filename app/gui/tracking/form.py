@@ -41,6 +41,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QMessageBox,
+    QProgressBar,
     QPushButton,
     QSpinBox,
     QSplitter,
@@ -197,6 +198,16 @@ class TrackingForm(QWidget):
         f.setBold(True)
         self.banner.setFont(f)
         outer.addWidget(self.banner)
+
+        # A recorded source's progress: fraction, rate and time left (LiveRun.progress_text).
+        # Qt 6 has no taskbar-progress API on Windows (QtWinExtras ended with Qt 5), so the
+        # bar is here only.
+        self.progress = QProgressBar()
+        self.progress.setObjectName("progress")
+        self.progress.setRange(0, 1000)
+        self.progress.setTextVisible(True)
+        self.progress.setVisible(False)
+        outer.addWidget(self.progress)
 
         # --- views
         split = QSplitter(Qt.Orientation.Horizontal)
@@ -694,6 +705,11 @@ class TrackingForm(QWidget):
         )
         total = f" / {self.frames_total}" if self.frames_total else ""
         ro["frames"].setText(f"{self.frames_done}{total}")
+        fraction = self.live.fraction_done
+        self.progress.setVisible(fraction is not None)
+        if fraction is not None:
+            self.progress.setValue(int(round(1000 * fraction)))
+            self.progress.setFormat(self.live.progress_text())
         ro["zone"].setText(str(self.zone))
         if r is None:
             for k in ("features", "distance", "speed", "heading", "confidence"):

@@ -136,9 +136,15 @@ class TrackingSettingsPanel(QWidget):
         )
         self.drum_offset.valueChanged.connect(self._drum_offset_edited)
         jf.addRow("Drum ahead of camera", self.drum_offset)
-        self.realtime = QCheckBox("Play files at recorded speed")
+        # A recorded video is processed as fast as the machine goes (a 2-hour video does not
+        # take 2 hours); pacing at the recorded speed is for demonstrations.
+        self.realtime = QCheckBox("Play files at recorded speed (demo pacing)")
         self.realtime.setObjectName("realtime")
-        self.realtime.setChecked(True if realtime is None else bool(realtime))
+        self.realtime.setToolTip(
+            "Off: recorded videos and image folders run at full speed, with the time left shown. "
+            "On: they play at the speed they were recorded, as a live camera would."
+        )
+        self.realtime.setChecked(False if realtime is None else bool(realtime))
         jf.addRow(self.realtime)
         return job
 
