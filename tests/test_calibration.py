@@ -288,17 +288,11 @@ def test_cli_json(tmp_path, heated, capsys):
         cv2.imwrite(str(folder / name), img)
     cv2.imwrite(str(folder / "zz_empty.png"), np.full((480, 640), 50, np.uint8))
     out = tmp_path / "cal" / "flir.yaml"
+    circles_7x6 = ("--pattern", "circles", "--cols", "7", "--rows", "6", "--spacing", "30")
     code = main(
         [
             "calibrate",
-            "--pattern",
-            "circles",
-            "--cols",
-            "7",
-            "--rows",
-            "6",
-            "--spacing",
-            "30",
+            *circles_7x6,
             str(folder),
             "--out",
             str(out),
@@ -317,14 +311,7 @@ def test_cli_json(tmp_path, heated, capsys):
     code = main(
         [
             "calibrate",
-            "--pattern",
-            "circles",
-            "--cols",
-            "7",
-            "--rows",
-            "6",
-            "--spacing",
-            "30",
+            *circles_7x6,
             str(folder / "zz_empty.png"),
             str(folder / heated.names[0]),
             "--out",
