@@ -165,22 +165,17 @@ def test_counts_outside_the_range_flagged_never_converted(scene):
     assert rec.statistics(res)["cells_out_of_range"] == int(flagged.sum())
 
 
+def _track_radiometric(scene: Path, out: Path, *extra: str) -> int:
+    """`track` of the scene folder with its radiometric calibration into `out`; the exit code."""
+    return main(
+        ["track", str(scene), "--radiometric", str(scene / "radiometric.yaml"), "--out", str(out)]
+        + list(extra)
+    )
+
+
 def test_track_radiometric_and_evaluate(scene, tmp_path, capsys):
     out = tmp_path / "run"
-    assert (
-        main(
-            [
-                "track",
-                str(scene),
-                "--radiometric",
-                str(scene / "radiometric.yaml"),
-                "--out",
-                str(out),
-                "--json",
-            ]
-        )
-        == 0
-    )
+    assert _track_radiometric(scene, out, "--json") == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["temperature"]["passes_with_temperature"] > 100
     for name in ("cell_temperatures.csv", "temperature_map.csv", "temperature_summary.json"):
@@ -262,23 +257,7 @@ def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, ca
 
     db = tmp_path / "jobs.rollerpath"
     out = tmp_path / "arch"
-    assert (
-        main(
-            [
-                "track",
-                str(scene),
-                "--radiometric",
-                str(scene / "radiometric.yaml"),
-                "--out",
-                str(out),
-                "--archive",
-                str(db),
-                "--job",
-                "hot mat",
-            ]
-        )
-        == 0
-    )
+    assert _track_radiometric(scene, out, "--archive", str(db), "--job", "hot mat") == 0
     capsys.readouterr()
     with Archive.open(db) as archive:
         meta = archive.job_meta("hot mat")["thermal"]
