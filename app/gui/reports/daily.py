@@ -29,7 +29,7 @@ from app.core.archive.exports import (
 )
 from app.core.stationing import format_station
 from app.core.units import format_area
-from app.gui.reports.map import _GREY, _INK, _font
+from app.gui.reports.map import _GREY, _INK, _font, _title
 from app.gui.reports.pdf import MARGIN, _pdf_bytes, lift_station_range
 
 
@@ -231,9 +231,7 @@ def _stations(data: JobData, units: str) -> str:
 
 def _heading(painter: QPainter, x0: float, y: float, width: float, title: str) -> float:
     """A section title; the y below it."""
-    painter.setFont(_font(11, True))
-    painter.setPen(_INK)
-    painter.drawText(QRectF(x0, y, width, 16), Qt.AlignmentFlag.AlignLeft, title)
+    _title(painter, x0, y, width, title, 11)
     return y + 18
 
 

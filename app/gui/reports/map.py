@@ -49,6 +49,15 @@ def _font(size: float, bold: bool = False) -> QFont:
     return font
 
 
+def _title(
+    painter: QPainter, x: float, y: float, width: float, text: str, size: float = 10
+) -> None:
+    """A bold line of text (a section or figure title) at the top-left of (x, y, width, 16)."""
+    painter.setPen(_INK)
+    painter.setFont(_font(size, True))
+    painter.drawText(QRectF(x, y, width, 16), Qt.AlignmentFlag.AlignLeft, text)
+
+
 def _label_lines(
     painter: QPainter, x: float, y: float, width: float, label_w: float, lines: list
 ) -> float:

@@ -61,7 +61,7 @@ from app.core.archive.exports import (
 from app.core.passmap import pass_colour
 from app.core.stationing import format_station
 from app.core.units import format_area
-from app.gui.reports.map import _GREY, _INK, MapTransform, _font, _label_lines, paint_map
+from app.gui.reports.map import _GREY, _INK, MapTransform, _font, _label_lines, _title, paint_map
 
 PAPERS = {
     "a4": (595, 842, QPageSize.PageSizeId.A4),
@@ -236,11 +236,7 @@ def paint_report(
     painter.setPen(QPen(_GREY, 0.6))
     painter.drawRect(bar)
     hy = bar.bottom() + 16
-    painter.setFont(_font(10, True))
-    painter.setPen(_INK)
-    painter.drawText(
-        QRectF(sx, hy, sw, 16), Qt.AlignmentFlag.AlignLeft, "Pass histogram (area per pass count)"
-    )
+    _title(painter, sx, hy, sw, "Pass histogram (area per pass count)")
     _paint_histogram(painter, QRectF(sx, hy + 18, sw, 130), stats, data, units)
 
     map_top = max(details_bottom, hy + 160) + 10

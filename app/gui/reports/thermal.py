@@ -15,7 +15,7 @@ from PySide6.QtGui import QColor, QImage, QPainter, QPen
 
 from app.core.thermal.gis import band_colour
 from app.core.thermal.output import ARCHIVE_KEY
-from app.gui.reports.map import _GREY, _INK, _font, _label_lines
+from app.gui.reports.map import _GREY, _INK, _font, _label_lines, _title
 
 MARGIN = 36
 
@@ -98,21 +98,15 @@ def paint_temperature_page(painter: QPainter, data: Any, page: tuple[int, int]) 
     )
     # histogram of the temperature at each pass
     hy = y + 22
-    painter.setPen(_INK)
-    painter.setFont(_font(10, True))
-    painter.drawText(
-        QRectF(x0, hy, width, 16),
-        Qt.AlignmentFlag.AlignLeft,
-        "Temperature at each pass (passes per 5 °C)",
-    )
+    _title(painter, x0, hy, width, "Temperature at each pass (passes per 5 °C)")
     _paint_histogram(painter, QRectF(x0, hy + 18, width, 150), summary.get("histogram", []), cess)
     # map
     my = hy + 186
-    painter.setPen(_INK)
-    painter.setFont(_font(10, True))
-    painter.drawText(
-        QRectF(x0, my, width, 16),
-        Qt.AlignmentFlag.AlignLeft,
+    _title(
+        painter,
+        x0,
+        my,
+        width,
         "Temperature at the last pass (local grid; grey: rolled, no temperature)",
     )
     img, _below, (mw, mh) = _map_image(cells, cell)
