@@ -242,3 +242,14 @@ def test_georeference_button_stores_and_reloads(qtbot, form, monkeypatch):
         form.exports.georef_button.click()
     assert "Exports in EPSG:32616" in form.exports.coordinates.text()
     assert form.data.georeference is not None
+    # the map's position readout words the point under the mouse in the grid system too
+    mv = form.replay_panel.map_view
+    text = mv.position_at(0.0, 30.0)
+    assert text.startswith("x 0.00 m, y 30.00 m")
+    assert "E 500000.00, N 4000030.00" in text and "EPSG:32616" in text
+    vb = mv.plot.getViewBox()
+    mv.plot.scene().sigMouseMoved.emit(vb.mapViewToScene(vb.viewRect().center()))
+    centre = vb.viewRect().center()
+    shown = mv.position.text()  # to the screen pixel the scene position rounds to
+    x_shown = float(shown.split(",")[0].split()[1])
+    assert abs(x_shown - centre.x()) < 0.1 and "EPSG:32616" in shown

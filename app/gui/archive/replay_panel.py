@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from app.core.archive.exports import JobData
+from app.core.archive.exports import JobData, position_text
 from app.core.archive.replay import Replay
 from app.core.passmap import PassGrid
 from app.gui.archive.format import ArchiveUnits
@@ -106,6 +106,8 @@ class ReplayPanel(QWidget):
         """Show a job at its last sample (its final map)."""
         s, cfg = data.samples, data.config
         self.data = data
+        units = self.map_view.units
+        self.map_view.set_position_text(lambda x, y: position_text(data, x, y, units))
         self.map_view.set_targets(cfg.required_passes, cfg.over_margin)
         self.map_view.set_roller(cfg.roller_width_m, cfg.reference_offset_m)
         self.shown_zone = None

@@ -32,10 +32,11 @@ from PySide6.QtWidgets import (
 )
 
 from app.core.passmap import PassGrid
+from app.core.units import FEET_PER_METRE
 from app.gui import theme
 from app.gui.widgets.pass_palette import colour_table, pass_colour
 
-FT_PER_M = 3.280839895
+FT_PER_M = FEET_PER_METRE  # the axes of an imperial map are labelled in feet
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
 MAX_DISPLAY_CELLS = 600_000
 FOLLOW_SLACK = 0.4  # follow mode re-centres when the roller is this far (of half the view) out  # beyond this the picture is reduced (keeps a redraw ~ms)
@@ -121,6 +122,15 @@ class MapView(QWidget):
         self.plot.addItem(self.marker)
         self.plot.getViewBox().sigRangeChangedManually.connect(self._manual_range)
         layout.addWidget(self.plot, 1)
+        # The ground position under the mouse, in the words the job has: local x/y, and grid
+        # easting/northing and station/offset once the job is georeferenced or stationed
+        # (`set_position_text`; the archive viewer passes app.core.archive.exports.position_text).
+        self.position = QLabel("")
+        self.position.setObjectName("map_position")
+        theme.caption(self.position)
+        layout.addWidget(self.position)
+        self._position_text = None
+        self.plot.scene().sigMouseMoved.connect(self._mouse_moved)
 
         controls = QHBoxLayout()
         controls.setSpacing(4)
@@ -155,6 +165,25 @@ class MapView(QWidget):
         self.plot.setRange(xRange=(-6, 6), yRange=(-3, 12), padding=0)
         self.apply_theme()
         theme.notifier().changed.connect(self.apply_theme)
+
+    def set_position_text(self, describe) -> None:
+        """`describe(x_m, y_m) -> str` words the ground point under the mouse (None: plain x/y)."""
+        self._position_text = describe
+        self.position.setText("")
+
+    def position_at(self, x_m: float, y_m: float) -> str:
+        if self._position_text is not None:
+            return str(self._position_text(x_m, y_m))
+        from app.core.units import format_length
+
+        return f"x {format_length(x_m, self.units, 2)}, y {format_length(y_m, self.units, 2)}"
+
+    def _mouse_moved(self, scene_pos) -> None:
+        vb = self.plot.getViewBox()
+        if not vb.sceneBoundingRect().contains(scene_pos):
+            return
+        p = vb.mapSceneToView(scene_pos)  # metres: imperial units only relabel the axes
+        self.position.setText(self.position_at(p.x(), p.y()))
 
     def apply_theme(self, *_a) -> None:
         """Night or day colours, and the pass palette now chosen (also after a switch)."""
