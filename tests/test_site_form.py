@@ -146,3 +146,39 @@ def test_the_tracking_hook_subscribes_and_draws_the_others_passes(qtbot, tmp_pat
         assert overlay.subscriber is None
     finally:
         broker.stop()
+
+
+def test_the_tracking_form_shows_the_sites_passes_under_its_own(qtbot, tmp_path):
+    """The operator's view: the tracking form's button subscribes to the settings' site and
+    draws the other rollers' passes under this job's map, in this job's frame."""
+    import dataclasses
+
+    from app.core.georef import fit_georeference, parse_point
+    from app.gui.application import make_context
+    from app.gui.tracking.form import create
+
+    ctx = make_context(screenshot_mode=True)
+    form = create(ctx)
+    qtbot.addWidget(form)
+    geo = fit_georeference([parse_point(p) for p in GEO_A[3::2]], "EPSG:32615")
+    assert not form.show_site_passes(True, georef=geo)  # no site set: a note, no overlay
+    assert "Site link" in form.site_note.text() and not form.site_button.isChecked()
+    broker = Mosquitto(tmp_path / "broker").start()
+    try:
+        ctx.settings = dataclasses.replace(
+            ctx.settings, site_broker_port=broker.port, site_name="mat1", site_roller_id="B"
+        )
+        assert form.show_site_passes(True)  # the georeference given above is kept
+        overlay = form.site_overlay
+        qtbot.waitUntil(lambda: overlay.subscriber.connected.is_set(), timeout=10_000)
+        traj = write_trajectory(tmp_path / "a.csv", seed=1)
+        rc, _o, err = finish(spawn_replay(broker.url, traj, "A", *GEO_A, "--speed", "0"))
+        assert rc == 0, err
+        qtbot.waitUntil(lambda: overlay.sitemap.complete, timeout=20_000)
+        overlay.refresh()
+        assert overlay.image.image is not None
+        assert "mat1" in form.site_note.text()
+        form.show_site_passes(False)
+        assert form.site_overlay is None and overlay.subscriber is None
+    finally:
+        broker.stop()

@@ -227,6 +227,7 @@ class TrackingForm(QWidget):
         self.map = MapView()
         self.map.set_units(self.units)
         ml.addWidget(self.map, 1)
+        ml.addWidget(self._build_site_row())
         split.addWidget(middle)
 
         split.addWidget(self._build_settings(realtime))
@@ -525,6 +526,73 @@ class TrackingForm(QWidget):
         if self.job is not None:
             self.job.new_zone()
 
+    # ------------------------------------------------------------------ the site's other rollers
+    def _build_site_row(self) -> QWidget:
+        row = QWidget()
+        lay = QHBoxLayout(row)
+        lay.setContentsMargins(0, 0, 0, 0)
+        self.site_button = QPushButton("Show the site's passes")
+        self.site_button.setObjectName("site_overlay")
+        self.site_button.setCheckable(True)
+        self.site_button.setToolTip(
+            "Draw the passes of every roller of this site (Settings → Site link) under this "
+            "map, in this job's frame. Needs this job's georeference (control points)."
+        )
+        self.site_button.toggled.connect(self.show_site_passes)
+        lay.addWidget(self.site_button)
+        self.site_note = QLabel("")
+        self.site_note.setObjectName("site_note")
+        self.site_note.setWordWrap(True)
+        lay.addWidget(self.site_note, 1)
+        self.site_overlay: Any = None
+        self.site_georef: Any = None
+        return row
+
+    def show_site_passes(self, on: bool = True, georef: Any = None) -> bool:
+        """Overlay the site's combined map (app.core.site) on this job's map, or remove it.
+
+        The other rollers' passes come in the site's coordinate system; this job's
+        georeference turns them into its own frame. Without one, the georeference dialog asks
+        for control points first. Returns whether the overlay is shown."""
+        from app.gui.site.form import attach_site_overlay
+
+        if self.site_overlay is not None:
+            self.site_overlay.close()
+            self.site_overlay = None
+        if not on:
+            self.site_note.setText("")
+            return False
+        s = self.ctx.settings
+        problem = ""
+        if not s.site_name:
+            problem = "Set the site name and broker in Settings → Site link first."
+        if georef is not None:
+            self.site_georef = georef
+        if not problem and self.site_georef is None and not self.ctx.screenshot_mode:
+            from app.gui.reports.georef_dialog import GeorefDialog
+
+            dialog = GeorefDialog(self, None, "this job")
+            if dialog.exec() == GeorefDialog.DialogCode.Accepted:
+                self.site_georef = dialog.result_georeference
+        if not problem and self.site_georef is None:
+            problem = "The site map needs this job's georeference (two or more control points)."
+        if not problem:
+            try:
+                self.site_overlay = attach_site_overlay(self.map, s, self.site_georef)
+            except RollerPathError as exc:
+                problem = str(exc)
+        if self.site_overlay is None:
+            self.site_note.setText(f"⚠ {problem}" if problem else "")
+            self.site_button.blockSignals(True)
+            self.site_button.setChecked(False)
+            self.site_button.blockSignals(False)
+            return False
+        self.site_note.setText(
+            f"Site “{s.site_name}” from {s.site_broker_host}:{s.site_broker_port}, under this "
+            f"job's cells ({self.site_georef.crs})."
+        )
+        return True
+
     def shutdown(self, timeout_ms: int = 10000) -> bool:
         """Stop the run and wait for the worker (window closing)."""
         worker = self.worker
@@ -778,6 +846,9 @@ class TrackingForm(QWidget):
         return self.live.trajectory(zone)
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
+        if self.site_overlay is not None:
+            self.site_overlay.close()
+            self.site_overlay = None
         self.shutdown()
         self._timer.stop()
         super().closeEvent(event)
