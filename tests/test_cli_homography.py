@@ -52,7 +52,7 @@ def test_out_equal_to_the_frame_is_refused(cal, tmp_path, capsys):
 
 def test_another_output_is_written(cal, tmp_path, capsys):
     assert main(_geo(cal, tmp_path / "h.yaml")) == 0
-    assert load_ground(tmp_path / "h.yaml").inputs["mode"] == "geometric"
+    assert load_ground(tmp_path / "h.yaml").inputs.mode == "geometric"
 
 
 @pytest.mark.parametrize(

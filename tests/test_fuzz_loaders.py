@@ -10,6 +10,7 @@ checks a few of the same inputs through a real process.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import re
@@ -115,7 +116,8 @@ def valid_files(tmp_path_factory) -> dict[str, bytes]:
     cam = _camera()
     cal = save_camera(cam, folder / "cal.yaml")
     plane = ground_from_height_tilt(cam, 2.8, 9.0)
-    plane.inputs["created"] = "2026-01-01T00:00:00"  # the same bytes every run: reproducible
+    # the same bytes every run: reproducible
+    plane.inputs = dataclasses.replace(plane.inputs, created="2026-01-01T00:00:00")
     hom = write_ground(plane, folder / "h.yaml")
     rows = ["frame,time_s,x_m,y_m,heading_deg"] + [
         f"{i},{i / 15:.4f},{0.01 * i:.4f},{0.1 * i:.4f},{0.05 * i:.3f}" for i in range(40)

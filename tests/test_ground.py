@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,12 +13,16 @@ import pytest
 
 from app.core.camera import CameraModel, save_camera
 from app.core.ground import (
+    FileInputs,
+    GeometricInputs,
     GroundPlane,
     GroundPlaneError,
+    PickInputs,
     ground_from_height_tilt,
     ground_from_picks,
     ground_points,
     load_ground,
+    plane_warnings,
     save_ground,
 )
 
@@ -73,8 +78,8 @@ def test_picks_map_to_ground_points_and_horizon(cam_name, request):
     assert err.max() < 0.01
     assert abs(plane.horizon_row - true_horizon_row(camera, TILT_DEG)) < 1.0
     # the implied pose recovers the camera
-    assert plane.inputs["implied_height_m"] == pytest.approx(HEIGHT_M, abs=0.02)
-    assert plane.inputs["implied_tilt_deg"] == pytest.approx(TILT_DEG, abs=0.1)
+    assert plane.inputs.implied_height_m == pytest.approx(HEIGHT_M, abs=0.02)
+    assert plane.inputs.implied_tilt_deg == pytest.approx(TILT_DEG, abs=0.1)
     # other road points, not just the picks, land where they are
     others = np.array([[0.0, 12.0], [-1.0, 25.0], [2.0, 7.5]])
     est = plane.to_ground(camera.undistort_points(project(camera, others, HEIGHT_M, TILT_DEG)))
@@ -100,7 +105,7 @@ def test_height_and_distance_equals_tilt(camera):
     a = ground_from_height_tilt(camera, HEIGHT_M, distance_m=d)
     b = ground_from_height_tilt(camera, HEIGHT_M, math.degrees(math.atan(HEIGHT_M / d)))
     assert np.allclose(a.homography, b.homography)
-    assert a.inputs["tilt_deg"] == pytest.approx(math.degrees(math.atan(HEIGHT_M / d)))
+    assert a.inputs.tilt_deg == pytest.approx(math.degrees(math.atan(HEIGHT_M / d)))
 
 
 def test_modes_agree(distorted_camera):
@@ -191,8 +196,6 @@ def test_top_down_view_is_metric(camera):
     ],
 )
 def test_warnings_for_distances_that_do_not_fit(camera, lane, words):
-    from app.core.ground import plane_warnings
-
     plane = ground_from_picks(camera, picks_for(camera), *lane)
     warnings = plane_warnings(plane)
     if words is None:
@@ -358,11 +361,11 @@ def test_save_load_round_trip(distorted_camera, tmp_path):
     back = load_ground(path)
     assert np.allclose(back.homography, plane.homography)
     assert (back.image_width, back.image_height) == (320, 240)
-    assert back.inputs["mode"] == "picks"
-    assert back.inputs["calibration_file"] == "cam.yaml"
-    assert np.allclose(back.inputs["points_px"], plane.inputs["points_px"])
+    assert back.inputs.mode == "picks"
+    assert back.inputs.calibration_file == "cam.yaml"
+    assert np.allclose(back.inputs.points_px, plane.inputs.points_px)
     for key in ("lane_width_m", "d1_m", "d2_m", "d3_m"):
-        assert back.inputs[key] == pytest.approx(plane.inputs[key])
+        assert getattr(back.inputs, key) == pytest.approx(getattr(plane.inputs, key))
     assert back.horizon_row == pytest.approx(plane.horizon_row)
     assert (back.sky_row, back.ground_row) == (plane.sky_row, plane.ground_row)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -374,8 +377,8 @@ def test_save_load_round_trip(distorted_camera, tmp_path):
 def test_geometric_round_trip(camera, tmp_path):
     plane = ground_from_height_tilt(camera, HEIGHT_M, TILT_DEG)
     back = load_ground(save_ground(plane, tmp_path / "g"))
-    assert back.inputs["mode"] == "geometric"
-    assert back.inputs["height_m"] == pytest.approx(HEIGHT_M)
+    assert back.inputs.mode == "geometric"
+    assert back.inputs.height_m == pytest.approx(HEIGHT_M)
     assert np.allclose(back.to_ground([[160, 200]]), plane.to_ground([[160, 200]]))
 
 
@@ -422,7 +425,7 @@ def test_cli_picks_json(camera, tmp_path, capsys):
     assert data["sky_row"] < data["horizon_row"] < data["ground_row"]
     mapped = np.array(data["picks_m"])
     assert np.abs(mapped - ground_points(*LANE)).max() < 0.01
-    assert load_ground(out).inputs["mode"] == "picks"
+    assert load_ground(out).inputs.mode == "picks"
 
 
 def test_cli_geometric_and_errors(camera, tmp_path, capsys):
@@ -479,3 +482,82 @@ def test_cli_frame_and_snap(tmp_path, capsys):
     assert _run_cli([*base, "--frame", str(tmp_path / "big.png"), "--out", str(bad)]) == 2
     assert "640x480" in capsys.readouterr().err
     assert not bad.exists()
+
+
+# ------------------------------------------------------------------ typed inputs and the file format
+DATA = Path(__file__).parent / "data" / "ground"
+
+
+def _file_values(path: Path) -> dict:
+    """Every key of a FileStorage file with its value, as read back."""
+    from app.core.camera import read_node
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:
+        return {k: read_node(fs.getNode(k)) for k in fs.root().keys()}
+    finally:
+        fs.release()
+
+
+@pytest.mark.parametrize("name", ["picks_distorted", "geometric", "geometric_distorted"])
+def test_files_saved_before_typed_inputs_round_trip_unchanged(name, tmp_path):
+    """Files written before the inputs became typed (tests/data/ground) load into typed inputs
+    and save back with the same keys, in the same order, and the same values."""
+    ref = DATA / f"{name}.yaml"
+    plane = load_ground(ref)
+    expected = PickInputs if name.startswith("picks") else GeometricInputs
+    assert type(plane.inputs) is expected
+    out = save_ground(plane, tmp_path / "again.yaml")
+    before, after = _file_values(ref), _file_values(out)
+    assert list(after) == list(before)
+    for key, value in before.items():
+        if isinstance(value, np.ndarray):
+            assert np.allclose(after[key], value, rtol=1e-12, atol=0), key
+        else:
+            assert after[key] == value and type(after[key]) is type(value), key
+    assert out.read_text().splitlines()[12:] == ref.read_text().splitlines()[12:]
+
+
+def test_typed_inputs_carry_the_file_values():
+    picks = load_ground(DATA / "picks_distorted.yaml").inputs
+    assert isinstance(picks, PickInputs) and picks.mode == "picks"
+    assert (picks.lane_width_m, picks.d1_m, picks.d2_m, picks.d3_m) == LANE
+    assert picks.points_px.shape == (4, 2) and picks.calibration_file == "cam.yaml"
+    assert picks.implied_height_m == pytest.approx(HEIGHT_M, abs=1e-6)
+    assert picks.created == "2026-12-15T20:45:00"
+    assert picks.extra == {}
+    with pytest.raises(ValueError):
+        picks.points_px[0, 0] = 1.0  # frozen inputs: the arrays are read-only too
+    geo = load_ground(DATA / "geometric.yaml").inputs
+    assert isinstance(geo, GeometricInputs) and geo.mode == "geometric"
+    assert geo.height_m == HEIGHT_M and geo.distance_m == 12.0
+    assert geo.tilt_deg == pytest.approx(math.degrees(math.atan2(HEIGHT_M, 12.0)))
+    assert geo.horizon_raw_rows is None  # no lens distortion
+
+
+def test_incomplete_or_foreign_inputs_load_as_file_inputs_and_keep_their_keys(tmp_path):
+    """A picks file missing d3_m, or a file with keys of its own and no mode, loads as
+    FileInputs and saves back every key it had."""
+    text = (DATA / "picks_distorted.yaml").read_text()
+    damaged = tmp_path / "damaged.yaml"
+    damaged.write_text(
+        text.replace("d3_m: 10.\n", "").replace("lane_width_m", 'site_note: "lane 2"\nlane_width_m')
+    )
+    plane = load_ground(damaged)
+    assert isinstance(plane.inputs, FileInputs) and plane.inputs.mode == "file"
+    assert plane.inputs.saved_mode == "picks"
+    assert plane.inputs.extra["site_note"] == "lane 2"
+    assert plane.inputs.implied_height_m == pytest.approx(HEIGHT_M, abs=1e-6)
+    assert plane_warnings(plane) == []  # not a complete picks plane: nothing to check
+    before = _file_values(damaged)
+    after = _file_values(save_ground(plane, tmp_path / "again.yaml"))
+    assert sorted(after) == sorted(before)
+    for key, value in before.items():
+        if isinstance(value, np.ndarray):
+            assert np.allclose(after[key], value), key
+        else:
+            assert after[key] == value, key
+    bare = GroundPlane(plane.homography, 320, 240)
+    assert isinstance(bare.inputs, FileInputs)
+    saved = _file_values(save_ground(bare, tmp_path / "bare.yaml"))
+    assert saved["mode"] == "file" and "points_px" not in saved

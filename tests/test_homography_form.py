@@ -161,7 +161,7 @@ def test_geometric_tab(form, scene):
     form.height.set_metres(2.8)
     form.tilt.setValue(9.0)
     plane = form.compute()
-    assert plane is not None and plane.inputs["mode"] == "geometric"
+    assert plane is not None and plane.inputs.mode == "geometric"
     form.tabs.setCurrentIndex(0)
     form.set_picks(setup["points_px"])
     picks = form.compute()
@@ -254,13 +254,13 @@ def test_simulated_scene_preview_edges_parallel(form):
     form.load_demo_scene()
     assert form.compute() is not None
     view, inp = form.top_down.view, form.plane.inputs
-    assert inp["mode"] == "picks"
+    assert inp.mode == "picks"
     step = np.abs(np.diff(view.image.astype(float), axis=1))
     edges_m = []
     for y in (10.0, 13.0, 16.0, 19.0, 22.0):
         row = int(round((view.y_max_m - y) * view.px_per_m))
         found = []
-        for x in (-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]):
+        for x in (-inp.d1_m, inp.lane_width_m - inp.d1_m):
             c = view.to_view(np.array([[x, y]]))[0, 0]
             lo, hi = int(c - 0.5 * view.px_per_m), int(c + 0.5 * view.px_per_m)
             # average a few view rows: one row's strongest step is at the mercy of sensor noise
@@ -268,7 +268,7 @@ def test_simulated_scene_preview_edges_parallel(form):
             found.append((lo + np.argmax(profile) + 0.5) / view.px_per_m + view.x_min_m)
         edges_m.append(found)
     edges_m = np.array(edges_m)
-    truth = np.array([-inp["d1_m"], inp["lane_width_m"] - inp["d1_m"]])
+    truth = np.array([-inp.d1_m, inp.lane_width_m - inp.d1_m])
     assert np.abs(edges_m - truth).max() < 0.06  # two view pixels
     assert np.ptp(edges_m[:, 0]) < 0.06 and np.ptp(edges_m[:, 1]) < 0.06
 
@@ -302,7 +302,7 @@ def test_result_follows_edits_and_never_goes_stale(form, scene):
     first = form.compute()
     # a new lane width recomputes at once
     form.lane_width.set_metres(4.0)
-    assert form.plane is not None and form.plane.inputs["lane_width_m"] == pytest.approx(4.0)
+    assert form.plane is not None and form.plane.inputs.lane_width_m == pytest.approx(4.0)
     assert not np.allclose(form.plane.homography, first.homography)
     # a handle dragged into a bad place: an error in the status, nothing stale left to save
     bad = np.asarray(setup["points_px"])[[0, 1, 3, 2]]

@@ -240,7 +240,7 @@ def test_homography_made_with_another_calibration_warns(demo_clip, tmp_path, cap
         calibration_file=sim_cal,
     )
     hom = save_ground(plane, tmp_path / "h.yaml")
-    assert load_ground(hom).inputs["calibration_file"]
+    assert load_ground(hom).inputs.calibration_file
     args = ["track", str(demo_clip / "video.avi"), "--homography", str(hom), "--max-frames", "5"]
     assert main([*args, "--calibration", str(sim_cal), "--out", str(tmp_path / "a")]) == 0
     assert "set up with the calibration" not in capsys.readouterr().err

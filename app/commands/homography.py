@@ -131,7 +131,9 @@ def _check_frame_fits(camera, size: tuple[int, int]) -> None:
 def run(args: argparse.Namespace) -> int:
     from app.core.camera import load_camera
     from app.core.ground import (
+        GeometricInputs,
         GroundPlaneError,
+        PickInputs,
         ground_file_path,
         ground_from_height_tilt,
         ground_from_picks,
@@ -216,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     hz = plane.horizon_row
     result: dict = {
         "file": str(out),
-        "mode": plane.inputs["mode"],
+        "mode": plane.inputs.mode,
         "calibration": str(calib_path),
         "image_width": plane.image_width,
         "image_height": plane.image_height,
@@ -227,20 +229,24 @@ def run(args: argparse.Namespace) -> int:
         "metres_per_pixel_at_ground_row": plane.metres_per_pixel(plane.ground_row),
     }
     if picks_mode:
-        undist = camera.undistort_points(plane.inputs["points_px"])
+        inp = plane.inputs
+        assert isinstance(inp, PickInputs)
+        undist = camera.undistort_points(inp.points_px)
         mapped = plane.to_ground(undist)
         truth = ground_points(args.lane_width, args.d1, args.d2, args.d3)
-        result["points_px"] = plane.inputs["points_px"].tolist()
+        result["points_px"] = inp.points_px.tolist()
         result["picks_m"] = mapped.tolist()
         result["ground_points_m"] = truth.tolist()
         result["pick_error_m"] = float(np.hypot(*(mapped - truth).T).max())
         for key in ("implied_height_m", "implied_tilt_deg", "implied_pan_deg"):
-            if key in plane.inputs:
-                result[key] = plane.inputs[key]
+            if getattr(inp, key) is not None:
+                result[key] = getattr(inp, key)
     else:
-        result["height_m"] = plane.inputs["height_m"]
-        result["tilt_deg"] = plane.inputs["tilt_deg"]
-        result["distance_m"] = plane.inputs["distance_m"]
+        geo = plane.inputs
+        assert isinstance(geo, GeometricInputs)
+        result["height_m"] = geo.height_m
+        result["tilt_deg"] = geo.tilt_deg
+        result["distance_m"] = geo.distance_m
 
     result["warnings"] = plane_warnings(plane)
     for warning in result["warnings"]:

@@ -1,7 +1,8 @@
 """The ground plane: the homography from undistorted image pixels to metres on the road (x
 right, y forward, origin under the camera) and back, the horizon and the suggested sky and
 ground rows (`plane`); building it from four picks or from camera height and tilt, with the
-checks on the picks and the pose they imply (`build`); its YAML file (`files`); and the
+checks on the picks and the pose they imply (`build`); what it was made from, typed
+(`inputs`: `PickInputs`, `GeometricInputs` or `FileInputs`); its YAML file (`files`); and the
 bird's-eye view of the road and snapping picks onto the mat edges (`topdown`). Other modules
 import from this package (`from app.core.ground import GroundPlane, load_ground`)."""
 
@@ -13,6 +14,7 @@ from app.core.ground.build import (
     validate_picks,
 )
 from app.core.ground.files import ground_file_path, load_ground, save_ground
+from app.core.ground.inputs import FileInputs, GeometricInputs, GroundInputs, PickInputs
 from app.core.ground.plane import (
     MAX_GROUND_METRES_PER_PIXEL,
     MAX_HOMOGRAPHY_CONDITION,
@@ -33,8 +35,12 @@ __all__ = [
     "MIN_SKY_ROWS",
     "PICK_NAMES",
     "PICK_SHORT",
+    "FileInputs",
+    "GeometricInputs",
+    "GroundInputs",
     "GroundPlane",
     "GroundPlaneError",
+    "PickInputs",
     "TopDownView",
     "ground_file_path",
     "ground_from_height_tilt",

@@ -5,6 +5,7 @@ See `app.core.ground.plane` for the ground frame and the two methods."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ import numpy as np
 
 from app.core.camera import CameraModel
 from app.core.errors import CameraError
+from app.core.ground.inputs import GeometricInputs, PickInputs
 from app.core.ground.plane import (
     MIN_PICK_SEPARATION_PX,
     PICK_NAMES,
@@ -196,7 +198,7 @@ def _store_raw_horizon(plane: GroundPlane, camera: CameraModel) -> None:
     inside = (raw[:, 0] >= 0) & (raw[:, 0] <= w - 1)
     if inside.any():
         rows = raw[inside, 1]
-        plane.inputs["horizon_raw_rows"] = np.array([[rows.min(), rows.max()]])
+        plane.inputs = replace(plane.inputs, horizon_raw_rows=np.array([[rows.min(), rows.max()]]))
 
 
 def plane_warnings(plane: GroundPlane) -> list[str]:
@@ -204,24 +206,24 @@ def plane_warnings(plane: GroundPlane) -> list[str]:
     usable, but a distance or the calibration is probably wrong)."""
     inp = plane.inputs
     out: list[str] = []
-    if inp.get("mode") != "picks" or "consistency" not in inp:
+    if not isinstance(inp, PickInputs) or inp.consistency is None:
         return out
-    ratio = float(inp["consistency"])
+    ratio = float(inp.consistency)
     if abs(ratio - 1.0) > 0.1:
         out.append(
-            f"The picked rectangle does not look like a {inp.get('lane_width_m', 0):g} m x "
-            f"{inp.get('d3_m', 0):g} m rectangle to this camera (shape off by "
+            f"The picked rectangle does not look like a {inp.lane_width_m:g} m x "
+            f"{inp.d3_m:g} m rectangle to this camera (shape off by "
             f"{abs(ratio - 1) * 100:.0f} %). Check W and d3, the picks, and that the calibration "
             "is this camera's."
         )
-    fx, fy = float(inp.get("implied_foot_x_m", 0.0)), float(inp.get("implied_foot_y_m", 0.0))
+    fx, fy = float(inp.implied_foot_x_m or 0.0), float(inp.implied_foot_y_m or 0.0)
     if math.hypot(fx, fy) > 0.5:
         out.append(
             f"The picks put the camera {fx:+.2f} m sideways and {fy:+.2f} m forward of where d1 "
             "and d2 say. Check d1 and d2: both are measured from the point on the road under "
             "the camera."
         )
-    height = inp.get("implied_height_m")
+    height = inp.implied_height_m
     if isinstance(height, float) and not 0.5 <= height <= 8.0:
         out.append(
             f"The picks imply a camera {height:.2f} m above the road, which is unusual for a "
@@ -281,18 +283,23 @@ def ground_from_picks(
                 "far apart or the near picks too close together; move them onto the mat edges."
             )
     plane.check_usable()
-    plane.inputs = {
-        "mode": "picks",
-        "points_px": raw.copy(),
-        "points_undistorted_px": undist.copy(),
-        "lane_width_m": lane_width,
-        "d1_m": d1,
-        "d2_m": d2,
-        "d3_m": d3,
-        "calibration_file": str(calibration_file) if calibration_file else "",
-        "camera_name": camera.camera_name,
-    }
-    plane.inputs.update(_implied_pose(camera, plane.homography))
+    pose = _implied_pose(camera, plane.homography)
+    plane.inputs = PickInputs(
+        points_px=raw.copy(),
+        points_undistorted_px=undist.copy(),
+        lane_width_m=lane_width,
+        d1_m=d1,
+        d2_m=d2,
+        d3_m=d3,
+        calibration_file=str(calibration_file) if calibration_file else "",
+        camera_name=camera.camera_name,
+        implied_height_m=pose.get("implied_height_m"),
+        implied_tilt_deg=pose.get("implied_tilt_deg"),
+        implied_pan_deg=pose.get("implied_pan_deg"),
+        implied_foot_x_m=pose.get("implied_foot_x_m"),
+        implied_foot_y_m=pose.get("implied_foot_y_m"),
+        consistency=pose.get("consistency"),
+    )
     _store_raw_horizon(plane, camera)
     return plane
 
@@ -347,13 +354,12 @@ def ground_from_height_tilt(
             f"With a tilt of {tilt:g} deg the camera sees no road; increase the tilt."
         )
     plane.check_usable()
-    plane.inputs = {
-        "mode": "geometric",
-        "height_m": height,
-        "tilt_deg": tilt,
-        "distance_m": distance if distance is not None else height / math.tan(t) if t > 0 else -1.0,
-        "calibration_file": str(calibration_file) if calibration_file else "",
-        "camera_name": camera.camera_name,
-    }
+    plane.inputs = GeometricInputs(
+        height_m=height,
+        tilt_deg=tilt,
+        distance_m=distance if distance is not None else height / math.tan(t) if t > 0 else -1.0,
+        calibration_file=str(calibration_file) if calibration_file else "",
+        camera_name=camera.camera_name,
+    )
     _store_raw_horizon(plane, camera)
     return plane

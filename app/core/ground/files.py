@@ -15,11 +15,70 @@ import numpy as np
 from app.core.camera import open_storage, read_node, storage_check, write_extra
 from app.core.errors import CameraError
 from app.core.fileio import WriteError, atomic_path
+from app.core.ground.inputs import (
+    AnyInputs,
+    FileInputs,
+    GeometricInputs,
+    GroundInputs,
+    PickInputs,
+)
 from app.core.ground.plane import GroundPlane, GroundPlaneError
 
 # ============================================================================ files
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = {"homography", "image_width", "image_height", "horizon_row", "sky_row", "ground_row"}
+#: the shared facts in the order they are written (after the mode and the kind's own values)
+_SHARED_TEXT = ("calibration_file", "camera_name")
+_SHARED_NUMBERS = (
+    "implied_height_m",
+    "implied_tilt_deg",
+    "implied_pan_deg",
+    "implied_foot_x_m",
+    "implied_foot_y_m",
+    "consistency",
+)
+_PICK_KEYS = ("points_px", "points_undistorted_px", "lane_width_m", "d1_m", "d2_m", "d3_m")
+_GEOMETRIC_KEYS = ("height_m", "tilt_deg", "distance_m")
+
+
+def inputs_to_file(inputs: GroundInputs) -> dict[str, Any]:
+    """The inputs as file keys, in file order (mode, the kind's own values, the shared facts,
+    then the keys a loaded file held besides); None values are left out."""
+    out: dict[str, Any] = {
+        "mode": inputs.saved_mode if isinstance(inputs, FileInputs) else inputs.mode
+    }
+    own: tuple[str, ...] = ()
+    if isinstance(inputs, PickInputs):
+        own = _PICK_KEYS
+    elif isinstance(inputs, GeometricInputs):
+        own = _GEOMETRIC_KEYS
+    for key in (*own, *_SHARED_TEXT, *_SHARED_NUMBERS, "horizon_raw_rows", "created"):
+        out[key] = getattr(inputs, key)
+    for key, value in inputs.extra.items():
+        out.setdefault(key, value)
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def inputs_from_file(values: dict[str, Any]) -> AnyInputs:
+    """Typed inputs from a file's checked extra keys: picks or geometry when the file names the
+    mode and holds all its values, otherwise `FileInputs` (the keys kept in `extra`)."""
+    rest = dict(values)
+    mode = rest.pop("mode", None)
+    shared: dict[str, Any] = {}
+    for key in (*_SHARED_TEXT, "created"):
+        if isinstance(rest.get(key), str):
+            shared[key] = rest.pop(key)
+    for key in (*_SHARED_NUMBERS, "horizon_raw_rows"):
+        if key in rest:  # load_ground has dropped damaged ones
+            shared[key] = rest.pop(key)
+    if mode == "picks" and all(k in rest for k in _PICK_KEYS if k != "points_undistorted_px"):
+        own = {k: rest.pop(k) for k in _PICK_KEYS if k in rest}
+        return PickInputs(**own, **shared, extra=rest)
+    if mode == "geometric" and all(k in rest for k in _GEOMETRIC_KEYS):
+        own = {k: rest.pop(k) for k in _GEOMETRIC_KEYS}
+        return GeometricInputs(**own, **shared, extra=rest)
+    saved = mode if isinstance(mode, str) else "file"
+    return FileInputs(saved_mode=saved, **shared, extra=rest)
 
 
 def ground_file_path(path: str | Path) -> Path:
@@ -39,7 +98,7 @@ def save_ground(plane: GroundPlane, path: str | Path) -> Path:
     """
     path = ground_file_path(path)
     extra: dict[str, Any] = {}
-    for key, value in plane.inputs.items():
+    for key, value in inputs_to_file(plane.inputs).items():
         if key in _RESERVED or not _KEY_RE.match(str(key)) or value is None:
             continue
         if isinstance(value, float) and not math.isfinite(value):
@@ -125,9 +184,7 @@ def load_ground(path: str | Path) -> GroundPlane:
             del inputs[key]
         elif not math.isfinite(value) or abs(value) > 1e6:
             del inputs[key]
-    if not isinstance(inputs.get("mode"), str):
-        inputs["mode"] = "file"
     try:
-        return GroundPlane(hom, width, height, inputs)
+        return GroundPlane(hom, width, height, inputs_from_file(inputs))
     except GroundPlaneError as exc:
         raise GroundPlaneError(f"The ground-plane file {path} is unusable: {exc}") from exc

@@ -41,12 +41,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import InitVar, dataclass, field
-from typing import Any
 
 import numpy as np
 
 from app.core.camera import CameraModel
 from app.core.errors import RollerPathError
+from app.core.ground.inputs import AnyInputs, FileInputs
 
 PICK_NAMES = ("near-left (NL)", "near-right (NR)", "far-right (FR)", "far-left (FL)")
 PICK_SHORT = ("NL", "NR", "FR", "FL")
@@ -119,7 +119,8 @@ class GroundPlane:
     homography: np.ndarray
     image_width: int
     image_height: int
-    inputs: dict[str, Any] = field(default_factory=dict)
+    #: what the plane was made from (`mode` follows from the type)
+    inputs: AnyInputs = field(default_factory=FileInputs)
     #: check that the plane is usable (builders that first give a more specific reason pass
     #: False and call `check_usable` themselves)
     check: InitVar[bool] = True
@@ -261,7 +262,7 @@ class GroundPlane:
         suggested regions hold for the raw frames the tracker splits.
         """
         rows = [self.horizon_row_at(u) for u in (0.0, self.centre_column, self.image_width - 1.0)]
-        raw = self.inputs.get("horizon_raw_rows")
+        raw = self.inputs.horizon_raw_rows
         if raw is not None:
             rows.extend(float(r) for r in np.asarray(raw, dtype=np.float64).ravel())
         finite = [r for r in rows if math.isfinite(r)]
@@ -270,7 +271,7 @@ class GroundPlane:
         return min(finite), max(finite)
 
     def _suggested_rows(self) -> tuple[int, int]:
-        raw = self.inputs.get("horizon_raw_rows")
+        raw = self.inputs.horizon_raw_rows
         key = (self.homography.tobytes(), None if raw is None else np.asarray(raw).tobytes())
         cached = getattr(self, "_rows_cache", None)
         if cached is not None and cached[0] == key:

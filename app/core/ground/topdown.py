@@ -10,6 +10,7 @@ import numpy as np
 
 from app.core.camera import CameraModel
 from app.core.ground.build import _as_points
+from app.core.ground.inputs import PickInputs
 from app.core.ground.plane import GroundPlane, GroundPlaneError
 
 
@@ -43,9 +44,9 @@ def view_extent(plane: GroundPlane, margin_m: float = 1.5) -> tuple[float, float
     top = plane.to_ground(np.array([[plane.centre_column, float(plane.ground_row)]]))[0]
     y_min = float(bottom[1]) if np.isfinite(bottom[1]) else 0.0
     y_top = float(top[1]) if np.isfinite(top[1]) else y_min + 20.0
-    if inp.get("mode") == "picks" and all(k in inp for k in ("lane_width_m", "d1_m", "d2_m")):
-        lane, d1 = float(inp["lane_width_m"]), float(inp["d1_m"])
-        d2, d3 = float(inp["d2_m"]), float(inp.get("d3_m", 0.0))
+    if isinstance(inp, PickInputs):
+        lane, d1 = float(inp.lane_width_m), float(inp.d1_m)
+        d2, d3 = float(inp.d2_m), float(inp.d3_m)
         x_min, x_max = -d1 - margin_m, lane - d1 + margin_m
         y_max = max(d2 + d3 + margin_m, y_top)
         y_min = min(y_min, d2 - margin_m)

@@ -47,8 +47,10 @@ from PySide6.QtWidgets import (
 from app.core.camera import CameraModel, load_camera
 from app.core.errors import RollerPathError
 from app.core.ground import (
+    GeometricInputs,
     GroundPlane,
     GroundPlaneError,
+    PickInputs,
     ground_from_height_tilt,
     ground_from_picks,
     ground_points,
@@ -686,24 +688,22 @@ class HomographyForm(QWidget):
             f"{self._length(plane.metres_per_pixel(plane.image_height - 1))} at the bottom)."
         ]
         inp = plane.inputs
-        if inp.get("mode") == "picks" and "points_px" in inp and self.camera is not None:
-            mapped = plane.to_ground(self.camera.undistort_points(inp["points_px"]))
-            truth = ground_points(inp["lane_width_m"], inp["d1_m"], inp["d2_m"], inp["d3_m"])
+        if isinstance(inp, PickInputs) and self.camera is not None:
+            mapped = plane.to_ground(self.camera.undistort_points(inp.points_px))
+            truth = ground_points(inp.lane_width_m, inp.d1_m, inp.d2_m, inp.d3_m)
             err = float(np.nanmax(np.hypot(*(mapped - truth).T)))
             err_text = f"{err * 100:.1f} cm" if not self.imperial else f"{err * 39.37:.2f} in"
             lines.append(f"Picks map back to their ground points within {err_text}.")
-            if "implied_height_m" in inp:
+            if inp.implied_height_m is not None and inp.implied_tilt_deg is not None:
                 lines.append(
-                    f"The picks imply a camera {self._length(inp['implied_height_m'])} above the "
-                    f"road, tilted {inp['implied_tilt_deg']:.1f}° down, panned "
-                    f"{round(inp.get('implied_pan_deg', 0.0), 1) + 0.0:.1f}° (check these against the roller)."
+                    f"The picks imply a camera {self._length(inp.implied_height_m)} above the "
+                    f"road, tilted {inp.implied_tilt_deg:.1f}° down, panned "
+                    f"{round(inp.implied_pan_deg or 0.0, 1) + 0.0:.1f}° (check these against the roller)."
                 )
             for warning in plane_warnings(plane):
                 lines.append(f"<span style='color:{theme.tone('warning')}'>⚠ {warning}</span>")
-        elif inp.get("mode") == "geometric":
-            lines.append(
-                f"Camera {self._length(inp['height_m'])} high, tilt {inp['tilt_deg']:.2f}°."
-            )
+        elif isinstance(inp, GeometricInputs):
+            lines.append(f"Camera {self._length(inp.height_m)} high, tilt {inp.tilt_deg:.2f}°.")
         h = (
             plane.homography / plane.homography[2, 2]
             if abs(plane.homography[2, 2]) > 1e-12
@@ -727,8 +727,8 @@ class HomographyForm(QWidget):
         view = top_down_view(plane, undist)
         rect = None
         inp = plane.inputs
-        if inp.get("mode") == "picks" and "lane_width_m" in inp:
-            rect = ground_points(inp["lane_width_m"], inp["d1_m"], inp["d2_m"], inp["d3_m"])
+        if isinstance(inp, PickInputs):
+            rect = ground_points(inp.lane_width_m, inp.d1_m, inp.d2_m, inp.d3_m)
         self.top_down.set_view(view, rect)
 
     # ------------------------------------------------------------------ files
@@ -776,7 +776,7 @@ class HomographyForm(QWidget):
             self._fill_from_plane(path, plane)
         finally:
             self._loading = False
-        self._computed_once = plane.inputs.get("mode") in ("picks", "geometric")
+        self._computed_once = isinstance(plane.inputs, PickInputs | GeometricInputs)
         self.set_plane(plane)
         self._picks_changed()
         self.ctx.settings.last_homography = str(path)
@@ -796,32 +796,28 @@ class HomographyForm(QWidget):
 
     def _fill_from_plane(self, path: Path, plane: GroundPlane) -> None:
         inp = plane.inputs
-        calib_name = str(inp.get("calibration_file") or "")
+        calib_name = str(inp.calibration_file or "")
         for folder in (path.parent, calibration_dir(), default_calibration_file().parent):
             candidate = folder / calib_name if calib_name else None
             if candidate is not None and candidate.is_file():
                 self.calibration_edit.setText(str(candidate))
                 self._load_calibration(quiet=True)
                 break
-        if inp.get("mode") == "picks":
+        if isinstance(inp, PickInputs):
             self.tabs.setCurrentIndex(0)
-            for key, spin in (
-                ("lane_width_m", self.lane_width),
-                ("d1_m", self.d1),
-                ("d2_m", self.d2),
-                ("d3_m", self.d3),
+            for value, spin in (
+                (inp.lane_width_m, self.lane_width),
+                (inp.d1_m, self.d1),
+                (inp.d2_m, self.d2),
+                (inp.d3_m, self.d3),
             ):
-                if isinstance(inp.get(key), float | int):
-                    spin.set_metres(float(inp[key]))
-            if isinstance(inp.get("points_px"), np.ndarray):
-                self.canvas.set_picks(inp["points_px"].reshape(-1, 2))
-        elif inp.get("mode") == "geometric":
+                spin.set_metres(float(value))
+            self.canvas.set_picks(inp.points_px.reshape(-1, 2))
+        elif isinstance(inp, GeometricInputs):
             self.tabs.setCurrentIndex(1)
-            if isinstance(inp.get("height_m"), float | int):
-                self.height.set_metres(float(inp["height_m"]))
-            if isinstance(inp.get("tilt_deg"), float | int):
-                self.tilt.setValue(float(inp["tilt_deg"]))
-                self.use_tilt.setChecked(True)
+            self.height.set_metres(float(inp.height_m))
+            self.tilt.setValue(float(inp.tilt_deg))
+            self.use_tilt.setChecked(True)
 
     # ------------------------------------------------------------------ demo scene
     def load_demo_scene(self) -> None:
