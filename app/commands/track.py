@@ -156,12 +156,7 @@ def _other_calibration(ground: Any, camera: Any, cal_path: Path) -> str | None:
     from app.core.camera import load_camera
     from app.core.errors import RollerPathError
 
-    inputs = getattr(ground, "inputs", None)
-    recorded = str(
-        (inputs.get("calibration_file") if isinstance(inputs, dict) else None)
-        or getattr(inputs, "calibration_file", None)
-        or ""
-    )
+    recorded = str(ground.inputs.calibration_file or "")
     if not recorded:
         return None
     try:

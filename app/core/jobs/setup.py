@@ -37,7 +37,7 @@ from app.core import paths
 from app.core.camera import CameraModel, load_camera
 from app.core.errors import RollerPathError
 from app.core.frames.base import FrameSource, limit_frames
-from app.core.ground import GroundPlane, load_ground
+from app.core.ground import GroundPlane, PickInputs, load_ground
 from app.core.jobs.output import (
     FolderRecorder,
     MultiRecorder,
@@ -340,13 +340,8 @@ def _recording_time_guess(source: FrameSource) -> float | None:
 
 
 def _lane_width(ground: GroundPlane) -> float | None:
-    inputs = getattr(ground, "inputs", None)
-    value = (
-        inputs.get("lane_width_m")
-        if isinstance(inputs, dict)
-        else getattr(inputs, "lane_width_m", None)
-    )
-    return float(value) if value is not None else None
+    inputs = ground.inputs
+    return float(inputs.lane_width_m) if isinstance(inputs, PickInputs) else None
 
 
 def open_recorder(plan: JobPlan, inputs: JobInputs) -> tuple[Any, str]:

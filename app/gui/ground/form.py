@@ -61,6 +61,7 @@ from app.core.ground import (
     top_down_view,
 )
 from app.core.paths import calibration_dir, default_calibration_file
+from app.core.units import FEET_PER_METRE
 from app.gui import theme
 from app.gui.context import AppContext
 from app.gui.errors import show_error
@@ -71,7 +72,6 @@ from app.gui.worker import GeneratorWorker
 
 log = logging.getLogger(__name__)
 
-FEET_PER_METRE = 1.0 / 0.3048
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.pgm *.ppm *.webp);;All files (*)"
 VIDEO_FILTER = "Videos (*.avi *.mp4 *.mkv *.mov *.m4v *.wmv *.mpg *.mpeg);;All files (*)"
 YAML_FILTER = "OpenCV YAML (*.yaml *.yml *.xml);;All files (*)"
