@@ -13,8 +13,7 @@ from app.core.vo.tracker import FrameResult, Tracker, TrackerConfig, TrackerErro
 FPS = 15.0
 
 
-@pytest.fixture(scope="module")
-def scene():
+def _make_scene():
     # the scenario supplies camera, world and renderer; the poses below are our own
     sc = make_scenario("freeway-day-a", seconds=1)
     s = sc.setup
@@ -22,6 +21,11 @@ def scene():
         sc.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
     )
     return sc, ground
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _make_scene()
 
 
 def _drive(x, y, heading_deg):
@@ -93,7 +97,15 @@ def test_reverse_drive(scene):
     assert est.distance_m == pytest.approx(_path_length(x, y), rel=0.04)
 
 
-def test_standing_still_adds_no_drift(scene):
+@pytest.fixture
+def fresh_scene():
+    """A scene of its own: the shared renderer's sensor noise runs on from the tests before,
+    so a result that depends on the noise would depend on the test order."""
+    return _make_scene()
+
+
+def test_standing_still_adds_no_drift(fresh_scene):
+    scene = fresh_scene
     x, y, h = _straight(seconds=3.0)
     still = 50
     x = np.concatenate([x, np.full(still, x[-1])])
