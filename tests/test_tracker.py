@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -39,6 +40,9 @@ def _run(scene, poses, preset="auto", frames=None):
     results: list[FrameResult] = []
     for i, pose in enumerate(poses):
         t = i / FPS
+        # the sensor noise comes from OpenCV's global generator: seed it per frame, as
+        # Scenario.render_frame does, so that no test depends on the ones run before it
+        cv2.setRNGSeed(7919 * i + 17)
         img = sc.renderer.render(pose, t, None) if frames is None else frames(i, pose, t)
         results.append(tracker.process(img, t))
     return tracker, results

@@ -145,6 +145,7 @@ class MotionGate:
         self._held_applied = np.zeros(2)  # what the held frame moved by instead
         self._changes: list[float] = []  # recent step-to-step speed changes (m/s)
         self.noise_m_s = 0.0  # their robust RMS: the steps' own noise
+        self._standing = False  # the last frame was a standstill
 
     def standstill(self, shift: np.ndarray, flow_px: float, jitter_gain: float, dt: float) -> bool:
         """True when this frame's step (shift, common ground flow) is a roller standing."""
@@ -154,7 +155,14 @@ class MotionGate:
         # A roller does not stop within one frame: under vibration, a single near-zero
         # step while it was moving is a noisy measurement (smoothed below), not a stop.
         slowing = jitter_gain == 0 or math.hypot(*self.smooth_shift) < 2.0 * still_m
-        return bool(still_flow and math.hypot(*shift) < still_m and slowing)
+        small = math.hypot(*shift) < still_m
+        # Hysteresis: a roller that stands keeps standing until its step itself grows past
+        # the threshold. Sensor noise lifts the common flow over STANDSTILL_PX now and then;
+        # taken as motion, those millimetre steps add path (and could count a pass on a
+        # cell's edge) while nothing moves. A real start passes still_m within a frame or two.
+        standing = bool(small and slowing and (still_flow or self._standing))
+        self._standing = standing
+        return standing
 
     def beyond(self, step: Step, translation: bool = True) -> tuple[bool, bool]:
         """(faster, sharper) than the roller profile allows."""
