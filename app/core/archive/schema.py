@@ -232,14 +232,15 @@ def _refuse_foreign_or_newer(path: Path, app_id: int, version: int, n_tables: in
 
 def prepare(conn: sqlite3.Connection, path: Path) -> None:
     """Refuse a file that is not ours or too new; otherwise WAL mode and the current schema."""
-    header = _read_header(conn, path)
-    _refuse_foreign_or_newer(path, *header)
-    if header[1] == SCHEMA_VERSION:
+    app_id, version, n_tables = _read_header(conn, path)
+    if app_id == APPLICATION_ID and version == SCHEMA_VERSION:
         return  # up to date: opening only reads
+    if app_id == APPLICATION_ID:
+        _refuse_foreign_or_newer(path, app_id, version, n_tables)  # newer: refused as it is
+    # Anything else is decided under the write lock: a file that another process is creating
+    # this moment can look half made from outside (tables, no application id yet).
     try:
-        ensure_wal(conn, path)
         with transaction(conn):
-            # read again under the write lock: another process may have migrated meanwhile
             app_id, version, n_tables = _read_header(conn, path)
             _refuse_foreign_or_newer(path, app_id, version, n_tables)
             for target in range(version, SCHEMA_VERSION):
@@ -247,5 +248,6 @@ def prepare(conn: sqlite3.Connection, path: Path) -> None:
                 conn.execute(f"PRAGMA user_version = {target + 1}")
                 conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
                 log.info("archive %s: schema %d -> %d", path, target, target + 1)
+        ensure_wal(conn, path)  # ours now (WAL mode cannot change inside a transaction)
     except DB_ERRORS as exc:
         raise db_error(path, exc, "opening") from exc
