@@ -377,8 +377,11 @@ class CalibrationForm(QWidget):
         scroll = QScrollArea()
         scroll.setWidget(controls)
         scroll.setWidgetResizable(True)
-        scroll.setMinimumWidth(300)
-        scroll.setMaximumWidth(360)
+        # wide enough for its controls (their captions grow with large controls and
+        # translations), so no button is cut off behind a horizontal scroll bar
+        needed = controls.sizeHint().width() + scroll.verticalScrollBar().sizeHint().width() + 4
+        scroll.setMinimumWidth(max(300, needed))
+        scroll.setMaximumWidth(max(480, needed))
         split.addWidget(scroll)
 
         # ---- centre: live view and thumbnails
@@ -415,7 +418,7 @@ class CalibrationForm(QWidget):
         split.setStretchFactor(0, 0)
         split.setStretchFactor(1, 3)
         split.setStretchFactor(2, 2)
-        split.setSizes([320, 600, 400])
+        split.setSizes([scroll.minimumWidth(), 600, 400])
         self._pattern_changed()
 
     # ================================================================= settings from the form
