@@ -1,8 +1,9 @@
 """`rollerpath --self-test`: a headless check that an installation works end to end.
 
 It loads the shipped calibration, renders a few seconds of the demo scene, tracks them, writes
-and reads a video, records into a temporary archive and draws the start window offscreen. Each
-check prints one line; the exit status is non-zero if any failed. Used by CI on the frozen build.
+and reads a video, records into a temporary archive, sends a message through the embedded site
+broker and draws the start window offscreen. Each check prints one line; the exit status is
+non-zero if any failed. Used by CI on the frozen build.
 """
 
 from __future__ import annotations
@@ -128,6 +129,40 @@ def _check_archive(folder: Path, results: list) -> str:
     return f"archive records and reads back a job ({kept} frames)"
 
 
+def _check_site() -> str:
+    """The embedded site broker (amqtt) on a free 127.0.0.1 port: one message there and back."""
+    import socket
+    import threading
+    import time
+
+    import paho.mqtt.client as mqtt
+
+    from app.core.site.embedded import EmbeddedBroker
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    broker = EmbeddedBroker(port, bind="127.0.0.1").start()
+    got = threading.Event()
+    client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="rollerpath-selftest")
+    try:
+        client.on_message = lambda c, u, m: got.set() if m.payload == b"pass" else None
+        started = time.monotonic()
+        client.connect("127.0.0.1", port, keepalive=10)
+        client.subscribe("rollerpath/selftest", qos=1)
+        client.loop_start()
+        time.sleep(0.2)
+        client.publish("rollerpath/selftest", b"pass", qos=1)
+        if not got.wait(10.0):
+            raise RuntimeError("a message published to the embedded broker never came back")
+        took = time.monotonic() - started
+    finally:
+        client.loop_stop()
+        client.disconnect()
+        broker.stop()
+    return f"embedded site broker on 127.0.0.1:{port}, one message back in {took:.2f} s"
+
+
 def _suffix() -> str:
     from app.core.settings import ARCHIVE_SUFFIX
 
@@ -163,6 +198,7 @@ def run_self_test(print_fn: Callable[[str], None] = print) -> int:
             ("video", lambda: _check_video(folder)),
             ("tracking", lambda: _check_tracking(tracked)),
             ("archive", lambda: _check_archive(folder, tracked)),
+            ("site", _check_site),
             ("gui", lambda: _check_gui(folder)),
         ]
         for name, check in checks:

@@ -13,7 +13,7 @@ def test_self_test_passes_from_source(qapp):
     lines: list[str] = []
     assert run_self_test(lines.append) == 0, "\n".join(lines)
     checks = [line.split()[1] for line in lines if line.strip().startswith(("ok", "FAIL"))]
-    assert checks == ["files", "calibration", "video", "tracking", "archive", "gui"]
+    assert checks == ["files", "calibration", "video", "tracking", "archive", "site", "gui"]
     assert lines[-1] == "self-test passed"
 
 

@@ -33,7 +33,7 @@ DESCRIPTION = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from app.commands.options import number, ranged
+    from app.commands.options import add_backend_argument, number, ranged
     from app.core.calibration import CENTRE_METHODS
 
     parser.add_argument(
@@ -115,12 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0,
         help="video: try every Nth frame (default 0: spread over the video)",
     )
-    parser.add_argument(
-        "--backend",
-        default=None,
-        choices=("auto", "any", "dshow", "msmf", "v4l2"),
-        help="camera capture backend (default: the one in the settings)",
-    )
+    add_backend_argument(parser)
     parser.add_argument(
         "--out",
         default=None,

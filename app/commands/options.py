@@ -116,3 +116,15 @@ def check_output_folder(folder: PathLike, option: str = "--out") -> Path:
             f"{option} {path} is a file, not a folder. Give a folder for the results."
         )
     return path
+
+
+def add_backend_argument(parser) -> None:
+    """`--backend` for the commands that open a camera: the settings' list of capture backends."""
+    from app.core.settings import CAMERA_BACKENDS
+
+    parser.add_argument(
+        "--backend",
+        choices=CAMERA_BACKENDS,
+        default=None,
+        help="camera capture backend (default: the one in the settings)",
+    )

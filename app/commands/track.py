@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands._site_options import add_publish_arguments, attach_publisher, report_publisher
+from app.commands.options import add_backend_argument
 from app.commands.options import number as in_range
 
 NAME = "track"
@@ -92,12 +93,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="frame rate of an image folder (default 15) or to override a video's",
     )
-    parser.add_argument(
-        "--backend",
-        choices=("auto", "dshow", "msmf", "v4l2", "any"),
-        default=None,
-        help="camera capture backend (default: the settings')",
-    )
+    add_backend_argument(parser)
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
     parser.add_argument("--archive", metavar="DB", help="record the run in this archive file")
     parser.add_argument("--job", metavar="NAME", help="job name in the archive")
