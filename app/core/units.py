@@ -94,6 +94,20 @@ def area_unit(units: str) -> str:
     return "ft²" if _imperial(units) else "m²"
 
 
+def temperature(c: Num, units: str) -> Num:
+    """A temperature in °C shown in °F (imperial) or °C (metric)."""
+    return c * 1.8 + 32.0 if _imperial(units) else c
+
+
+def temperature_unit(units: str) -> str:
+    return "°F" if _imperial(units) else "°C"
+
+
+def format_temperature(c: float, units: str, decimals: int = 0) -> str:
+    """'80 °C' or '176 °F'."""
+    return f"{temperature(float(c), units):.{decimals}f} {temperature_unit(units)}"
+
+
 # ------------------------------------------------------------------ formatting
 def format_speed(v_mps: float, units: str, decimals: int = 1) -> str:
     """'3.2 km/h' or '2.0 mph'."""
