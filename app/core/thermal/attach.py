@@ -6,7 +6,8 @@
   carries on without temperatures).
 * `resolve(radiometric, source, spec, warnings)`: the conversion to use, or None with a warning
   saying why (no calibration for a 16-bit source, an 8-bit source, a bad calibration file).
-* `attach(job, conversion, settings)`: a `ThermalRecorder` as the run's observer (job.thermal).
+* `attach(job, conversion, settings)`: a `ThermalRecorder` as the run's observer (job.thermal),
+  sharing the job's pass map (each step swept once; the job's zones are the recorder's).
 """
 
 from __future__ import annotations
@@ -84,6 +85,7 @@ def attach(job: Any, conversion: Conversion | None, settings: Any) -> ThermalRec
         job.passmap_config,
         ThermalConfig.from_settings(settings, conversion),
     )
+    rec.share_passmap(job)
     job.observers.append(rec)
     job.thermal = rec
     return rec

@@ -16,8 +16,19 @@ temperatures are read on every `measure_every`-th frame, the passes followed on 
    straight-line least-squares fit of its readings with a ridge towards the prior cooling rate
    (b0 = -1 / prior_tau_s), so a cell seen for a few seconds gets its level from its readings
    and its slope mostly from the prior, a cell seen over minutes (several approaches) its own.
-5. A `TimedPassMap` fed with the same poses gives the time of every pass; `results()` carries
-   each cell's fitted curve to those times.
+5. A `TimedPassMap` gives the time of every pass; `results()` carries each cell's fitted
+   curve to those times. Attached to a job (`share_passmap(job)`, done by
+   app.core.thermal.attach) that map IS the job's pass map: the job sweeps each step once and
+   the recorder stamps the new passes with the frame's time. Alone, the recorder feeds its own.
+
+Zones: the readings (sums) are physical and shared by all zones (a cell cools the same whoever
+rolls it); the passes, and so the results and layers, are per zone. A job starts a zone by
+resetting its pass map (JobRun on `new_zone`), which is the shared map's zone boundary; a
+recorder on its own starts one with `new_zone()`.
+
+Threads: `on_frame` runs in the worker; `live_layers()` (the GUI, about once a second),
+`results()`, `layers()` may run in any other thread. All state is read and changed under one
+lock, held by the readers only to copy (the pass records) or gather (the cells' sums).
 
 Nothing per frame is kept beyond the sums, so memory grows with the rolled area only.
 Surface temperatures: the camera sees the top of the mat.
@@ -26,6 +37,7 @@ Surface temperatures: the camera sees the top of the mat.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -90,6 +102,7 @@ class PassTemperatures:
     cessation_c: float
     cell_size_m: float
     margin_c: float = 0.0
+    zone: np.ndarray | None = None  # per pass, when several zones are put together
 
     @property
     def below(self) -> np.ndarray:
@@ -109,6 +122,7 @@ class CellLayers:
     below_count: np.ndarray
     flag: np.ndarray
     extra: dict = field(default_factory=dict)
+    zone: np.ndarray | None = None  # per cell, when the passes came from several zones
 
 
 class ThermalRecorder:
@@ -128,7 +142,10 @@ class ThermalRecorder:
         self.cell = float(passmap_config.cell_size_m)
         self.lut = conversion.lookup_table(self.config.emissivity, self.config.reflected_temp_c)
         self._tiles: dict[tuple[int, int], np.ndarray] = {}
-        self.passes = TimedPassMap(passmap_config)
+        self._lock = threading.RLock()
+        self.passes = TimedPassMap(passmap_config, lock=self._lock)
+        self._shared = False  # True: self.passes is the job's pass map (the job feeds it)
+        self._live: tuple[tuple[int, int, int], CellLayers] | None = None
         self._h0: float | None = None
         self._t_ref: float | None = None
         self.frames = 0  # frames measured
@@ -156,16 +173,47 @@ class ThermalRecorder:
                 "no temperatures can be measured with this ground plane"
             )
 
+    def share_passmap(self, job: Any) -> None:
+        """Become the job's pass map (before its run starts): the job's `passmap.update` sweeps
+        each frame step once for both, its `passmap.reset()` on `new_zone` starts the
+        recorder's next zone, and `on_frame` only stamps the new passes with the frame's time."""
+        if getattr(job, "started", False):
+            raise RuntimeError("the thermal recorder joins a job before its run starts")
+        job.passmap = self.passes
+        self._shared = True
+
+    # ------------------------------------------------------------------ zones
+    @property
+    def zone(self) -> int:
+        """The current zone (1, 2, ...), the job's zone when attached to one."""
+        return self.passes.zone
+
+    @property
+    def zones(self) -> list[int]:
+        """Every zone so far, 1 .. zone."""
+        return list(range(1, self.passes.zone + 1))
+
+    def new_zone(self) -> None:
+        """Start a new zone (a recorder on its own; attached to a job, the job does this)."""
+        self.passes.reset()
+
     # ------------------------------------------------------------------ per frame
     def on_frame(self, frame: Any, result: Any) -> None:
+        with self._lock:
+            self._on_frame(frame, result)
+
+    def _on_frame(self, frame: Any, result: Any) -> None:
         x, y, hd = float(result.x_m), float(result.y_m), float(result.heading_deg)
         t = float(result.time_s)
+        if self._shared:
+            self.passes.stamp(t)  # the job's pass map swept this step already
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(hd)):
             return
         if self._h0 is None:
             self._h0 = hd
             self._t_ref = t
-        self.passes.update_at(t, x, y, hd)
+        if not self._shared:
+            self.passes.update_at(t, x, y, hd)
         raw = getattr(frame, "raw", None)
         if raw is None or self.pixels.size == 0:
             self.frames_without_raw += 1
@@ -244,8 +292,10 @@ class ThermalRecorder:
 
     def predict(self, ix: np.ndarray, iy: np.ndarray, time_s: np.ndarray):
         """Temperature of cells (ix, iy) at times time_s (run time); (temp, flag)."""
-        s = self._sums(ix, iy)
-        t = np.asarray(time_s, np.float64) - (self._t_ref or 0.0)
+        with self._lock:
+            s = self._sums(ix, iy)
+            t_ref = self._t_ref or 0.0
+        t = np.asarray(time_s, np.float64) - t_ref
         n = s[_N]
         cfg = self.config
         b0 = -1.0 / cfg.prior_tau_s
@@ -267,8 +317,9 @@ class ThermalRecorder:
         flag[none & (s[_BAD] <= 0)] = "no_reading"
         return temp, flag
 
-    def results(self) -> PassTemperatures:
-        table = self.passes.pass_table()
+    def results(self, zone: int | None = None) -> PassTemperatures:
+        """Every pass of `zone` (None: the current zone) with its temperature."""
+        table = self.passes.pass_table(zone)
         temp, flag = self.predict(table.ix, table.iy, table.time_s)
         return PassTemperatures(
             table.x_m,
@@ -282,31 +333,83 @@ class ThermalRecorder:
             self.config.cessation_margin_c,
         )
 
-    def layers(self, res: PassTemperatures | None = None) -> CellLayers:
-        return cell_layers(res if res is not None else self.results())
+    def layers(self, res: PassTemperatures | None = None, zone: int | None = None) -> CellLayers:
+        return cell_layers(res if res is not None else self.results(zone))
 
-    def statistics(self, res: PassTemperatures | None = None) -> dict[str, Any]:
-        res = res if res is not None else self.results()
+    def statistics(
+        self, res: PassTemperatures | None = None, zone: int | None = None
+    ) -> dict[str, Any]:
+        res = res if res is not None else self.results(zone)
         return temperature_statistics(res, self.passmap_config.required_passes)
+
+    def live_layers(self, zone: int | None = None) -> CellLayers | None:
+        """The map layers of `zone` (None: the current one) as they stand, from any thread;
+        None while nothing of it is rolled. Cheap to call about once a second: the work is
+        proportional to the zone's passes, the lock is held only to copy and gather, and an
+        unchanged zone (no new pass, no new reading) gives the layers computed last time."""
+        z = self.zone if zone is None else int(zone)
+        with self._lock:
+            key = (z, self.passes.rows(z), self.frames)
+            cached = self._live
+        if key[1] == 0:
+            return None
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        lay = cell_layers(self.results(z))
+        with self._lock:
+            self._live = (key, lay)
+        return lay
+
+
+def join_zones(per_zone: dict[int, PassTemperatures]) -> PassTemperatures:
+    """The passes of several zones as one set, each pass tagged with its zone (a cell of two
+    zones is two cells of the layers and statistics: another lift, another rolling)."""
+    items = sorted(per_zone.items())
+    if not items:
+        raise ValueError("no zones to join")
+    first = items[0][1]
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(r, name) for _, r in items])
+
+    return PassTemperatures(
+        cat("x_m"),
+        cat("y_m"),
+        cat("number"),
+        cat("time_s"),
+        cat("temp_c"),
+        cat("flag"),
+        first.cessation_c,
+        first.cell_size_m,
+        first.margin_c,
+        np.concatenate([np.full(r.x_m.size, z, np.int64) for z, r in items]),
+    )
+
+
+def _groups(res: PassTemperatures) -> tuple[np.ndarray, np.ndarray]:
+    """(order, new): the passes sorted by zone, cell and number; new marks a cell's first."""
+    c = res.cell_size_m
+    ix = np.rint(res.x_m / c).astype(np.int64)
+    iy = np.rint(res.y_m / c).astype(np.int64)
+    zone = res.zone if res.zone is not None else np.zeros(ix.size, np.int64)
+    order = np.lexsort((res.number, ix, iy, zone))
+    ix, iy, zone = ix[order], iy[order], zone[order]
+    new = np.ones(ix.size, bool)
+    new[1:] = (ix[1:] != ix[:-1]) | (iy[1:] != iy[:-1]) | (zone[1:] != zone[:-1])
+    return order, new
 
 
 def cell_layers(res: PassTemperatures) -> CellLayers:
     """First-pass and last-pass temperature and passes below cessation, per cell."""
-    c = res.cell_size_m
-    ix = np.rint(res.x_m / c).astype(np.int64)
-    iy = np.rint(res.y_m / c).astype(np.int64)
-    if ix.size == 0:
+    if res.x_m.size == 0:
         e = np.empty(0)
         return CellLayers(e, e, e.astype(int), e, e, e.astype(int), e.astype(object))
-    key = iy * (1 << 32) + ix
-    order = np.lexsort((res.number, key))
-    key, temp, num = key[order], res.temp_c[order], res.number[order]
+    order, new = _groups(res)
+    temp, num = res.temp_c[order], res.number[order]
     flag = res.flag[order]
     below = res.below[order]
-    new = np.ones(key.size, bool)
-    new[1:] = key[1:] != key[:-1]
     first = np.flatnonzero(new)
-    last = np.r_[first[1:] - 1, key.size - 1]
+    last = np.r_[first[1:] - 1, num.size - 1]
     group = np.cumsum(new) - 1
     below_count = np.bincount(group, weights=below.astype(float)).astype(int)
     return CellLayers(
@@ -317,6 +420,7 @@ def cell_layers(res: PassTemperatures) -> CellLayers:
         last_c=temp[last],
         below_count=below_count,
         flag=flag[first],
+        zone=None if res.zone is None else res.zone[order][first],
     )
 
 
@@ -330,12 +434,13 @@ def temperature_statistics(
     cells = int(lay.x_m.size)
     measured = np.isfinite(lay.first_c)
     c = res.cell_size_m
-    ix = np.rint(res.x_m / c).astype(np.int64)
-    iy = np.rint(res.y_m / c).astype(np.int64)
-    key = iy * (1 << 32) + ix
     above = np.isfinite(res.temp_c) & ~res.below
-    uniq, inv = np.unique(key, return_inverse=True)
-    above_count = np.bincount(inv, weights=above.astype(float), minlength=uniq.size)
+    if cells:
+        order, new = _groups(res)
+        group = np.cumsum(new) - 1
+        above_count = np.bincount(group, weights=above[order].astype(float), minlength=cells)
+    else:
+        above_count = np.zeros(0)
     compacted = above_count >= required_passes
     ok_temps = res.temp_c[np.isfinite(res.temp_c)]
     hist: list[dict[str, float]] = []

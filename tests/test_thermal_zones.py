@@ -1,0 +1,155 @@
+"""The thermal recorder follows the job's zones and gives live layers to another thread.
+
+A tiny scene: a uniform 16-bit frame (every pixel 100 C) and a fake tracker driving straight
+up y 0.1 m per frame; the job's pass map is the recorder's (shared), so each zone's passes
+must equal the pass map the job hands its recorder for that zone."""
+
+from __future__ import annotations
+
+import threading
+import types
+
+import numpy as np
+
+from app.core.camera import CameraModel
+from app.core.frames.radiometric import RadiometricFrame
+from app.core.frames.sources import FrameSource
+from app.core.ground import ground_from_height_tilt
+from app.core.jobs.session import JobRun
+from app.core.passmap import PassMapConfig
+from app.core.thermal.attach import attach
+from app.core.thermal.conversion import Conversion
+
+W, H = 64, 48
+HOT = 20000  # counts: 100 C with gain 0.01, offset -100
+
+
+class HotSource(FrameSource):
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        self.n, self.i = n, 0
+        self.size = (W, H)
+        self.fps = 15.0
+        self.frame_count = n
+        self.description = "hot"
+
+    def _read(self, timeout_s):
+        if self.i >= self.n:
+            return None
+        raw = np.full((H, W), HOT, np.uint16)
+        f = RadiometricFrame(self.i, self.i / 15.0, np.full((H, W), 128, np.uint8), raw)
+        self.i += 1
+        return f
+
+
+class StraightTracker:
+    def __init__(self, cam, ground, config):
+        self.n = 0
+
+    def process(self, image, time_s=None):
+        self.n += 1
+        y = 0.1 * self.n
+        return types.SimpleNamespace(
+            index=self.n - 1,
+            time_s=time_s,
+            x_m=0.0,
+            y_m=y,
+            heading_deg=0.0,
+            distance_m=y,
+            low_confidence=False,
+            frame=image,
+        )
+
+
+class Grids:
+    """A recorder keeping each zone's last pass grid."""
+
+    def __init__(self) -> None:
+        self.grids: dict = {}
+
+    def on_frame(self, result): ...
+    def on_event(self, kind, message=""): ...
+    def close(self, status): ...
+
+    def on_passmap(self, zone, grid, stats):
+        self.grids[zone] = grid
+
+
+def _job(n: int, recorder=None) -> JobRun:
+    cam = CameraModel.nominal(W, H, 36.0, 27.0)
+    job = JobRun(
+        HotSource(n),
+        cam,
+        ground_from_height_tilt(cam, 2.5, 20.0),
+        None,
+        PassMapConfig(roller_width_m=1.0),
+        recorder=recorder,
+        tracker_factory=StraightTracker,
+    )
+    conv = Conversion.linear(0.01, -100.0, emissivity=1.0, reflected_temp_c=20.0)
+    attach(job, conv, types.SimpleNamespace())
+    return job
+
+
+def _counts(lay, grid) -> np.ndarray:
+    """The layers' passes put on the grid's lattice."""
+    out = np.zeros_like(np.asarray(grid.counts))
+    c = grid.cell_size_m
+    out[
+        np.rint((lay.y_m - grid.y0_m) / c).astype(int),
+        np.rint((lay.x_m - grid.x0_m) / c).astype(int),
+    ] = lay.passes
+    return out
+
+
+def test_two_zones_two_layer_sets_equal_to_the_zone_pass_maps():
+    grids = Grids()
+    job = _job(60, grids)
+    rec = job.thermal
+    assert job.passmap is rec.passes  # one sweep per frame step, for both
+    for k, _update in enumerate(job.updates()):
+        if k == 30:
+            job.new_zone()
+    assert rec.zone == 2 == job.zone and rec.zones == [1, 2]
+    one, two = rec.layers(zone=1), rec.layers(zone=2)
+    assert one.x_m.size > 50 and two.x_m.size > 50
+    for z, lay in ((1, one), (2, two)):
+        assert np.array_equal(_counts(lay, grids.grids[z]), np.asarray(grids.grids[z].counts))
+    # the zones cover different stretches of the drive: zone 2 starts where zone 1 ended
+    assert one.y_m.max() < two.y_m.min() + 0.5
+    # the readings are shared: a cell of zone 2 seen while zone 1 was rolled has its
+    # temperature (the uniform frame: 100 C everywhere)
+    ok = np.isfinite(two.first_c)
+    assert ok.sum() > 0.5 * ok.size and np.allclose(two.first_c[ok], 100.0, atol=0.5)
+    assert rec.live_layers(1).passes.sum() == one.passes.sum()
+    assert rec.config.cessation_temp_c == 80.0
+
+
+def test_live_layers_from_another_thread_while_frames_run():
+    job = _job(150)
+    rec = job.thermal
+    assert rec.live_layers() is None  # nothing rolled yet
+    seen: list[int] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def poll() -> None:
+        try:
+            while not done.is_set():
+                lay = rec.live_layers()
+                if lay is not None:
+                    assert lay.x_m.size == lay.passes.size == lay.first_c.size
+                    seen.append(int(lay.passes.sum()))
+        except BaseException as exc:  # reported in the main thread
+            errors.append(exc)
+
+    t = threading.Thread(target=poll)
+    t.start()
+    try:
+        job.run()
+    finally:
+        done.set()
+        t.join()
+    assert not errors
+    assert seen and seen == sorted(seen)  # the map only grows
+    assert rec.live_layers().passes.sum() == rec.layers().passes.sum() >= seen[-1]
