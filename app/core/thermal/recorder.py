@@ -435,12 +435,11 @@ def temperature_statistics(
     measured = np.isfinite(lay.first_c)
     c = res.cell_size_m
     above = np.isfinite(res.temp_c) & ~res.below
+    above_count: np.ndarray = np.zeros(0)
     if cells:
         order, new = _groups(res)
         group = np.cumsum(new) - 1
         above_count = np.bincount(group, weights=above[order].astype(float), minlength=cells)
-    else:
-        above_count = np.zeros(0)
     compacted = above_count >= required_passes
     ok_temps = res.temp_c[np.isfinite(res.temp_c)]
     hist: list[dict[str, float]] = []
