@@ -259,8 +259,10 @@ def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, ca
     out = tmp_path / "arch"
     assert _track_radiometric(scene, out, "--archive", str(db), "--job", "hot mat") == 0
     capsys.readouterr()
+    from app.core.thermal.output import zone_payload
+
     with Archive.open(db) as archive:
-        meta = archive.job_meta("hot mat")["thermal"]
+        meta = zone_payload(archive.job_meta("hot mat"), 1)
     lay = meta["cells"]
     assert len(lay["x_m"]) == len(lay["last_pass_c"]) == len(lay["pass_temps_c"]) > 100
     assert meta["summary"]["passes_with_temperature"] > 100

@@ -153,3 +153,91 @@ def test_live_layers_from_another_thread_while_frames_run():
     assert not errors
     assert seen and seen == sorted(seen)  # the map only grows
     assert rec.live_layers().passes.sum() == rec.layers().passes.sum() >= seen[-1]
+
+
+def _archived_two_zones(tmp_path):
+    """The two-zone run recorded into a real archive, its temperatures stored as the track
+    command stores them; (archive path, recorder)."""
+    from app.core.archive.store import Archive
+    from app.core.thermal.output import ARCHIVE_KEY, archive_payload
+
+    db = tmp_path / "jobs.rollerpath"
+    with Archive.open(db) as archive:
+        arch = archive.start_job("two zones", roller_width_m=1.0, cell_size_m=0.1)
+    job = _job(120, arch)  # the camera sees the road from 3.8 m ahead: 6 m per zone
+    for k, _update in enumerate(job.updates()):
+        if k == 60:
+            job.new_zone()
+    with Archive.open(db) as archive:
+        archive.set_job_meta("two zones", ARCHIVE_KEY, archive_payload(job.thermal))
+    return db, job.thermal
+
+
+def _veta_temps(db) -> dict[int, list[str]]:
+    """zone -> the LastTemp_c column of the Veta rows of that zone."""
+    from app.core.archive.exports import load_job_data
+    from app.core.archive.store import Archive
+    from app.core.archive.veta import veta_table
+
+    with Archive.open(db) as archive:
+        table = veta_table(load_job_data(archive, "two zones"))
+    col = table.columns.index("LastTemp_c")
+    out: dict[int, list[str]] = {}
+    for row, side in zip(table.rows, table.side_rows):
+        out.setdefault(int(side[1]), []).append(row[col])
+    return out
+
+
+def test_archive_keeps_each_zone_and_the_exports_read_it(tmp_path):
+    from app.core.archive.exports import load_job_data
+    from app.core.archive.gis import geojson_document, validate_geojson
+    from app.core.archive.store import Archive
+    from app.core.thermal.output import temperature_zones, zone_payload
+
+    db, rec = _archived_two_zones(tmp_path)
+    with Archive.open(db) as archive:
+        data = load_job_data(archive, "two zones")
+    assert temperature_zones(data.meta) == [1, 2]
+    for z in (1, 2):
+        lay = rec.layers(zone=z)
+        cells = zone_payload(data.meta, z)["cells"]
+        assert [len(t) for t in cells["pass_temps_c"]] == list(lay.passes)
+    temps = _veta_temps(db)
+    for z in (1, 2):
+        known = [float(t) for t in temps[z] if t != "?"]
+        # one row per rolled cell of the zone; those measured before their pass are 100 C
+        assert len(temps[z]) == np.count_nonzero(data.grids[z].counts)
+        assert len(known) == int(np.isfinite(rec.layers(zone=z).last_c).sum()) > 20
+        assert all(abs(t - 100.0) < 0.5 for t in known)
+    doc = geojson_document(data)
+    assert validate_geojson(doc) == []
+    last = [f["properties"] for f in doc["features"] if f["properties"].get("layer") == "last_pass"]
+    for z in (1, 2):
+        cells = sum(p["cells"] for p in last if p["zone"] == z)
+        assert cells == int(np.isfinite(rec.layers(zone=z).last_c).sum())
+
+
+def test_a_job_archived_before_zones_were_kept_still_reads(tmp_path):
+    """The payload of before (one block: summary, cell_size_m, cells at the top) is every
+    zone's, as it was shown then: the exports give the same temperatures as from zone 1."""
+    from app.core.archive.exports import load_job_data
+    from app.core.archive.gis import geojson_document
+    from app.core.archive.store import Archive
+    from app.core.thermal.output import ARCHIVE_KEY, temperature_zones, zone_payload
+
+    db, _rec = _archived_two_zones(tmp_path)
+    before = _veta_temps(db)
+    with Archive.open(db) as archive:
+        new = archive.job_meta("two zones")[ARCHIVE_KEY]
+        old = {
+            "summary": new["zones"]["1"]["summary"],
+            "cell_size_m": new["cell_size_m"],
+            "cells": new["zones"]["1"]["cells"],
+        }
+        archive.set_job_meta("two zones", ARCHIVE_KEY, old)
+        data = load_job_data(archive, "two zones")
+    assert temperature_zones(data.meta) == [1]
+    assert zone_payload(data.meta, 2)["cells"] is not None  # one block for every zone
+    assert _veta_temps(db)[1] == before[1]
+    doc = geojson_document(data)
+    assert any(f["properties"].get("layer") == "last_pass" for f in doc["features"])

@@ -232,7 +232,7 @@ def geojson_document(data: JobData, georef: Georeference | None = None) -> dict:
             )
         from app.core.thermal.gis import temperature_layers  # radiometric jobs only
 
-        for props, polys in temperature_layers(data.meta, grid, merge_cells):
+        for props, polys in temperature_layers(data.meta, grid, merge_cells, int(zone)):
             multi = [
                 [_positions(georef, *_lattice_to_local(grid, r)) for r in [p.outer, *p.holes]]
                 for p in polys
@@ -411,7 +411,7 @@ def kml_document(data: JobData, georef: Georeference | None) -> str:
                 )
                 _kml_polygons(w, polys, grid, georef)
                 w("</MultiGeometry></Placemark>\n")
-            _kml_temperatures(w, data, grid, georef)
+            _kml_temperatures(w, data, grid, georef, int(zone))
         mask = (s.zone == zone) & np.isfinite(s.x_m) & np.isfinite(s.y_m)
         if mask.sum() >= 2:
             w("<Placemark><name>Roller path</name><styleUrl>#path</styleUrl><LineString>")
@@ -436,11 +436,13 @@ def _kml_polygons(w: Any, polys: Any, grid: PassGrid, georef: Georeference | Non
         w("</Polygon>\n")
 
 
-def _kml_temperatures(w: Any, data: JobData, grid: PassGrid, georef: Georeference | None) -> None:
+def _kml_temperatures(
+    w: Any, data: JobData, grid: PassGrid, georef: Georeference | None, zone: int = 1
+) -> None:
     """The temperature layers of a radiometric job (app.core.thermal.gis), one folder."""
     from app.core.thermal.gis import band_colour, temperature_layers
 
-    layers = list(temperature_layers(data.meta, grid, merge_cells))
+    layers = list(temperature_layers(data.meta, grid, merge_cells, zone))
     if not layers:
         return
     w("<Folder><name>Surface temperature</name><visibility>0</visibility>\n")

@@ -310,8 +310,8 @@ def veta_table(
     note = ""
     from app.core.thermal.output import pass_temperature, temperature_lookup
 
-    temps = temperature_lookup(data.meta)  # None: the job has no temperatures
     for zone in data.zones:
+        temps = temperature_lookup(data.meta, zone)  # None: no temperatures for the zone
         grid = data.grids[zone]
         counts = np.asarray(grid.counts)
         if counts.size == 0 or not counts.any():

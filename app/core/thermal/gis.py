@@ -1,6 +1,7 @@
 """Temperature layers for the GIS exports (GeoJSON / KML of app.core.archive.gis).
 
-From an archived job's `thermal` metadata, per zone grid: the cells grouped by their
+From an archived job's `thermal` metadata, per zone grid (that zone's temperatures; a job
+archived before zones were kept has one set, drawn in every zone): the cells grouped by their
 temperature at the first pass and at the last pass in bands of `BAND_C` (each band one merged
 MultiPolygon whose properties give the band, the layer, the number of cells and their mean
 temperature), and the cells with at least one pass below the cessation temperature.
@@ -13,15 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from app.core.thermal.output import ARCHIVE_KEY
+from app.core.thermal.output import zone_payload
 
 BAND_C = 5.0
 LAYERS = (("first_pass", "first_pass_c"), ("last_pass", "last_pass_c"))
 
 
-def _cell_values(meta: dict, grid: Any) -> dict[str, np.ndarray] | None:
-    stored = meta.get(ARCHIVE_KEY) if isinstance(meta, dict) else None
-    if not isinstance(stored, dict):
+def _cell_values(meta: dict, grid: Any, zone: int) -> dict[str, np.ndarray] | None:
+    stored = zone_payload(meta, zone)
+    if stored is None:
         return None
     try:
         cells = stored["cells"]
@@ -54,11 +55,12 @@ def _cell_values(meta: dict, grid: Any) -> dict[str, np.ndarray] | None:
 
 
 def temperature_layers(
-    meta: dict, grid: Any, merge: Callable[[np.ndarray], list]
+    meta: dict, grid: Any, merge: Callable[[np.ndarray], list], zone: int = 1
 ) -> Iterator[tuple[dict, list]]:
     """(properties, polygons) for each temperature band of each layer and the below-cessation
-    cells; `merge` is app.core.archive.gis.merge_cells (mask -> merged lattice polygons)."""
-    values = _cell_values(meta, grid)
+    cells of `zone` (its pass grid `grid`); `merge` is app.core.archive.gis.merge_cells (mask
+    -> merged lattice polygons)."""
+    values = _cell_values(meta, grid, zone)
     if values is None:
         return
     cess = float(values["cessation_temp_c"])

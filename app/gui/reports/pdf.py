@@ -277,7 +277,7 @@ def paint_report(
     )
     from app.gui.reports.thermal import has_temperatures  # radiometric jobs: a temperature page
 
-    of = 2 if has_temperatures(data) else 1
+    of = 2 if has_temperatures(data, zone) else 1
     painter.drawText(
         QRectF(x0, page_h - 28, width, 11), Qt.AlignmentFlag.AlignRight, f"page 1 of {of}"
     )
@@ -398,16 +398,16 @@ def write_pdf_report(
     pdf = _pdf_bytes(
         f"RollerPath report: {data.job.name}",
         paper,
-        [lambda p, page: paint_report(p, data, zone, georef, units, page), *_thermal(data)],
+        [lambda p, page: paint_report(p, data, zone, georef, units, page), *_thermal(data, zone)],
     )
     write_files([(path, pdf)], protect=(data.archive_path,))
     return path
 
 
-def _thermal(data: JobData) -> list:
+def _thermal(data: JobData, zone: int | None) -> list:
     from app.gui.reports.thermal import thermal_pages
 
-    return thermal_pages(data)
+    return thermal_pages(data, zone)
 
 
 def render_report_image(

@@ -14,22 +14,28 @@ from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPen
 
 from app.core.thermal.gis import band_colour
-from app.core.thermal.output import ARCHIVE_KEY
+from app.core.thermal.output import zone_payload
 from app.gui.reports.map import _GREY, _INK, _font, _label_lines, _title
 
 MARGIN = 36
 
 
-def has_temperatures(data: Any) -> bool:
-    stored = data.meta.get(ARCHIVE_KEY) if isinstance(getattr(data, "meta", None), dict) else None
-    return isinstance(stored, dict) and bool(stored.get("cells", {}).get("x_m"))
+def _stored(data: Any, zone: int | None) -> dict | None:
+    """The zone's archived temperatures (None: the report's zone, data.main_zone())."""
+    zone = data.main_zone() if zone is None else zone
+    return zone_payload(getattr(data, "meta", None), zone) if zone is not None else None
 
 
-def thermal_pages(data: Any) -> list:
-    """[] or one page painter (painter, (w, h)) for `_pdf_bytes`."""
-    if not has_temperatures(data):
+def has_temperatures(data: Any, zone: int | None = None) -> bool:
+    stored = _stored(data, zone)
+    return stored is not None and bool(stored["cells"].get("x_m"))
+
+
+def thermal_pages(data: Any, zone: int | None = None) -> list:
+    """[] or one page painter (painter, (w, h)) for `_pdf_bytes`: zone's temperatures."""
+    if not has_temperatures(data, zone):
         return []
-    return [lambda p, page: paint_temperature_page(p, data, page)]
+    return [lambda p, page: paint_temperature_page(p, data, page, zone)]
 
 
 def _map_image(cells: dict, cell: float) -> tuple[QImage, np.ndarray, tuple[float, float]]:
@@ -52,12 +58,16 @@ def _map_image(cells: dict, cell: float) -> tuple[QImage, np.ndarray, tuple[floa
     return img, below, (cols * cell, rows * cell)
 
 
-def paint_temperature_page(painter: QPainter, data: Any, page: tuple[int, int]) -> None:
+def paint_temperature_page(
+    painter: QPainter, data: Any, page: tuple[int, int], zone: int | None = None
+) -> None:
     w, h = page
-    stored = data.meta[ARCHIVE_KEY]
+    stored = _stored(data, zone)
+    if stored is None:  # thermal_pages draws this page only for a zone with temperatures
+        return
     summary = stored.get("summary", {})
     cells = stored["cells"]
-    cell = float(stored.get("cell_size_m", 0.1))
+    cell = float(stored.get("cell_size_m") or 0.1)
     x0, width = MARGIN, w - 2 * MARGIN
     painter.fillRect(QRectF(0, 0, w, h), QColor("white"))
     painter.setPen(_INK)
