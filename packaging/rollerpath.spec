@@ -53,6 +53,13 @@ for folder, package in (("app/commands", "app.commands"), ("app/gui", "app.gui")
         name = ".".join((package, *rel.parts)).removesuffix(".__init__")
         hidden.append(name)
 
+# The embedded site broker (amqtt) loads its plugins by name and finds them through its package
+# metadata's entry points: both are invisible to the static analysis, so bundle them.
+from PyInstaller.utils.hooks import collect_submodules, copy_metadata  # noqa: E402
+
+hidden += collect_submodules("amqtt")
+datas += copy_metadata("amqtt")
+
 a = Analysis(
     [str(ROOT / "packaging" / "launch.py")],
     pathex=[str(ROOT)],

@@ -27,7 +27,13 @@ def test_self_test_reports_a_broken_install(qapp, monkeypatch, tmp_path):
 
 def test_packaging_files_name_the_data_and_the_icon():
     spec = (REPO / "packaging" / "rollerpath.spec").read_text()
-    for needed in ('"resources"', '"calibration_files"', "rollerpath.ico", "console=not WINDOWS"):
+    for needed in (
+        '"resources"',
+        '"calibration_files"',
+        "rollerpath.ico",
+        "console=not WINDOWS",
+        'collect_submodules("amqtt")',
+    ):
         assert needed in spec
     iss = (REPO / "packaging" / "rollerpath.iss").read_text()
     assert ".rollerpath" in iss and "{group}\\RollerPath" in iss
