@@ -48,8 +48,10 @@ class Keyframe:
 class KeyframeCorrector:
     """Keeps a keyframe and corrects the pose's along-road position against it."""
 
-    def __init__(self, geometry: ViewGeometry):
+    def __init__(self, geometry: ViewGeometry, axis_rad: float = 0.0):
         self.geometry = geometry
+        # the roller's forward axis in the camera's ground frame (its direction of travel)
+        self.axis_rad = float(axis_rad)
         self.key: Keyframe | None = None
         self.frames = 0  # frames since the keyframe
         self._last_status = ""
@@ -176,14 +178,15 @@ class KeyframeCorrector:
             (dh_chain, m.shift_m),
             (dh_chain, math.radians(0.05)),
             preset.slip_sigma_m * max(self.frames, 1),
+            axis_rad=self.axis_rad,
         )
         c, s = math.cos(key.heading), math.sin(key.heading)
         d = joint.shift_m
         end_x = key.x + c * d[0] - s * d[1]
         end_y = key.y + s * d[0] + c * d[1]
         ex, ey = end_x - pose.x, end_y - pose.y
-        # along the road only
-        hx, hy = -math.sin(pose.heading), math.cos(pose.heading)
+        # along the direction of travel only (the roller's axis, not the camera's +y)
+        hx, hy = -math.sin(pose.heading + self.axis_rad), math.cos(pose.heading + self.axis_rad)
         along = ex * hx + ey * hy
         travel = math.hypot(d[0], d[1])
         if abs(along) > 0.1 * travel + 0.03:

@@ -178,7 +178,10 @@ def measure_ground(
     preset: Preset,
     dt: float,
     px_angle: float,
+    axis_rad: float = 0.0,
 ) -> GroundMeasurement:
+    """The ground's motion of this pair; `axis_rad` is the roller's forward axis in the
+    camera's ground frame (the motion model's direction, `odometry.solve_motion`)."""
     out = GroundMeasurement()
     if int(np.count_nonzero(gnd)) < MIN_GROUND:
         return out
@@ -219,7 +222,9 @@ def measure_ground(
         sky_meas = (rot_sky.dheading_rad, max(rot_sky.sigma_rad, 2e-5))
     slip = preset.slip_sigma_m * dt * REFERENCE_FPS
     start = (motion.dheading_rad, motion.shift_m)
-    out.joint = solve_motion(g0[inl], gi, sigma_x, sigma_y, start, sky_meas, slip)
+    out.joint = solve_motion(
+        g0[inl], gi, sigma_x, sigma_y, start, sky_meas, slip, axis_rad=axis_rad
+    )
     if sky_meas is not None and rot_sky is not None and rot_sky.n >= MIN_SKY_PIN:
         # The ground's fit and the distant features disagree far beyond their errors: the
         # ground's inliers are not all on the road plane (a kerb, a parked or passing car
@@ -228,7 +233,9 @@ def measure_ground(
         gap = abs(out.joint.dheading_rad - sky_meas[0])
         if gap > SKY_PIN_SIGMAS * sky_meas[1] + SKY_PIN_MIN_RAD:
             pinned = (sky_meas[0], sky_meas[1] * 1e-3)
-            out.joint = solve_motion(g0[inl], gi, sigma_x, sigma_y, start, pinned, slip)
+            out.joint = solve_motion(
+                g0[inl], gi, sigma_x, sigma_y, start, pinned, slip, axis_rad=axis_rad
+            )
     out.samples, out.weights = ground_rotation_samples(g0, g1, out.joint.shift_m, inl, px_angle)
     return out
 

@@ -215,6 +215,7 @@ def solve_motion(
     sky: tuple[float, float] | None = None,
     slip_sigma_m: float = 0.003,
     iterations: int = 2,
+    axis_rad: float = 0.0,
 ) -> JointMotion:
     """Rotation and shift from ground points, the sky's rotation and the roller's motion model.
 
@@ -222,8 +223,12 @@ def solve_motion(
     ~10 m ahead), so the ground pins the rotation poorly. Two more measurements fix it: the
     distant features' rotation (`sky`: value and standard error), and the motion model of a
     roller: it cannot move sideways, so the camera's displacement is along its mean heading
-    over the frame, d ~ s (-sin(dh/2), cos(dh/2)), up to `slip_sigma_m` (an articulated frame
-    lets the cab slip a little while steering). Weighted Gauss-Newton on
+    over the frame, d ~ s (-sin(axis + dh/2), cos(axis + dh/2)), up to `slip_sigma_m` (an
+    articulated frame lets the cab slip a little while steering). `axis_rad` is the roller's
+    forward axis in the camera's ground frame (the camera's pan against the set-up's +y less
+    its mount yaw): a roller started 1.7 degrees off the mat moves 3 cm sideways per metre in
+    that frame, and a model along +y instead reads that as a turn (0.02 degrees a frame at
+    walking pace, which the mat edges then have to pull back). Weighted Gauss-Newton on
     p_prev = R(dh) p_cur + d with each point's own along- and across-road precision."""
     a, d = float(start[0]), np.asarray(start[1], np.float64).copy()
     wx = 1.0 / np.maximum(sigma_x_m, 1e-5) ** 2
@@ -257,7 +262,7 @@ def solve_motion(
             n[0, 0] += w
             g[0] += w * (sky[0] - a)
         if slip_sigma_m > 0:
-            h2c, h2s = math.cos(a / 2), math.sin(a / 2)
+            h2c, h2s = math.cos(axis_rad + a / 2), math.sin(axis_rad + a / 2)
             cval = d[0] * h2c + d[1] * h2s
             jc = np.array([0.5 * (-d[0] * h2s + d[1] * h2c), h2c, h2s])
             w = 1.0 / slip_sigma_m**2

@@ -128,11 +128,11 @@ class Tracker:
         self.edges = EdgeFixer(
             self.geometry, reference_edges(ground), self.width, self.height, self.ground_row
         )
-        self.keyframes = KeyframeCorrector(self.geometry)
         self.gate = MotionGate(config.max_speed_mps, config.max_turn_rate_dps)
         # the roller's forward direction against the camera-fixed ground frame: the camera's
         # pan against the picked rectangle, less the camera's yaw on its mount
         self.axis_rad = self.geometry.pan_rad - math.radians(config.mount_yaw_deg)
+        self.keyframes = KeyframeCorrector(self.geometry, self.axis_rad)
         self._low_frames = 0
         # the fastest profile motion in one frame, at most 1 m (what LK is built for)
         self._deep_levels = pyramid_levels(
@@ -240,6 +240,7 @@ class Tracker:
             self._preset,
             dt,
             self._px_angle,
+            self.axis_rad,
         )
         fixes, segments = self.edges.measure(
             grey,
