@@ -1,5 +1,7 @@
 """The archive form's details panel: the selected job's details, its coverage statistics and
-the pass histogram (area per pass count, bars in the map's colours)."""
+the pass histogram (area per pass count, bars in the map's colours). A radiometric job adds
+the share of the zone's area compacted above cessation (from its archived `thermal` summary);
+a job without temperatures shows no such row."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from app.core.archive.exports import JobData
 from app.core.archive.records import JobInfo
 from app.gui.archive.format import ArchiveUnits, fmt_duration
 from app.gui.style import pass_colour, plot_colours, status_colour, tone
+from app.gui.widgets.thermal_palette import ThermalLayers
 
 EMPTY_TEXT = "Select a job to see its details."
 
@@ -76,7 +79,7 @@ class JobDetails(QGroupBox):
         stats = data.zone_stats(zone)
         cfg = data.config
         top = cfg.required_passes + cfg.over_margin
-        return [
+        rows = [
             ("Status", f"<b style='color:{status_colour(job.status)}'>{job.status}</b>"),
             ("Project / lot", f"{_text(job.project)} / {_text(job.lot)}"),
             ("Lift / lane / mix", f"{_text(job.lift)} / {_text(job.lane)} / {_text(job.mix)}"),
@@ -101,6 +104,29 @@ class JobDetails(QGroupBox):
                 f"{stats.pct_below:.1f} % below, {stats.pct_above:.1f} % over-rolled",
             ),
         ]
+        hot = self.temperature_row(data, zone)
+        if hot is not None:
+            rows.append(hot)
+        return rows
+
+    def temperature_row(self, data: JobData, zone: int | None) -> tuple[str, str] | None:
+        """'Above cessation': the zone's share compacted above cessation (radiometric jobs)."""
+        zone = data.main_zone() if zone is None else zone
+        lay = ThermalLayers.from_meta(data.meta, zone)
+        if lay is None:
+            return None
+        pct = lay.pct_compacted_above(data.config.required_passes)
+        if pct is None:
+            return None
+        s = lay.summary
+        every = s.get("pct_area_all_passes_above_cessation")
+        below, passes = s.get("passes_below_cessation"), s.get("passes_with_temperature")
+        text = f"<b>{pct:.1f} %</b> compacted above {self.units.temp(lay.cessation_c)}"
+        if isinstance(every, (int, float)):
+            text += f", every pass above on {every:.1f} %"
+        if isinstance(below, int) and isinstance(passes, int):
+            text += f"; {below:,} of {passes:,} passes below (surface temperatures)"
+        return ("Above cessation", text)
 
     def show_job(self, data: JobData, zone: int | None) -> None:
         table = (

@@ -39,6 +39,9 @@ class ArchiveUnits:
     def speed_unit(self) -> str:
         return u.speed_unit(self.units)
 
+    def temp(self, c: float) -> str:
+        return u.format_temperature(c, self.units)
+
 
 def fmt_duration(seconds: float) -> str:
     seconds = max(0.0, float(seconds))

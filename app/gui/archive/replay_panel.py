@@ -1,6 +1,10 @@
 """The archive form's map and replay: the job's pass map (the tracking form's MapView) and a
 slider, play button and speed that move the roller along the recorded path.
 
+The layer switch under the map (the MapView's) shows a radiometric job's temperature layers,
+from the archived job's `thermal` metadata for the zone on show (app.gui.widgets.
+thermal_palette); for a job without them it stays on the pass count, disabled.
+
 The pass map "so far" at the replay time comes from the Qt-free app.core.archive.replay; this
 panel only shows it. Going forward the map is updated at once; a jump back waits for the slider
 to settle (the zone's map is rebuilt from its start).
@@ -29,6 +33,7 @@ from app.core.passmap import PassGrid
 from app.gui.archive.format import ArchiveUnits
 from app.gui.style import plot_colours
 from app.gui.widgets.map_view import MapView
+from app.gui.widgets.thermal_palette import LAYER_LABELS, ThermalLayers, job_has_temperatures
 
 REPLAY_SPEEDS = (1, 4, 16, 64)
 SETTLE_MS = 120
@@ -51,6 +56,8 @@ class ReplayPanel(QWidget):
         self._zone_first = 0
         self._play_clock = (0.0, 0)
         self._map_target = 0
+        self.has_temperatures = False  # the job on show recorded temperatures
+        self.thermal: ThermalLayers | None = None  # the shown zone's temperature layers
         self._build(units)
         self._map_timer = QTimer(self)
         self._map_timer.setSingleShot(True)
@@ -68,6 +75,7 @@ class ReplayPanel(QWidget):
         self.map_view = MapView()
         self.map_view.follow.setChecked(False)
         self.map_view.set_units(units)
+        self.map_view.layer_changed.connect(lambda _layer: self._title())
         self.travelled = pg.PlotCurveItem(pen=pg.mkPen(plot_colours().path, width=2.5))
         self.map_view.plot.addItem(self.travelled)
         mv.addWidget(self.map_view, 1)
@@ -110,6 +118,8 @@ class ReplayPanel(QWidget):
         self.map_view.set_position_text(lambda x, y: position_text(data, x, y, units))
         self.map_view.set_targets(cfg.required_passes, cfg.over_margin)
         self.map_view.set_roller(cfg.roller_width_m, cfg.reference_offset_m)
+        self.has_temperatures = job_has_temperatures(data.meta)
+        self.map_view.set_thermal(None, self.has_temperatures)
         self.shown_zone = None
         self.replay = Replay(s, data.grids, cfg)
         n = len(s)
@@ -129,6 +139,8 @@ class ReplayPanel(QWidget):
         self.stop()
         self.data, self.replay, self.shown_zone = None, None, None
         self.map_view.clear()
+        self.map_view.set_thermal(None)
+        self.thermal = None
         self.shown_grid, self.shown_pose = None, None
         self.travelled.setData(x=[], y=[])
         self.slider.setEnabled(False)
@@ -143,18 +155,28 @@ class ReplayPanel(QWidget):
         if data is None or zone == self.shown_zone:
             return
         self.shown_zone = zone
+        self.thermal = ThermalLayers.from_meta(data.meta, zone) if self.has_temperatures else None
+        self.map_view.set_thermal(self.thermal, self.has_temperatures)
         self._set_grid(data.grids.get(zone) if zone is not None else None)
         mask = data.zone_samples(zone) if zone is not None else data.samples.frame < -1
         self.map_view.set_path(data.samples.x_m[mask], data.samples.y_m[mask])
         self._zone_first = (
             self.replay.zone_first(zone) if self.replay is not None and zone is not None else 0
         )
+        self._title()
+        self.zone_shown.emit(zone)
+
+    def _title(self) -> None:
+        data, zone = self.data, self.shown_zone
+        layer = self.map_view.layer
+        what = "Pass-count map" if layer == "passes" else f"{LAYER_LABELS[layer]} (surface)"
+        if data is None:
+            self.map_title.setText(what)
+            return
         multi = len(data.zones) > 1
         self.map_title.setText(
-            f"Pass-count map — {data.job.name}"
-            + (f", zone {zone} of {len(data.zones)}" if multi else "")
+            f"{what} — {data.job.name}" + (f", zone {zone} of {len(data.zones)}" if multi else "")
         )
-        self.zone_shown.emit(zone)
 
     # ------------------------------------------------------------------ replay
     def _slider_moved(self, index: int) -> None:

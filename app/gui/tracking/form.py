@@ -13,6 +13,14 @@ Source faults come as `SourceEvent`s: "lost" (camera unplugged; the source recon
 itself), "reconnected", "stalled" (nothing delivered for a while) — each turns the state banner
 into a clear message, and the run carries on when frames flow again.
 
+A radiometric run (a 16-bit source with its counts → °C calibration, chosen in the settings
+panel) records the mat's temperature at every pass: the map's layer switch shows the
+temperature at the first / last pass and the passes below cessation, refreshed about once a
+second from the worker's recorder (`ThermalRecorder.live_layers`, thread-safe), and the
+coverage box the share compacted above cessation. The job set-up's warnings (a 16-bit source
+without a calibration, an 8-bit source with one, a bad calibration file) are shown under the
+banner; the run goes on without temperatures.
+
 Every run is recorded: into the settings' archive, or into a job folder when the archive
 cannot be opened (`app.core.jobs.output.FolderRecorder`). The run is started by the one job
 set-up (`app.core.jobs.setup.open_job`, the plan made in `job_setup`); the live state the form
@@ -60,9 +68,10 @@ from app.gui.context import AppContext
 from app.gui.errors import show_exception
 from app.gui.style import banner_style, pass_colour, set_tone
 from app.gui.tracking.job_setup import JobSetup, RunRequest, SourceChoice
-from app.gui.tracking.run import JobReady, RunControl, UpdateBatch, run_tracking
+from app.gui.tracking.run import JobReady, RunControl, ThermalFinal, UpdateBatch, run_tracking
 from app.gui.tracking.settings_panel import CAPTION_STYLE, TrackingSettingsPanel
 from app.gui.widgets.map_view import MapView
+from app.gui.widgets.thermal_palette import ThermalLayers
 from app.gui.widgets.video_view import VideoView
 from app.gui.worker import GeneratorWorker
 
@@ -70,6 +79,7 @@ log = logging.getLogger(__name__)
 
 GIL_SWITCH_S = 0.001
 MAP_INTERVAL_S = 1 / 15
+THERMAL_INTERVAL_MS = 1000  # the temperature layers change slowly: refreshed once a second
 
 
 # ---------------------------------------------------------------------- the form
@@ -124,6 +134,9 @@ class TrackingForm(QWidget):
         self._preset_timer.setSingleShot(True)
         self._preset_timer.setInterval(300)
         self._preset_timer.timeout.connect(self._send_preset)
+        self._thermal_timer = QTimer(self)
+        self._thermal_timer.setInterval(THERMAL_INTERVAL_MS)
+        self._thermal_timer.timeout.connect(self.refresh_thermal)
         self._set_state(
             "idle", "Ready. Choose a source and press Start (the built-in demo needs no camera)."
         )
@@ -168,6 +181,7 @@ class TrackingForm(QWidget):
             self.source_stack.addWidget(w)
         self.source_kind.currentIndexChanged.connect(self._source_kind_changed)
         top.addWidget(self.source_stack, 1)
+        top.addWidget(self._build_radiometric())
         self.buttons: dict[str, QPushButton] = {}
         sp = QStyle.StandardPixmap
         self._icons = {
@@ -198,6 +212,12 @@ class TrackingForm(QWidget):
         f.setBold(True)
         self.banner.setFont(f)
         outer.addWidget(self.banner)
+        # the job set-up's warnings (temperatures not recorded, and why)
+        self.notes = QLabel("")
+        self.notes.setObjectName("job_notes")
+        self.notes.setWordWrap(True)
+        self.notes.setVisible(False)
+        outer.addWidget(self.notes)
 
         # A recorded source's progress: fraction, rate and time left (LiveRun.progress_text).
         # Qt 6 has no taskbar-progress API on Windows (QtWinExtras ended with Qt 5), so the
@@ -237,6 +257,51 @@ class TrackingForm(QWidget):
         split.setSizes([520, 520, 270])
         outer.addWidget(split, 1)
         self._update_buttons()
+
+    def _build_radiometric(self) -> QWidget:
+        """The source's radiometric calibration (R.yaml), or none: temperatures at the passes."""
+        s = self.ctx.settings
+        row = QWidget()
+        row.setObjectName("temperatures")
+        h = QHBoxLayout(row)
+        h.setContentsMargins(8, 0, 0, 0)
+        h.setSpacing(4)
+        label = QLabel("Temperatures:")
+        h.addWidget(label)
+        self.radiometric = QLineEdit(s.last_radiometric)
+        self.radiometric.setObjectName("radiometric")
+        self.radiometric.setPlaceholderText("none (radiometric R.yaml)")
+        self.radiometric.setClearButtonEnabled(True)
+        self.radiometric.setMinimumWidth(190)
+        tip = (
+            "A radiometric (16-bit) camera's counts → °C conversion (R.yaml: linear, two-point "
+            "or Planck) records the mat's surface temperature at every pass; passes below the "
+            "cessation temperature (Settings) are flagged. Leave empty for an ordinary video."
+        )
+        for w in (label, self.radiometric):
+            w.setToolTip(tip)
+        h.addWidget(self.radiometric, 1)
+        self.radiometric_browse = QPushButton("…")
+        self.radiometric_browse.setObjectName("radiometric_browse")
+        self.radiometric_browse.setToolTip("Choose the radiometric calibration (R.yaml)")
+        self.radiometric_browse.setFixedWidth(30)
+        self.radiometric_browse.clicked.connect(self._browse_radiometric)
+        h.addWidget(self.radiometric_browse)
+        return row
+
+    def _browse_radiometric(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self,
+            "Radiometric calibration (counts → °C)",
+            self.radiometric.text().strip(),
+            "Radiometric calibration (*.yaml *.yml);;All files (*)",
+        )
+        if path:
+            self.radiometric.setText(path)
+
+    def radiometric_file(self) -> str | None:
+        """The counts → °C conversion chosen (None: no temperatures asked for)."""
+        return self.radiometric.text().strip() or None
 
     def _value_label(self, name: str) -> QLabel:
         label = QLabel("—")
@@ -285,6 +350,7 @@ class TrackingForm(QWidget):
                 ("below", "Below target"),
                 ("at", "At target"),
                 ("above", "Over-rolled"),
+                ("hot", "Compacted above cessation"),
             )
         ):
             cap = QLabel(text)
@@ -292,6 +358,13 @@ class TrackingForm(QWidget):
             form.addWidget(cap, 2 * (i // 2), i % 2)
             self.coverage[name] = self._value_label(f"coverage_{name}")
             form.addWidget(self.coverage[name], 2 * (i // 2) + 1, i % 2)
+            if name == "hot":
+                self.coverage_hot_caption = cap
+                for w in (cap, self.coverage[name]):
+                    w.setToolTip(
+                        "Share of the rolled area that got the required passes while the mat "
+                        "was above the cessation temperature (radiometric jobs only)."
+                    )
         lay.addLayout(form)
         self.histogram = pg.PlotWidget(background="w")
         self.histogram.setObjectName("histogram")
@@ -341,6 +414,7 @@ class TrackingForm(QWidget):
         self.settings_panel.set_units(self.units)
         self.ctx.settings.units = self.units
         self.map.set_units(self.units)
+        self._draw_thermal_coverage()
         self._dirty = True
         self._grid_dirty = True
         self._redraw()
@@ -447,6 +521,9 @@ class TrackingForm(QWidget):
         self._force_next = True
         self._map_drawn_at = 0.0
         self._shown_frame: Any = None
+        self.thermal_recorder: Any = None  # the run's ThermalRecorder (radiometric runs)
+        self.thermal_layers: ThermalLayers | None = None  # the map's temperature layers now
+        self.thermal_final: ThermalFinal | None = None  # the finished run's temperatures
 
     # the live run's state, as the form shows it
     zone = property(lambda self: self.live.zone)
@@ -468,12 +545,17 @@ class TrackingForm(QWidget):
         s.required_passes = self.required.value()
         s.preset = self.preset.currentData()
         s.units = self.units
+        radiometric = self.radiometric_file()
+        s.last_radiometric = radiometric or ""
         if not self.ctx.screenshot_mode and self._source_factory is None:
             problem = self.ctx.save_settings()
             if problem:
                 log.warning(problem)
         self._reset_run_data()
         self.map.clear()
+        self.map.set_thermal(None)
+        self._show_notes([])
+        self._draw_thermal_coverage()
         self.video.clear_overlays()
         self.error = None
         self.pm_config = self.passmap_config()
@@ -490,6 +572,7 @@ class TrackingForm(QWidget):
             source_factory=self._source_factory,
             setup=self._custom_setup,
             tracker_factory=self._tracker_factory,
+            radiometric=radiometric,
         )
         self.control = RunControl()
         self.worker = GeneratorWorker(run_tracking, request, self.control)
@@ -641,8 +724,63 @@ class TrackingForm(QWidget):
             if msg.passmap_config.reference_offset_m != panel.drum_offset_m:
                 panel.set_drum_offset_m(msg.passmap_config.reference_offset_m)
                 self.map.set_roller(panel.roller_width_m, panel.drum_offset_m)
+            self._show_notes(list(getattr(msg.inputs, "warnings", None) or []))
+            self.thermal_recorder = getattr(msg.job, "thermal", None)
+            rec = self.thermal_recorder
+            if rec is not None:
+                self.map.set_thermal(None, True, float(rec.config.cessation_temp_c))
+                self._thermal_timer.start()
+            else:
+                self.map.set_thermal(None)
             self._set_state("running", f"Tracking {msg.job.source.description}.")
             self._update_buttons()
+        elif isinstance(msg, ThermalFinal):
+            self._thermal_done(msg)
+
+    def _show_notes(self, notes: list[str]) -> None:
+        text = "\n".join(f"⚠ {n[:1].upper()}{n[1:]}" for n in notes if n)
+        self.notes.setText(text)
+        self.notes.setVisible(bool(text))
+        set_tone(self.notes, "warning" if text else None)
+
+    # ------------------------------------------------------------------ temperatures
+    def refresh_thermal(self) -> None:
+        """Take the recorder's layers of the current zone now (about once a second)."""
+        rec = self.thermal_recorder
+        if rec is None or self.thermal_final is not None:
+            return
+        layers = ThermalLayers.from_recorder(rec)
+        if layers is None:
+            return
+        self.thermal_layers = layers
+        self.map.set_thermal(layers)
+        self._draw_thermal_coverage()
+
+    def _thermal_done(self, msg: ThermalFinal) -> None:
+        self._thermal_timer.stop()
+        self.thermal_final = msg
+        zone = max((z for z in msg.layers if z is not None), default=None)
+        lay = msg.layers.get(zone)
+        if lay is not None:
+            self.thermal_layers = ThermalLayers.from_cell_layers(
+                lay, msg.cell_size_m, msg.cessation_c, msg.statistics.get(zone)
+            )
+            self.map.set_thermal(self.thermal_layers)
+        self._draw_thermal_coverage()
+        if msg.problem:
+            self._show_notes([*self.notes.text().split("\n"), msg.problem])
+
+    def _draw_thermal_coverage(self) -> None:
+        label = self.coverage["hot"]
+        lay = self.thermal_layers
+        pct = lay.pct_compacted_above(self.pm_config.required_passes) if lay else None
+        if pct is None:
+            label.setText("—")
+            self.coverage_hot_caption.setText("Compacted above cessation")
+            return
+        label.setText(f"{pct:.1f} %")
+        cess = U.format_temperature(lay.cessation_c, self.units)  # type: ignore[union-attr]
+        self.coverage_hot_caption.setText(f"Compacted above {cess}")
 
     def _take(self, u: Any) -> None:
         change: LiveChange = self.live.apply(u)
@@ -702,6 +840,7 @@ class TrackingForm(QWidget):
         self.job = None
         self._redraw(force=True)
         self._timer.stop()
+        self._thermal_timer.stop()
         if worker is not None:
             worker.wait(2000)
             worker.deleteLater()
@@ -833,7 +972,7 @@ class TrackingForm(QWidget):
         self.buttons["new_zone"].setEnabled(active)
         self.buttons["pause"].setText("Resume" if self.paused else "Pause")
         self.buttons["pause"].setIcon(self._icons["start" if self.paused else "pause"])
-        for w in (self.source_kind, self.source_stack):
+        for w in (self.source_kind, self.source_stack, self.radiometric, self.radiometric_browse):
             w.setEnabled(not running)
         self.settings_panel.set_running(running)
         self.settings_panel.save_details.setEnabled(

@@ -9,6 +9,8 @@ rows, pacing, job details) become a `app.core.jobs.setup.JobPlan`, and the run i
 * a camera, another video or an image folder use the calibration and homography chosen last
   (settings `last_calibration`, `last_homography`); without a homography the run is refused
   with directions to the ground-plane form;
+* a radiometric calibration (R.yaml) chosen in the form goes to `JobPlan.radiometric`: the
+  set-up opens the 16-bit source and records temperatures, or warns why it cannot;
 * every run is recorded: a uniquely named job in the settings' archive, or a job folder when the
   archive cannot be opened.
 """
@@ -71,6 +73,7 @@ class RunRequest:
     source_factory: Callable[[], Any] | None = None  # tests: a ready FrameSource ...
     setup: JobSetup | None = None  # ... with its camera and ground plane
     tracker_factory: Callable[..., Any] | None = None
+    radiometric: str | None = None  # counts -> C conversion (R.yaml): temperatures
 
 
 def job_plan(
@@ -114,4 +117,5 @@ def job_plan(
         tracker_factory=request.tracker_factory,
         progress=progress,
         should_stop=should_stop,
+        radiometric=request.radiometric or None,
     )

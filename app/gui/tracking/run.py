@@ -6,24 +6,33 @@ the recorder), yields `JobReady`, and then the run's updates in `UpdateBatch`es:
 second, each carrying only the newest camera image, so that a fast replay cannot flood the GUI
 thread. `RunControl` carries the stop flag and the preparation message; everything else the
 form asks while the run goes (pause, new zone, preset, region rows) goes to the `JobRun`.
+
+A radiometric run (the job's `thermal` recorder) ends with `ThermalFinal`: the temperatures are
+written where the run was recorded (the archive job's metadata `thermal`, as `track
+--radiometric --archive` does, or the job folder's temperature files) and each zone's final
+layers and statistics go to the form, computed here rather than in the GUI thread.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from app.core.passmap import PassMapConfig
 from app.gui.tracking.job_setup import RunRequest, job_plan
 
+log = logging.getLogger(__name__)
+
 BATCH_INTERVAL_S = 1 / 60
 GUI_BREATH_S = 0.003
 
-__all__ = ["JobReady", "RunControl", "RunRequest", "UpdateBatch", "run_tracking"]
+__all__ = ["JobReady", "RunControl", "RunRequest", "ThermalFinal", "UpdateBatch", "run_tracking"]
 
 
 # ---------------------------------------------------------------------- messages from the worker
@@ -33,6 +42,16 @@ class JobReady:
     recorded_in: str
     inputs: Any  # app.core.jobs.setup.JobInputs
     passmap_config: PassMapConfig
+
+
+@dataclass(frozen=True)
+class ThermalFinal:
+    layers: dict  # zone -> app.core.thermal.recorder.CellLayers
+    statistics: dict  # zone -> temperature statistics (pct_area_compacted_above_cessation ...)
+    cell_size_m: float
+    cessation_c: float
+    saved_to: str = ""  # where the temperatures were recorded, in words
+    problem: str = ""  # why they were not
 
 
 @dataclass(frozen=True)
@@ -87,6 +106,9 @@ def run_tracking(request: RunRequest, control: RunControl) -> Iterator[object]:
                     time.sleep(GUI_BREATH_S)
         if batch:
             yield UpdateBatch(_strip_images(batch))
+        rec = getattr(job, "thermal", None)
+        if rec is not None:
+            yield thermal_final(job, rec)
     finally:
         job.discard("stopped")  # stopped before the run began: close what it would have closed
 
@@ -103,3 +125,43 @@ def _strip_images(batch: list) -> tuple:
             out[i] = dataclasses.replace(out[i], result=dataclasses.replace(r, frame=None))
         seen = True
     return tuple(out)
+
+
+def thermal_final(job: Any, rec: Any) -> ThermalFinal:
+    """Record a finished run's temperatures where the run was recorded; the final layers."""
+    zones = list(getattr(rec, "zones", None) or [None])
+    layers, stats = {}, {}
+    for zone in zones:
+        kw = {} if zone is None else {"zone": zone}
+        res = rec.results(**kw)
+        layers[zone] = rec.layers(res)
+        stats[zone] = rec.statistics(res)
+    saved, problem = "", ""
+    try:
+        saved = save_thermal(job, rec)
+    except Exception as exc:  # the pass map is recorded; say why the temperatures are not
+        log.warning("temperatures not recorded: %s", exc)
+        problem = f"the temperatures were not recorded: {exc}"
+    return ThermalFinal(
+        layers, stats, float(rec.cell), float(rec.config.cessation_temp_c), saved, problem
+    )
+
+
+def save_thermal(job: Any, rec: Any) -> str:
+    """The temperatures into the archive job's metadata (or the job folder's files)."""
+    from app.core.thermal import output
+
+    arch = getattr(job, "archive_recorder", None)
+    path = getattr(arch, "archive_path", None)
+    name = getattr(arch, "name", None)
+    if path is not None and name is not None:
+        from app.core.archive.store import Archive
+
+        with Archive.open(path) as archive:
+            archive.set_job_meta(name, output.ARCHIVE_KEY, output.archive_payload(rec))
+        return f"archive job “{name}”"
+    folder = getattr(arch, "folder", None)
+    if folder is not None:
+        output.write_outputs(rec, Path(folder))
+        return f"job folder {folder}"
+    return ""

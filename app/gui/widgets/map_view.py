@@ -10,6 +10,13 @@ off. Imperial units scale the axes' labels to feet; the data stays in metres.
 Colours follow night mode and the chosen pass palette (`app.gui.theme`, `app.gui.widgets.pass_palette`);
 the legend writes each class's pass count in its swatch and the share of the rolled area it
 covers, so the map can be read without telling the colours apart.
+
+The layer switch (`layer_box`, `set_layer`) shows, instead of the pass count, a radiometric
+job's temperature at the first or last pass or its passes below cessation
+(`app.gui.widgets.thermal_palette`, given with `set_thermal`), with their own legend
+(`app.gui.widgets.thermal_legend`). The temperature cells are painted on the pass grid's
+lattice, only where the grid has passes; the switch is disabled, with a tooltip saying why,
+for a job without temperatures.
 """
 
 from __future__ import annotations
@@ -18,10 +25,11 @@ import math
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, Qt
+from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtGui import QPolygonF
 from PySide6.QtWidgets import (
     QCheckBox,
+    QComboBox,
     QGraphicsPolygonItem,
     QHBoxLayout,
     QLabel,
@@ -31,10 +39,24 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.core import units as U
 from app.core.passmap import PassGrid
 from app.core.units import FEET_PER_METRE
 from app.gui import theme
 from app.gui.widgets.pass_palette import colour_table, pass_colour
+from app.gui.widgets.thermal_legend import ThermalLegend
+from app.gui.widgets.thermal_palette import (
+    BELOW,
+    LAYER_LABELS,
+    LAYERS,
+    NO_READING,
+    NO_TEMPERATURES_TIP,
+    PASSES,
+    ThermalLayers,
+    below_rgb,
+    scale_range,
+    temperature_rgb,
+)
 
 FT_PER_M = FEET_PER_METRE  # the axes of an imperial map are labelled in feet
 DRUM_LENGTH_M = 1.2  # drawn size of the drum along the heading
@@ -77,6 +99,8 @@ def _polygon(points) -> QPolygonF:
 
 
 class MapView(QWidget):
+    layer_changed = Signal(str)  # the layer shown now (thermal_palette.LAYERS)
+
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
         self.units = "metric"
@@ -87,6 +111,12 @@ class MapView(QWidget):
         self._grid: PassGrid | None = None
         self._pose: tuple[float, float, float] | None = None
         self._auto_range_done = False
+        self.layer = PASSES
+        self.thermal: ThermalLayers | None = None
+        self.thermal_available = False
+        self.cessation_c = 80.0
+        self._layer_values: np.ndarray | None = None  # the shown layer's value per grid cell
+        self._step = 1  # every step-th cell is shown (huge zones)
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -134,6 +164,14 @@ class MapView(QWidget):
 
         controls = QHBoxLayout()
         controls.setSpacing(4)
+        self.layer_box = QComboBox()
+        self.layer_box.setObjectName("map_layer")
+        for key, text in LAYERS:
+            self.layer_box.addItem(text, key)
+        self.layer_box.currentIndexChanged.connect(
+            lambda _i: self.set_layer(self.layer_box.currentData())
+        )
+        controls.addWidget(self.layer_box)
         self.follow = QCheckBox("Follow roller")
         self.follow.setObjectName("follow")
         self.follow.setChecked(True)
@@ -160,6 +198,10 @@ class MapView(QWidget):
         self._legend_widget.setLayout(self.legend)
         self._legend_widget.setObjectName("legend")
         layout.addWidget(self._legend_widget)
+        self.thermal_legend = ThermalLegend()
+        self.thermal_legend.hide()
+        layout.addWidget(self.thermal_legend)
+        self.set_thermal(None)
         self.set_units("metric")
         self.set_targets(4, 2)
         self.plot.setRange(xRange=(-6, 6), yRange=(-3, 12), padding=0)
@@ -173,10 +215,20 @@ class MapView(QWidget):
 
     def position_at(self, x_m: float, y_m: float) -> str:
         if self._position_text is not None:
-            return str(self._position_text(x_m, y_m))
-        from app.core.units import format_length
-
-        return f"x {format_length(x_m, self.units, 2)}, y {format_length(y_m, self.units, 2)}"
+            text = str(self._position_text(x_m, y_m))
+        else:
+            text = (
+                f"x {U.format_length(x_m, self.units, 2)}, y {U.format_length(y_m, self.units, 2)}"
+            )
+        value = self.layer_value_at(x_m, y_m)
+        if value is not None:
+            if self.layer == BELOW:
+                text += f" · {int(value)} below cessation"
+            else:
+                text += f" · {LAYER_LABELS[self.layer].lower()} " + (
+                    U.format_temperature(value, self.units) if math.isfinite(value) else "unknown"
+                )
+        return text
 
     def _mouse_moved(self, scene_pos) -> None:
         vb = self.plot.getViewBox()
@@ -211,6 +263,8 @@ class MapView(QWidget):
         self.grid_lines.setTickSpacing(x=[major, minor], y=[major, minor])  # in metres
         self.plot.setLabel("bottom", f"x, across ({unit})")
         self.plot.setLabel("left", f"y, forward ({unit})")
+        if self.layer != PASSES:
+            self._show_legend()
 
     def set_roller(self, roller_width_m: float, reference_offset_m: float = 0.0) -> None:
         self.roller_width_m = float(roller_width_m)
@@ -257,8 +311,130 @@ class MapView(QWidget):
         if changed and self._grid is not None:
             self.set_grid(self._grid)
 
+    # ------------------------------------------------------------------ temperature layers
+    def set_thermal(
+        self,
+        layers: ThermalLayers | None,
+        available: bool | None = None,
+        cessation_c: float | None = None,
+    ) -> None:
+        """The job's temperature layers (None: none yet / none at all). `available` (default:
+        layers given) enables the layer switch; without it the pass count is shown and the
+        switch says why it is disabled."""
+        self.thermal = layers
+        self.thermal_available = bool(layers is not None if available is None else available)
+        if cessation_c is not None:
+            self.cessation_c = float(cessation_c)
+        elif layers is not None:
+            self.cessation_c = float(layers.cessation_c)
+        self.layer_box.setEnabled(self.thermal_available)
+        self.layer_box.setToolTip(
+            "Show the pass count or the mat's surface temperature at the passes."
+            if self.thermal_available
+            else NO_TEMPERATURES_TIP
+        )
+        if not self.thermal_available and self.layer != PASSES:
+            self.set_layer(PASSES)
+            return
+        if self.layer != PASSES:
+            self._show_legend()
+            self._paint_cells()
+
+    def set_layer(self, layer: str) -> None:
+        """Show one of `thermal_palette.LAYERS` (the pass count without temperatures)."""
+        if layer not in LAYER_LABELS:
+            raise ValueError(f"unknown map layer {layer!r}")
+        if layer != PASSES and not self.thermal_available:
+            layer = PASSES
+        idx = self.layer_box.findData(layer)
+        if idx != self.layer_box.currentIndex():
+            self.layer_box.blockSignals(True)
+            self.layer_box.setCurrentIndex(idx)
+            self.layer_box.blockSignals(False)
+        changed = layer != self.layer
+        self.layer = layer
+        self._show_legend()
+        self._paint_cells()
+        if changed:
+            self.layer_changed.emit(layer)
+
+    def scale(self) -> tuple[float, float]:
+        """The temperature colour scale's ends (°C): over the job's temperatures."""
+        if self.thermal is not None:
+            return self.thermal.scale_range()
+        return scale_range(self.cessation_c)
+
+    def _show_legend(self) -> None:
+        thermal = self.layer != PASSES
+        self._legend_widget.setVisible(not thermal)
+        self.thermal_legend.setVisible(thermal)
+        if thermal:
+            lo, hi = self.scale()
+            self.thermal_legend.show_layer(self.layer, lo, hi, self.cessation_c, self.units)
+
+    def _thermal_image(self, grid: PassGrid) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols, 3) colours of the shown temperature layer on the grid's lattice, and
+        the layer's value per cell (NaN: none)."""
+        counts = grid.counts
+        rows, cols = counts.shape
+        rolled = counts > 0
+        rgb = np.empty((rows, cols, 3), np.uint8)
+        rgb[:] = pass_colour(0, self.required_passes, self.over_margin)
+        rgb[rolled] = NO_READING
+        values = np.full((rows, cols), np.nan)
+        lay = self.thermal
+        if lay is None or not len(lay):
+            return rgb, values
+        ix, iy = lay.indices()
+        gx0, gy0 = grid.index_origin()
+        r, c = iy - gy0, ix - gx0
+        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        r, c = r[inside], c[inside]
+        keep = rolled[r, c]
+        r, c = r[keep], c[keep]
+        v = np.asarray(lay.values(self.layer), float)[inside][keep]
+        if self.layer == BELOW:
+            known = np.isfinite(lay.first_c[inside][keep])  # no temperature: not "not flagged"
+            r, c, v = r[known], c[known], v[known]
+            rgb[r, c] = below_rgb(v.astype(np.int64))
+        else:
+            lo, hi = self.scale()
+            rgb[r, c] = temperature_rgb(v, lo, hi, self.cessation_c)
+        values[r, c] = v
+        return rgb, values
+
+    def layer_value_at(self, x_m: float, y_m: float) -> float | None:
+        """The shown temperature layer's value at a ground point (°C or a count; NaN for a
+        rolled cell without a temperature); None for the pass-count layer or outside."""
+        grid, values = self._grid, self._layer_values
+        if self.layer == PASSES or grid is None or values is None:
+            return None
+        gx0, gy0 = grid.index_origin()
+        c = int(round(x_m / grid.cell_size_m)) - gx0
+        r = int(round(y_m / grid.cell_size_m)) - gy0
+        if not (0 <= r < values.shape[0] and 0 <= c < values.shape[1]):
+            return None
+        if grid.counts[r, c] <= 0:
+            return None
+        return float(values[r, c])
+
+    def shown_colour_at(self, x_m: float, y_m: float) -> tuple[int, int, int] | None:
+        """The colour the map gives the cell at a ground point (None outside the picture)."""
+        img = self.cells.image
+        grid = self._grid
+        if img is None or grid is None or grid.counts.size == 0:
+            return None
+        step = self._step
+        gx0, gy0 = grid.index_origin()
+        c = (int(round(x_m / grid.cell_size_m)) - gx0) // step
+        r = (int(round(y_m / grid.cell_size_m)) - gy0) // step
+        if not (0 <= r < img.shape[0] and 0 <= c < img.shape[1]):
+            return None
+        return tuple(int(v) for v in img[r, c])  # type: ignore[return-value]
+
     # ------------------------------------------------------------------ content
     def clear(self) -> None:
+        self._layer_values = None
         self._grid = None
         self._pose = None
         self._auto_range_done = False
@@ -270,15 +446,28 @@ class MapView(QWidget):
     def set_grid(self, grid: PassGrid | None) -> None:
         self._grid = grid
         self._show_shares()
+        self._paint_cells()
+
+    def _paint_cells(self) -> None:
+        grid = self._grid
+        self._step = 1
+        self._layer_values = None
         if grid is None or grid.counts.size == 0:
             self.cells.clear()
             return
-        lut = colour_table(self.required_passes, self.over_margin)
         counts = grid.counts
         step = int(math.ceil(math.sqrt(counts.size / MAX_DISPLAY_CELLS)))
-        if step > 1:  # a huge zone: show every step-th cell (a view, no copy)
-            counts = counts[::step, ::step]
-        rgb = lut[np.clip(counts, 0, len(lut) - 1)]  # row 0 = smallest y = bottom here
+        self._step = max(1, step)
+        if self.layer == PASSES:
+            lut = colour_table(self.required_passes, self.over_margin)
+            if step > 1:  # a huge zone: show every step-th cell (a view, no copy)
+                counts = counts[::step, ::step]
+            rgb = lut[np.clip(counts, 0, len(lut) - 1)]  # row 0 = smallest y = bottom here
+        else:
+            rgb, self._layer_values = self._thermal_image(grid)
+            if step > 1:
+                rgb = np.ascontiguousarray(rgb[::step, ::step])
+                counts = counts[::step, ::step]
         x0, y0, x1, y1 = grid.extent_m()
         if step > 1:  # each shown cell stands for a step x step block
             x1 = x0 + counts.shape[1] * step * grid.cell_size_m

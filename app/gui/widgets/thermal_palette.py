@@ -1,0 +1,251 @@
+"""The map's temperature layers: what they show, their colours, and where their data comes from.
+
+Four layers share the map (`LAYERS`): the pass count (the usual map), the temperature at the
+first pass and at the last pass of each cell, and the number of passes made below the
+cessation temperature. The temperatures are surface temperatures from a radiometric camera
+(app.core.thermal).
+
+* Temperatures: blue below the cessation temperature (dark for the coldest, pale just below
+  it), pale yellow through orange to red above it, so the colour alone says which side of
+  cessation a cell was on. The scale stretches over the job's own temperatures (1st to 99th
+  percentile, to whole 10 °C, and always cessation ± 10 °C): a mat that is 65-75 °C
+  everywhere still shows its cold edges. Without temperatures yet it is 60-160 °C.
+* Passes below cessation: 0 (not flagged) pale, then each further pass darker (orange, red,
+  dark red for 3 and more), told apart by lightness as well as by hue.
+* A rolled cell without a temperature (the camera never saw it, or its counts were outside the
+  calibrated range) is grey in every temperature layer.
+
+`ThermalLayers` holds one zone's per-cell values, from a live `ThermalRecorder`
+(`from_recorder`) or from an archived job's metadata (`from_meta`). Qt-free.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.core.thermal.output import temperature_zones, zone_payload
+
+RGB = tuple[int, int, int]
+
+PASSES, FIRST, LAST, BELOW = "passes", "first", "last", "below"
+LAYERS: tuple[tuple[str, str], ...] = (
+    (PASSES, "Pass count"),
+    (FIRST, "Temperature at first pass"),
+    (LAST, "Temperature at last pass"),
+    (BELOW, "Passes below cessation"),
+)
+LAYER_LABELS = dict(LAYERS)
+TEMPERATURE_LAYERS = (FIRST, LAST)
+
+SCALE_LO_C = 60.0  # the PDF's and the GIS exports' scale (app.core.thermal.gis.band_colour)
+SCALE_HI_C = 160.0
+NO_READING: RGB = (175, 175, 175)  # rolled, but no temperature
+BELOW_COLOURS: tuple[RGB, ...] = (
+    (226, 238, 214),  # 0: not flagged
+    (250, 170, 80),  # 1
+    (214, 60, 40),  # 2
+    (110, 16, 40),  # 3 and more
+)
+NO_TEMPERATURES_TIP = (
+    "This job has no temperatures: they need a 16-bit (radiometric) source and its counts → °C "
+    "calibration (R.yaml), chosen under “Temperatures” before the run."
+)
+
+
+def scale_range(cessation_c: float) -> tuple[float, float]:
+    """(cold end, hot end) of the colour scale in °C: 60-160, widened to keep cessation on it."""
+    lo = SCALE_LO_C
+    if cessation_c - 10.0 < lo:
+        lo = 10.0 * math.floor((cessation_c - 10.0) / 10.0)
+    return lo, max(SCALE_HI_C, lo + 40.0, 10.0 * math.ceil((cessation_c + 10.0) / 10.0))
+
+
+def data_scale_range(temps_c: Any, cessation_c: float) -> tuple[float, float]:
+    """The scale over these temperatures: their 1st-99th percentile and cessation +- 10 °C, out
+    to whole 10 °C, at least 30 °C wide (the default scale without any)."""
+    t = np.asarray(temps_c, float).reshape(-1)
+    t = t[np.isfinite(t)]
+    if t.size == 0:
+        return scale_range(cessation_c)
+    lo = 10.0 * math.floor(min(float(np.percentile(t, 1)), cessation_c - 10.0) / 10.0)
+    hi = 10.0 * math.ceil(max(float(np.percentile(t, 99)), cessation_c + 10.0) / 10.0)
+    if hi - lo < 30.0:
+        hi = lo + 30.0
+    return lo, hi
+
+
+COLD_RAMP: tuple[RGB, ...] = ((30, 50, 140), (90, 140, 220), (185, 215, 245))
+HOT_RAMP: tuple[RGB, ...] = ((255, 238, 130), (248, 150, 40), (200, 30, 25))
+
+
+def _ramp(f: np.ndarray, stops: tuple[RGB, ...]) -> np.ndarray:
+    """(N, 3) float colours at positions f in [0, 1] along evenly spaced stops."""
+    pos = np.clip(f, 0.0, 1.0) * (len(stops) - 1)
+    i = np.minimum(pos.astype(np.int64), len(stops) - 2)
+    w = (pos - i)[:, None]
+    a = np.asarray(stops, float)
+    return a[i] * (1 - w) + a[i + 1] * w
+
+
+def temperature_rgb(
+    temps_c: Any, lo_c: float = SCALE_LO_C, hi_c: float = SCALE_HI_C, cessation_c: float = 80.0
+) -> np.ndarray:
+    """(N, 3) uint8 colours of temperatures: blues from lo_c up to cessation, yellow to red
+    from cessation up to hi_c (clipped at the ends); NaN grey."""
+    t = np.asarray(temps_c, np.float64).reshape(-1)
+    safe = np.where(np.isfinite(t), t, cessation_c)
+    cold = safe < cessation_c
+    f_cold = (safe - lo_c) / max(cessation_c - lo_c, 1e-6)
+    f_hot = (safe - cessation_c) / max(hi_c - cessation_c, 1e-6)
+    rgb = np.where(cold[:, None], _ramp(f_cold, COLD_RAMP), _ramp(f_hot, HOT_RAMP))
+    out = np.rint(rgb).astype(np.uint8)
+    out[~np.isfinite(t)] = NO_READING
+    return out
+
+
+def below_rgb(counts: Any) -> np.ndarray:
+    """(N, 3) uint8 colours of passes-below-cessation counts (3 and more share one)."""
+    table = np.array(BELOW_COLOURS, np.uint8)
+    c = np.clip(np.asarray(counts, np.int64).reshape(-1), 0, len(BELOW_COLOURS) - 1)
+    return table[c]
+
+
+def below_classes() -> list[tuple[int, str, RGB]]:
+    """(count, swatch text, colour) of the below-cessation legend."""
+    n = len(BELOW_COLOURS)
+    return [
+        (k, f"≥{k}" if k == n - 1 else str(k), BELOW_COLOURS[k]) for k in range(len(BELOW_COLOURS))
+    ]
+
+
+@dataclass
+class ThermalLayers:
+    """One zone's per-cell temperature layers (rows: rolled cells), in the job's ground frame."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    first_c: np.ndarray
+    last_c: np.ndarray
+    below_count: np.ndarray
+    cell_size_m: float
+    cessation_c: float = 80.0
+    summary: dict = field(default_factory=dict)  # the archived statistics, when known
+    passes: np.ndarray | None = None  # each cell's pass count, when known
+
+    def __len__(self) -> int:
+        return int(self.x_m.size)
+
+    @property
+    def has_values(self) -> bool:
+        return bool(np.isfinite(self.first_c).any() or np.isfinite(self.last_c).any())
+
+    def values(self, layer: str) -> np.ndarray:
+        if layer == FIRST:
+            return self.first_c
+        if layer == LAST:
+            return self.last_c
+        if layer == BELOW:
+            return self.below_count
+        raise ValueError(f"not a temperature layer: {layer!r}")
+
+    def scale_range(self) -> tuple[float, float]:
+        """The colour scale (°C) of these layers: both temperature layers share it."""
+        return data_scale_range(np.r_[self.first_c, self.last_c], self.cessation_c)
+
+    def indices(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.cell_size_m
+        return np.rint(self.x_m / c).astype(np.int64), np.rint(self.y_m / c).astype(np.int64)
+
+    def pct_compacted_above(self, required_passes: int) -> float | None:
+        """% of the rolled area compacted above cessation: the summary's figure when known,
+        else from the layers (cells whose passes above cessation reach the required passes;
+        a pass without a temperature does not count as above)."""
+        value = self.summary.get("pct_area_compacted_above_cessation")
+        if isinstance(value, (int, float)):
+            return float(value)
+        if not len(self):
+            return None
+        passes = self.passes
+        if passes is None:
+            return None
+        measured = np.isfinite(self.first_c)
+        above = np.where(measured, passes - self.below_count, 0)
+        return 100.0 * float(np.sum(above >= required_passes)) / len(self)
+
+    # ------------------------------------------------------------------ sources
+    @classmethod
+    def from_cell_layers(
+        cls, lay: Any, cell_size_m: float, cessation_c: float, summary: dict | None = None
+    ) -> ThermalLayers:
+        """From app.core.thermal.recorder.CellLayers."""
+        return cls(
+            np.asarray(lay.x_m, float),
+            np.asarray(lay.y_m, float),
+            np.asarray(lay.first_c, float),
+            np.asarray(lay.last_c, float),
+            np.asarray(lay.below_count, np.int64),
+            float(cell_size_m),
+            float(cessation_c),
+            dict(summary or {}),
+            np.asarray(lay.passes, np.int64),
+        )
+
+    @classmethod
+    def from_recorder(cls, rec: Any, zone: int | None = None) -> ThermalLayers | None:
+        """A live recorder's layers now (its thread-safe `live_layers` when it has one)."""
+        live = getattr(rec, "live_layers", None)
+        try:
+            lay = live(zone) if callable(live) else rec.layers()
+        except RuntimeError:  # the worker changed the recorder under our feet: next time
+            return None
+        if lay is None:
+            return None
+        cess = float(getattr(getattr(rec, "config", None), "cessation_temp_c", 80.0))
+        return cls.from_cell_layers(lay, float(rec.cell), cess)
+
+    @classmethod
+    def from_meta(cls, meta: Any, zone: int | None = None) -> ThermalLayers | None:
+        """From an archived job's metadata (key `thermal`), zone's layers (None: zone 1); None
+        for a job without temperatures there (or unreadable ones). A job archived before zones
+        were kept holds one block, shown for every zone (app.core.thermal.output.zone_payload)."""
+        block = zone_payload(meta, 1 if zone is None else int(zone))
+        if block is None:
+            return None
+        try:
+            cells = block["cells"]
+            cell = float(block["cell_size_m"])
+            summary = block.get("summary") or {}
+            cess = float(summary.get("cessation_temp_c", 80.0))
+
+            def col(key: str) -> np.ndarray:
+                return np.array([np.nan if v is None else v for v in cells[key]], float)
+
+            out = cls(
+                col("x_m"),
+                col("y_m"),
+                col("first_pass_c"),
+                col("last_pass_c"),
+                np.asarray(cells["passes_below_cessation"], np.int64),
+                cell,
+                cess,
+                dict(summary) if isinstance(summary, dict) else {},
+            )
+            temps = cells.get("pass_temps_c")
+            if isinstance(temps, list) and len(temps) == len(out):
+                out.passes = np.array([len(t) for t in temps], np.int64)
+        except (KeyError, TypeError, ValueError):
+            return None
+        if not (out.x_m.size == out.y_m.size == out.first_c.size == out.below_count.size):
+            return None
+        if not math.isfinite(cell) or cell <= 0:
+            return None
+        return out
+
+
+def job_has_temperatures(meta: Any) -> bool:
+    """Whether an archived job recorded temperatures (for any zone)."""
+    return bool(temperature_zones(meta))
