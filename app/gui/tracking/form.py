@@ -749,11 +749,9 @@ class TrackingForm(QWidget):
         rec = self.thermal_recorder
         if rec is None or self.thermal_final is not None:
             return
-        layers = ThermalLayers.from_recorder(rec)
-        if layers is None:
-            return
+        layers = ThermalLayers.from_recorder(rec)  # None: nothing of this zone rolled yet
         self.thermal_layers = layers
-        self.map.set_thermal(layers)
+        self.map.set_thermal(layers, True, float(rec.config.cessation_temp_c))
         self._draw_thermal_coverage()
 
     def _thermal_done(self, msg: ThermalFinal) -> None:
@@ -787,6 +785,13 @@ class TrackingForm(QWidget):
         if change.new_zone:
             self._grid_dirty = True
             self._path_reset = True
+            if self.thermal_recorder is not None and self.thermal_final is None:
+                # the last zone's temperatures do not belong on the new zone's cells
+                self.thermal_layers = None
+                self.map.set_thermal(
+                    None, True, float(self.thermal_recorder.config.cessation_temp_c)
+                )
+                self._draw_thermal_coverage()
         if change.result and self.state in ("lost", "stalled", "preparing"):
             self._set_state(
                 "running",
