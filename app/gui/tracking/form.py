@@ -119,7 +119,7 @@ class TrackingForm(QWidget):
         self._rows_from_user: tuple[int, int] | None = None
         self.state_history: list[tuple[str, str]] = []
         # GUI-thread cost (ms): batches taken and redraws (count, total, max)
-        self.timing = {"message": [0, 0.0, 0.0], "redraw": [0, 0.0, 0.0]}
+        self.timing = {"message": [0, 0.0, 0.0], "redraw": [0, 0.0, 0.0], "thermal": [0, 0.0, 0.0]}
 
         self._build(realtime)
         self.pm_config = self.passmap_config()
@@ -749,10 +749,12 @@ class TrackingForm(QWidget):
         rec = self.thermal_recorder
         if rec is None or self.thermal_final is not None:
             return
+        t0 = time.perf_counter()
         layers = ThermalLayers.from_recorder(rec)  # None: nothing of this zone rolled yet
         self.thermal_layers = layers
         self.map.set_thermal(layers, True, float(rec.config.cessation_temp_c))
         self._draw_thermal_coverage()
+        self._time("thermal", t0)
 
     def _thermal_done(self, msg: ThermalFinal) -> None:
         self._thermal_timer.stop()

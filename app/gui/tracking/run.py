@@ -129,18 +129,17 @@ def _strip_images(batch: list) -> tuple:
 
 def thermal_final(job: Any, rec: Any) -> ThermalFinal:
     """Record a finished run's temperatures where the run was recorded; the final layers."""
-    zones = list(getattr(rec, "zones", None) or [None])
     layers, stats = {}, {}
-    for zone in zones:
-        kw = {} if zone is None else {"zone": zone}
-        res = rec.results(**kw)
-        layers[zone] = rec.layers(res)
-        stats[zone] = rec.statistics(res)
     saved, problem = "", ""
     try:
+        for zone in list(getattr(rec, "zones", None) or [None]):
+            kw = {} if zone is None else {"zone": zone}
+            res = rec.results(**kw)
+            layers[zone] = rec.layers(res)
+            stats[zone] = rec.statistics(res)
         saved = save_thermal(job, rec)
     except Exception as exc:  # the pass map is recorded; say why the temperatures are not
-        log.warning("temperatures not recorded: %s", exc)
+        log.exception("temperatures not recorded")
         problem = f"the temperatures were not recorded: {exc}"
     return ThermalFinal(
         layers, stats, float(rec.cell), float(rec.config.cessation_temp_c), saved, problem

@@ -117,6 +117,7 @@ class MapView(QWidget):
         self.cessation_c = 80.0
         self._layer_values: np.ndarray | None = None  # the shown layer's value per grid cell
         self._step = 1  # every step-th cell is shown (huge zones)
+        self._colour_cache: tuple | None = None
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -385,23 +386,37 @@ class MapView(QWidget):
         lay = self.thermal
         if lay is None or not len(lay):
             return rgb, values
-        ix, iy = lay.indices()
+        ix, iy, colours, v = self._thermal_colours(lay)
         gx0, gy0 = grid.index_origin()
         r, c = iy - gy0, ix - gx0
         inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
         r, c = r[inside], c[inside]
         keep = rolled[r, c]
         r, c = r[keep], c[keep]
-        v = np.asarray(lay.values(self.layer), float)[inside][keep]
-        if self.layer == BELOW:
-            known = np.isfinite(lay.first_c[inside][keep])  # no temperature: not "not flagged"
-            r, c, v = r[known], c[known], v[known]
-            rgb[r, c] = below_rgb(v.astype(np.int64))
-        else:
-            lo, hi = self.scale()
-            rgb[r, c] = temperature_rgb(v, lo, hi, self.cessation_c)
-        values[r, c] = v
+        rgb[r, c] = colours[inside][keep]
+        values[r, c] = v[inside][keep]
         return rgb, values
+
+    def _thermal_colours(self, lay: ThermalLayers) -> tuple[np.ndarray, ...]:
+        """(ix, iy, colours, values) of the shown layer's cells with a value, kept while the
+        layers, the layer and the scale stay the same (the grid changes ~4 times a second, the
+        layers once)."""
+        lo, hi = self.scale()
+        key = (id(lay), self.layer, lo, hi, self.cessation_c, theme.is_night())
+        cached = self._colour_cache
+        if cached is not None and cached[0] == key and cached[1] is lay:
+            return cached[2]
+        ix, iy = lay.indices()
+        v = np.asarray(lay.values(self.layer), float)
+        if self.layer == BELOW:
+            known = np.isfinite(lay.first_c)  # no temperature: grey, not "not flagged"
+            ix, iy, v = ix[known], iy[known], v[known]
+            colours = below_rgb(v.astype(np.int64))
+        else:
+            colours = temperature_rgb(v, lo, hi, self.cessation_c)
+        out = (ix, iy, colours, v)
+        self._colour_cache = (key, lay, out)
+        return out
 
     def layer_value_at(self, x_m: float, y_m: float) -> float | None:
         """The shown temperature layer's value at a ground point (°C or a count; NaN for a
