@@ -233,6 +233,14 @@ def test_radiometric_job_through_the_form_and_the_archive(qtbot, tmp_path, scene
     assert mv.shown_colour_at(shown.x_m[j], shown.y_m[j]) == want
     row = dict(viewer.details.rows(viewer.data, viewer.replay_panel.shown_zone))
     assert "compacted above 80 °C" in row["Above cessation"]
+    # a temperature layer on the map: the details' histogram counts the passes per 5 C band
+    (bars,) = viewer.details.histogram_bars()
+    zone_summary = meta[ARCHIVE_KEY]["zones"]["1"]["summary"]
+    assert sum(bars.opts["height"]) == zone_summary["passes_with_temperature"] > 0
+    assert "Temperature at each pass" in viewer.details.histogram.getPlotItem().titleLabel.text
+    mv.set_layer("passes")  # back to the pass histogram
+    (bars,) = viewer.details.histogram_bars()
+    assert "Pass histogram" in viewer.details.histogram.getPlotItem().titleLabel.text
     viewer.close()
 
 

@@ -1,7 +1,9 @@
 """The archive form's details panel: the selected job's details, its coverage statistics and
 the pass histogram (area per pass count, bars in the map's colours). A radiometric job adds
 the share of the zone's area compacted above cessation (from its archived `thermal` summary);
-a job without temperatures shows no such row."""
+a job without temperatures shows no such row. While the map shows a temperature layer
+(`set_layer`), the histogram is the zone's temperature at each pass instead (passes per 5 °C,
+bars in the map's colours, cessation marked)."""
 
 from __future__ import annotations
 
@@ -12,12 +14,13 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QGroupBox, QLabel, QVBoxLayout, QWidget
 
+from app.core import units as U
 from app.core.archive.details import local_time_input
 from app.core.archive.exports import JobData
 from app.core.archive.records import JobInfo
 from app.gui.archive.format import ArchiveUnits, fmt_duration
 from app.gui.style import pass_colour, plot_colours, status_colour, tone
-from app.gui.widgets.thermal_palette import ThermalLayers
+from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, temperature_rgb
 
 EMPTY_TEXT = "Select a job to see its details."
 
@@ -47,6 +50,7 @@ class JobDetails(QGroupBox):
     def __init__(self, units: ArchiveUnits, parent: QWidget | None = None) -> None:
         super().__init__("Job and coverage", parent)
         self.units = units
+        self.layer = PASSES  # the map's layer: a temperature layer shows the temperature histogram
         sv = QVBoxLayout(self)
         self.details = QLabel(EMPTY_TEXT)
         self.details.setObjectName("details")
@@ -140,7 +144,59 @@ class JobDetails(QGroupBox):
         self.details.setText(table)
         self._draw_histogram(data, zone)
 
+    def set_layer(self, layer: str) -> None:
+        self.layer = layer
+
+    def _draw_temperature_histogram(self, data: JobData, zone: int | None) -> bool:
+        """The zone's temperature at each pass (from its archived summary); False without."""
+        zone = data.main_zone() if zone is None else zone
+        lay = ThermalLayers.from_meta(data.meta, zone)
+        hist = (lay.summary.get("histogram") if lay is not None else None) or []
+        try:
+            lo_c = np.array([float(b["from_c"]) for b in hist])
+            hi_c = np.array([float(b["to_c"]) for b in hist])
+            n = np.array([int(b["passes"]) for b in hist])
+        except (KeyError, TypeError, ValueError):
+            return False
+        if lay is None or not n.size or n.sum() == 0:
+            return False
+        units = self.units.units
+        lo, hi = lay.scale_range()
+        colours = temperature_rgb((lo_c + hi_c) / 2, lo, hi, lay.cessation_c)
+        x = U.temperature((lo_c + hi_c) / 2, units)
+        width = float(np.median(hi_c - lo_c)) * (1.8 if units == U.IMPERIAL else 1.0)
+        bars = pg.BarGraphItem(
+            x=x,
+            height=n,
+            width=0.9 * width,
+            brushes=[pg.mkBrush(*map(int, c)) for c in colours],
+            pen=pg.mkPen((90, 90, 90)),
+        )
+        self.histogram.addItem(bars)
+        cess = pg.InfiniteLine(
+            pos=float(U.temperature(lay.cessation_c, units)),
+            angle=90,
+            pen=pg.mkPen(plot_colours().text, width=2, style=Qt.PenStyle.DashLine),
+        )
+        self.histogram.addItem(cess)
+        self.histogram.getAxis("bottom").setTicks(None)
+        self.histogram.setXRange(float(x.min() - width), float(x.max() + width), padding=0)
+        self.histogram.setYRange(0, float(n.max()) * 1.1, padding=0)
+        unit = U.temperature_unit(units)
+        self.histogram.setLabel("bottom", f"surface temperature at the pass ({unit})")
+        self.histogram.setLabel("left", "passes")
+        self.histogram.getPlotItem().setTitle(
+            f"Temperature at each pass (dashed: cessation {U.format_temperature(lay.cessation_c, units)})",
+            size="9pt",
+            color=plot_colours().text,
+        )
+        return True
+
     def _draw_histogram(self, data: JobData, zone: int | None) -> None:
+        self.histogram.clear()
+        if self.layer != PASSES and self._draw_temperature_histogram(data, zone):
+            return
+        self.histogram.setLabel("bottom", "passes")
         cfg = data.config
         stats = data.zone_stats(zone)
         self.histogram.clear()

@@ -99,6 +99,7 @@ class ArchiveForm(QWidget):
         splitter.addWidget(left)
         self.replay_panel = ReplayPanel(self.units, self.fmt)
         self.replay_panel.zone_shown.connect(self._zone_shown)
+        self.replay_panel.map_view.layer_changed.connect(self._layer_shown)
         splitter.addWidget(self.replay_panel)
         self.plots = JobPlots(self.fmt)
         self.replay_panel.time_changed.connect(self.plots.set_time)
@@ -261,6 +262,12 @@ class ArchiveForm(QWidget):
         self.replay_panel.show_job(data)
         zone = self.replay_panel.shown_zone
         self.details.show_job(data, zone if zone is not None else data.main_zone())
+
+    def _layer_shown(self, layer: str) -> None:
+        """A temperature layer on the map: the details show the temperature histogram."""
+        self.details.set_layer(layer)
+        if self.data is not None:
+            self.details.show_job(self.data, self.replay_panel.shown_zone)
 
     def _zone_shown(self, zone: int | None) -> None:
         if self.data is not None and len(self.data.zones) > 1:
