@@ -304,7 +304,7 @@ def test_archive_jobs_without_and_with_an_old_payload(qtbot, tmp_path):
     shown = viewer.replay_panel.thermal
     assert shown is not None and len(shown) == len(lay)
     row = dict(viewer.details.rows(viewer.data, viewer.replay_panel.shown_zone))
-    assert "12.5 %" in row["Above cessation"]
+    assert "12.5&nbsp;%" in row["Above cessation"]
     with qtbot.waitSignal(viewer.job_loaded, timeout=20_000):
         viewer.select_job(plain)  # back to a job without: the pass count again
     assert mv.layer == "passes" and not mv.layer_box.isEnabled()

@@ -125,9 +125,9 @@ class JobDetails(QGroupBox):
         s = lay.summary
         every = s.get("pct_area_all_passes_above_cessation")
         below, passes = s.get("passes_below_cessation"), s.get("passes_with_temperature")
-        text = f"<b>{pct:.1f} %</b> compacted above {self.units.temp(lay.cessation_c)}"
+        text = f"<b>{pct:.1f}&nbsp;%</b> compacted above {self.units.temp(lay.cessation_c)}"
         if isinstance(every, (int, float)):
-            text += f", every pass above on {every:.1f} %"
+            text += f", every pass above on {every:.1f}&nbsp;%"
         if isinstance(below, int) and isinstance(passes, int):
             text += f"; {below:,} of {passes:,} passes below (surface temperatures)"
         return ("Above cessation", text)
