@@ -363,3 +363,24 @@ def test_archive_keeps_temperatures_and_veta_fills_last_temp(scene, tmp_path, ca
         == 0
     )
     assert len(re.findall(rb"/Type\s*/Page[^s]", pdf.read_bytes())) == 2
+
+
+def test_thermal_speed_check_on_the_scene(scene, tmp_path, capsys):
+    """`bench --thermal` on the scene: every case tracked all frames, the radiometric one
+    with temperatures, and the overheads computed from the same figures."""
+    assert (
+        main(["bench", "--thermal", "--thermal-scene", str(scene), "--repeats", "1", "--json"]) == 0
+    )
+    res = json.loads(capsys.readouterr().out)
+    n = int(float(SECONDS) * 15) + 1
+    for case in ("8bit", "8bit_thermal_view", "16bit_plain", "16bit_thermal", "16bit_thermal_tiff"):
+        assert res[case]["frames"] == n and res[case]["cpu_ms"] > 0
+    assert 0 < res["16bit_thermal"]["frames_measured"] < n  # a few readings a second
+    assert res["16bit_thermal"]["passes_with_temperature"] > 100
+    o = res["overheads_pct"]
+    plain, hot = res["16bit_plain"]["cpu_ms"], res["16bit_thermal"]["cpu_ms"]
+    assert o["thermal_work"] == pytest.approx(100 * (hot - plain) / plain, abs=0.1)
+    assert set(res["decode"]) == {"png16", "tiff16", "png16_stored", "video8", "view8"}
+    # a folder that is no radiometric scene: one clear line, exit 2
+    assert main(["bench", "--thermal", "--thermal-scene", str(tmp_path)]) == 2
+    assert "radiometric" in capsys.readouterr().err

@@ -241,3 +241,44 @@ def test_a_job_archived_before_zones_were_kept_still_reads(tmp_path):
     assert _veta_temps(db)[1] == before[1]
     doc = geojson_document(data)
     assert any(f["properties"].get("layer") == "last_pass" for f in doc["features"])
+
+
+def _standalone_recorder():
+    from app.core.thermal.recorder import ThermalRecorder
+
+    cam = CameraModel.nominal(W, H, 36.0, 27.0)
+    conv = Conversion.linear(0.01, -100.0, emissivity=1.0, reflected_temp_c=20.0)
+    return ThermalRecorder(
+        cam, ground_from_height_tilt(cam, 2.5, 20.0), conv, PassMapConfig(roller_width_m=1.0)
+    )
+
+
+def test_readings_follow_frame_time_not_frame_count():
+    """Over the same 4 s a 30 frames/s camera is read as often as a 15 frames/s one."""
+    raw = np.full((H, W), HOT, np.uint16)
+    counts = []
+    for fps in (15.0, 30.0):
+        rec = _standalone_recorder()
+        for i in range(int(4 * fps)):
+            f = RadiometricFrame(i, i / fps, np.zeros((H, W), np.uint8), raw)
+            pose = types.SimpleNamespace(
+                x_m=0.0, y_m=0.5 * i / fps, heading_deg=0.0, time_s=i / fps
+            )
+            rec.on_frame(f, pose)
+        counts.append(rec.frames)
+    # every 0.25 s: 16 readings in 4 s (at 15 frames/s the 4th frames, at 0.267 s: 15)
+    assert counts[0] == counts[1] and 14 <= counts[0] <= 16
+
+
+def test_zones_of_a_recorder_on_its_own():
+    rec = _standalone_recorder()
+    raw = np.full((H, W), HOT, np.uint16)
+    for i in range(60):
+        if i == 30:
+            rec.new_zone()
+        t = i / 15.0
+        f = RadiometricFrame(i, t, np.zeros((H, W), np.uint8), raw)
+        rec.on_frame(f, types.SimpleNamespace(x_m=0.0, y_m=0.1 * i, heading_deg=0.0, time_s=t))
+    assert rec.zones == [1, 2]
+    one, two = rec.results(1), rec.results(2)
+    assert one.time_s.max() < 2.0 <= two.time_s.min()  # zone 2's passes all after the switch

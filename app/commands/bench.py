@@ -28,6 +28,12 @@ memory check (108,000 frames; takes several minutes).
 
 --quick runs a short subset (freeway-day-a, freeway-night and city-car, 30 s each, base and
 vibration, auto and high).
+
+--thermal runs only the thermal speed check instead (app.core.evaluation.bench.thermal): a
+radiometric scene (freeway-day-a, 20 s, or --seconds N, or the scene folder given with
+--thermal-scene DIR) tracked from its 8-bit video, from its 16-bit frames without and with
+temperatures, and the 16-bit PNG / TIFF decode alone; CPU and wall ms per frame, best of
+--repeats runs, and the overheads.
 """
 
 
@@ -62,12 +68,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="frames of the memory check (default 108000 = 2 h at 15 frames/s)",
     )
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    parser.add_argument(
+        "--thermal",
+        action="store_true",
+        help="only the thermal speed check (8-bit vs 16-bit, without and with temperatures)",
+    )
+    parser.add_argument(
+        "--thermal-scene",
+        metavar="DIR",
+        default=None,
+        help="with --thermal: a scene folder of `simulate SCENARIO --radiometric` to use",
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=3, metavar="N", help="with --thermal: runs per case (best)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from app.commands.progress import CliProgress
     from app.core.errors import RollerPathError
     from app.core.evaluation import bench
+
+    if args.thermal:
+        return _run_thermal(args)
 
     if args.quick:
         scenarios = args.scenarios or list(bench.QUICK_SCENARIOS)
@@ -128,3 +151,31 @@ def run(args: argparse.Namespace) -> int:
         f"bench took {elapsed:.0f} s)"
     )
     return 0 if all(not c.error for c in cases) else 1
+
+
+def _run_thermal(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from app.commands.progress import CliProgress
+    from app.core.errors import RollerPathError
+    from app.core.evaluation.bench import thermal
+
+    if args.seconds is not None and args.seconds <= 0:
+        raise RollerPathError("--seconds must be positive.")
+    if args.repeats < 1:
+        raise RollerPathError("--repeats must be at least 1.")
+    folder = Path(args.thermal_scene) if args.thermal_scene else None
+    if folder is not None and not folder.is_dir():
+        raise RollerPathError(f"--thermal-scene {folder} is not a folder.")
+    scenario = (args.scenarios or [thermal.THERMAL_SCENARIO])[0]
+    with CliProgress("bench --thermal", unit="") as bar:
+        res = thermal.run_thermal_speed(
+            folder,
+            scenario=scenario,
+            seconds=args.seconds or thermal.THERMAL_SECONDS,
+            repeats=args.repeats,
+            preset=(args.presets or ["auto"])[0],
+            progress=bar.callback,
+        )
+    print(json.dumps(res) if args.json else thermal.format_thermal_speed(res))
+    return 0

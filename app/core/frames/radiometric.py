@@ -8,7 +8,10 @@ gain: `Stretch`), and `raw` the untouched uint16
 counts from which the temperatures are read.
 
 * `RadiometricFolderSource`: 16-bit PNG or TIFF images of a folder (a simulator folder's
-  frames16/) or a glob pattern, in natural order, at a nominal frame rate.
+  frames16/) or a glob pattern, in natural order, at a nominal frame rate. The next frames
+  are read, decoded and stretched ahead in one background thread (`prefetch`): decoding a
+  16-bit PNG is about a quarter of a frame's work (zlib), and done beside the tracking
+  instead of before it, it takes less wall time on two cores (the CPU time is the same).
 * `RadiometricVideoSource`: a video file (e.g. FFV1 gray16le in .mkv) or a camera whose OpenCV
   driver hands over raw 16-bit frames (CAP_PROP_CONVERT_RGB = 0; for cameras also
   CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as bytes).
@@ -20,7 +23,9 @@ temperatures.
 
 from __future__ import annotations
 
+import collections
 import glob
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,11 +142,19 @@ def _imread(path: Path) -> np.ndarray | None:
 
 
 class RadiometricFolderSource(FrameSource):
-    """16-bit images of a folder or pattern, in natural order."""
+    """16-bit images of a folder or pattern, in natural order; up to `prefetch` frames are
+    prepared ahead in a background thread (0: none, everything in the caller's thread)."""
 
     bit_depth = 16
+    PREFETCH = 3
 
-    def __init__(self, files: list[Path], description: str, fps: float | None = None):
+    def __init__(
+        self,
+        files: list[Path],
+        description: str,
+        fps: float | None = None,
+        prefetch: int | None = None,
+    ):
         super().__init__()
         if not files:
             raise SourceError(f"{description} holds no 16-bit PNG or TIFF images.")
@@ -154,6 +167,15 @@ class RadiometricFolderSource(FrameSource):
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
         self._pending: np.ndarray | None = first
+        self.prefetch = max(0, int(self.PREFETCH if prefetch is None else prefetch))
+        # one worker: the stretch follows the frames in order (it is smoothed over time)
+        self._pool = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="radiometric-decode")
+            if self.prefetch and len(files) > 1
+            else None
+        )
+        self._ahead: collections.deque[Future] = collections.deque()
+        self._queued = 0  # frames handed to the worker (or prepared) so far
 
     def _load(self, index: int) -> np.ndarray:
         path = self.files[index]
@@ -166,15 +188,40 @@ class RadiometricFolderSource(FrameSource):
             )
         return raw
 
+    def _prepare(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frame index's counts and 8-bit view (in the worker, or here without one)."""
+        raw, self._pending = (self._pending, None) if self._pending is not None else (None, None)
+        if raw is None:
+            raw = self._load(index)
+        return raw, self.stretch(raw)
+
+    def _fill(self) -> None:
+        pool = self._pool
+        while (
+            pool is not None and len(self._ahead) < self.prefetch and self._queued < len(self.files)
+        ):
+            self._ahead.append(pool.submit(self._prepare, self._queued))
+            self._queued += 1
+
     def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
         if self._index >= len(self.files):
             return None
-        raw, self._pending = (self._pending, None) if self._pending is not None else (None, None)
-        if raw is None:
-            raw = self._load(self._index)
-        frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
+        if self._pool is None:
+            raw, image = self._prepare(self._index)
+        else:
+            self._fill()
+            raw, image = self._ahead.popleft().result()  # a damaged file raises here
+            self._fill()
+        frame = RadiometricFrame(self._index, self._index / self.fps, image, raw)
         self._index += 1
         return frame
+
+    def _close(self) -> None:
+        if self._pool is not None:
+            for future in self._ahead:
+                future.cancel()
+            self._ahead.clear()
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 class RadiometricVideoSource(FrameSource):

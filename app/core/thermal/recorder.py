@@ -1,7 +1,8 @@
 """The per-cell temperature recorder: each cell measured ahead of the drum, carried to its passes.
 
 Per frame (`on_frame(frame, result)`), with the raw 16-bit counts and the tracked pose (the
-temperatures are read on every `measure_every`-th frame, the passes followed on all):
+temperatures are read every `measure_interval_s` of frame time, the passes followed on every
+frame):
 
 1. The *measured region* is a fixed set of raw pixels: ground pixels between `near_m` (and at
    least 0.5 m ahead of the drum's reference line) and `far_m` ahead of the camera's foot
@@ -69,9 +70,12 @@ class ThermalConfig:
     ridge_readings: float = 50.0  # the prior slope weighs like this many readings ...
     ridge_span_s: float = 60.0  # ... spread +- this far in time
     bad_fraction: float = 0.5  # a reading with more out-of-range pixels is flagged
-    # read the temperatures on every Nth frame (a cell stays in view for dozens of frames;
-    # the passes are followed on every frame)
-    measure_every: int = 4
+    # read the temperatures every this many seconds of frame time: a cell stays in view for
+    # several seconds before the drum reaches it (dozens of frames) and the mat cools over
+    # minutes, so a few readings a second are all the cooling fit can use; a time, not a
+    # frame count, so a 30 frames/s camera reads as often as a 15 frames/s one (the passes
+    # are followed on every frame)
+    measure_interval_s: float = 0.25
 
     @classmethod
     def from_settings(cls, settings: Any, conversion: Conversion | None = None) -> ThermalConfig:
@@ -149,7 +153,7 @@ class ThermalRecorder:
         self._h0: float | None = None
         self._t_ref: float | None = None
         self.frames = 0  # frames measured
-        self._tick = 0
+        self._last_reading_s = -math.inf
         self.frames_without_raw = 0
         self.warnings: list[str] = []
         self._region(camera, ground)
@@ -218,11 +222,14 @@ class ThermalRecorder:
         if raw is None or self.pixels.size == 0:
             self.frames_without_raw += 1
             return
-        self._tick += 1
-        if (self._tick - 1) % max(1, int(self.config.measure_every)):
+        since = t - self._last_reading_s
+        # a millisecond of slack, so that a frame time's rounding never skips the frame due;
+        # a clock that went back (a restarted live source) reads at once
+        if 0.0 <= since < float(self.config.measure_interval_s) - 1e-3:
             return
+        self._last_reading_s = t
         self.frames += 1
-        temps = self.lut[np.asarray(raw).reshape(-1)[self.pixels]].astype(np.float64)
+        temps = self.lut[np.asarray(raw).reshape(-1)[self.pixels]]  # float32, NaN: outside
         a = math.radians(hd - self._h0)
         ca, sa = math.cos(a), math.sin(a)
         lx, ly = self.local_cells  # in cell sizes
@@ -236,8 +243,12 @@ class ThermalRecorder:
         valid = np.isfinite(temps)
         size = nx * ny
         n_all = np.bincount(flat, minlength=size)
-        n_ok = np.bincount(flat[valid], minlength=size)
-        s_t = np.bincount(flat[valid], weights=temps[valid], minlength=size)
+        if valid.all():  # the usual case: every pixel inside the calibrated range
+            n_ok = n_all
+            s_t = np.bincount(flat, weights=temps, minlength=size)
+        else:
+            n_ok = np.bincount(flat[valid], minlength=size)
+            s_t = np.bincount(flat[valid], weights=temps[valid], minlength=size)
         # one reading per cell seen: the mean of its valid pixels; flagged when most of its
         # pixels are outside the calibrated range
         bad = (n_all - n_ok) > self.config.bad_fraction * n_all

@@ -22,7 +22,8 @@ synthetic source (a short clip played forwards and backwards, so the roller goes
 like on a site, with no jump at the seams) and samples the resident memory.
 
 Modules: cases (scenarios, variants, presets, the scenario cache), run (one accuracy case,
-run_accuracy), perf (speed and memory checks), report (targets and tables).
+run_accuracy), perf (speed and memory checks), report (targets and tables), thermal (the
+thermal speed check of `bench --thermal`: 8-bit against 16-bit, without and with temperatures).
 """
 
 from app.core.evaluation.bench.cases import (

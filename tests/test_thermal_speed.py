@@ -1,0 +1,74 @@
+"""The radiometric folder source's read-ahead and the thermal speed check's figures."""
+
+from __future__ import annotations
+
+import threading
+
+import cv2
+import numpy as np
+import pytest
+
+from app.core.errors import SourceError
+from app.core.evaluation.bench.thermal import overheads
+from app.core.frames.radiometric import RadiometricFolderSource
+
+
+def _frames(folder, n=12):
+    rng = np.random.default_rng(3)
+    files = []
+    for i in range(n):
+        img = (rng.integers(9000, 12000, (24, 32)) + 50 * i).astype(np.uint16)
+        path = folder / f"f{i:03d}.png"
+        cv2.imwrite(str(path), img)
+        files.append(path)
+    return files
+
+
+def _decode_threads() -> int:
+    return sum(t.name.startswith("radiometric-decode") for t in threading.enumerate())
+
+
+def test_read_ahead_gives_the_same_frames_and_stops_with_the_source(tmp_path):
+    files = _frames(tmp_path)
+    plain = RadiometricFolderSource(files, "plain", prefetch=0)
+    ahead = RadiometricFolderSource(files, "ahead", prefetch=3)
+    a = list(plain.frames())
+    b = list(ahead.frames())
+    assert len(a) == len(b) == len(files)
+    for fa, fb in zip(a, b):
+        assert fa.index == fb.index and fa.time_s == fb.time_s
+        assert np.array_equal(fa.raw, fb.raw) and np.array_equal(fa.image, fb.image)
+    ahead.close()
+    assert _decode_threads() == 0
+
+
+def test_read_ahead_reports_a_damaged_frame_when_it_is_due(tmp_path):
+    files = _frames(tmp_path, 6)
+    files[4].write_bytes(b"not a png")
+    src = RadiometricFolderSource(files, "damaged", prefetch=3)
+    got = []
+    with pytest.raises(SourceError, match="f004.png"):
+        for f in src.frames():
+            got.append(f.index)
+    assert got == [0, 1, 2, 3]  # every frame before the damaged one arrived
+    src.close()
+    assert _decode_threads() == 0
+
+
+def test_overheads_from_hand_numbers():
+    cpu = {
+        "8bit": 2.0,
+        "8bit_thermal_view": 2.5,
+        "16bit_plain": 4.0,
+        "16bit_thermal": 4.4,
+        "16bit_thermal_tiff": 3.0,
+    }
+    decode = {k: {"cpu_ms": v} for k, v in {"png16": 1.2, "view8": 0.2}.items()}
+    o = overheads(cpu, decode)
+    assert o["thermal_work"] == 10.0
+    assert o["16bit_thermal_vs_8bit"] == 120.0
+    assert o["16bit_thermal_vs_8bit_thermal_view"] == 76.0
+    # decode aside: (4.4 - 1.2) vs (2.5 - 0.2) = 3.2 vs 2.3
+    assert o["16bit_thermal_vs_8bit_thermal_view_decode_aside"] == pytest.approx(39.1)
+    assert o["16bit_tiff_thermal_vs_8bit_thermal_view"] == 20.0
+    assert "16bit_png_stored_thermal_vs_8bit_thermal_view" not in o  # not measured
