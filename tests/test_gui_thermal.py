@@ -184,21 +184,31 @@ def test_radiometric_job_through_the_form_and_the_archive(qtbot, tmp_path, scene
     rad = str(scene / "radiometric.yaml")
     _run(qtbot, form, "folder", scene, rad)
     assert form.ctx.settings.last_radiometric == rad
-    # live: paused half-way, the recorder's layers so far (what the 1 s timer takes)
-    qtbot.waitUntil(lambda: form.frames_done >= 120, timeout=120_000)
+    # live, paused at frame ~100: the once-a-second timer takes the recorder's layers so far
+    qtbot.waitUntil(lambda: form.frames_done >= 100, timeout=120_000)
     form.toggle_pause()
     qtbot.waitUntil(lambda: form.paused, timeout=30_000)
     assert form.map.layer_box.isEnabled() and form.thermal_recorder is not None
-    form.refresh_thermal()
+    ticks = form.timing["thermal"][0]
+    qtbot.waitUntil(lambda: form.timing["thermal"][0] > ticks, timeout=10_000)
     live = form.thermal_layers
     assert live is not None and len(live) > 0
+    zone1_y = float(live.y_m.max())
+    # a new zone: the first zone's temperatures leave the map at once
+    form.map.set_layer("first")
+    form.new_zone()
+    qtbot.waitUntil(lambda: form.zone == 2, timeout=30_000)
+    assert form.thermal_layers is None and form.map.thermal is None
+    assert form.map.layer == "first" and form.map.layer_box.isEnabled()
     form.toggle_pause()
     qtbot.waitUntil(lambda: not form.running, timeout=120_000)
     assert form.error is None and form.notes.isHidden()
     final = form.thermal_final
     assert final is not None and final.problem == "" and "archive job" in final.saved_to
-    lay = form.thermal_layers
-    assert len(lay) >= len(live) and np.isfinite(lay.last_c).sum() > 200
+    assert sorted(final.layers) == [1, 2]
+    lay = form.thermal_layers  # zone 2's, the zone on the map
+    assert len(lay) == len(final.layers[2].x_m) and np.isfinite(lay.last_c).sum() > 200
+    assert float(lay.y_m.min()) > zone1_y - 3.0  # zone 2 starts where zone 1 stopped
     assert form.coverage["hot"].text().endswith("%")
     assert "80 °C" in form.coverage_hot_caption.text()
 
@@ -208,12 +218,16 @@ def test_radiometric_job_through_the_form_and_the_archive(qtbot, tmp_path, scene
     lo, hi = form.map.scale()
     want = tuple(int(v) for v in temperature_rgb([lay.last_c[k]], lo, hi, 80.0)[0])
     assert form.map.shown_colour_at(lay.x_m[k], lay.y_m[k]) == want
+    form.set_units("imperial")
+    assert "°F" in form.map.thermal_legend.title.text()
+    assert "176 °F" in form.coverage_hot_caption.text()
+    form.set_units("metric")
 
-    # the archive keeps them, per zone; the viewer shows the same layer
+    # the archive keeps them per zone; the viewer shows each zone's own
     name = form._recorded_job[1]
     with Archive.open(tmp_path / "jobs.rollerpath") as archive:
         meta = archive.job_meta(name)
-    assert "1" in meta[ARCHIVE_KEY]["zones"]
+    assert sorted(meta[ARCHIVE_KEY]["zones"]) == ["1", "2"]
     form.close()
 
     viewer = ArchiveForm(AppContext(settings=Settings()), archive_path=tmp_path / "jobs.rollerpath")
@@ -221,23 +235,31 @@ def test_radiometric_job_through_the_form_and_the_archive(qtbot, tmp_path, scene
     viewer.show()
     with qtbot.waitSignal(viewer.job_loaded, timeout=20_000):
         viewer.select_job(name)
-    mv = viewer.replay_panel.map_view
-    assert mv.layer_box.isEnabled()
+    panel = viewer.replay_panel
+    mv = panel.map_view
+    assert mv.layer_box.isEnabled() and panel.shown_zone == 2  # the last sample's zone
     mv.set_layer("last")
-    assert "Temperature at last pass" in viewer.replay_panel.map_title.text()
-    shown = viewer.replay_panel.thermal
+    assert (
+        "Temperature at last pass" in panel.map_title.text() and "zone 2" in panel.map_title.text()
+    )
+    shown = panel.thermal
+    assert len(shown) == len(lay)
     j = int(np.argmin(np.hypot(shown.x_m - lay.x_m[k], shown.y_m - lay.y_m[k])))
     assert shown.last_c[j] == pytest.approx(lay.last_c[k], abs=0.06)  # archived to 0.1 C
     lo, hi = mv.scale()
     want = tuple(int(v) for v in temperature_rgb([shown.last_c[j]], lo, hi, 80.0)[0])
     assert mv.shown_colour_at(shown.x_m[j], shown.y_m[j]) == want
-    row = dict(viewer.details.rows(viewer.data, viewer.replay_panel.shown_zone))
+    row = dict(viewer.details.rows(viewer.data, panel.shown_zone))
     assert "compacted above 80 °C" in row["Above cessation"]
     # a temperature layer on the map: the details' histogram counts the passes per 5 C band
     (bars,) = viewer.details.histogram_bars()
-    zone_summary = meta[ARCHIVE_KEY]["zones"]["1"]["summary"]
+    zone_summary = meta[ARCHIVE_KEY]["zones"]["2"]["summary"]
     assert sum(bars.opts["height"]) == zone_summary["passes_with_temperature"] > 0
     assert "Temperature at each pass" in viewer.details.histogram.getPlotItem().titleLabel.text
+    # back in zone 1 (the replay slider): zone 1's layers, the layer kept
+    panel.slider.setValue(panel.replay.zone_first(1))
+    assert panel.shown_zone == 1 and mv.layer == "last"
+    assert len(panel.thermal) == len(final.layers[1].x_m) != len(shown)
     mv.set_layer("passes")  # back to the pass histogram
     (bars,) = viewer.details.histogram_bars()
     assert "Pass histogram" in viewer.details.histogram.getPlotItem().titleLabel.text
