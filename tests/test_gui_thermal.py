@@ -218,6 +218,14 @@ def test_radiometric_job_through_the_form_and_the_archive(qtbot, tmp_path, scene
     lo, hi = form.map.scale()
     want = tuple(int(v) for v in temperature_rgb([lay.last_c[k]], lo, hi, 80.0)[0])
     assert form.map.shown_colour_at(lay.x_m[k], lay.y_m[k]) == want
+    # the coverage histogram follows: passes per 5 C band of zone 2, then passes per count
+    heights = form.bars.opts["height"]
+    assert sum(heights) == final.statistics[2]["passes_with_temperature"] > 0
+    assert form.cessation_line.isVisible() and form.cessation_line.value() == 80.0
+    form.map.set_layer("passes")
+    assert not form.cessation_line.isVisible()
+    assert sum(form.bars.opts["height"]) == form.last_stats.cells_rolled
+    form.map.set_layer("last")
     form.set_units("imperial")
     assert "°F" in form.map.thermal_legend.title.text()
     assert "176 °F" in form.coverage_hot_caption.text()

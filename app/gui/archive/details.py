@@ -20,7 +20,7 @@ from app.core.archive.exports import JobData
 from app.core.archive.records import JobInfo
 from app.gui.archive.format import ArchiveUnits, fmt_duration
 from app.gui.style import pass_colour, plot_colours, status_colour, tone
-from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, temperature_rgb
+from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, histogram_bars
 
 EMPTY_TEXT = "Select a job to see its details."
 
@@ -151,20 +151,14 @@ class JobDetails(QGroupBox):
         """The zone's temperature at each pass (from its archived summary); False without."""
         zone = data.main_zone() if zone is None else zone
         lay = ThermalLayers.from_meta(data.meta, zone)
-        hist = (lay.summary.get("histogram") if lay is not None else None) or []
-        try:
-            lo_c = np.array([float(b["from_c"]) for b in hist])
-            hi_c = np.array([float(b["to_c"]) for b in hist])
-            n = np.array([int(b["passes"]) for b in hist])
-        except (KeyError, TypeError, ValueError):
-            return False
-        if lay is None or not n.size or n.sum() == 0:
+        if lay is None:
             return False
         units = self.units.units
         lo, hi = lay.scale_range()
-        colours = temperature_rgb((lo_c + hi_c) / 2, lo, hi, lay.cessation_c)
-        x = U.temperature((lo_c + hi_c) / 2, units)
-        width = float(np.median(hi_c - lo_c)) * (1.8 if units == U.IMPERIAL else 1.0)
+        drawn = histogram_bars(lay.summary.get("histogram"), lo, hi, lay.cessation_c, units)
+        if drawn is None:
+            return False
+        x, n, width, colours = drawn
         bars = pg.BarGraphItem(
             x=x,
             height=n,

@@ -71,7 +71,7 @@ from app.gui.tracking.job_setup import JobSetup, RunRequest, SourceChoice
 from app.gui.tracking.run import JobReady, RunControl, ThermalFinal, UpdateBatch, run_tracking
 from app.gui.tracking.settings_panel import CAPTION_STYLE, TrackingSettingsPanel
 from app.gui.widgets.map_view import MapView
-from app.gui.widgets.thermal_palette import ThermalLayers
+from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, histogram_bars
 from app.gui.widgets.video_view import VideoView
 from app.gui.worker import GeneratorWorker
 
@@ -246,6 +246,7 @@ class TrackingForm(QWidget):
         ml.setContentsMargins(0, 0, 0, 0)
         self.map = MapView()
         self.map.set_units(self.units)
+        self.map.layer_changed.connect(self._layer_changed)
         ml.addWidget(self.map, 1)
         ml.addWidget(self._build_site_row())
         split.addWidget(middle)
@@ -376,6 +377,12 @@ class TrackingForm(QWidget):
         self.histogram.hideButtons()
         self.bars = pg.BarGraphItem(x=[], height=[], width=0.8)
         self.histogram.addItem(self.bars)
+        # with a temperature layer on the map: the cessation temperature on the histogram
+        self.cessation_line = pg.InfiniteLine(
+            pos=80.0, angle=90, pen=pg.mkPen((30, 30, 30), width=2, style=Qt.PenStyle.DashLine)
+        )
+        self.cessation_line.setVisible(False)
+        self.histogram.addItem(self.cessation_line)
         self.histogram.getAxis("bottom").setTickSpacing(major=5, minor=1)
         self.histogram.setXRange(0.4, 7.6, padding=0)
         self.histogram.setYRange(0, 100, padding=0)
@@ -751,10 +758,20 @@ class TrackingForm(QWidget):
             return
         t0 = time.perf_counter()
         layers = ThermalLayers.from_recorder(rec)  # None: nothing of this zone rolled yet
+        if layers is not None and self.map.layer != PASSES:
+            # the temperature histogram (each pass's): only while a temperature layer is shown
+            layers.summary = dict(rec.statistics())
         self.thermal_layers = layers
         self.map.set_thermal(layers, True, float(rec.config.cessation_temp_c))
         self._draw_thermal_coverage()
+        self._draw_coverage()
         self._time("thermal", t0)
+
+    def _layer_changed(self, layer: str) -> None:
+        """Another map layer: the histogram follows (passes per count, or per temperature)."""
+        if layer != PASSES and self.running:
+            self.refresh_thermal()  # this zone's temperature histogram now, not in a second
+        self._draw_coverage()
 
     def _thermal_done(self, msg: ThermalFinal) -> None:
         self._thermal_timer.stop()
@@ -952,6 +969,9 @@ class TrackingForm(QWidget):
         c["below"].setText(f"{s.pct_below:.1f} %")
         c["at"].setText(f"{s.pct_at:.1f} %")
         c["above"].setText(f"{s.pct_above:.1f} %")
+        if self._draw_temperature_histogram():
+            return
+        self._histogram_axes("passes", "cells")
         ks = sorted(s.histogram)
         heights = [s.histogram[k] for k in ks]
         brushes = [pg.mkBrush(*pass_colour(k, s.required_passes, s.over_margin)) for k in ks]
@@ -962,6 +982,41 @@ class TrackingForm(QWidget):
             0.4, max(ks[-1], s.required_passes + s.over_margin + 1) + 0.6, padding=0
         )
         self.histogram.setYRange(0, max(heights) * 1.1, padding=0)
+
+    def _histogram_axes(self, bottom: str, left: str) -> None:
+        if self.histogram.getAxis("bottom").labelText != bottom:
+            self.histogram.setLabel("bottom", bottom)
+            self.histogram.setLabel("left", left)
+            temperature = bottom != "passes"
+            self.cessation_line.setVisible(temperature)
+            if not temperature:
+                self.histogram.getAxis("bottom").setTickSpacing(major=5, minor=1)
+            else:
+                self.histogram.getAxis("bottom").setTickSpacing()
+
+    def _draw_temperature_histogram(self) -> bool:
+        """With a temperature layer on the map: the zone's temperature at each pass (passes per
+        5 °C band, in the map's colours, cessation dashed). False when there is none to draw."""
+        lay = self.thermal_layers
+        if self.map.layer == PASSES or lay is None:
+            return False
+        lo, hi = lay.scale_range()
+        drawn = histogram_bars(lay.summary.get("histogram"), lo, hi, lay.cessation_c, self.units)
+        if drawn is None:
+            return False
+        x, n, width, colours = drawn
+        self._histogram_axes(f"{U.temperature_unit(self.units)} at each pass", "passes")
+        self.bars.setOpts(
+            x=x,
+            height=n,
+            width=0.9 * width,
+            brushes=[pg.mkBrush(*map(int, c)) for c in colours],
+            pen=pg.mkPen((90, 90, 90)),
+        )
+        self.cessation_line.setValue(float(U.temperature(lay.cessation_c, self.units)))
+        self.histogram.setXRange(float(x.min() - width), float(x.max() + width), padding=0)
+        self.histogram.setYRange(0, float(n.max()) * 1.1, padding=0)
+        return True
 
     # ------------------------------------------------------------------ state
     def _set_state(self, state: str, text: str) -> None:

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core import units as U
 from app.core.thermal.output import temperature_zones, zone_payload
 
 RGB = tuple[int, int, int]
@@ -105,6 +106,26 @@ def temperature_rgb(
     out = np.rint(rgb).astype(np.uint8)
     out[~np.isfinite(t)] = NO_READING
     return out
+
+
+def histogram_bars(
+    histogram: Any, lo_c: float, hi_c: float, cessation_c: float, units: str
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
+    """The bars of a temperature histogram (app.core.thermal.recorder.temperature_statistics'
+    [{"from_c", "to_c", "passes"}]) in the display units: (centres, passes, width, colours in
+    the map's palette); None when it is empty or unreadable."""
+    try:
+        lo = np.array([float(b["from_c"]) for b in histogram])
+        hi = np.array([float(b["to_c"]) for b in histogram])
+        n = np.array([int(b["passes"]) for b in histogram])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not n.size or n.sum() <= 0:
+        return None
+    mid = (lo + hi) / 2
+    colours = temperature_rgb(mid, lo_c, hi_c, cessation_c)
+    width = float(np.median(hi - lo)) * (1.8 if units == U.IMPERIAL else 1.0)
+    return np.asarray(U.temperature(mid, units)), n, width, colours
 
 
 def below_rgb(counts: Any) -> np.ndarray:
