@@ -266,8 +266,8 @@ def test_readings_follow_frame_time_not_frame_count():
             )
             rec.on_frame(f, pose)
         counts.append(rec.frames)
-    # every 0.25 s: 16 readings in 4 s (at 15 frames/s the 4th frames, at 0.267 s: 15)
-    assert counts[0] == counts[1] and 14 <= counts[0] <= 16
+    every = rec.config.measure_interval_s  # 0.5 s: 8 readings in 4 s
+    assert counts[0] == counts[1] and abs(counts[0] - 4.0 / every) <= 1
 
 
 def test_zones_of_a_recorder_on_its_own():

@@ -106,7 +106,7 @@ class Stretch:
         else:
             self._cdf += self.smoothing * (cdf - self._cdf)
         curve = np.clip(self._cdf * 255.0, 0, 255).astype(np.uint8)
-        return cv2.LUT(idx, curve)
+        return cv2.LUT(idx, curve, dst=idx)  # in place: idx is this call's own
 
 
 def as_counts(image: np.ndarray | None, what: str) -> np.ndarray:

@@ -49,10 +49,9 @@ from app.core.thermal.conversion import Conversion
 from app.core.thermal.passes import TimedPassMap
 
 TILE = 128
-# sums per cell: n readings, St, Stt, Sy, Sty, ST (plain temperature), n out-of-range, t first,
-# t last
-_N, _ST, _STT, _SY, _STY, _STEMP, _BAD, _T0, _T1 = range(9)
-_FIELDS = 9
+# sums per cell: n readings, St, Stt, Sy, Sty, ST (plain temperature), n out-of-range
+_N, _ST, _STT, _SY, _STY, _STEMP, _BAD = range(7)
+_FIELDS = 7
 
 
 @dataclass(frozen=True)
@@ -75,7 +74,7 @@ class ThermalConfig:
     # minutes, so a few readings a second are all the cooling fit can use; a time, not a
     # frame count, so a 30 frames/s camera reads as often as a 15 frames/s one (the passes
     # are followed on every frame)
-    measure_interval_s: float = 0.25
+    measure_interval_s: float = 0.5
 
     @classmethod
     def from_settings(cls, settings: Any, conversion: Conversion | None = None) -> ThermalConfig:
@@ -259,37 +258,34 @@ class ThermalRecorder:
     def _accumulate(self, iy0, ix0, ny, nx, good, bad, mean, t: float) -> None:
         """Add one frame's readings (dense over the frame's cell box) to the cells' sums."""
         env = self.config.env_temp_c
-        g = good.astype(np.float64).reshape(ny, nx)
-        ln = np.log(np.maximum(np.where(good, mean, env + 1.0) - env, 1.0)).reshape(ny, nx) * g
-        tm = (mean.reshape(ny, nx)) * g
-        b = bad.astype(np.float64).reshape(ny, nx)
-        t0 = np.where(g > 0, t, np.inf)
-        t1 = np.where(g > 0, t, -np.inf)
+        g = good.reshape(ny, nx)
+        add = np.empty((_FIELDS, ny, nx))  # this frame's terms of every sum
+        add[_N] = g
+        np.multiply(
+            np.log(np.maximum(np.where(good, mean, env + 1.0) - env, 1.0)).reshape(ny, nx),
+            add[_N],
+            out=add[_SY],
+        )
+        np.multiply(add[_N], t, out=add[_ST])
+        np.multiply(add[_N], t * t, out=add[_STT])
+        np.multiply(add[_SY], t, out=add[_STY])
+        np.multiply(mean.reshape(ny, nx), add[_N], out=add[_STEMP])
+        add[_BAD] = bad.reshape(ny, nx)
+        seen = g | bad.reshape(ny, nx)
         for ty in range(iy0 // TILE, (iy0 + ny - 1) // TILE + 1):
             for tx in range(ix0 // TILE, (ix0 + nx - 1) // TILE + 1):
                 # the part of the box inside tile (ty, tx)
                 r0, r1 = max(iy0, ty * TILE), min(iy0 + ny, (ty + 1) * TILE)
                 c0, c1 = max(ix0, tx * TILE), min(ix0 + nx, (tx + 1) * TILE)
                 box = (slice(r0 - iy0, r1 - iy0), slice(c0 - ix0, c1 - ix0))
-                if not (g[box].any() or b[box].any()):
+                if not seen[box].any():
                     continue
                 tile = self._tiles.get((ty, tx))
                 if tile is None:
                     tile = np.zeros((_FIELDS, TILE, TILE))
-                    tile[_T0] = np.inf
-                    tile[_T1] = -np.inf
                     self._tiles[(ty, tx)] = tile
                 at = (slice(r0 - ty * TILE, r1 - ty * TILE), slice(c0 - tx * TILE, c1 - tx * TILE))
-                gb = g[box]
-                tile[_N][at] += gb
-                tile[_ST][at] += gb * t
-                tile[_STT][at] += gb * (t * t)
-                tile[_SY][at] += ln[box]
-                tile[_STY][at] += ln[box] * t
-                tile[_STEMP][at] += tm[box]
-                tile[_BAD][at] += b[box]
-                np.minimum(tile[_T0][at], t0[box], out=tile[_T0][at])
-                np.maximum(tile[_T1][at], t1[box], out=tile[_T1][at])
+                tile[(slice(None), *at)] += add[(slice(None), *box)]
 
     # ------------------------------------------------------------------ results
     def _sums(self, ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
