@@ -34,6 +34,9 @@ MAX_TURN_DEG_S = 60.0
 # No wheeled vehicle changes its speed faster than ~1 g (hard braking); 2 g leaves room for
 # the measurement noise of one frame (a few centimetres at 15 frames/s).
 MAX_ACCEL_M_S2 = 20.0
+# ... and none does so in fact: the bound of the motion a frame's step can have
+# (`MotionGate.predicted`), short of the gate's allowance for one frame's noise
+VEHICLE_ACCEL_M_S2 = 10.0
 AGREE_FRACTION = 0.2  # two steps agree within 20 % of their size, plus the bounds above
 AGREE_TURN_DEG_S = 6.0  # ... and turn rates within this much, plus:
 # Steering changes the turn rate within a fraction of a second, never within a frame: a car
@@ -163,6 +166,17 @@ class MotionGate:
         standing = bool(small and slowing and (still_flow or self._standing))
         self._standing = standing
         return standing
+
+    def predicted(self, dt: float) -> tuple[np.ndarray, float] | None:
+        """(the shift the last step predicts for a frame of `dt`, the most a vehicle's step
+        can differ from it: 1 g of acceleration plus the steps' own noise, in metres), or
+        None without a last step."""
+        last = self._last
+        if last is None or last.dt <= 0:
+            return None
+        shift = np.asarray(last.shift, np.float64) * (dt / last.dt)
+        tol = VEHICLE_ACCEL_M_S2 * max(dt, last.dt) + NOISE_SIGMAS * self.noise_m_s
+        return shift, tol * dt
 
     def beyond(self, step: Step, translation: bool = True) -> tuple[bool, bool]:
         """(faster, sharper) than the roller profile allows."""

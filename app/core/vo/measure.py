@@ -179,9 +179,12 @@ def measure_ground(
     dt: float,
     px_angle: float,
     axis_rad: float = 0.0,
+    predicted: tuple[np.ndarray, float] | None = None,
 ) -> GroundMeasurement:
     """The ground's motion of this pair; `axis_rad` is the roller's forward axis in the
-    camera's ground frame (the motion model's direction, `odometry.solve_motion`)."""
+    camera's ground frame (the motion model's direction, `odometry.solve_motion`),
+    `predicted` the last step's shift for this frame and the most a vehicle can change it by
+    (`odometry.ground_motion`)."""
     out = GroundMeasurement()
     if int(np.count_nonzero(gnd)) < MIN_GROUND:
         return out
@@ -203,7 +206,7 @@ def measure_ground(
     if rot_sky and math.isfinite(rot_sky.dheading_rad):
         if abs(rot_sky.dheading_rad) < SKY_PRIOR_MAX_RAD:
             prior = rot_sky.dheading_rad
-    motion = ground_motion(g0, g1, scale, prior)
+    motion = ground_motion(g0, g1, scale, prior, predicted=predicted)
     out.motion = motion
     if not math.isfinite(motion.dheading_rad):
         return out

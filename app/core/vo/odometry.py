@@ -25,6 +25,9 @@ import numpy as np
 from app.core.vo.robust import inverse_small, median, trimmed_lstsq
 
 WEIGHT_POWER = 2.0
+# points within this many pixels of the predicted motion support it (`ground_motion`)
+PREDICTED_START_PX = 2.0
+PREDICTED_SUPPORT = 0.2  # ... and this share of the points at least
 
 
 def rot(a: float) -> np.ndarray:
@@ -68,11 +71,22 @@ def ground_motion(
     prior_dheading: float = 0.0,
     min_pairs: int = 3,
     inlier_px: float = 1.0,
+    predicted: tuple[np.ndarray, float] | None = None,
 ) -> GroundMotion:
     """Robust rigid motion between matched ground points (metres, camera ground frame).
 
     `px_scale_m` is each point's ground size of one pixel: residuals are judged in pixels, so
-    distant points (coarse) and near ones (fine) get fair thresholds and weights."""
+    distant points (coarse) and near ones (fine) get fair thresholds and weights.
+
+    `predicted` is (the shift the last step predicts, the most a vehicle's step can differ
+    from it in one frame, m). When the points' median shift lies beyond that bound, the
+    majority is not the road moving: on a car the textured road can leave the image within a
+    frame (a zebra crossing passing below), and what is left are kerb and shadow lines along
+    the travel, where Lucas-Kanade sees no motion along the edge and returns "standing". The
+    fit then starts from the prediction instead, and keeps the points that move as it says
+    (`PREDICTED_START_PX`; at least a fifth of them). Only a majority reading *less* motion
+    is overruled: a real change of motion (braking, a bumped camera) moves every road point,
+    none stays with the old motion, and the median stands for the motion gate to judge."""
     n = len(p_prev)
     nan = float("nan")
     if n < min_pairs:
@@ -90,10 +104,25 @@ def ground_motion(
     tx = median(qx - (c0 * cx - s0 * cy))
     ty = median(qy - (s0 * cx + c0 * cy))
     a = prior_dheading
+    from_prediction = False
+    if predicted is not None:
+        pred, bound = predicted
+        px_, py_ = float(pred[0]), float(pred[1])
+        # only a majority reading less motion than the prediction (edges read "standing",
+        # never faster); a real change of motion moves every road point, and none stays
+        # with the old motion
+        slower = math.hypot(tx, ty) < math.hypot(px_, py_)
+        if slower and math.hypot(tx - px_, ty - py_) > bound:
+            res = residual_px(a, px_, py_)
+            support = int(np.count_nonzero(res < PREDICTED_START_PX))
+            if support >= max(min_pairs, PREDICTED_SUPPORT * n):
+                tx, ty, from_prediction = px_, py_, True
     inl = np.ones(n, bool)
     for it in range(3):
         res = residual_px(a, tx, ty)
-        if it == 0:
+        if it == 0 and from_prediction:
+            thr = PREDICTED_START_PX
+        elif it == 0:
             thr = max(inlier_px, 3.0 * float(median(res)) * 1.4826)
         else:
             ri = res[inl]

@@ -241,6 +241,7 @@ class Tracker:
             dt,
             self._px_angle,
             self.axis_rad,
+            self.gate.predicted(dt),
         )
         fixes, segments = self.edges.measure(
             grey,
