@@ -215,6 +215,16 @@ def test_archive_keeps_each_zone_and_the_exports_read_it(tmp_path):
     for z in (1, 2):
         cells = sum(p["cells"] for p in last if p["zone"] == z)
         assert cells == int(np.isfinite(rec.layers(zone=z).last_c).sum())
+    # the PDF of each zone has that zone's temperature page
+    import re
+
+    from app.cli import main
+
+    for z in (1, 2):
+        pdf = tmp_path / f"z{z}.pdf"
+        args = ["archive", "export", "two zones", "--archive", str(db), "--format", "pdf"]
+        assert main([*args, "--zone", str(z), "--out", str(pdf)]) == 0
+        assert len(re.findall(rb"/Type\s*/Page[^s]", pdf.read_bytes())) == 2
 
 
 def test_a_job_archived_before_zones_were_kept_still_reads(tmp_path):
