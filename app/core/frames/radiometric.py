@@ -8,10 +8,11 @@ gain: `Stretch`), and `raw` the untouched uint16
 counts from which the temperatures are read.
 
 * `RadiometricFolderSource`: 16-bit PNG or TIFF images of a folder (a simulator folder's
-  frames16/) or a glob pattern, in natural order, at a nominal frame rate. The next frames
-  are read, decoded and stretched ahead in one background thread (`prefetch`): decoding a
-  16-bit PNG is about a quarter of a frame's work (zlib), and done beside the tracking
-  instead of before it, it takes less wall time on two cores (the CPU time is the same).
+  frames16/) or a glob pattern, in natural order, at a nominal frame rate. The next files
+  are read and decoded ahead in one background thread (`prefetch`): decoding a 16-bit PNG is
+  about a quarter of a frame's work (zlib), and OpenCV decodes without holding Python's
+  lock, so beside the tracking it takes less wall time on two cores and no more CPU time.
+  The 8-bit view is made in the caller's thread (numpy work there would only contend).
 * `RadiometricVideoSource`: a video file (e.g. FFV1 gray16le in .mkv) or a camera whose OpenCV
   driver hands over raw 16-bit frames (CAP_PROP_CONVERT_RGB = 0; for cameras also
   CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as bytes).
@@ -142,8 +143,8 @@ def _imread(path: Path) -> np.ndarray | None:
 
 
 class RadiometricFolderSource(FrameSource):
-    """16-bit images of a folder or pattern, in natural order; up to `prefetch` frames are
-    prepared ahead in a background thread (0: none, everything in the caller's thread)."""
+    """16-bit images of a folder or pattern, in natural order; up to `prefetch` files are
+    decoded ahead in a background thread (0: none, everything in the caller's thread)."""
 
     bit_depth = 16
     PREFETCH = 3
@@ -168,13 +169,12 @@ class RadiometricFolderSource(FrameSource):
         self.size = (first.shape[1], first.shape[0])
         self._pending: np.ndarray | None = first
         self.prefetch = max(0, int(self.PREFETCH if prefetch is None else prefetch))
-        # one worker: the stretch follows the frames in order (it is smoothed over time)
         self._pool = (
             ThreadPoolExecutor(max_workers=1, thread_name_prefix="radiometric-decode")
             if self.prefetch and len(files) > 1
             else None
         )
-        self._ahead: collections.deque[Future] = collections.deque()
+        self._ahead: collections.deque[Future[np.ndarray]] = collections.deque()
         self._queued = 0  # frames handed to the worker (or prepared) so far
 
     def _load(self, index: int) -> np.ndarray:
@@ -188,31 +188,30 @@ class RadiometricFolderSource(FrameSource):
             )
         return raw
 
-    def _prepare(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """Frame index's counts and 8-bit view (in the worker, or here without one)."""
+    def _counts(self, index: int) -> np.ndarray:
+        """Frame index's counts (in the worker, or here without one)."""
         raw, self._pending = (self._pending, None) if self._pending is not None else (None, None)
-        if raw is None:
-            raw = self._load(index)
-        return raw, self.stretch(raw)
+        return raw if raw is not None else self._load(index)
 
     def _fill(self) -> None:
         pool = self._pool
         while (
             pool is not None and len(self._ahead) < self.prefetch and self._queued < len(self.files)
         ):
-            self._ahead.append(pool.submit(self._prepare, self._queued))
+            self._ahead.append(pool.submit(self._counts, self._queued))
             self._queued += 1
 
     def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
         if self._index >= len(self.files):
             return None
         if self._pool is None:
-            raw, image = self._prepare(self._index)
+            raw = self._counts(self._index)
         else:
             self._fill()
-            raw, image = self._ahead.popleft().result()  # a damaged file raises here
+            raw = self._ahead.popleft().result()  # a damaged file raises here
             self._fill()
-        frame = RadiometricFrame(self._index, self._index / self.fps, image, raw)
+        # the 8-bit view in order, here (it is smoothed over the frames)
+        frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
         self._index += 1
         return frame
 
