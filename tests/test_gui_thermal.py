@@ -281,6 +281,7 @@ def test_unsuitable_sources_say_so_and_track_without_temperatures(qtbot, tmp_pat
     qtbot.waitUntil(lambda: not form.running, timeout=120_000)
     assert form.error is None and form.state == "finished"
     assert form.notes.isVisible() and "8-bit" in form.notes.text()
+    assert "clear “Temperatures”" in form.notes.text()  # what to do about it
     assert not form.map.layer_box.isEnabled()
     assert form.map.layer_box.toolTip() == NO_TEMPERATURES_TIP
     assert form.coverage["hot"].text() == "—"
@@ -293,6 +294,7 @@ def test_unsuitable_sources_say_so_and_track_without_temperatures(qtbot, tmp_pat
     qtbot.waitUntil(lambda: not form.running, timeout=120_000)
     assert form.error is None and form.state == "finished"
     assert "16-bit" in form.notes.text() and "without temperatures" in form.notes.text()
+    assert "clear “Temperatures”" not in form.notes.text()
     assert not form.map.layer_box.isEnabled()
     form.close()
 

@@ -279,8 +279,13 @@ class TrackingForm(QWidget):
             "or Planck) records the mat's surface temperature at every pass; passes below the "
             "cessation temperature (Settings) are flagged. Leave empty for an ordinary video."
         )
-        for w in (label, self.radiometric):
-            w.setToolTip(tip)
+        label.setToolTip(tip)
+
+        def show_path(text: str) -> None:
+            self.radiometric.setToolTip(f"{text.strip()}\n\n{tip}" if text.strip() else tip)
+
+        self.radiometric.textChanged.connect(show_path)
+        show_path(self.radiometric.text())
         h.addWidget(self.radiometric, 1)
         self.radiometric_browse = QPushButton("…")
         self.radiometric_browse.setObjectName("radiometric_browse")
@@ -731,7 +736,13 @@ class TrackingForm(QWidget):
             if msg.passmap_config.reference_offset_m != panel.drum_offset_m:
                 panel.set_drum_offset_m(msg.passmap_config.reference_offset_m)
                 self.map.set_roller(panel.roller_width_m, panel.drum_offset_m)
-            self._show_notes(list(getattr(msg.inputs, "warnings", None) or []))
+            notes = list(getattr(msg.inputs, "warnings", None) or [])
+            if self.radiometric_file() and getattr(msg.job, "thermal", None) is None:
+                notes.append(
+                    "No temperatures for this job: clear “Temperatures” for an ordinary "
+                    "(8-bit) source, or check the calibration file."
+                )
+            self._show_notes(notes)
             self.thermal_recorder = getattr(msg.job, "thermal", None)
             rec = self.thermal_recorder
             if rec is not None:
