@@ -296,6 +296,18 @@ def test_unsuitable_sources_say_so_and_track_without_temperatures(qtbot, tmp_pat
     assert "16-bit" in form.notes.text() and "without temperatures" in form.notes.text()
     assert "clear “Temperatures”" not in form.notes.text()
     assert not form.map.layer_box.isEnabled()
+    # a two-point calibration whose points are reversed (the hotter one reads fewer counts)
+    bad = tmp_path / "reversed.yaml"
+    bad.write_text(
+        "%YAML:1.0\n---\nmodel: two_point\ncounts_1: 20000\ntemp_1_c: 150.0\n"
+        "counts_2: 30000\ntemp_2_c: 20.0\n"
+    )
+    _run(qtbot, form, "folder", scene / "frames16", str(bad))
+    qtbot.waitUntil(lambda: not form.running, timeout=120_000)
+    assert form.error is None and form.state == "finished"
+    assert "two-point calibration" in form.notes.text() and "reversed" in form.notes.text()
+    assert "without temperatures" in form.notes.text()
+    assert not form.map.layer_box.isEnabled()
     form.close()
 
 
