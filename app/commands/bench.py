@@ -33,7 +33,9 @@ vibration, auto and high).
 radiometric scene (freeway-day-a, 20 s, or --seconds N, or the scene folder given with
 --thermal-scene DIR) tracked from its 8-bit video, from its 16-bit frames without and with
 temperatures, and the 16-bit PNG / TIFF decode alone; CPU and wall ms per frame, best of
---repeats runs, and the overheads.
+--repeats runs, and the overheads. It writes, once, beside the scene's frames16/ the same
+frames as TIFF (frames16-tiff/) and as uncompressed PNG (frames16-stored/), and the
+camera's 8-bit view of them as a video (thermal_view8.avi), to compare the formats.
 """
 
 

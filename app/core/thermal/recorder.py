@@ -353,7 +353,8 @@ class ThermalRecorder:
         """The map layers of `zone` (None: the current one) as they stand, from any thread;
         None while nothing of it is rolled. Cheap to call about once a second: the work is
         proportional to the zone's passes, the lock is held only to copy and gather, and an
-        unchanged zone (no new pass, no new reading) gives the layers computed last time."""
+        unchanged zone (no new pass, no new reading) gives the layers computed last time (the
+        same object: read it, do not change it). 12,600 passes take about 5-9 ms."""
         z = self.zone if zone is None else int(zone)
         with self._lock:
             key = (z, self.passes.rows(z), self.frames)
