@@ -52,8 +52,8 @@ BELOW_COLOURS: tuple[RGB, ...] = (
     (110, 16, 40),  # 3 and more
 )
 NO_TEMPERATURES_TIP = (
-    "This job has no temperatures: they need a 16-bit (radiometric) source and its counts → °C "
-    "calibration (R.yaml), chosen under “Temperatures” before the run."
+    "No temperatures for this job: they need a 16-bit (radiometric) source and its counts → °C "
+    "calibration (R.yaml, under “Temperatures” in Start Tracking)."
 )
 
 
