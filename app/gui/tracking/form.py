@@ -13,8 +13,8 @@ Source faults come as `SourceEvent`s: "lost" (camera unplugged; the source recon
 itself), "reconnected", "stalled" (nothing delivered for a while) — each turns the state banner
 into a clear message, and the run carries on when frames flow again.
 
-A radiometric run (a 16-bit source with its counts → °C calibration, chosen in the settings
-panel) records the mat's temperature at every pass: the map's layer switch shows the
+A radiometric run (a 16-bit source with its counts → °C calibration, chosen in the
+"Temperatures" box beside the source and remembered in the settings) records the mat's temperature at every pass: the map's layer switch shows the
 temperature at the first / last pass and the passes below cessation, refreshed about once a
 second from the worker's recorder (`ThermalRecorder.live_layers`, thread-safe), and the
 coverage box the share compacted above cessation. The job set-up's warnings (a 16-bit source
