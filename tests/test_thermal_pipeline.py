@@ -125,6 +125,7 @@ def test_raw16_video_round_trip(tmp_path):
     w.release()
     src = open_radiometric(str(path))
     got = [f.raw for f in src.frames()]
+    src.close()
     assert len(got) == 3 and all(np.array_equal(a, b) for a, b in zip(got, frames))
 
 

@@ -30,6 +30,7 @@ def _decode_threads() -> int:
 
 def test_read_ahead_gives_the_same_frames_and_stops_with_the_source(tmp_path):
     files = _frames(tmp_path)
+    before = _decode_threads()  # sources other tests left to the garbage collector
     plain = RadiometricFolderSource(files, "plain", prefetch=0)
     ahead = RadiometricFolderSource(files, "ahead", prefetch=3)
     a = list(plain.frames())
@@ -39,12 +40,13 @@ def test_read_ahead_gives_the_same_frames_and_stops_with_the_source(tmp_path):
         assert fa.index == fb.index and fa.time_s == fb.time_s
         assert np.array_equal(fa.raw, fb.raw) and np.array_equal(fa.image, fb.image)
     ahead.close()
-    assert _decode_threads() == 0
+    assert _decode_threads() <= before
 
 
 def test_read_ahead_reports_a_damaged_frame_when_it_is_due(tmp_path):
     files = _frames(tmp_path, 6)
     files[4].write_bytes(b"not a png")
+    before = _decode_threads()
     src = RadiometricFolderSource(files, "damaged", prefetch=3)
     got = []
     with pytest.raises(SourceError, match="f004.png"):
@@ -52,7 +54,7 @@ def test_read_ahead_reports_a_damaged_frame_when_it_is_due(tmp_path):
             got.append(f.index)
     assert got == [0, 1, 2, 3]  # every frame before the damaged one arrived
     src.close()
-    assert _decode_threads() == 0
+    assert _decode_threads() <= before
 
 
 def test_overheads_from_hand_numbers():
@@ -72,3 +74,36 @@ def test_overheads_from_hand_numbers():
     assert o["16bit_thermal_vs_8bit_thermal_view_decode_aside"] == pytest.approx(39.1)
     assert o["16bit_tiff_thermal_vs_8bit_thermal_view"] == 20.0
     assert "16bit_png_stored_thermal_vs_8bit_thermal_view" not in o  # not measured
+
+
+def test_a_raw_16bit_video_is_read_ahead_alike(tmp_path):
+    from app.core.frames.radiometric import RadiometricVideoSource
+
+    path = tmp_path / "raw16.mkv"
+    w = cv2.VideoWriter(
+        str(path),
+        cv2.CAP_FFMPEG,
+        cv2.VideoWriter.fourcc(*"FFV1"),
+        15,
+        (32, 24),
+        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0],
+    )
+    if not w.isOpened():
+        pytest.skip("this OpenCV build cannot write 16-bit FFV1")
+    frames = [
+        (np.arange(32 * 24).reshape(24, 32) * 5 + 700 * i).astype(np.uint16) for i in range(8)
+    ]
+    for f in frames:
+        w.write(f)
+    w.release()
+    before = _decode_threads()
+    plain = [f.raw for f in RadiometricVideoSource(str(path), prefetch=0).frames()]
+    src = RadiometricVideoSource(str(path), prefetch=3)
+    ahead = [f.raw for f in src.frames()]
+    assert len(plain) == len(ahead) == 8
+    assert all(
+        np.array_equal(a, b) and np.array_equal(a, f) for a, b, f in zip(plain, ahead, frames)
+    )
+    assert src.read() is None  # still the end
+    src.close()
+    assert _decode_threads() <= before

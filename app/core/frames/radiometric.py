@@ -13,6 +13,7 @@ counts from which the temperatures are read.
   about a quarter of a frame's work (zlib), and OpenCV decodes without holding Python's
   lock, so beside the tracking it takes less wall time on two cores and no more CPU time.
   The 8-bit view is made in the caller's thread (numpy work there would only contend).
+  A video file is read ahead the same way (a camera is not: its frames arrive in time).
 * `RadiometricVideoSource`: a video file (e.g. FFV1 gray16le in .mkv) or a camera whose OpenCV
   driver hands over raw 16-bit frames (CAP_PROP_CONVERT_RGB = 0; for cameras also
   CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as bytes).
@@ -26,6 +27,8 @@ from __future__ import annotations
 
 import collections
 import glob
+import threading
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +49,7 @@ from app.core.frames.base import (
 
 RADIOMETRIC_SUFFIXES = (".png", ".tif", ".tiff", ".pgm")
 RAW_FOLDER = "frames16"
+PREFETCH = 3  # frames a file source decodes ahead (0: none)
 
 
 class NotRadiometricError(SourceError):
@@ -142,12 +146,54 @@ def _imread(path: Path) -> np.ndarray | None:
         return None
 
 
+class _ReadAhead:
+    """Calls `produce()` (the next frame's counts; None at the end) up to `depth` frames ahead
+    in one background thread; `next()` gives them in order, and an error of `produce` is
+    raised there when its frame is due."""
+
+    def __init__(self, produce: Callable[[], np.ndarray | None], depth: int) -> None:
+        self._produce = produce
+        self._depth = max(1, int(depth))
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="radiometric-decode")
+        self._ahead: collections.deque[Future[np.ndarray | None]] = collections.deque()
+        self._ended = False
+        self._worker: int | None = None  # the worker thread's id, once it ran
+
+    def _run(self) -> np.ndarray | None:
+        self._worker = threading.get_ident()
+        return self._produce()
+
+    def _fill(self) -> None:
+        while not self._ended and len(self._ahead) < self._depth:
+            self._ahead.append(self._pool.submit(self._run))
+
+    def next(self) -> np.ndarray | None:
+        self._fill()
+        if not self._ahead:
+            return None
+        raw = self._ahead.popleft().result()
+        if raw is None:
+            self._ended = True
+        else:
+            self._fill()
+        return raw
+
+    def close(self) -> None:
+        """Stop reading ahead; waits for the frame being read (then nothing runs)."""
+        self._ended = True
+        for future in self._ahead:
+            future.cancel()
+        self._ahead.clear()
+        # a source left open is finalised by the garbage collector, perhaps in the worker
+        # itself, which cannot wait for itself
+        self._pool.shutdown(wait=threading.get_ident() != self._worker, cancel_futures=True)
+
+
 class RadiometricFolderSource(FrameSource):
     """16-bit images of a folder or pattern, in natural order; up to `prefetch` files are
     decoded ahead in a background thread (0: none, everything in the caller's thread)."""
 
     bit_depth = 16
-    PREFETCH = 3
 
     def __init__(
         self,
@@ -168,14 +214,13 @@ class RadiometricFolderSource(FrameSource):
         first = self._load(0)
         self.size = (first.shape[1], first.shape[0])
         self._pending: np.ndarray | None = first
-        self.prefetch = max(0, int(self.PREFETCH if prefetch is None else prefetch))
-        self._pool = (
-            ThreadPoolExecutor(max_workers=1, thread_name_prefix="radiometric-decode")
+        self.prefetch = max(0, int(PREFETCH if prefetch is None else prefetch))
+        self._queued = 0  # frames read so far (by the worker, or here without one)
+        self._ahead = (
+            _ReadAhead(self._next_counts, self.prefetch)
             if self.prefetch and len(files) > 1
             else None
         )
-        self._ahead: collections.deque[Future[np.ndarray]] = collections.deque()
-        self._queued = 0  # frames handed to the worker (or prepared) so far
 
     def _load(self, index: int) -> np.ndarray:
         path = self.files[index]
@@ -188,39 +233,30 @@ class RadiometricFolderSource(FrameSource):
             )
         return raw
 
-    def _counts(self, index: int) -> np.ndarray:
-        """Frame index's counts (in the worker, or here without one)."""
-        raw, self._pending = (self._pending, None) if self._pending is not None else (None, None)
+    def _next_counts(self) -> np.ndarray | None:
+        """The next file's counts, None past the last (in the worker, or here without one)."""
+        index = self._queued
+        if index >= len(self.files):
+            return None
+        self._queued += 1
+        raw, self._pending = self._pending, None
         return raw if raw is not None else self._load(index)
-
-    def _fill(self) -> None:
-        pool = self._pool
-        while (
-            pool is not None and len(self._ahead) < self.prefetch and self._queued < len(self.files)
-        ):
-            self._ahead.append(pool.submit(self._counts, self._queued))
-            self._queued += 1
 
     def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
         if self._index >= len(self.files):
             return None
-        if self._pool is None:
-            raw = self._counts(self._index)
-        else:
-            self._fill()
-            raw = self._ahead.popleft().result()  # a damaged file raises here
-            self._fill()
+        # a damaged file raises here, when its frame is due
+        raw = self._ahead.next() if self._ahead is not None else self._next_counts()
+        if raw is None:
+            return None
         # the 8-bit view in order, here (it is smoothed over the frames)
         frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
         self._index += 1
         return frame
 
     def _close(self) -> None:
-        if self._pool is not None:
-            for future in self._ahead:
-                future.cancel()
-            self._ahead.clear()
-            self._pool.shutdown(wait=True, cancel_futures=True)
+        if self._ahead is not None:
+            self._ahead.close()
 
 
 class RadiometricVideoSource(FrameSource):
@@ -228,7 +264,13 @@ class RadiometricVideoSource(FrameSource):
 
     bit_depth = 16
 
-    def __init__(self, spec: str | int, fps: float | None = None, api: int = cv2.CAP_ANY):
+    def __init__(
+        self,
+        spec: str | int,
+        fps: float | None = None,
+        api: int = cv2.CAP_ANY,
+        prefetch: int | None = None,
+    ):
         super().__init__()
         camera = isinstance(spec, int)
         self.description = f"camera {spec}" if camera else str(spec)
@@ -264,6 +306,8 @@ class RadiometricVideoSource(FrameSource):
         self.stretch = Stretch()
         self._pending: np.ndarray | None = raw
         self._index = 0
+        depth = 0 if camera else max(0, int(PREFETCH if prefetch is None else prefetch))
+        self._ahead = _ReadAhead(self._next_counts, depth) if depth else None
 
     def _counts(self, frame: np.ndarray) -> np.ndarray:
         w, h = self._wh
@@ -276,18 +320,27 @@ class RadiometricVideoSource(FrameSource):
             f"{self.description} (its driver gives 8-bit video through OpenCV, not raw counts)",
         )
 
-    def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
+    def _next_counts(self) -> np.ndarray | None:
+        """The next frame's counts, None at the end (in the worker, or here without one)."""
         raw, self._pending = self._pending, None
+        if raw is not None:
+            return raw
+        ok, img = self._cap.read()
+        if not ok or img is None:
+            return None
+        return self._counts(img)
+
+    def _read(self, timeout_s: float | None) -> Frame | SourceEvent | None:
+        raw = self._ahead.next() if self._ahead is not None else self._next_counts()
         if raw is None:
-            ok, img = self._cap.read()
-            if not ok or img is None:
-                return None
-            raw = self._counts(img)
+            return None
         frame = RadiometricFrame(self._index, self._index / self.fps, self.stretch(raw), raw)
         self._index += 1
         return frame
 
     def _close(self) -> None:
+        if self._ahead is not None:
+            self._ahead.close()  # the worker is done with the capture before it is released
         self._cap.release()
 
 
