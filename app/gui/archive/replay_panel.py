@@ -75,7 +75,7 @@ class ReplayPanel(QWidget):
         self.map_view = MapView()
         self.map_view.follow.setChecked(False)
         self.map_view.set_units(units)
-        self.map_view.layer_changed.connect(lambda _layer: self._title())
+        self.map_view.layer_changed.connect(self._layer_changed)
         self.travelled = pg.PlotCurveItem(pen=pg.mkPen(plot_colours().path, width=2.5))
         self.map_view.plot.addItem(self.travelled)
         mv.addWidget(self.map_view, 1)
@@ -165,6 +165,10 @@ class ReplayPanel(QWidget):
         )
         self._title()
         self.zone_shown.emit(zone)
+
+    def _layer_changed(self, _layer: str) -> None:
+        self.travelled.setPen(pg.mkPen(self.map_view.path_colour(), width=2.5))
+        self._title()
 
     def _title(self) -> None:
         data, zone = self.data, self.shown_zone

@@ -247,7 +247,7 @@ class MapView(QWidget):
             axis = self.plot.getAxis(name)
             axis.setPen(pg.mkPen(c.axis))
             axis.setTextPen(pg.mkPen(c.text))
-        self.path.setPen(pg.mkPen(c.path, width=1.5))
+        self.path.setPen(pg.mkPen(self.path_colour(), width=1.5))
         self.drum.setPen(pg.mkPen(c.drum_pen, width=2))
         self.drum.setBrush(pg.mkBrush(*c.drum_brush))
         self.marker.setPen(pg.mkPen(c.marker_pen, width=1.5))
@@ -354,10 +354,17 @@ class MapView(QWidget):
             self.layer_box.blockSignals(False)
         changed = layer != self.layer
         self.layer = layer
+        self.path.setPen(pg.mkPen(self.path_colour(), width=1.5))
         self._show_legend()
         self._paint_cells()
         if changed:
             self.layer_changed.emit(layer)
+
+    def path_colour(self) -> tuple:
+        """The roller's path: blue on the pass count, the text colour on a temperature layer
+        (a blue line over blue, below-cessation cells would read as cold cells)."""
+        c = theme.plot_colours()
+        return c.path if self.layer == PASSES else c.text
 
     def scale(self) -> tuple[float, float]:
         """The temperature colour scale's ends (°C): over the job's temperatures."""
