@@ -184,15 +184,18 @@ def _open(folder: Path, kind: str) -> Any:
     return open_radiometric(_copy_frames(folder, kind))
 
 
-def _track_ms(folder: Path, case: str, repeats: int, preset: str) -> dict[str, Any]:
-    """Best CPU and wall ms per frame of one tracked case (and what it measured)."""
+def _track_ms(
+    folder: Path, case: str, repeats: int, preset: str, best: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Best CPU and wall ms per frame of one tracked case (and what it measured), over
+    `repeats` runs and the figures `best` holds already."""
     from app.core.evaluation.bench.run import load_job_inputs
     from app.core.thermal.conversion import load_conversion
 
     camera, ground, setup, _pm = load_job_inputs(folder)
     _label, kind, thermal = CASES[case]
     conversion = load_conversion(folder / "radiometric.yaml") if thermal else None
-    best: dict[str, Any] = {"cpu_ms": float("inf"), "wall_ms": float("inf")}
+    best = dict(best or {"cpu_ms": float("inf"), "wall_ms": float("inf")})
     for _ in range(repeats):
         job = open_case_job(
             _open(folder, kind),
@@ -244,9 +247,13 @@ def run_thermal_speed(
         )
     out: dict[str, Any] = {"scene": str(folder), "preset": preset, "repeats": repeats}
     with single_threaded():
-        for case in cases:
-            out[case] = _track_ms(folder, case, repeats, preset)
-            if progress:
+        # the cases taken in turn, once per round (a load that changes meanwhile weighs on
+        # them alike), the best of the rounds kept
+        for _round in range(repeats):
+            for case in cases:
+                out[case] = _track_ms(folder, case, 1, preset, out.get(case))
+        if progress:
+            for case in cases:
                 r = out[case]
                 progress(
                     None, f"{case:26s} {r['cpu_ms']:.2f} ms/frame CPU, {r['wall_ms']:.2f} wall"
