@@ -66,7 +66,7 @@ from app.core.passmap import PassMapConfig
 from app.core.vo.features import PRESETS
 from app.gui.context import AppContext
 from app.gui.errors import show_exception
-from app.gui.style import banner_style, pass_colour, set_tone
+from app.gui.style import banner_style, pass_colour, plot_colours, set_tone, style_plot
 from app.gui.tracking.job_setup import JobSetup, RunRequest, SourceChoice
 from app.gui.tracking.run import JobReady, RunControl, ThermalFinal, UpdateBatch, run_tracking
 from app.gui.tracking.settings_panel import CAPTION_STYLE, TrackingSettingsPanel
@@ -391,6 +391,7 @@ class TrackingForm(QWidget):
         self.histogram.getAxis("bottom").setTickSpacing(major=5, minor=1)
         self.histogram.setXRange(0.4, 7.6, padding=0)
         self.histogram.setYRange(0, 100, padding=0)
+        style_plot(self.histogram)  # night mode: dark background, light axes
         lay.addWidget(self.histogram, 1)
         return box
 
@@ -1025,6 +1026,9 @@ class TrackingForm(QWidget):
             pen=pg.mkPen((90, 90, 90)),
         )
         self.cessation_line.setValue(float(U.temperature(lay.cessation_c, self.units)))
+        self.cessation_line.setPen(
+            pg.mkPen(plot_colours().text, width=2, style=Qt.PenStyle.DashLine)
+        )
         self.histogram.setXRange(float(x.min() - width), float(x.max() + width), padding=0)
         self.histogram.setYRange(0, float(n.max()) * 1.1, padding=0)
         return True
