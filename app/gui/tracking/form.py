@@ -16,7 +16,8 @@ into a clear message, and the run carries on when frames flow again.
 A radiometric run (a 16-bit source with its counts → °C calibration, chosen in the
 "Temperatures" box beside the source and remembered in the settings) records the mat's temperature at every pass: the map's layer switch shows the
 temperature at the first / last pass and the passes below cessation, refreshed about once a
-second from the worker's recorder (`ThermalRecorder.live_layers`, thread-safe), and the
+second from the worker's recorder (`ThermalRecorder.live_layers`, thread-safe, computed in a
+short-lived thread of its own so a long zone's layers never hold up the GUI), and the
 coverage box the share compacted above cessation. The job set-up's warnings (a 16-bit source
 without a calibration, an 8-bit source with one, a bad calibration file) are shown under the
 banner; the run goes on without temperatures.
@@ -71,9 +72,9 @@ from app.gui.tracking.job_setup import JobSetup, RunRequest, SourceChoice
 from app.gui.tracking.run import JobReady, RunControl, ThermalFinal, UpdateBatch, run_tracking
 from app.gui.tracking.settings_panel import CAPTION_STYLE, TrackingSettingsPanel
 from app.gui.widgets.map_view import MapView
-from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, histogram_bars
+from app.gui.widgets.thermal_palette import PASSES, ThermalLayers, histogram_bars, live_layers
 from app.gui.widgets.video_view import VideoView
-from app.gui.worker import GeneratorWorker
+from app.gui.worker import FunctionWorker, GeneratorWorker
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +120,15 @@ class TrackingForm(QWidget):
         self._rows_from_user: tuple[int, int] | None = None
         self.state_history: list[tuple[str, str]] = []
         # GUI-thread cost (ms): batches taken and redraws (count, total, max)
-        self.timing = {"message": [0, 0.0, 0.0], "redraw": [0, 0.0, 0.0], "thermal": [0, 0.0, 0.0]}
+        # "thermal": showing a temperature refresh; "thermal_thread": asked to shown (its thread)
+        self.timing = {
+            "message": [0, 0.0, 0.0],
+            "redraw": [0, 0.0, 0.0],
+            "thermal": [0, 0.0, 0.0],
+            "thermal_thread": [0, 0.0, 0.0],
+        }
+        self._thermal_worker: FunctionWorker | None = None
+        self._thermal_asked = 0.0
 
         self._build(realtime)
         self.pm_config = self.passmap_config()
@@ -691,9 +700,10 @@ class TrackingForm(QWidget):
 
     def shutdown(self, timeout_ms: int = 10000) -> bool:
         """Stop the run and wait for the worker (window closing)."""
+        self._thermal_timer.stop()
         worker = self.worker
         if worker is None:
-            return True
+            return self.wait_for_thermal(timeout_ms)
         self.stop()
         if self.control is not None:
             self.control.stop.set()
@@ -704,7 +714,7 @@ class TrackingForm(QWidget):
         QApplication.processEvents()  # deliver what the worker sent before it ended
         if ok and self.worker is worker:
             self._on_done()
-        return ok
+        return self.wait_for_thermal(timeout_ms) and ok
 
     # ------------------------------------------------------------------ messages (GUI thread)
     def _on_message(self, msg: object) -> None:
@@ -764,20 +774,52 @@ class TrackingForm(QWidget):
 
     # ------------------------------------------------------------------ temperatures
     def refresh_thermal(self) -> None:
-        """Take the recorder's layers of the current zone now (about once a second)."""
+        """Ask for the recorder's layers of the current zone (about once a second). They are
+        computed in a thread (the work grows with the zone's passes) and shown when ready; a
+        request while one is under way is dropped."""
         rec = self.thermal_recorder
-        if rec is None or self.thermal_final is not None:
+        if rec is None or self.thermal_final is not None or self._thermal_worker is not None:
             return
+        # the temperature histogram (each pass's) only while a temperature layer is shown
+        worker = FunctionWorker(live_layers, rec, self.map.layer != PASSES)
+        zone = self.zone
+        worker.returned.connect(lambda layers, z=zone, r=rec: self._thermal_ready(layers, z, r))
+        worker.errored.connect(lambda exc: log.warning("temperature layers: %s", exc))
+        worker.done.connect(self._thermal_worker_done)
+        self._thermal_worker = worker
+        self._thermal_asked = time.perf_counter()
+        worker.start()
+
+    def _thermal_worker_done(self) -> None:
+        worker, self._thermal_worker = self._thermal_worker, None
+        if worker is not None:
+            worker.wait(1000)
+            worker.deleteLater()
+
+    def _thermal_ready(self, layers: ThermalLayers | None, zone: int, asked: Any) -> None:
+        rec = self.thermal_recorder
+        if rec is not asked or self.thermal_final is not None or zone != self.zone:
+            return  # the run ended (its final layers are shown), another began, or a new zone
+        ms = (time.perf_counter() - self._thermal_asked) * 1000.0
+        rec_ms = self.timing["thermal_thread"]
+        rec_ms[0] += 1
+        rec_ms[1] += ms
+        rec_ms[2] = max(rec_ms[2], ms)
         t0 = time.perf_counter()
-        layers = ThermalLayers.from_recorder(rec)  # None: nothing of this zone rolled yet
-        if layers is not None and self.map.layer != PASSES:
-            # the temperature histogram (each pass's): only while a temperature layer is shown
-            layers.summary = dict(rec.statistics())
-        self.thermal_layers = layers
+        self.thermal_layers = layers  # None: nothing of this zone rolled yet
         self.map.set_thermal(layers, True, float(rec.config.cessation_temp_c))
         self._draw_thermal_coverage()
         self._draw_coverage()
         self._time("thermal", t0)
+
+    def wait_for_thermal(self, timeout_ms: int = 10000) -> bool:
+        """Wait for a temperature refresh under way (closing, tests); True when none is left."""
+        worker = self._thermal_worker
+        if worker is None:
+            return True
+        ok = worker.wait(timeout_ms)
+        QApplication.processEvents()  # deliver its result and its end
+        return ok
 
     def _layer_changed(self, layer: str) -> None:
         """Another map layer: the histogram follows (passes per count, or per temperature)."""

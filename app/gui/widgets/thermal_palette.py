@@ -267,6 +267,22 @@ class ThermalLayers:
         return out
 
 
+def live_layers(rec: Any, with_histogram: bool = False) -> ThermalLayers | None:
+    """A running recorder's layers of its current zone (any thread; None while nothing of the
+    zone is rolled). `with_histogram`: also its statistics (the temperature at each pass in
+    5 °C bands, % compacted above cessation) in `summary`, from one pass over the results."""
+    cess = float(getattr(getattr(rec, "config", None), "cessation_temp_c", 80.0))
+    if not with_histogram:
+        return ThermalLayers.from_recorder(rec)
+    from app.core.thermal.recorder import cell_layers, temperature_statistics
+
+    res = rec.results()
+    if res.temp_c.size == 0:
+        return None
+    stats = temperature_statistics(res, int(rec.passmap_config.required_passes))
+    return ThermalLayers.from_cell_layers(cell_layers(res), float(rec.cell), cess, stats)
+
+
 def job_has_temperatures(meta: Any) -> bool:
     """Whether an archived job recorded temperatures (for any zone)."""
     return bool(temperature_zones(meta))
