@@ -107,3 +107,22 @@ def test_a_raw_16bit_video_is_read_ahead_alike(tmp_path):
     assert src.read() is None  # still the end
     src.close()
     assert _decode_threads() <= before
+
+
+def test_a_simulator_folder_with_16bit_frames_is_recognised(tmp_path):
+    """A scene folder's own images are 8-bit (truth maps); its frames16/ makes it 16-bit, so
+    tracking it without a calibration is worth the warning."""
+    from app.core.frames.radiometric import looks_16bit
+
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    cv2.imwrite(str(scene / "truth_passmap.png"), np.zeros((8, 8), np.uint8))
+    assert not looks_16bit(scene)
+    (scene / "frames16").mkdir()
+    _frames(scene / "frames16", n=2)
+    assert looks_16bit(scene)
+    assert looks_16bit(scene / "frames16")
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    cv2.imwrite(str(plain / "a.png"), np.zeros((8, 8), np.uint8))
+    assert not looks_16bit(plain)

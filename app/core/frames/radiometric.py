@@ -396,11 +396,13 @@ def looks_16bit(spec: object) -> bool:
     path = Path(str(spec)).expanduser()
     if not path.is_dir():
         return False
+    if (path / RAW_FOLDER).is_dir():  # a simulator folder: its own images (truth maps) are 8-bit
+        return True
     try:
         files = _files(path)
     except OSError:
         return False
     if not files:
-        return (path / RAW_FOLDER).is_dir()
+        return False
     img = _imread(files[0])
     return img is not None and img.dtype == np.uint16
