@@ -49,6 +49,7 @@ SKY_PRIOR_MAX_RAD = math.radians(2.0)  # the sky's rotation seeds the ground fit
 REFERENCE_FPS = 15.0
 DRIFT_FROM_M = 0.15  # forward step a frame from which sky features' own parallax is removed
 DRIFT_FULL_M = 0.3  # ... and fully from here
+INV_D_SLACK = 0.05  # 1/m: how far a sky feature's 1 / distance may be from its fit so far
 MIN_SKY_PIN = 10  # sky features for their rotation to overrule a disagreeing ground
 SKY_PIN_SIGMAS = 6.0  # ... when the two differ by this many of the sky's standard errors
 SKY_PIN_MIN_RAD = math.radians(
@@ -109,7 +110,19 @@ class SkyParallax:
         az1: np.ndarray,
         rot_sky: SkyRotation,
         inv_d_used: np.ndarray,
+        elevations: tuple[np.ndarray, np.ndarray, float] | None = None,
     ) -> None:
+        """Add this frame's parallax to each feature's fit of 1 / distance.
+
+        The azimuth drift alone cannot tell a feature's distance from an error of the
+        frame's rotation: a rotation read 1e-3 rad too large makes every feature right of
+        the travel look farther and every one on the left closer, and the drift so learnt
+        then keeps the rotation wrong, frame after frame (in a street, where every "sky"
+        feature is a tree or a facade 10-60 m away, 0.04 degrees a frame). The rise above
+        the horizon as the camera comes closer (`rise`) measures the same 1 / distance and
+        does not depend on the rotation: `elevations` (el0, el1, cos tilt) adds it, less the
+        frame's fitted pitch and roll (which take the features' common lift, so it is the
+        differences between the features' rises that teach their distances)."""
         s = self.last_forward
         if not math.isfinite(rot_sky.dheading_rad) or abs(s) < 0.01:
             return
@@ -122,10 +135,27 @@ class SkyParallax:
             )
         x = np.sin(az0 - self.travel_az) * s
         y = az1 - az0 - rot_sky.dheading_rad
-        ok = np.abs(y) < 5e-3  # a moving object or a bad track would poison the sums
+        # a moving object or a bad track would poison the sums: judged against the drift the
+        # feature's own fit expects, give or take a feature 1 / INV_D_SLACK closer or
+        # farther than that, not against no drift at all (at a car's pace a tree 30 m away
+        # drifts by 7e-3 rad a frame; a bound on the drift itself kept only the features'
+        # smaller drifts, and their distances came out 1.5-4 times too far, which left a
+        # one-sided parallax in the rotation: 0.04 degrees a frame in a street)
+        ok = np.abs(y - x * inv_d_used) < 5e-3 + INV_D_SLACK * np.abs(x)
         par = features.parallax
         par[idx[ok], 0] += x[ok] * y[ok]
         par[idx[ok], 1] += x[ok] * x[ok]
+        if elevations is None or not math.isfinite(rot_sky.dpitch_rad):
+            return
+        el0, el1, cos_tilt = elevations
+        lift = rot_sky.dpitch_rad * np.cos(az0)
+        if math.isfinite(rot_sky.droll_rad):
+            lift = lift - rot_sky.droll_rad * cos_tilt * np.sin(az0)
+        xe = s * np.sin(el0) * np.cos(el0) * np.cos(az0 - self.travel_az)
+        ye = el1 - el0 - lift
+        ok = np.abs(ye - xe * inv_d_used) < 5e-3 + INV_D_SLACK * np.abs(xe)
+        par[idx[ok], 0] += xe[ok] * ye[ok]
+        par[idx[ok], 1] += xe[ok] * xe[ok]
 
 
 def measure_sky(
@@ -134,8 +164,10 @@ def measure_sky(
     sky: np.ndarray,
     parallax: SkyParallax,
     features: FeatureTracker,
+    steady: bool = True,
 ) -> SkyRotation | None:
-    """The sky's rotation fit of this pair (None with fewer than six features)."""
+    """The sky's rotation fit of this pair (None with fewer than six features); `steady`:
+    the camera does not vibrate (the de-jitter is off)."""
     if int(np.count_nonzero(sky)) < MIN_SKY:
         return None
     assert step.prev_und is not None and step.cur_und is not None
@@ -154,7 +186,11 @@ def measure_sky(
         el_parallax=parallax.rise(inv_d, az0, el0),
         travel_az=parallax.travel_az,
     )
-    parallax.learn(features, idx, az0, az1, rot, inv_d)
+    # the rise only while the camera is steady: a vibrating camera's elevations shake by
+    # its pitch, and the fitted pitch takes that off less well than the parallax needs
+    # (measured: the roller sites' vibration variants came out worse with it)
+    elevations = (el0, el1, geo.cos_tilt) if steady else None
+    parallax.learn(features, idx, az0, az1, rot, inv_d, elevations)
     return rot
 
 

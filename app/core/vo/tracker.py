@@ -228,7 +228,14 @@ class Tracker:
         self._auto_adapt()
         sel = drop_edge_like(select_features(step), lk_img, self.features.lk_window)
         # 3. vibration (the sky's fit is also step 4's rotation)
-        rot_sky = measure_sky(self.geometry, sel.step, sel.sky, self.parallax, self.features)
+        rot_sky = measure_sky(
+            self.geometry,
+            sel.step,
+            sel.sky,
+            self.parallax,
+            self.features,
+            steady=not self.jitter.active,
+        )
         self.jitter.update(rot_sky, *jitter_pairs(sel), self._preset)
         # 4. rotation and translation, and the mat edges' absolute fixes
         ground = measure_ground(
