@@ -440,19 +440,23 @@ def _kml_temperatures(
     w: Any, data: JobData, grid: PassGrid, georef: Georeference | None, zone: int = 1
 ) -> None:
     """The temperature layers of a radiometric job (app.core.thermal.gis), one folder."""
-    from app.core.thermal.gis import band_colour, temperature_layers
+    from app.core.thermal.gis import temperature_layers
+    from app.core.thermal.palette import BELOW_COLOURS, temperature_rgb, zone_scale
 
     layers = list(temperature_layers(data.meta, grid, merge_cells, zone))
     if not layers:
         return
+    lo, hi, cess = zone_scale(data.meta, zone)  # the colours of the map on screen and the PDF
     w("<Folder><name>Surface temperature</name><visibility>0</visibility>\n")
     for props, polys in layers:
         if "temp_from_c" in props:
             name = f"{props['layer'].replace('_', ' ')} {props['temp_from_c']:g}-{props['temp_to_c']:g} C"
-            rgb = band_colour(props["temp_from_c"] + 2.5)
+            mid = (props["temp_from_c"] + props["temp_to_c"]) / 2
+            r, g, b = (int(v) for v in temperature_rgb([mid], lo, hi, cess)[0])
+            rgb = (r, g, b)
         else:
             name = f"passes below cessation ({props['cessation_temp_c']:g} C)"
-            rgb = (120, 0, 160)
+            rgb = BELOW_COLOURS[1]
         w(
             f"<Placemark><name>{escape(name)}</name><visibility>0</visibility><Style><PolyStyle>"
             f"<color>{_kml_colour(rgb)}</color><outline>0</outline></PolyStyle></Style>"

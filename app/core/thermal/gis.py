@@ -98,13 +98,3 @@ def temperature_layers(
             },
             merge(below),
         )
-
-
-def band_colour(temp_c: float) -> tuple[int, int, int]:
-    """Blue (60 C and colder) -> yellow -> red (160 C and hotter), RGB."""
-    f = float(np.clip((temp_c - 60.0) / 100.0, 0.0, 1.0))
-    if f < 0.5:
-        g = f / 0.5
-        return int(40 + 215 * g), int(80 + 175 * g), int(255 * (1 - g))
-    g = (f - 0.5) / 0.5
-    return 255, int(255 * (1 - g)), 0

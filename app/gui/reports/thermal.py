@@ -13,8 +13,8 @@ import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QColor, QImage, QPainter, QPen
 
-from app.core.thermal.gis import band_colour
 from app.core.thermal.output import zone_payload
+from app.core.thermal.palette import NO_READING, payload_scale, temperature_rgb
 from app.gui.reports.map import _GREY, _INK, _font, _label_lines, _title
 
 MARGIN = 36
@@ -38,7 +38,14 @@ def thermal_pages(data: Any, zone: int | None = None) -> list:
     return [lambda p, page: paint_temperature_page(p, data, page, zone)]
 
 
-def _map_image(cells: dict, cell: float) -> tuple[QImage, np.ndarray, tuple[float, float]]:
+def _colour(temp_c: float, scale: tuple[float, float, float]) -> QColor:
+    lo, hi, cess = scale
+    return QColor(*(int(v) for v in temperature_rgb([temp_c], lo, hi, cess)[0]))
+
+
+def _map_image(
+    cells: dict, cell: float, scale: tuple[float, float, float]
+) -> tuple[QImage, np.ndarray, tuple[float, float]]:
     x = np.asarray(cells["x_m"], float)
     y = np.asarray(cells["y_m"], float)
     last = np.array([np.nan if v is None else v for v in cells["last_pass_c"]], float)
@@ -49,10 +56,8 @@ def _map_image(cells: dict, cell: float) -> tuple[QImage, np.ndarray, tuple[floa
     iy -= iy.min()
     rows, cols = int(iy.max()) + 1, int(ix.max()) + 1
     rgb = np.full((rows, cols, 3), 255, np.uint8)
-    rgb[iy, ix] = (200, 200, 200)  # rolled, no temperature
-    ok = np.isfinite(last)
-    for k in np.flatnonzero(ok):
-        rgb[iy[k], ix[k]] = band_colour(float(last[k]))
+    lo, hi, cess = scale  # the map's palette on screen (app.core.thermal.palette)
+    rgb[iy, ix] = temperature_rgb(last, lo, hi, cess)  # grey: rolled, no temperature
     rgb = np.ascontiguousarray(rgb[::-1])  # y up the page
     img = QImage(rgb.data, cols, rows, cols * 3, QImage.Format.Format_RGB888).copy()
     return img, below, (cols * cell, rows * cell)
@@ -78,6 +83,7 @@ def paint_temperature_page(
     painter.setPen(QPen(_GREY, 0.6))
     painter.drawLine(QPointF(x0, 80), QPointF(x0 + width, 80))
     cess = float(summary.get("cessation_temp_c", 80.0))
+    colours = payload_scale(stored)  # the scale and colours of the map on screen
     lines = [
         (
             "Compacted above cessation",
@@ -109,7 +115,9 @@ def paint_temperature_page(
     # histogram of the temperature at each pass
     hy = y + 22
     _title(painter, x0, hy, width, "Temperature at each pass (passes per 5 °C)")
-    _paint_histogram(painter, QRectF(x0, hy + 18, width, 150), summary.get("histogram", []), cess)
+    _paint_histogram(
+        painter, QRectF(x0, hy + 18, width, 150), summary.get("histogram", []), cess, colours
+    )
     # map
     my = hy + 186
     _title(
@@ -119,7 +127,7 @@ def paint_temperature_page(
         width,
         "Temperature at the last pass (local grid; grey: rolled, no temperature)",
     )
-    img, _below, (mw, mh) = _map_image(cells, cell)
+    img, _below, (mw, mh) = _map_image(cells, cell, colours)
     box = QRectF(x0, my + 20, width - 60, h - 70 - (my + 20))
     scale = min(box.width() / mw, box.height() / mh)
     target = QRectF(box.left(), box.top(), mw * scale, mh * scale)
@@ -128,20 +136,27 @@ def paint_temperature_page(
     painter.drawRect(target)
     # colour scale
     sx = x0 + width - 50
-    for k, t in enumerate(range(160, 50, -10)):
+    lo, hi, _cess = colours
+    tops = range(int(hi), int(lo), -10)
+    for k, t in enumerate(tops):
         r = QRectF(sx, box.top() + k * 16, 14, 16)
-        painter.fillRect(r, QColor(*band_colour(float(t) - 5.0)))
+        painter.fillRect(r, _colour(float(t) - 5.0, colours))
         painter.setPen(_INK)
         painter.setFont(_font(7.5))
         painter.drawText(
             QRectF(sx + 17, r.top() + 3, 40, 12), Qt.AlignmentFlag.AlignLeft, f"{t - 10}–{t}"
         )
+    r = QRectF(sx, box.top() + len(tops) * 16 + 6, 14, 12)
+    painter.fillRect(r, QColor(*NO_READING))
+    painter.drawText(QRectF(sx + 17, r.top() + 1, 40, 12), Qt.AlignmentFlag.AlignLeft, "none")
     painter.setFont(_font(7.5))
     painter.setPen(_INK)
     painter.drawText(QRectF(x0, h - 28, width, 11), Qt.AlignmentFlag.AlignRight, "page 2 of 2")
 
 
-def _paint_histogram(painter: QPainter, rect: QRectF, hist: list, cess: float) -> None:
+def _paint_histogram(
+    painter: QPainter, rect: QRectF, hist: list, cess: float, scale: tuple[float, float, float]
+) -> None:
     plot = QRectF(rect.left() + 40, rect.top() + 4, rect.width() - 50, rect.height() - 26)
     painter.setPen(QPen(_GREY, 0.6))
     painter.drawLine(plot.bottomLeft(), plot.bottomRight())
@@ -156,7 +171,7 @@ def _paint_histogram(painter: QPainter, rect: QRectF, hist: list, cess: float) -
         x = plot.left() + plot.width() * (float(b["from_c"]) - lo) / span
         bw = plot.width() * (float(b["to_c"]) - float(b["from_c"])) / span
         bh = plot.height() * int(b["passes"]) / top
-        colour = QColor(*band_colour(float(b["from_c"]) + 2.5))
+        colour = _colour((float(b["from_c"]) + float(b["to_c"])) / 2, scale)
         painter.fillRect(QRectF(x + 0.5, plot.bottom() - bh, bw - 1, bh), colour)
         painter.setPen(_INK)
         painter.drawText(
