@@ -19,19 +19,23 @@ import numpy as np
 from app.core.vo.features import (
     APERTURE_MIN_RATIO,
     REGION_GROUND,
+    REGION_SKY,
     FeatureTracker,
     Preset,
     aperture_ratio,
 )
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.jitter import JitterEstimator, JitterSnapshot
+from app.core.vo.measure import SkyParallax
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
+from app.core.vo.robust import trimmed_lstsq
 from app.core.vo.status import FrameStatus
 
 KEYFRAME_STATUSES = (FrameStatus.OK, FrameStatus.STANDSTILL)  # a healthy feature set
 MAX_KEY_FRAMES = 15  # frames between re-measurements at the latest (a second at 15 frames/s)
 MIN_PAIRS = 10  # keyframe features needed for a re-measurement
 MAX_REFINE_PX = 1.5  # the re-tracked match may move this far from the chain's prediction
+MIN_SKY_LEVEL = 8  # sky features seen at the keyframe and now for their pitch change
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,14 @@ class Keyframe:
 class KeyframeCorrector:
     """Keeps a keyframe and corrects the pose's along-road position against it."""
 
-    def __init__(self, geometry: ViewGeometry, axis_rad: float = 0.0):
+    def __init__(
+        self, geometry: ViewGeometry, axis_rad: float = 0.0, parallax: SkyParallax | None = None
+    ):
         self.geometry = geometry
         # the roller's forward axis in the camera's ground frame (its direction of travel)
         self.axis_rad = float(axis_rad)
+        # the sky features' distances (their rise between the keyframe and now)
+        self.parallax = parallax
         self.key: Keyframe | None = None
         self.frames = 0  # frames since the keyframe
         self._last_status = ""
@@ -139,6 +147,43 @@ class KeyframeCorrector:
             ok = corner
         return pk.reshape(-1, 2)[ok], pn[ok]
 
+    def sky_level_change(
+        self, key: Keyframe, pose: PoseIntegrator, features: FeatureTracker
+    ) -> tuple[float, float] | None:
+        """The camera's pitch and roll change from the keyframe to now, from the sky features
+        seen in both (None with too few).
+
+        While the camera vibrates, the keyframe's level is otherwise the sum of the frames'
+        measured changes since, whose errors add up frame by frame (7e-4 rad over eight
+        frames of 0.3-degree vibration), and a pitch error maps the re-measured travel
+        (a centimetre or two per keyframe, the same as the chain it corrects). The distant
+        features show the change between the two frames at once, to a fraction of a pixel
+        over their number; their rise as the camera came closer (their learnt distances) is
+        taken off first."""
+        sel = (features.region == REGION_SKY) & np.isfinite(features.key_px[:, 0])
+        if np.count_nonzero(sel) < MIN_SKY_LEVEL:
+            return None
+        geo = self.geometry
+        az0, el0 = geo.azimuth_elevation(geo.undistort(features.key_px[sel].astype(np.float64)))
+        az1, el1 = geo.azimuth_elevation(geo.undistort(features.pts[sel].astype(np.float64)))
+        d_el = el1 - el0
+        if self.parallax is not None:
+            par = self.parallax
+            h = pose.heading + self.axis_rad
+            forward = -(pose.x - key.x) * math.sin(h) + (pose.y - key.y) * math.cos(h)
+            inv_d = par.inverse_distances(features, np.flatnonzero(sel))
+            d_el = d_el - forward * inv_d * np.sin(el0) * np.cos(el0) * np.cos(az0 - par.travel_az)
+        if float(az0.max() - az0.min()) < 0.1:
+            return None
+        a = np.column_stack([np.cos(az0), -geo.cos_tilt * np.sin(az0)])
+        fit = trimmed_lstsq(a, d_el, min_keep=MIN_SKY_LEVEL - 2)
+        if fit is None:
+            return None
+        coef, _, _ = fit
+        if not (math.isfinite(coef[0]) and math.isfinite(coef[1])):
+            return None
+        return float(coef[0]), float(coef[1])
+
     def correction(
         self,
         lk_img: np.ndarray,
@@ -156,6 +201,10 @@ class KeyframeCorrector:
         geo = self.geometry
         # the keyframe seen at today's jitter level minus the changes measured since
         key_pitch, key_roll = jitter.level_at(key.jitter)
+        if jitter.active:
+            sky = self.sky_level_change(key, pose, features)
+            if sky is not None:
+                key_pitch, key_roll = jitter.pitch - sky[0], jitter.roll - sky[1]
         g0 = geo.to_ground(geo.undistort(pairs[0]), geo.jitter_homography(key_pitch, key_roll))
         g1 = geo.to_ground(geo.undistort(pairs[1]), jitter.current_homography())
         fin = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)

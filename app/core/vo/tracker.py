@@ -146,6 +146,8 @@ class Tracker:
         # distant features drift away from the direction of travel: the roller's axis
         # (counter-clockwise) is azimuth -axis (positive right) in the level frame
         self.parallax = SkyParallax(travel_az=-self.axis_rad)
+        # the keyframe's level change from the sky features takes off their rise
+        self.keyframes.parallax = self.parallax
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
         self._index = 0
         self._last_time: float | None = None
