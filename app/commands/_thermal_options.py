@@ -30,17 +30,6 @@ def write_thermal(job: Any, folder: Any, result: dict) -> None:
     dest = Path(result.get("folder", ""))
     for name in (output.PASS_FILE, output.MAP_FILE, output.SUMMARY_FILE):
         result.setdefault("files", {})[name] = str(dest / name)
-    _to_archive(job, rec)
+    from app.core.jobs.output import archive_temperatures
 
-
-def _to_archive(job: Any, rec: Any) -> None:
-    arch = getattr(job, "archive_recorder", None)
-    path = getattr(arch, "archive_path", None) or getattr(arch, "path", None)
-    name = getattr(arch, "job_id", None) or getattr(arch, "name", None)
-    if arch is None or path is None or name is None:
-        return
-    from app.core.archive.store import Archive
-    from app.core.thermal.output import ARCHIVE_KEY, archive_payload
-
-    with Archive.open(path) as archive:
-        archive.set_job_meta(name, ARCHIVE_KEY, archive_payload(rec))
+    archive_temperatures(job, rec)

@@ -329,3 +329,21 @@ def _process_alive(pid: int, age_s: float) -> bool:
     except OSError:
         return True  # it exists (another user's)
     return True
+
+
+def archive_temperatures(job: Any, recorder: Any) -> str | None:
+    """A radiometric run's per-zone temperatures (app.core.thermal.output.archive_payload)
+    into the metadata of the archive job it was recorded as; that job's name, or None when the
+    run was not recorded to an archive."""
+    arch = getattr(job, "archive_recorder", None)
+    path = getattr(arch, "archive_path", None)
+    name = getattr(arch, "name", None)
+    key = getattr(arch, "job_id", None) or name  # the id names the job even after a rename
+    if arch is None or path is None or key is None:
+        return None
+    from app.core.archive.store import Archive
+    from app.core.thermal.output import ARCHIVE_KEY, archive_payload
+
+    with Archive.open(path) as archive:
+        archive.set_job_meta(key, ARCHIVE_KEY, archive_payload(recorder))
+    return str(name if name is not None else key)

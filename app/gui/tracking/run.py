@@ -148,17 +148,13 @@ def thermal_final(job: Any, rec: Any) -> ThermalFinal:
 
 def save_thermal(job: Any, rec: Any) -> str:
     """The temperatures into the archive job's metadata (or the job folder's files)."""
+    from app.core.jobs.output import archive_temperatures
     from app.core.thermal import output
 
-    arch = getattr(job, "archive_recorder", None)
-    path = getattr(arch, "archive_path", None)
-    name = getattr(arch, "name", None)
-    if path is not None and name is not None:
-        from app.core.archive.store import Archive
-
-        with Archive.open(path) as archive:
-            archive.set_job_meta(name, output.ARCHIVE_KEY, output.archive_payload(rec))
+    name = archive_temperatures(job, rec)
+    if name is not None:
         return f"archive job “{name}”"
+    arch = getattr(job, "archive_recorder", None)
     folder = getattr(arch, "folder", None)
     if folder is not None:
         output.write_outputs(rec, Path(folder))
