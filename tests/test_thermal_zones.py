@@ -292,3 +292,29 @@ def test_zones_of_a_recorder_on_its_own():
     assert rec.zones == [1, 2]
     one, two = rec.results(1), rec.results(2)
     assert one.time_s.max() < 2.0 <= two.time_s.min()  # zone 2's passes all after the switch
+
+
+def test_a_new_run_from_the_archive_starts_with_the_jobs_conversion(tmp_path):
+    """ "Track a new video with these settings": the archived job's counts -> C conversion is
+    written back to a file and becomes the settings' last radiometric calibration."""
+    from types import SimpleNamespace
+
+    from app.core.archive.exports import load_job_data
+    from app.core.archive.store import Archive
+    from app.core.settings import Settings
+    from app.core.thermal.conversion import load_conversion
+    from app.gui.archive.jobs import apply_job_settings
+
+    db, rec = _archived_two_zones(tmp_path)
+    with Archive.open(db) as archive:
+        data = load_job_data(archive, "two zones")
+    settings = Settings()
+    out = apply_job_settings(data.job, settings, tmp_path / "restored", data.meta)
+    assert settings.last_radiometric == out["radiometric_file"]
+    back = load_conversion(settings.last_radiometric)
+    counts = np.array([rec.conversion.min_counts, rec.conversion.max_counts], float)
+    assert np.allclose(back.apparent_c(counts), rec.conversion.apparent_c(counts))
+    # a job without temperatures leaves the setting alone
+    settings.last_radiometric = "keep.yaml"
+    apply_job_settings(data.job, settings, tmp_path / "restored", SimpleNamespace())
+    assert settings.last_radiometric == "keep.yaml"

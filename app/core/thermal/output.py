@@ -170,7 +170,23 @@ def archive_payload(rec: ThermalRecorder) -> dict[str, Any]:
         "cell_size_m": rec.cell,
         "summary": temperature_statistics(join_zones(per_zone), required),
         "zones": {str(z): _zone_block(r, required) for z, r in per_zone.items()},
+        "conversion_yaml": conversion_text(rec.conversion),
     }
+
+
+def conversion_text(conv: Any) -> str:
+    """The radiometric.yaml text of a conversion (kept with the job, like its calibration, so
+    a new run can start with it); "" when it cannot be written."""
+    import tempfile
+
+    from app.core.thermal.conversion import save_conversion
+
+    try:
+        with tempfile.TemporaryDirectory(prefix="rollerpath-r-") as tmp:
+            path = save_conversion(conv, Path(tmp) / "radiometric.yaml")
+            return path.read_text(encoding="utf-8")
+    except (OSError, AttributeError, TypeError, ValueError):
+        return ""
 
 
 def zone_payload(meta: Any, zone: int) -> dict[str, Any] | None:

@@ -387,7 +387,9 @@ class ArchiveForm(QWidget):
             return None
         job = self.data.job
         s = self.ctx.settings
-        settings = apply_job_settings(job, s, paths.user_data_dir() / "from_archive")
+        settings = apply_job_settings(
+            job, s, paths.user_data_dir() / "from_archive", getattr(self.data, "meta", None)
+        )
         self.last_job_settings = settings
         if self.ctx.open_form is not None:
             self.ctx.open_form("tracking")

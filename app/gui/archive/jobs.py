@@ -30,6 +30,7 @@ from PySide6.QtWidgets import (
 from app.core.archive.records import JobInfo
 from app.core.errors import RollerPathError
 from app.core.fileio import atomic_write_text
+from app.core.thermal.output import ARCHIVE_KEY
 from app.gui.archive.format import ArchiveUnits
 from app.gui.style import status_colour
 
@@ -182,10 +183,11 @@ class JobTable(QWidget):
             self.selected.emit(name)
 
 
-def apply_job_settings(job: JobInfo, settings: Any, folder: Path) -> dict:
+def apply_job_settings(job: JobInfo, settings: Any, folder: Path, meta: Any = None) -> dict:
     """Put a job's roller, passes, cells and preset into the app's settings and write its
-    calibration / homography snapshots back to files in `folder` (the settings then point at
-    them), so that a new run starts like this one; returns the job's settings."""
+    calibration / homography snapshots (and, for a radiometric job, its counts -> °C
+    conversion from `meta`) back to files in `folder` (the settings then point at them), so
+    that a new run starts like this one; returns the job's settings."""
     out = job.settings()
     for key in ("roller_width_m", "required_passes", "cell_size_m"):
         if key in out:
@@ -203,4 +205,14 @@ def apply_job_settings(job: JobInfo, settings: Any, folder: Path) -> dict:
                 out[f"{key}_file"] = str(path)
             except RollerPathError as exc:
                 log.warning("could not restore the %s snapshot: %s", key, exc)
+    stored = meta.get(ARCHIVE_KEY) if isinstance(meta, dict) else None
+    text = stored.get("conversion_yaml", "") if isinstance(stored, dict) else ""
+    if isinstance(text, str) and text.lstrip().startswith("%YAML"):
+        path = folder / f"{safe}_radiometric.yaml"
+        try:
+            atomic_write_text(path, text)
+            settings.last_radiometric = str(path)
+            out["radiometric_file"] = str(path)
+        except RollerPathError as exc:
+            log.warning("could not restore the radiometric conversion: %s", exc)
     return out
