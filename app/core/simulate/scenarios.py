@@ -171,6 +171,16 @@ class Scenario:
         self._cars = self._plan_traffic()
         self.setup = self._make_setup()
 
+    @property
+    def paver_y0_m(self) -> float:
+        """Where the paver stands at the start (drawn with --moving-objects; it is there all
+        the same: the lane behind it is the mat being rolled)."""
+        return self._paver_y0
+
+    @property
+    def paver_speed_m_s(self) -> float:
+        return self._paver_speed
+
     # ------------------------------------------------------------------ truth helpers
     def pose(self, i: int) -> Pose:
         """The camera's pose at frame i: the roller's position, its heading plus the mount yaw

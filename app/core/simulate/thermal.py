@@ -1,11 +1,13 @@
 """Radiometric truth for a simulated roller scene: a cooling mat seen by a 16-bit camera.
 
-The mat was laid by a paver at 3.6 m/min that passed y = 0 `age_at_start_s` (30 minutes)
-before the scene starts, so a point y of the mat was laid at t_lay(y) = y / v - age_at_start_s
-(seconds; negative = before frame 0); beyond the paver's 30 minutes of work (108 m) the mat is
-fresh (age 0). A drawn paver (--moving-objects) stands further ahead, where the scene puts it. Its
-surface then cools towards the air as a single layer (Newton's law; a lumped model of one
-lift):
+The mat was laid by the scene's paver, which passed y = 0 `age_at_start_s` (30 minutes) before
+the scene starts and stands, at frame 0, where the scene puts it (45 m beyond the rolled
+section, drawn with --moving-objects): the lane behind it was laid at the average speed that
+takes (3.6 m/min on freeway-day-a, 8.1 m/min on freeway-night), and the paver goes on at the
+scene's paving speed (3.6 m/min). So a point y was laid at t_lay(y) (seconds; negative =
+before frame 0), and every rolled cell was laid before the roller reaches it: a roller works
+behind its paver. The mat's surface then cools towards the air as a single layer (Newton's
+law; a lumped model of one lift):
 
     T(x, y, t) = T_air + (T_laydown - T_air) * exp(-(t - t_lay(y)) / tau(x))
     tau = rho_c * lift / (h_top + h_base),  h_top = 5.7 + 3.8 * wind + 6 (radiation),
@@ -95,15 +97,20 @@ class ThermalScene:
         self.scenario = scenario
         self.spec = spec or ThermalSpec()
         self.conversion = self.spec.conversion()
-        # the paver passed y = 0 age_at_start_s before the scene, at paving_speed_m_s
-        self.paver_speed = float(self.spec.paving_speed_m_s)
-        self.paver_y0 = self.spec.age_at_start_s * self.paver_speed
+        # the paver passed y = 0 age_at_start_s before the scene and stands at the scene's
+        # paver position at frame 0 (a scene without one: where paving_speed_m_s took it)
+        age = float(self.spec.age_at_start_s)
+        self.paver_speed = float(getattr(scenario, "paver_speed_m_s", self.spec.paving_speed_m_s))
+        self.paver_y0 = float(getattr(scenario, "paver_y0_m", age * self.spec.paving_speed_m_s))
+        self.laying_speed = self.paver_y0 / age if age > 0 else self.paver_speed  # before frame 0
         self.x_left, self.x_right = scenario.mat_edges_x()
         self._rng = np.random.default_rng([int(scenario.seed), 2121])
 
     # ------------------------------------------------------------------ the field
     def laid_at(self, y: np.ndarray) -> np.ndarray:
-        return (np.asarray(y, np.float64) - self.paver_y0) / self.paver_speed
+        """When the paver laid the mat at y (seconds from frame 0)."""
+        d = np.asarray(y, np.float64) - self.paver_y0
+        return np.where(d <= 0.0, d / self.laying_speed, d / self.paver_speed)
 
     def tau(self, x: np.ndarray) -> np.ndarray:
         s = self.spec
@@ -238,6 +245,7 @@ def write_radiometric(
         "tau_s": scene.spec.tau_s(),
         "paver_y0_m": scene.paver_y0,
         "paver_speed_m_s": scene.paver_speed,
+        "laying_speed_m_s": scene.laying_speed,
         "mat_x_m": [scene.x_left, scene.x_right],
         "passes": int(len(truth["pass"])),
         "note": "surface temperatures; the truth is the smooth field at each cell centre",
