@@ -60,8 +60,11 @@ class ThermalConfig:
     reflected_temp_c: float = 20.0
     cessation_temp_c: float = 80.0
     # a pass is flagged below cessation when colder than cessation + margin: the flag errs on
-    # the safe side by about the measurement's uncertainty (pose error x temperature gradient)
-    cessation_margin_c: float = 0.3
+    # the safe side by about the measurement's uncertainty (pose error x temperature gradient;
+    # the median error of tracked runs is 0.1-0.2 C). Measured on five scenes, 60 and 240 s:
+    # margin 0 / 0.1 / 0.2 / 0.3 C gave recall 97.8-99.2 / 98.2-99.4 / 98.3-99.5 / 98.4-99.6 %
+    # and false alarms 0.1-0.9 / 0.2-1.5 / 0.3-1.8 / 0.5-2.4 %
+    cessation_margin_c: float = 0.2
     env_temp_c: float = 20.0  # the temperature the mat cools towards (air)
     near_m: float = 1.0
     far_m: float = 20.0
@@ -88,7 +91,7 @@ class ThermalConfig:
             emissivity=float(eps),
             reflected_temp_c=float(refl),
             cessation_temp_c=float(getattr(settings, "cessation_temp_c", 80.0)),
-            cessation_margin_c=float(getattr(settings, "cessation_margin_c", 0.3)),
+            cessation_margin_c=float(getattr(settings, "cessation_margin_c", 0.2)),
         )
 
 
