@@ -284,8 +284,12 @@ def test_unsuitable_sources_say_so_and_track_without_temperatures(qtbot, tmp_pat
     assert "clear “Temperatures”" in form.notes.text()  # what to do about it
     assert not form.map.layer_box.isEnabled()
     assert form.map.layer_box.toolTip() == NO_TEMPERATURES_TIP
-    assert form.coverage["hot"].text() == "—"
+    assert form.coverage["hot"].text() == "—" and not form.coverage["hot"].isHidden()
     form.close()
+    # an ordinary job (no calibration asked for) does not show the temperature row at all
+    plain = _form(qtbot, tmp_path, max_frames=15)
+    assert plain.coverage["hot"].isHidden() and plain.coverage_hot_caption.isHidden()
+    plain.close()
     # a folder of 16-bit images without one (the scene's camera and ground plane given)
     cam = load_camera(scene / "calibration.yaml")
     ground = ground_from_setup(cam, load_setup(scene / "setup.json"))

@@ -132,6 +132,10 @@ class TrackingForm(QWidget):
 
         self._build(realtime)
         self.pm_config = self.passmap_config()
+        self._draw_thermal_coverage()  # the temperature row only for a radiometric job
+        self.radiometric.textChanged.connect(
+            lambda _t: None if self.running else self._draw_thermal_coverage()
+        )
         self._timer = QTimer(self)
         rate = 60.0
         screen = QGuiApplication.primaryScreen()
@@ -845,6 +849,10 @@ class TrackingForm(QWidget):
         label = self.coverage["hot"]
         lay = self.thermal_layers
         pct = lay.pct_compacted_above(self.pm_config.required_passes) if lay else None
+        # shown for a job with temperatures (or asked for them), not for every ordinary video
+        shown = pct is not None or self.radiometric_file() is not None
+        label.setVisible(shown)
+        self.coverage_hot_caption.setVisible(shown)
         if pct is None:
             label.setText("—")
             self.coverage_hot_caption.setText("Compacted above cessation")
