@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
+from thermal_helpers import write_raw16_video
 
 from app.cli import main
 from app.core.camera import load_camera
@@ -107,22 +108,7 @@ def test_8bit_folder_and_video_refused(tmp_path):
 
 def test_raw16_video_round_trip(tmp_path):
     path = tmp_path / "raw16.mkv"
-    w = cv2.VideoWriter(
-        str(path),
-        cv2.CAP_FFMPEG,
-        cv2.VideoWriter.fourcc(*"FFV1"),
-        15,
-        (64, 48),
-        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0],
-    )
-    if not w.isOpened():
-        pytest.skip("this OpenCV build cannot write 16-bit FFV1")
-    frames = [
-        (np.arange(64 * 48).reshape(48, 64) * 7 + 1000 * i).astype(np.uint16) for i in range(3)
-    ]
-    for f in frames:
-        w.write(f)
-    w.release()
+    frames = write_raw16_video(path, 64, 48, scale=7, step=1000, count=3)
     src = open_radiometric(str(path))
     got = [f.raw for f in src.frames()]
     src.close()

@@ -7,6 +7,7 @@ import threading
 import cv2
 import numpy as np
 import pytest
+from thermal_helpers import write_raw16_video
 
 from app.core.errors import SourceError
 from app.core.evaluation.bench.thermal import overheads
@@ -80,22 +81,7 @@ def test_a_raw_16bit_video_is_read_ahead_alike(tmp_path):
     from app.core.frames.radiometric import RadiometricVideoSource
 
     path = tmp_path / "raw16.mkv"
-    w = cv2.VideoWriter(
-        str(path),
-        cv2.CAP_FFMPEG,
-        cv2.VideoWriter.fourcc(*"FFV1"),
-        15,
-        (32, 24),
-        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0],
-    )
-    if not w.isOpened():
-        pytest.skip("this OpenCV build cannot write 16-bit FFV1")
-    frames = [
-        (np.arange(32 * 24).reshape(24, 32) * 5 + 700 * i).astype(np.uint16) for i in range(8)
-    ]
-    for f in frames:
-        w.write(f)
-    w.release()
+    frames = write_raw16_video(path, 32, 24, scale=5, step=700, count=8)
     before = _decode_threads()
     plain = [f.raw for f in RadiometricVideoSource(str(path), prefetch=0).frames()]
     src = RadiometricVideoSource(str(path), prefetch=3)
