@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import cv2
 import numpy as np
@@ -112,3 +113,86 @@ def test_a_simulator_folder_with_16bit_frames_is_recognised(tmp_path):
     plain.mkdir()
     cv2.imwrite(str(plain / "a.png"), np.zeros((8, 8), np.uint8))
     assert not looks_16bit(plain)
+
+
+class _Raw16Camera:
+    """A scripted radiometric camera: 16-bit frames (or 8-bit ones), unplugged on request."""
+
+    def __init__(self, depth=np.uint16):
+        self.lock = threading.Lock()
+        self.connected = True
+        self.depth = depth
+        self.count = 0
+        self.opens = 0
+
+    def factory(self, index, api):
+        feed = self
+
+        class Cap:
+            released = False
+
+            def isOpened(self):  # noqa: N802 - OpenCV's name
+                return feed.connected and not self.released
+
+            def read(self):
+                time.sleep(0.002)
+                with feed.lock:
+                    if not feed.connected or self.released:
+                        return False, None
+                    feed.count += 1
+                    level = 9000 + feed.count if feed.depth == np.uint16 else 100
+                    return True, np.full((24, 32), level, feed.depth)
+
+            def get(self, prop):
+                return 15.0 if prop == cv2.CAP_PROP_FPS else 0.0
+
+            def set(self, prop, value):
+                return True
+
+            def release(self):
+                self.released = True
+
+        with self.lock:
+            self.opens += 1
+        return Cap()
+
+
+def _next(src, kind, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        item = src.read(timeout_s=0.1)
+        if kind == "frame" and hasattr(item, "raw"):
+            return item
+        if getattr(item, "kind", None) == kind:
+            return item
+    raise AssertionError(f"no {kind} within {timeout} s")
+
+
+def test_a_radiometric_camera_that_disconnects_reconnects_and_keeps_its_counts():
+    from app.core.frames.radiometric import RadiometricCameraSource
+
+    cam = _Raw16Camera()
+    src = RadiometricCameraSource(0, capture_factory=cam.factory, reconnect_delays_s=(0.02,))
+    try:
+        first = _next(src, "frame")
+        assert first.raw.dtype == np.uint16 and first.image.dtype == np.uint8
+        with cam.lock:
+            cam.connected = False
+        lost = _next(src, "lost")
+        assert "Camera 0" in lost.message and "reconnect" in lost.message
+        with cam.lock:
+            cam.connected = True
+        assert _next(src, "reconnected") is not None
+        again = _next(src, "frame")
+        assert again.index > first.index and int(again.raw[0, 0]) > int(first.raw[0, 0])
+        assert cam.opens >= 2
+    finally:
+        src.close()
+
+
+def test_a_camera_that_gives_8bit_video_is_refused_as_radiometric():
+    from app.core.frames.radiometric import NotRadiometricError, RadiometricCameraSource
+
+    cam = _Raw16Camera(depth=np.uint8)
+    with pytest.raises(NotRadiometricError, match="8-bit"):
+        RadiometricCameraSource(0, capture_factory=cam.factory)

@@ -149,6 +149,19 @@ class CameraSource(FrameSource):
         """True while the grabber thread runs (it ends when the source is closed)."""
         return self._thread.is_alive()
 
+    # ------------------------------------------------------------ what a frame is
+    # (a radiometric camera overrides these: raw counts, and a frame with both views)
+    def _prepare(self, cap: Capture) -> None:
+        """Set up a just-opened capture."""
+
+    def _convert(self, raw: np.ndarray) -> np.ndarray:
+        """A grabbed image as the frame's image (SourceError: skip it); grabber thread."""
+        return to_grey_u8(raw)
+
+    def _make_frame(self, index: int, time_s: float, image: np.ndarray) -> Frame:
+        """The frame delivered to the reader (reader's thread)."""
+        return Frame(index, time_s, image)
+
     # ------------------------------------------------------------ opening
     def _try_open(self) -> tuple[Capture, int] | None:
         for api in self._apis:
@@ -158,6 +171,7 @@ class CameraSource(FrameSource):
                 log.info("camera %s api %s failed to open: %s", self.index_number, api, exc)
                 continue
             if cap is not None and cap.isOpened():
+                self._prepare(cap)
                 return cap, api
             if cap is not None:
                 cap.release()
@@ -195,7 +209,7 @@ class CameraSource(FrameSource):
             if ok and raw is not None:
                 stamp = self._clock()
                 try:
-                    image = to_grey_u8(raw)
+                    image = self._convert(raw)
                 except SourceError:
                     continue
                 with self._lock:
@@ -258,7 +272,10 @@ class CameraSource(FrameSource):
                                 f"{'s' if attempt != 1 else ''}.",
                             )
                         )
-                        self._latest = (to_grey_u8(raw), stamp)
+                        try:
+                            self._latest = (self._convert(raw), stamp)
+                        except SourceError:  # not a usable frame: the next one will be
+                            self._latest = None
                         self._lock.notify_all()
                     return cap
                 cap.release()
@@ -293,7 +310,7 @@ class CameraSource(FrameSource):
                     if self._t0 is None:
                         self._t0 = stamp
                         self.size = (image.shape[1], image.shape[0])
-                    frame = Frame(self._delivered, stamp - self._t0, image)
+                    frame = self._make_frame(self._delivered, stamp - self._t0, image)
                     self._delivered += 1
                     self._last_delivery = self._clock()
                     self._stalled = False

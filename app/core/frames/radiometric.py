@@ -32,6 +32,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -46,6 +47,7 @@ from app.core.frames.base import (
     SourceEvent,
     natural_key,
 )
+from app.core.frames.cameras import CameraSource
 
 RADIOMETRIC_SUFFIXES = (".png", ".tif", ".tiff", ".pgm")
 RAW_FOLDER = "frames16"
@@ -344,6 +346,54 @@ class RadiometricVideoSource(FrameSource):
         self._cap.release()
 
 
+class RadiometricCameraSource(CameraSource):
+    """A live radiometric camera through OpenCV (raw 16-bit frames where its driver offers
+    them: V4L2's Y16, or a 16-bit Mat): the camera source's grabber, reconnects and stall
+    reports, with frames that carry the raw counts and the tracker's 8-bit view."""
+
+    bit_depth = 16
+
+    def __init__(self, index: int, fps: float | None = None, **kw: Any) -> None:
+        self.stretch = Stretch()
+        self._wh = (0, 0)
+        self._checked = False  # the first opening reads one frame to check it is 16-bit
+        super().__init__(index, fps=fps, **kw)
+        self.description = f"radiometric camera {self.index_number}"
+
+    def _prepare(self, cap: Any) -> None:
+        cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        cap.set(cv2.CAP_PROP_FORMAT, -1)
+        self._wh = (
+            int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0),
+            int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0),
+        )
+        if self._checked:
+            return
+        ok, first = cap.read()
+        try:
+            if not ok or first is None:
+                raise SourceError(f"Camera {self.index_number} gives no frame.")
+            self._convert(first)
+        except SourceError:
+            cap.release()
+            raise
+        self._checked = True
+
+    def _convert(self, raw: np.ndarray) -> np.ndarray:
+        w, h = self._wh
+        if raw.dtype == np.uint8 and raw.ndim == 2 and raw.shape[0] == 1 and w and h:
+            if raw.size == w * h * 2:  # V4L2 with CAP_PROP_FORMAT = -1: the Y16 buffer as bytes
+                return raw.view(np.uint16).reshape(h, w).copy()
+        return as_counts(
+            raw,
+            f"Camera {self.index_number} (its driver gives 8-bit video through OpenCV, not raw "
+            "counts)",
+        )
+
+    def _make_frame(self, index: int, time_s: float, image: np.ndarray) -> Frame:
+        return RadiometricFrame(index, time_s, self.stretch(image), image)
+
+
 def _files(folder: Path) -> list[Path]:
     return sorted(
         (p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in RADIOMETRIC_SUFFIXES),
@@ -356,7 +406,7 @@ def open_radiometric(spec: str | int | Path, fps: float | None = None) -> FrameS
     of 16-bit images, a video file or a camera index. NotRadiometricError when it gives 8-bit
     frames, SourceError when it cannot be opened."""
     if isinstance(spec, int) or (isinstance(spec, str) and spec.strip().isdigit()):
-        return RadiometricVideoSource(int(spec), fps)
+        return RadiometricCameraSource(int(spec), fps)
     path = Path(str(spec)).expanduser()
     if path.is_dir():
         if (path / RAW_FOLDER).is_dir():
