@@ -13,7 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from app.core.vo.heading import SkyRotation
+from app.core.vo.heading import SkyRotation, sky_rotation
 from app.core.vo.measure import SkyParallax
 
 # trees on both sides of a street: (x right, y ahead, z up of the camera), metres
@@ -68,3 +68,67 @@ def test_rise_keeps_a_rotation_error_out_of_the_distances():
     assert azimuth_only.max() > 0.2
     assert both.max() < 0.6 * azimuth_only.max()
     assert both.mean() < 0.6 * azimuth_only.mean()
+
+
+# a street whose near side is the kerb: trees and facades 6-8 m to the right, 13-16 m to
+# the left (x right, y ahead, z up of the camera), metres
+STREET = np.array(
+    [
+        [6.0, 30.0, 5.0],
+        [7.0, 42.0, 6.0],
+        [6.5, 55.0, 7.0],
+        [8.0, 36.0, 4.0],
+        [7.5, 48.0, 8.0],
+        [6.0, 62.0, 6.0],
+        [-14.0, 35.0, 6.0],
+        [-15.0, 50.0, 8.0],
+        [-13.0, 65.0, 5.0],
+        [-16.0, 44.0, 7.0],
+    ]
+)
+
+
+def _drive(with_rise: bool, over_read: float, frames: int = 25, step_m: float = 1.0) -> float:
+    """Heading (degrees) the sky reads over a straight drive at `step_m` a frame, in a
+    closed loop (each frame's rotation is the one the learnt distances are taught with),
+    after the first five frames' rotation was read `over_read` rad a frame too large (the
+    end of a turn); the truth is no rotation at all."""
+    par = SkyParallax()
+    par.last_forward = step_m
+    feats = SimpleNamespace(parallax=np.zeros((len(STREET), 2)))
+    idx = np.arange(len(STREET))
+    total = 0.0
+    for k in range(frames):
+        az0, el0 = _angles(STREET, k * step_m)
+        az1, el1 = _angles(STREET, (k + 1) * step_m)
+        inv_d = par.inverse_distances(feats, idx)  # type: ignore[arg-type]
+        rot = sky_rotation(
+            az0, el0, az1 - par.drift(inv_d, az0), el1, el_parallax=par.rise(inv_d, az0, el0)
+        )
+        if k < 5:
+            rot = SkyRotation(
+                rot.dheading_rad + over_read,
+                rot.per_feature_rad,
+                rot.sigma_rad,
+                rot.dpitch_rad,
+                rot.droll_rad,
+                rot.n,
+            )
+        else:
+            total += rot.dheading_rad
+        elevations = (el0, el1, 1.0) if with_rise else None
+        par.learn(feats, idx, az0, az1, rot, inv_d, elevations)  # type: ignore[arg-type]
+    return math.degrees(total)
+
+
+def test_a_passing_rotation_error_is_not_kept_in_the_learnt_distances():
+    # with free distances, the azimuth drift explains any rotation error away (distances
+    # off by -error / (step sin azimuth)): taught from the azimuth, five frames read 1e-3
+    # rad too large stay in the distances, and the next 20 frames read 4 degrees more turn
+    kept = _drive(False, 1e-3) - _drive(False, 0.0)
+    assert kept > 2.0
+    # taught from the rise, the distances know nothing of the rotation: the error passes
+    forgotten = _drive(True, 1e-3) - _drive(True, 0.0)
+    assert abs(forgotten) < 0.1 * kept
+    # and the sky's own reading of the straight stays within 0.1 degrees a frame
+    assert abs(_drive(True, 1e-3)) < 0.1 * 20

@@ -122,7 +122,16 @@ class SkyParallax:
         the horizon as the camera comes closer (`rise`) measures the same 1 / distance and
         does not depend on the rotation: `elevations` (el0, el1, cos tilt) adds it, less the
         frame's fitted pitch and roll (which take the features' common lift, so it is the
-        differences between the features' rises that teach their distances)."""
+        differences between the features' rises that teach their distances).
+
+        With the rise at hand, the azimuth drift teaches nothing: each feature's distance
+        is a free unknown, so a rotation error b is explained away exactly by distances
+        off by -b / (step sin(azimuth)), on both sides at once, and in the sum of the two
+        fits (the azimuth's drift is the larger, so it weighs the more) the distances kept
+        the rotation's error, and so the rotation kept it too. Learnt from the rise alone, the distances know nothing of
+        the rotation, and the drift they take off leaves the rotation free to be right
+        (city-car, 130 s, final heading auto / high: +4.97 / +3.83 -> +2.32 / +0.43 deg;
+        city-roller +0.16 / +1.52 -> +0.22 / -0.76)."""
         s = self.last_forward
         if not math.isfinite(rot_sky.dheading_rad) or abs(s) < 0.01:
             return
@@ -133,20 +142,23 @@ class SkyParallax:
             self.inv_dist_common = 0.95 * self.inv_dist_common + 0.05 * (
                 common + rot_sky.inv_dist / s
             )
-        x = np.sin(az0 - self.travel_az) * s
-        y = az1 - az0 - rot_sky.dheading_rad
-        # a moving object or a bad track would poison the sums: judged against the drift the
-        # feature's own fit expects, give or take a feature 1 / INV_D_SLACK closer or
-        # farther than that, not against no drift at all (at a car's pace a tree 30 m away
-        # drifts by 7e-3 rad a frame; a bound on the drift itself kept only the features'
-        # smaller drifts, and their distances came out 1.5-4 times too far, which left a
-        # one-sided parallax in the rotation: 0.04 degrees a frame in a street)
-        ok = np.abs(y - x * inv_d_used) < 5e-3 + INV_D_SLACK * np.abs(x)
         par = features.parallax
-        par[idx[ok], 0] += x[ok] * y[ok]
-        par[idx[ok], 1] += x[ok] * x[ok]
-        if elevations is None or not math.isfinite(rot_sky.dpitch_rad):
+        rise = elevations is not None and math.isfinite(rot_sky.dpitch_rad)
+        if not rise:
+            # the azimuth drift only where the rise cannot be used (a vibrating camera)
+            x = np.sin(az0 - self.travel_az) * s
+            y = az1 - az0 - rot_sky.dheading_rad
+            # a moving object or a bad track would poison the sums: judged against the drift
+            # the feature's own fit expects, give or take a feature 1 / INV_D_SLACK closer or
+            # farther than that, not against no drift at all (at a car's pace a tree 30 m
+            # away drifts by 7e-3 rad a frame; a bound on the drift itself kept only the
+            # features' smaller drifts, and their distances came out 1.5-4 times too far,
+            # which left a one-sided parallax in the rotation: 0.04 degrees a frame)
+            ok = np.abs(y - x * inv_d_used) < 5e-3 + INV_D_SLACK * np.abs(x)
+            par[idx[ok], 0] += x[ok] * y[ok]
+            par[idx[ok], 1] += x[ok] * x[ok]
             return
+        assert elevations is not None
         el0, el1, cos_tilt = elevations
         lift = rot_sky.dpitch_rad * np.cos(az0)
         if math.isfinite(rot_sky.droll_rad):
