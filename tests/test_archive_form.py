@@ -227,7 +227,10 @@ def test_georeference_button_stores_and_reloads(qtbot, form, monkeypatch):
     from app.core.georef import ControlPoint, fit_georeference
     from app.gui.reports import georef_dialog as georef_dialog
 
-    def fake_dialog(parent, archive, job):  # what the modal dialog does on OK
+    handed = {}
+
+    def fake_dialog(parent, archive, job, grid=None, path=None):  # the modal dialog's OK
+        handed.update(grid=grid, path=path)
         geo = fit_georeference(
             [ControlPoint(0, 0, 500000.0, 4e6), ControlPoint(0, 30, 500000.0, 4e6 + 30)],
             "EPSG:32616",
@@ -242,6 +245,9 @@ def test_georeference_button_stores_and_reloads(qtbot, form, monkeypatch):
         form.exports.georef_button.click()
     assert "Exports in EPSG:32616" in form.exports.coordinates.text()
     assert form.data.georeference is not None
+    # the dialog got the job's pass map and path to pick the points on
+    assert handed["grid"] is not None and np.count_nonzero(handed["grid"].counts) > 0
+    assert len(handed["path"][0]) == len(form.data.samples.x_m)
     # the map's position readout words the point under the mouse in the grid system too
     mv = form.replay_panel.map_view
     text = mv.position_at(0.0, 30.0)

@@ -231,3 +231,49 @@ def test_dialog_fits_shows_residuals_and_stores(qtbot, tmp_path):
         qtbot.addWidget(again)
         assert again.crs() == UTM15 and again.ok_button.isEnabled()
         assert again.result_georeference == geo
+
+
+def test_control_points_are_picked_on_the_jobs_map(qtbot):
+    """A click on the dialog's map sets the selected row's local x, y (or adds a row)."""
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    from app.core.passmap import PassMap, PassMapConfig
+    from app.gui.reports.georef_dialog import GeorefDialog
+
+    pm = PassMap(PassMapConfig(roller_width_m=2.0))
+    ys = np.linspace(0.0, 30.0, 301)
+    for y in ys:
+        pm.update(0.0, float(y), 0.0)
+    dialog = GeorefDialog(None, None, "Demo", pm.grid(), (np.zeros_like(ys), ys))
+    qtbot.addWidget(dialog)
+    dialog.resize(1100, 700)
+    dialog.show()
+    qtbot.waitExposed(dialog)
+    view = dialog.map
+    assert view is not None and view.isVisible()
+
+    def click(x_m: float, y_m: float) -> None:
+        plot = view.plot
+        scene = plot.getViewBox().mapViewToScene(QPointF(x_m, y_m))
+        at = plot.mapFromScene(scene)
+        QTest.mouseClick(plot.viewport(), Qt.MouseButton.LeftButton, pos=QPoint(at.x(), at.y()))
+
+    dialog.points_table.selectRow(1)
+    click(0.5, 12.0)
+    x, y = (float(dialog.points_table.item(1, c).text()) for c in (0, 1))
+    span = view.plot.getViewBox().viewRange()[1]
+    metres_per_px = (span[1] - span[0]) / view.plot.getViewBox().height()
+    assert abs(x - 0.5) <= 2 * metres_per_px and abs(y - 12.0) <= 2 * metres_per_px
+    assert dialog.points_table.item(0, 0).text() == ""  # the other row untouched
+    # the next click goes to a new row (row 1 was the last), and both show as marks
+    assert dialog.pick_point(1.0, 25.0) == 2 and dialog.points_table.rowCount() == 3
+    assert dialog.points_table.item(2, 1).text() == "25.000"
+    marks = dialog._marks.getData()
+    assert list(marks[1]) == [float(dialog.points_table.item(1, 1).text()), 25.0]
+    dialog.points_table.selectRow(0)  # clicks fill the rows in turn from the selected one
+    assert dialog.pick_point(2.0, 5.0) == 0 and dialog.pick_point(2.0, 6.0) == 1
+    # without a map (a job without passes) the dialog is as before
+    plain = GeorefDialog(None, None, "Demo")
+    qtbot.addWidget(plain)
+    assert plain.map is None

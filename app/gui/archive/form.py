@@ -361,7 +361,16 @@ class ArchiveForm(QWidget):
         from app.gui.reports import georef_dialog as georef_dialog
 
         if self.data is not None and self.archive is not None:
-            if georef_dialog.edit_georeference(self, self.archive, self.data.job) is not None:
+            data = self.data
+            zone = self.replay_panel.shown_zone
+            grid = data.grids.get(zone) if zone is not None else None
+            if grid is None and data.grids:
+                grid = data.grids[max(data.grids)]
+            path = (data.samples.x_m, data.samples.y_m)
+            if (
+                georef_dialog.edit_georeference(self, self.archive, data.job, grid, path)
+                is not None
+            ):
                 self.reload_job()
 
     def edit_stationing(self) -> None:

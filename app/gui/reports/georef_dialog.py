@@ -56,7 +56,12 @@ KINDS = (("State Plane and UTM", None), ("State Plane", "state-plane"), ("UTM", 
 
 class GeorefDialog(QDialog):
     def __init__(
-        self, parent: QWidget | None = None, initial: Georeference | None = None, job_name: str = ""
+        self,
+        parent: QWidget | None = None,
+        initial: Georeference | None = None,
+        job_name: str = "",
+        pass_grid: Any = None,
+        path: tuple[Any, Any] | None = None,
     ) -> None:
         super().__init__(parent)
         self.setWindowTitle(f"Georeference {job_name}".strip())
@@ -95,7 +100,23 @@ class GeorefDialog(QDialog):
         self.points_table.setHorizontalHeaderLabels(COLUMNS)
         self.points_table.horizontalHeader().setStretchLastSection(True)
         self.points_table.setMinimumHeight(120)
-        layout.addWidget(self.points_table)
+        self.map = None  # the job's pass map: a click sets the selected point's x, y
+        if pass_grid is not None:
+            self.map = self._job_map(pass_grid, path)
+            pair = QHBoxLayout()
+            pair.addWidget(self.points_table, 3)
+            side = QVBoxLayout()
+            hint = QLabel(
+                "Click the map where a control point is (a station mark, the start of a pass): "
+                "it sets the selected row's x, y, or adds a row."
+            )
+            hint.setWordWrap(True)
+            side.addWidget(hint)
+            side.addWidget(self.map, 1)
+            pair.addLayout(side, 2)
+            layout.addLayout(pair)
+        else:
+            layout.addWidget(self.points_table)
         row = QHBoxLayout()
         self.add_point = QPushButton("&Add point")
         self.remove_point = QPushButton("&Remove point")
@@ -212,6 +233,57 @@ class GeorefDialog(QDialog):
         self._invalidate()
         return r
 
+    def _job_map(self, grid: Any, path: tuple[Any, Any] | None) -> QWidget:
+        import pyqtgraph as pg
+
+        from app.gui.widgets.map_view import MapView
+
+        view = MapView(self)
+        view.setObjectName("georef_map")
+        view.follow.setChecked(False)
+        for w in (view.follow, view.layer_box, view._legend_widget):  # a picker, not a viewer
+            w.hide()
+        view.set_grid(grid)
+        if path is not None:
+            view.set_path(*path)
+        view.fit()
+        view.setMinimumSize(320, 300)
+        self._marks = pg.ScatterPlotItem(
+            size=13, symbol="+", pen=pg.mkPen((200, 0, 200), width=2), brush=(200, 0, 200)
+        )
+        view.plot.addItem(self._marks)
+        view.point_clicked.connect(self.pick_point)
+        self.points_table.itemChanged.connect(lambda _i: self._mark_points())
+        return view
+
+    def pick_point(self, x_m: float, y_m: float) -> int:
+        """A point picked on the map: into the selected row (a new row when none is
+        selected); the next row is selected then, so clicks fill the rows in turn."""
+        rows = sorted({i.row() for i in self.points_table.selectedIndexes()})
+        row = rows[0] if rows else self.points_table.rowCount()
+        self.set_local_point(row, x_m, y_m)
+        if row + 1 < self.points_table.rowCount():
+            self.points_table.selectRow(row + 1)
+        else:
+            self.points_table.clearSelection()
+        self._mark_points()
+        return row
+
+    def _mark_points(self) -> None:
+        """The rows' local points as crosses on the map."""
+        if self.map is None:
+            return
+        xs, ys = [], []
+        for r in range(self.points_table.rowCount()):
+            try:
+                x = float(self.points_table.item(r, 0).text())
+                y = float(self.points_table.item(r, 1).text())
+            except (AttributeError, ValueError):
+                continue
+            xs.append(x)
+            ys.append(y)
+        self._marks.setData(xs, ys)
+
     def set_local_point(self, row: int, x_m: float, y_m: float) -> None:
         """The map's "pick a point": fill a row's local x, y (adds rows as needed)."""
         while self.points_table.rowCount() <= row:
@@ -295,14 +367,21 @@ class GeorefDialog(QDialog):
         return geo
 
 
-def edit_georeference(parent: QWidget | None, archive: Any, job: Any) -> Georeference | None:
-    """Open the dialog on the job's georeference; store the new one on OK and return it."""
+def edit_georeference(
+    parent: QWidget | None,
+    archive: Any,
+    job: Any,
+    grid: Any = None,
+    path: tuple[Any, Any] | None = None,
+) -> Georeference | None:
+    """Open the dialog on the job's georeference (with its pass map `grid` and `path` to pick
+    the points on); store the new one on OK and return it."""
     from app.core.archive.exports import GEOREF_KEY
 
     info = archive.get_job(job)
     stored = archive.job_meta(info).get(GEOREF_KEY)
     initial = Georeference.from_dict(stored) if stored else None
-    dialog = GeorefDialog(parent, initial, info.name)
+    dialog = GeorefDialog(parent, initial, info.name, grid, path)
     if dialog.exec() != QDialog.DialogCode.Accepted or dialog.result_georeference is None:
         return None
     archive.set_job_meta(info, GEOREF_KEY, dialog.result_georeference.to_dict())

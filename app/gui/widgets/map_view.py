@@ -100,6 +100,7 @@ def _polygon(points) -> QPolygonF:
 
 class MapView(QWidget):
     layer_changed = Signal(str)  # the layer shown now (thermal_palette.LAYERS)
+    point_clicked = Signal(float, float)  # a left click on the map: local x, y in metres
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -162,6 +163,7 @@ class MapView(QWidget):
         layout.addWidget(self.position)
         self._position_text = None
         self.plot.scene().sigMouseMoved.connect(self._mouse_moved)
+        self.plot.scene().sigMouseClicked.connect(self._mouse_clicked)
 
         controls = QHBoxLayout()
         controls.setSpacing(4)
@@ -237,6 +239,15 @@ class MapView(QWidget):
             return
         p = vb.mapSceneToView(scene_pos)  # metres: imperial units only relabel the axes
         self.position.setText(self.position_at(p.x(), p.y()))
+
+    def _mouse_clicked(self, event) -> None:
+        if event.button() != Qt.MouseButton.LeftButton:
+            return
+        vb = self.plot.getViewBox()
+        scene_pos = event.scenePos()
+        if vb.sceneBoundingRect().contains(scene_pos):
+            p = vb.mapSceneToView(scene_pos)
+            self.point_clicked.emit(float(p.x()), float(p.y()))
 
     def apply_theme(self, *_a) -> None:
         """Night or day colours, and the pass palette now chosen (also after a switch)."""
