@@ -133,6 +133,11 @@ def test_exports_from_the_form(qtbot, form, tmp_path):
     head = (tmp_path / "final.csv").read_bytes().split(b"\r\n")[0]
     assert head.startswith(b"Time,CellN_m,CellE_m,Elevation_m,PassCount,")
     assert form.export_folder() == tmp_path  # the next dialog opens where the last file went
+    # ... in the next session too: the folder is kept in the saved settings
+    from app.core.settings import load_settings_or_defaults
+
+    saved, _warning = load_settings_or_defaults()
+    assert saved.last_export_folder == str(tmp_path)
 
 
 def test_rename_delete_and_track_again(qtbot, form):

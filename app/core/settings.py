@@ -148,6 +148,7 @@ class Settings:
     last_calibration: str = ""
     last_homography: str = ""
     last_radiometric: str = ""  # the tracking form's last counts -> C conversion (R.yaml)
+    last_export_folder: str = ""  # where the archive's export dialogs open
     archive_path: str = ""  # empty: the default archive in the user's data folder
     camera_backend: str = "auto"  # OpenCV capture backend; DirectShow / Media Foundation on Windows
     # radiometric camera (app.core.thermal): asphalt emissivity, the reflected (sky /

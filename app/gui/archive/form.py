@@ -429,7 +429,7 @@ class ArchiveForm(QWidget):
 
     def export_folder(self) -> Path:
         """Where the export dialog opens: the folder of the last export (this session, or the
-        settings' when they keep one), else the home folder."""
+        one the settings keep from an earlier one), else the home folder."""
         for folder in (
             self.last_export.parent if self.last_export else None,
             _LAST_EXPORT_FOLDER[0],
@@ -465,6 +465,13 @@ class ArchiveForm(QWidget):
     def _exported(self, path: Path) -> None:
         self.last_export = Path(path)
         _LAST_EXPORT_FOLDER[0] = self.last_export.parent
+        settings = self.ctx.settings
+        if settings.last_export_folder != str(self.last_export.parent):
+            settings.last_export_folder = str(self.last_export.parent)  # for the next session
+            if not self.ctx.screenshot_mode:
+                problem = self.ctx.save_settings()
+                if problem:
+                    log.warning(problem)
         self._set_job_actions(self.data is not None)
         self._say(f"Wrote {path} ({Path(path).stat().st_size / 1024:,.0f} kB).")
         self.export_done.emit(Path(path))
