@@ -14,9 +14,10 @@ counts from which the temperatures are read.
   lock, so beside the tracking it takes less wall time on two cores and no more CPU time.
   The 8-bit view is made in the caller's thread (numpy work there would only contend).
   A video file is read ahead the same way (a camera is not: its frames arrive in time).
-* `RadiometricVideoSource`: a video file (e.g. FFV1 gray16le in .mkv) or a camera whose OpenCV
-  driver hands over raw 16-bit frames (CAP_PROP_CONVERT_RGB = 0; for cameras also
-  CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as bytes).
+* `RadiometricVideoSource`: a video file of raw 16-bit frames (e.g. FFV1 gray16le in .mkv).
+* `RadiometricCameraSource`: a live camera whose OpenCV driver hands over raw 16-bit frames
+  (CAP_PROP_CONVERT_RGB = 0 and CAP_PROP_FORMAT = -1, where V4L2 returns the Y16 buffer as
+  bytes), read by the camera source's grabber: reconnects and stall reports as for any camera.
 
 `open_radiometric(spec)` picks one. A source that turns out to deliver 8-bit frames raises
 `NotRadiometricError` (a `SourceError`): the caller then tracks the ordinary source without
@@ -261,35 +262,33 @@ class RadiometricFolderSource(FrameSource):
             self._ahead.close()
 
 
+def driver_counts(raw: np.ndarray, wh: tuple[int, int], what: str) -> np.ndarray:
+    """A frame OpenCV handed over with CAP_PROP_CONVERT_RGB = 0 as uint16 counts: a 16-bit Mat,
+    or V4L2's Y16 buffer as bytes (CAP_PROP_FORMAT = -1); NotRadiometricError for 8-bit video."""
+    w, h = wh
+    if raw.dtype == np.uint8 and raw.ndim == 2 and raw.shape[0] == 1 and w and h:
+        if raw.size == w * h * 2:
+            return raw.view(np.uint16).reshape(h, w).copy()
+    return as_counts(raw, f"{what} (its driver gives 8-bit video through OpenCV, not raw counts)")
+
+
 class RadiometricVideoSource(FrameSource):
-    """Raw 16-bit frames of a video file or camera, where OpenCV's driver offers them."""
+    """Raw 16-bit frames of a video file (a live camera: RadiometricCameraSource)."""
 
     bit_depth = 16
 
-    def __init__(
-        self,
-        spec: str | int,
-        fps: float | None = None,
-        api: int = cv2.CAP_ANY,
-        prefetch: int | None = None,
-    ):
+    def __init__(self, spec: str, fps: float | None = None, prefetch: int | None = None):
         super().__init__()
-        camera = isinstance(spec, int)
-        self.description = f"camera {spec}" if camera else str(spec)
-        if camera:
-            cap = cv2.VideoCapture(int(spec), api)
-        else:
-            cap = cv2.VideoCapture(str(spec), cv2.CAP_FFMPEG)
+        self.description = str(spec)
+        cap = cv2.VideoCapture(str(spec), cv2.CAP_FFMPEG)
         if not cap.isOpened():
             raise SourceError(f"{self.description} cannot be opened as a radiometric source.")
         cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
-        if camera:
-            cap.set(cv2.CAP_PROP_FORMAT, -1)
         self._cap = cap
-        self._camera = camera
-        w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0)
-        h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0)
-        self._wh = (w, h)
+        self._wh = (
+            int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0),
+            int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0),
+        )
         ok, first = cap.read()
         if not ok or first is None:
             cap.release()
@@ -303,24 +302,15 @@ class RadiometricVideoSource(FrameSource):
         rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self.fps = float(fps) if fps and fps > 0 else (rate if 0 < rate < 1000 else DEFAULT_FPS)
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-        self.frame_count = n if n > 0 and not camera else None
-        self.is_live = camera
+        self.frame_count = n if n > 0 else None
         self.stretch = Stretch()
         self._pending: np.ndarray | None = raw
         self._index = 0
-        depth = 0 if camera else max(0, int(PREFETCH if prefetch is None else prefetch))
+        depth = max(0, int(PREFETCH if prefetch is None else prefetch))
         self._ahead = _ReadAhead(self._next_counts, depth) if depth else None
 
     def _counts(self, frame: np.ndarray) -> np.ndarray:
-        w, h = self._wh
-        if frame.dtype == np.uint8 and frame.ndim == 2 and frame.shape[0] == 1 and w and h:
-            # V4L2 with CAP_PROP_FORMAT = -1: the driver's Y16 buffer as bytes
-            if frame.size == w * h * 2:
-                return frame.view(np.uint16).reshape(h, w).copy()
-        return as_counts(
-            frame,
-            f"{self.description} (its driver gives 8-bit video through OpenCV, not raw counts)",
-        )
+        return driver_counts(frame, self._wh, self.description)
 
     def _next_counts(self) -> np.ndarray | None:
         """The next frame's counts, None at the end (in the worker, or here without one)."""
@@ -380,15 +370,7 @@ class RadiometricCameraSource(CameraSource):
         self._checked = True
 
     def _convert(self, raw: np.ndarray) -> np.ndarray:
-        w, h = self._wh
-        if raw.dtype == np.uint8 and raw.ndim == 2 and raw.shape[0] == 1 and w and h:
-            if raw.size == w * h * 2:  # V4L2 with CAP_PROP_FORMAT = -1: the Y16 buffer as bytes
-                return raw.view(np.uint16).reshape(h, w).copy()
-        return as_counts(
-            raw,
-            f"Camera {self.index_number} (its driver gives 8-bit video through OpenCV, not raw "
-            "counts)",
-        )
+        return driver_counts(raw, self._wh, f"Camera {self.index_number}")
 
     def _make_frame(self, index: int, time_s: float, image: np.ndarray) -> Frame:
         return RadiometricFrame(index, time_s, self.stretch(image), image)

@@ -240,9 +240,7 @@ class GeorefDialog(QDialog):
 
         view = MapView(self)
         view.setObjectName("georef_map")
-        view.follow.setChecked(False)
-        for w in (view.follow, view.layer_box, view._legend_widget):  # a picker, not a viewer
-            w.hide()
+        view.use_as_picker()
         view.set_grid(grid)
         if path is not None:
             view.set_path(*path)

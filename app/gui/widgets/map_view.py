@@ -240,6 +240,13 @@ class MapView(QWidget):
         p = vb.mapSceneToView(scene_pos)  # metres: imperial units only relabel the axes
         self.position.setText(self.position_at(p.x(), p.y()))
 
+    def use_as_picker(self) -> None:
+        """A map to pick points on (point_clicked), not to follow a run: no follow, layer
+        switch or legend."""
+        self.follow.setChecked(False)
+        for w in (self.follow, self.layer_box, self._legend_widget):
+            w.hide()
+
     def _mouse_clicked(self, event) -> None:
         if event.button() != Qt.MouseButton.LeftButton:
             return
