@@ -166,6 +166,27 @@ def test_the_roller_profile_of_the_settings_reaches_the_tracker():
     assert inputs.tracker_config.max_turn_rate_dps == 25.0
 
 
+@pytest.mark.parametrize("preset", ["auto", "medium"])
+def test_tuned_parameters_reach_the_tracker_and_auto_stays_auto(preset):
+    cam = load_camera(default_calibration_file())
+    ground = ground_from_height_tilt(cam, 2.5, 10.0)
+    job = open_job(
+        JobPlan(
+            source=Script(3),
+            camera=cam,
+            ground=ground,
+            preset=preset,
+            overrides={"block_size": 7, "off_plane_check": False},
+        )
+    )
+    for _ in job.updates():
+        pass
+    assert job.tracker.preset_name == preset  # auto keeps adapting on high's parameters
+    assert job.tracker.preset.block_size == 7 and not job.tracker.preset.off_plane_check
+    with pytest.raises(RollerPathError, match="lk_windw"):
+        open_job(JobPlan(source=Script(3), camera=cam, ground=ground, overrides={"lk_windw": 5}))
+
+
 def test_set_regions_reaches_the_tracker_between_frames():
     cam = load_camera(default_calibration_file())
     ground = ground_from_height_tilt(cam, 2.5, 10.0)

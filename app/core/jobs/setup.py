@@ -385,6 +385,11 @@ def open_job(plan: JobPlan, inputs: JobInputs | None = None) -> JobRun:
     inputs = inputs if inputs is not None else resolve_job(plan)
     archive_recorder = None
     try:
+        tuned = None
+        if plan.overrides:  # checked before anything is recorded
+            from app.core.vo.frame import tuned_preset
+
+            tuned = tuned_preset(inputs.preset, plan.overrides)
         archive_recorder, where = open_recorder(plan, inputs)
         recorders: list[Recorder] = [r for r in plan.recorders if r is not None]
         if archive_recorder is not None:
@@ -410,11 +415,9 @@ def open_job(plan: JobPlan, inputs: JobInputs | None = None) -> JobRun:
         if archive_recorder is not None:
             archive_recorder.close("failed")
         raise
-    if plan.overrides:
-        from app.core.vo.features import PRESETS
-
+    if tuned is not None:
         # applied before the first frame (requests are taken between frames)
-        job.set_preset(PRESETS[inputs.preset].with_overrides(dict(plan.overrides)))
+        job.set_preset(tuned)
     from app.core.thermal import attach
 
     attach.attach(job, inputs.thermal, plan.settings)

@@ -7,7 +7,7 @@ size, and `FrameChecker` flags frames with nothing to track (black, featureless,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -102,6 +102,14 @@ def preset_for(name_or_preset: str | Preset) -> tuple[str, Preset]:
             f"Unknown preset {name_or_preset!r}; choose one of auto, {', '.join(PRESETS)}."
         )
     return PresetName(name), PRESETS[name]
+
+
+def tuned_preset(name: str, overrides: dict) -> Preset:
+    """The named preset with tuned parameters; `auto` keeps its name (and so its adaptation)
+    on `high`'s parameters. Unknown names and parameters are a TrackerError / SettingsError."""
+    resolved, base = preset_for(name)
+    tuned = base.with_overrides(dict(overrides))
+    return replace(tuned, name=str(resolved)) if tuned.name != resolved else tuned
 
 
 def to_grey(image: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -64,7 +64,7 @@ from app.core import units as U
 from app.core.errors import RollerPathError
 from app.core.jobs.live import LiveChange, LiveRun
 from app.core.passmap import PassMapConfig
-from app.core.vo.features import PRESETS
+from app.core.vo.frame import tuned_preset
 from app.gui.context import AppContext
 from app.gui.errors import show_exception
 from app.gui.style import banner_style, pass_colour, plot_colours, set_tone, style_plot
@@ -464,8 +464,8 @@ class TrackingForm(QWidget):
         preset: Any = name
         if overrides:
             try:
-                preset = PRESETS[name].with_overrides(overrides)
-            except (KeyError, RollerPathError) as exc:
+                preset = tuned_preset(name, overrides)
+            except RollerPathError as exc:
                 log.warning("cannot apply tuned preset: %s", exc)
         self.job.set_preset(preset)
 
