@@ -86,6 +86,9 @@ class FeatureTracker:
         self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
         # per feature: sums for its parallax (inverse distance) fit, kept by the tracker
         self.parallax = np.zeros((0, 2), np.float64)
+        # per feature: sums of its lift fit (how far off the road plane, `vo.lift`): sums of
+        # weighted readings, of weights and of weighted squares, and the number of readings
+        self.lift = np.zeros((0, 4), np.float64)
         self._prev_pyr: np.ndarray | None = None
         self._sky_supply: int | None = (
             None  # corners the sky gave at the last detection (None = unknown)
@@ -139,6 +142,7 @@ class FeatureTracker:
         """Forget all features (after a bad frame)."""
         self.key_px = np.zeros((0, 2), np.float32)
         self.parallax = np.zeros((0, 2), np.float64)
+        self.lift = np.zeros((0, 4), np.float64)
         self.pts = np.zeros((0, 2), np.float32)
         self.und = np.zeros((0, 2))
         self.age = np.zeros(0, np.int32)
@@ -201,6 +205,7 @@ class FeatureTracker:
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
             self.key_px = self.key_px[ok]
             self.parallax = self.parallax[ok]
+            self.lift = self.lift[ok]
         self._prev_pyr = pyr
         # Topping up every few frames is enough (a feature lives for tens of frames); sooner
         # when the set has thinned out, e.g. after a bad frame.
@@ -373,6 +378,7 @@ class FeatureTracker:
         self.region = np.concatenate([self.region, reg])
         self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
         self.parallax = np.concatenate([self.parallax, np.zeros((len(pts), 2))])
+        self.lift = np.concatenate([self.lift, np.zeros((len(pts), 4))])
 
     def _cell_counts(self) -> np.ndarray:
         n = len(self._cells)

@@ -149,6 +149,50 @@ def sky_rotation(
     )
 
 
+def epipolar_rotation(
+    az0: np.ndarray,
+    el0: np.ndarray,
+    az1: np.ndarray,
+    el1: np.ndarray,
+    travel_az: float,
+    min_features: int = 8,
+) -> tuple[float, float] | None:
+    """(change of heading, its standard error) of a camera that moved along level-frame
+    azimuth `travel_az`, from features at any distance (None when too few or degenerate).
+
+    A static point, the camera's two centres and the point's two rays lie in one plane: with
+    n = t x r0 (t the direction of travel, r0 the first ray), the second ray turned into the
+    first frame satisfies (R r1) . n = 0 whatever the point's distance. For a small rotation
+    R = I + [w]x that is linear, w . (r1 x n) = -r1 . n, and the heading change is w's
+    vertical part (pitch and roll come along as nuisances). Features near the direction of
+    travel, and those on the horizon, whose parallax runs along the horizon, say little of
+    the heading, and the fit weighs them so by itself; the distance of the others does not
+    enter at all, unlike a learnt parallax, which lags a camera closing on a facade at a
+    car's pace."""
+    if len(az0) < min_features:
+        return None
+    ce0, ce1 = np.cos(el0), np.cos(el1)
+    r0 = np.stack([np.sin(az0) * ce0, np.cos(az0) * ce0, np.sin(el0)], 1)
+    r1 = np.stack([np.sin(az1) * ce1, np.cos(az1) * ce1, np.sin(el1)], 1)
+    t = np.array([math.sin(travel_az), math.cos(travel_az), 0.0])
+    n = np.cross(t, r0)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 0.05  # not straight ahead of the travel (the focus of expansion)
+    if np.count_nonzero(ok) < min_features:
+        return None
+    n = n[ok] / norm[ok, None]
+    r1 = r1[ok]
+    a = np.cross(r1, n)
+    b = -np.einsum("ij,ij->i", r1, n)
+    fit = trimmed_lstsq(a, b, min_keep=min_features)
+    if fit is None:
+        return None
+    coef, se, _ = fit
+    if not (math.isfinite(coef[2]) and math.isfinite(se[2])):
+        return None
+    return float(coef[2]), float(se[2])
+
+
 # ============================================================================ fusion
 class PoseFilter:
     """Complementary filter of heading and lateral position against absolute edge fixes."""

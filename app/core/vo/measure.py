@@ -12,10 +12,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from app.core.vo import lift
 from app.core.vo.features import (
     APERTURE_MIN_RATIO,
     GREEN_AGE,
@@ -27,7 +28,7 @@ from app.core.vo.features import (
     aperture_ratio,
 )
 from app.core.vo.geometry import ViewGeometry
-from app.core.vo.heading import SkyRotation, sky_rotation
+from app.core.vo.heading import SkyRotation, epipolar_rotation, sky_rotation
 from app.core.vo.odometry import (
     GroundMotion,
     JointMotion,
@@ -203,6 +204,15 @@ def measure_sky(
     # (measured: the roller sites' vibration variants came out worse with it)
     elevations = (el0, el1, geo.cos_tilt) if steady else None
     parallax.learn(features, idx, az0, az1, rot, inv_d, elevations)
+    w = parallax.drift_weight()
+    if w > 0 and math.isfinite(rot.dheading_rad):
+        # at a car's pace, the rotation that needs no distances (`epipolar_rotation`); the
+        # chord of the step runs half the turn off the axis
+        epi = epipolar_rotation(az0, el0, az1, el1, parallax.travel_az - 0.5 * rot.dheading_rad)
+        if epi is not None:
+            dh = rot.dheading_rad + w * (epi[0] - rot.dheading_rad)
+            sigma = math.hypot((1.0 - w) * rot.sigma_rad, w * epi[1])
+            rot = replace(rot, dheading_rad=dh, sigma_rad=sigma)
     return rot
 
 
@@ -215,6 +225,12 @@ class GroundMeasurement:
     flow_px: float = 0.0  # the common image flow of the ground features (px)
     samples: np.ndarray | None = None  # per-feature rotations for the pool, and weights
     weights: np.ndarray | None = None
+    # the features fitted (indices), their ground points (previous, this frame) and the
+    # metres one pixel covers along the road at each (for `lift.learn`)
+    idx: np.ndarray | None = None
+    g0: np.ndarray | None = None
+    g1: np.ndarray | None = None
+    px_m: np.ndarray | None = None
 
 
 def measure_ground(
@@ -245,6 +261,7 @@ def measure_ground(
     y = np.maximum(g1[:, 1], 0.1)
     h2 = geo.height_m**2
     scale = (y * y + h2) / (geo.fy * geo.height_m)
+    out.idx, out.g0, out.g1, out.px_m = np.flatnonzero(gnd)[ok], g0, g1, scale
     flow = step.cur_px[gnd][ok] - step.prev_px[gnd][ok]
     if len(flow):
         # the common flow: near zero when standing, whatever the tracking noise
@@ -336,6 +353,29 @@ def drop_edge_like(sel: Selection, grey: np.ndarray, window: int) -> Selection:
     ground = sel.ground.copy()
     ground[gi[edge]] = False
     return Selection(sel.step, sel.sky, ground, sel.warming)
+
+
+def drop_off_plane(sel: Selection, features: FeatureTracker) -> Selection:
+    """The selection without ground features whose own motion shows them off the road plane
+    (`lift.off_plane`: sidewalks behind a kerb, parked cars); kept when too few others remain."""
+    gi = np.flatnonzero(sel.ground)
+    if len(gi) <= MIN_AFTER_APERTURE:
+        return sel
+    off = lift.off_plane(features, gi)
+    n_off = int(np.count_nonzero(off))
+    if n_off == 0 or len(gi) - n_off < MIN_AFTER_APERTURE:
+        return sel
+    ground = sel.ground.copy()
+    ground[gi[off]] = False
+    return Selection(sel.step, sel.sky, ground, sel.warming)
+
+
+def learn_lift(features: FeatureTracker, ground: GroundMeasurement) -> None:
+    """Teach the fitted features' lift fits this frame's motion (`lift.learn`)."""
+    if ground.joint is None or ground.idx is None:
+        return
+    assert ground.g0 is not None and ground.g1 is not None and ground.px_m is not None
+    lift.learn(features, ground.idx, ground.g0, ground.g1, ground.px_m, ground.joint)
 
 
 def jitter_pairs(sel: Selection) -> tuple[np.ndarray | None, np.ndarray | None]:

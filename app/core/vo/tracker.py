@@ -60,7 +60,9 @@ from app.core.vo.measure import (
     GroundMeasurement,
     SkyParallax,
     drop_edge_like,
+    drop_off_plane,
     jitter_pairs,
+    learn_lift,
     measure_ground,
     measure_sky,
     select_features,
@@ -84,6 +86,9 @@ __all__ = [
 DEFAULT_FPS = 15.0
 STANDSTILL_M_S_LEARN = 1.2  # m/s: the road slides enough to learn the sensor pattern from
 BEYOND_PROFILE_CONFIDENCE = 0.4  # motion beyond the roller profile: tracked, low confidence
+# no mat-edge fixes while turning faster than this (deg/s): a roller follows its lane at well
+# under 1 deg/s and turns at the ends of a pass, where the lane's edges are not in view
+EDGE_MAX_TURN_DEG_S = 6.0
 
 
 class Tracker:
@@ -229,6 +234,8 @@ class Tracker:
         step = self.features.step(lk_img, *self._prediction(dt))
         self._auto_adapt()
         sel = drop_edge_like(select_features(step), lk_img, self.features.lk_window)
+        if self._preset.off_plane_check:
+            sel = drop_off_plane(sel, self.features)
         # 3. vibration (the sky's fit is also step 4's rotation)
         rot_sky = measure_sky(
             self.geometry,
@@ -252,6 +259,7 @@ class Tracker:
             self.axis_rad,
             self.gate.predicted(dt),
         )
+        learn_lift(self.features, ground)
         fixes, segments = self.edges.measure(
             grey,
             index,
@@ -262,6 +270,8 @@ class Tracker:
             self._preset,
             sky_missing=rot_sky is None,
         )
+        if fixes and self._turning_fast():
+            fixes = []
         pool = [rot_sky.per_feature_rad] if rot_sky and _finite_rotation(rot_sky) else []
         if ground.samples is not None:
             pool.append(ground.samples)
@@ -408,6 +418,16 @@ class Tracker:
         self._moving_frames = self._moving_frames + 1 if moved else 0
         self._fpn_travel += math.hypot(*shift)
         return pose.x - x_before, pose.y - y_before, pose.heading - h_before
+
+    def _turning_fast(self) -> bool:
+        """The last step turned faster than EDGE_MAX_TURN_DEG_S: a mat edge (a straight line
+        along the lane) is not what the fixer sees then, but a kerb of the street turned
+        into, a shadow or a cross line, and a fix would pull the heading back from the turn
+        (city-car: 0.2 degrees a frame at the start of each turn)."""
+        last = self.gate.last
+        if last is None or last.dt <= 0:
+            return False
+        return abs(math.degrees(last.dh)) / last.dt > EDGE_MAX_TURN_DEG_S
 
     def _update_edge_exclusion(self) -> None:
         self.features.exclude_mask = self.edges.exclusion_mask(
