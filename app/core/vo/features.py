@@ -227,18 +227,67 @@ class FeatureTracker:
         """LK of the live features from the previous image into `pyr` with the
         forward-backward check: (new px (N,2), ok mask, LK errors)."""
         assert self._prev_pyr is not None
-        p0 = self.pts.reshape(-1, 1, 2)
-        win = (self.lk_window, self.lk_window)
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        prev = self._prev_pyr
         flow = predict(self.und, self.region) if predict is not None and len(self.und) else None
         levels = self.lk_levels if max_level is None else int(max_level)
-        if flow is not None and len(flow) == len(p0):
-            guess = (self.pts + flow).astype(np.float32).reshape(-1, 1, 2)
+        guess = None
+        if flow is not None and len(flow) == len(self.pts):
+            guess = (self.pts + flow).astype(np.float32)
+        ground_h = getattr(predict, "ground_h", None) if guess is not None else None
+        gnd = self.region == REGION_GROUND
+        if ground_h is None or not np.any(gnd):
+            return self._lk(prev, pyr, self.pts, guess, levels)
+        # The road seen from a metre closer is a magnified, sheared copy of the last frame's
+        # (a patch 7 m ahead grows by a sixth), and a translation-only Lucas-Kanade window
+        # settles short of the true shift on it (city-car: ground corners read 2-5 % short,
+        # lane-line sides 10-30 %). So the ground features are tracked from the previous
+        # image warped by the road plane's predicted motion: the patches match up to the
+        # prediction's error, and each feature's match is still exact, because the warped
+        # image at H p0 shows what the previous one showed at p0.
+        h = np.asarray(ground_h, np.float64)
+        warped = cv2.warpPerspective(
+            prev,
+            h,
+            (self.width, self.height),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        pg = self.pts[gnd].astype(np.float64)
+        start = pg @ h[:, :2].T + h[:, 2]
+        start = (start[:, :2] / start[:, 2:3]).astype(np.float32)
+        p1 = np.zeros_like(self.pts)
+        ok = np.zeros(len(self.pts), bool)
+        err = np.zeros(len(self.pts), np.float32)
+        fin = np.all(np.isfinite(start), axis=1)
+        gi = np.flatnonzero(gnd)
+        if np.any(fin):
+            p1g, okg, errg = self._lk(warped, pyr, start[fin], start[fin], self.lk_levels)
+            p1[gi[fin]], ok[gi[fin]], err[gi[fin]] = p1g, okg, errg
+        si = np.flatnonzero(~gnd)
+        if len(si):
+            p1s, oks, errs = self._lk(prev, pyr, self.pts[si], guess[si], levels)
+            p1[si], ok[si], err[si] = p1s, oks, errs
+        return p1, ok, err
+
+    def _lk(
+        self,
+        prev: np.ndarray,
+        cur: np.ndarray,
+        pts: np.ndarray,
+        guess: np.ndarray | None,
+        levels: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pyramidal LK of `pts` from `prev` into `cur` (starting at `guess` when given) with
+        the forward-backward check: (new px (N,2), ok mask, LK errors (N,))."""
+        p0 = np.ascontiguousarray(pts, np.float32).reshape(-1, 1, 2)
+        win = (self.lk_window, self.lk_window)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        if guess is not None:
             p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-                self._prev_pyr,
-                pyr,
+                prev,
+                cur,
                 p0,
-                guess,
+                np.ascontiguousarray(guess, np.float32).reshape(-1, 1, 2),
                 winSize=win,
                 maxLevel=levels,
                 criteria=crit,
@@ -246,13 +295,13 @@ class FeatureTracker:
             )
         else:
             p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-                self._prev_pyr, pyr, p0, None, winSize=win, maxLevel=levels, criteria=crit
+                prev, cur, p0, None, winSize=win, maxLevel=levels, criteria=crit
             )
         # Backward check started at the original position: cheap (the base level only)
         # and it still fails when the patch at p1 does not match the one at p0.
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
-            pyr,
-            self._prev_pyr,
+            cur,
+            prev,
             p1,
             p0.copy(),
             winSize=win,
@@ -261,9 +310,9 @@ class FeatureTracker:
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
         p1 = p1.reshape(-1, 2)
-        fb = np.abs(p0b.reshape(-1, 2) - self.pts).max(axis=1)
+        fb = np.abs(p0b.reshape(-1, 2) - p0.reshape(-1, 2)).max(axis=1)
         ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < self.preset.fb_threshold_px)
-        return p1, ok, err1
+        return p1, ok, err1.ravel()
 
     def _detect(self, grey: np.ndarray) -> None:
         """Top up each grid cell that has fewer corners than its budget."""

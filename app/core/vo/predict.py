@@ -11,7 +11,6 @@ gap) the pyramid is made deep enough for the fastest motion of the profile (`pyr
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
@@ -23,7 +22,7 @@ MAX_LEVELS = 5
 
 def motion_predictor(
     geo: ViewGeometry, ground_h: np.ndarray, shift_m: np.ndarray, dheading_rad: float
-) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
+) -> MotionPrediction:
     """Where each feature should appear after a step (shift, turn) of the camera: a ground
     point moves rigidly on the ground plane (p_cur = R(dh)^T (p_prev - d)), a distant one
     only turns with the heading (its azimuth grows by dh). Both are one 3x3 map of
@@ -37,18 +36,29 @@ def motion_predictor(
     turn = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
     h_sky = geo.K @ geo.R @ turn @ geo.R.T @ geo.Kinv
 
-    def predict(und: np.ndarray, region: np.ndarray) -> np.ndarray | None:
+    return MotionPrediction(geo, h_ground, h_sky)
+
+
+class MotionPrediction:
+    """The predicted flow of each feature (`__call__`), and the road plane's predicted map
+    from the previous image to this one (`ground_h`, undistorted px), by which the feature
+    tracker warps the previous image before tracking the ground features in it."""
+
+    def __init__(self, geo: ViewGeometry, ground_h: np.ndarray, sky_h: np.ndarray) -> None:
+        self.geo = geo
+        self.ground_h = ground_h
+        self.sky_h = sky_h
+
+    def __call__(self, und: np.ndarray, region: np.ndarray) -> np.ndarray | None:
         if not len(und):
             return None
         sky = region == REGION_SKY
         out = np.empty((len(und), 2))
-        out[sky] = geo.apply(h_sky, und[sky])
-        out[~sky] = geo.apply(h_ground, und[~sky])
+        out[sky] = self.geo.apply(self.sky_h, und[sky])
+        out[~sky] = self.geo.apply(self.ground_h, und[~sky])
         out -= und
         out[~np.isfinite(out).all(axis=1)] = 0.0
         return out
-
-    return predict
 
 
 def bottom_px_per_m(geo: ViewGeometry, features: FeatureTracker) -> float:
