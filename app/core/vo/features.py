@@ -265,6 +265,7 @@ class FeatureTracker:
             p1[gi[fin]], ok[gi[fin]], err[gi[fin]] = p1g, okg, errg
         si = np.flatnonzero(~gnd)
         if len(si):
+            assert guess is not None  # (a plane's map comes with a prediction)
             p1s, oks, errs = self._lk(prev, pyr, self.pts[si], guess[si], levels)
             p1[si], ok[si], err[si] = p1s, oks, errs
         return p1, ok, err
