@@ -37,7 +37,15 @@ def _render(tex: np.ndarray, geo: ViewGeometry, forward_m: float, size: tuple[in
     )
 
 
-def _forward_read(warped: bool) -> np.ndarray:
+def _headlights(img: np.ndarray) -> np.ndarray:
+    """A pool of light that moves with the camera: bright ahead, fading out to the sides."""
+    h, w = img.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    pool = 0.25 + 1.5 * np.exp(-(((u - w / 2) / (0.25 * w)) ** 2 + ((v - h) / (0.6 * h)) ** 2))
+    return np.clip(img.astype(np.float32) * pool * 0.6, 0, 255).astype(np.uint8)
+
+
+def _forward_read(warped: bool, night: bool = False) -> np.ndarray:
     w, h = 640, 200
     cam = CameraModel.nominal(w, h, 80.0, 27.0)
     plane = ground_from_height_tilt(cam, 1.65, 9.0)
@@ -45,6 +53,8 @@ def _forward_read(warped: bool) -> np.ndarray:
     tex = _road_texture()
     img0 = _render(tex, geo, 0.0, (w, h))
     img1 = _render(tex, geo, 1.0, (w, h))
+    if night:
+        img0, img1 = _headlights(img0), _headlights(img1)
     ft = FeatureTracker(w, h, 0, 60, PRESETS["high"], undistort=cam.undistort_points)
     ft.step(img0)
     prediction = motion_predictor(geo, geo.H, np.array([0.0, 1.0]), 0.0)
@@ -64,3 +74,15 @@ def test_warped_tracking_reads_a_metre_as_a_metre():
     assert len(warped) >= 20 and len(plain) >= 20
     assert abs(float(np.median(warped)) - 1.0) < 0.005
     assert abs(float(np.median(warped)) - 1.0) < abs(float(np.median(plain)) - 1.0)
+
+
+def test_headlights_moving_with_the_camera_do_not_hold_the_road_back(monkeypatch):
+    import app.core.vo.features as features
+
+    lit = _forward_read(True, night=True)
+    assert len(lit) >= 20
+    assert abs(float(np.median(lit)) - 1.0) < 0.005
+    # without taking the local mean off, the pool's fixed gradient pulls the matches back
+    monkeypatch.setattr(features, "_local_contrast", lambda img, sigma=6.0: img)
+    raw = _forward_read(True, night=True)
+    assert abs(float(np.median(raw)) - 1.0) > abs(float(np.median(lit)) - 1.0)

@@ -261,7 +261,8 @@ class FeatureTracker:
         fin = np.all(np.isfinite(start), axis=1)
         gi = np.flatnonzero(gnd)
         if np.any(fin):
-            p1g, okg, errg = self._lk(warped, pyr, start[fin], start[fin], self.lk_levels)
+            a, b = _local_contrast(warped), _local_contrast(pyr)
+            p1g, okg, errg = self._lk(a, b, start[fin], start[fin], self.lk_levels)
             p1[gi[fin]], ok[gi[fin]], err[gi[fin]] = p1g, okg, errg
         si = np.flatnonzero(~gnd)
         if len(si):
@@ -499,6 +500,14 @@ class FeatureTracker:
 # a ground feature whose patch is an edge (smaller / larger structure-tensor eigenvalue below
 # this) cannot show motion along the edge (the motion fits drop it)
 APERTURE_MIN_RATIO = 0.05
+
+
+def _local_contrast(img: np.ndarray, sigma: float = 6.0) -> np.ndarray:
+    """The image less its local mean (offset to mid-grey, 8-bit): a light that moves with the
+    camera (headlights on the road at night) or a cloud's shadow changes the local mean from
+    one frame to the next and Lucas-Kanade, which matches grey levels, follows it."""
+    blur = cv2.GaussianBlur(img, (0, 0), sigma)
+    return cv2.addWeighted(img, 1.0, blur, -1.0, 128.0)
 
 
 def aperture_ratio(grey: np.ndarray, pts: np.ndarray, window: int) -> np.ndarray:
