@@ -1,6 +1,7 @@
 """Ground features at a car's pace are tracked from the previous image warped by the road
 plane's predicted motion: a translation-only Lucas-Kanade window settles short of the true
-shift on a patch that a metre of travel has magnified and sheared."""
+shift on a patch that a metre of travel has magnified and sheared. And at a standstill, the
+road's image settling over several frames tells standing from creeping."""
 
 from __future__ import annotations
 
@@ -86,3 +87,39 @@ def test_headlights_moving_with_the_camera_do_not_hold_the_road_back(monkeypatch
     monkeypatch.setattr(features, "_local_contrast", lambda img, sigma=6.0: img)
     raw = _forward_read(True, night=True)
     assert abs(float(np.median(raw)) - 1.0) > abs(float(np.median(lit)) - 1.0)
+
+
+def test_a_standing_road_settles_and_a_creeping_one_does_not():
+    """`settled` compares the features' common displacement over several frames, which the
+    features' own tracking noise does not build up and a real creep does."""
+    w, h = 640, 200
+    cam = CameraModel.nominal(w, h, 80.0, 27.0)
+    geo = ViewGeometry(cam, ground_from_height_tilt(cam, 1.65, 9.0).homography)
+    tex = _road_texture()
+    rng = np.random.default_rng(5)
+
+    def run(step_m: float) -> list[bool]:
+        ft = FeatureTracker(w, h, 0, 60, PRESETS["high"], undistort=cam.undistort_points)
+        out = []
+        for k in range(8):
+            img = _render(tex, geo, k * step_m, (w, h)).astype(np.float32)
+            img += rng.normal(0.0, 3.0, img.shape).astype(np.float32)  # sensor noise
+            ft.step(np.clip(img, 0, 255).astype(np.uint8))
+            out.append(ft.settled())
+        return out
+
+    standing = run(0.0)
+    assert not any(standing[:4]) and all(standing[5:])
+    assert not any(run(0.02))  # 2 cm a frame: 0.3 m/s, a roller starting off
+
+
+def test_a_settled_image_makes_a_shaky_step_a_standstill():
+    from app.core.vo.gate import MotionGate
+
+    gate = MotionGate()
+    shaky = np.array([0.002, 0.009])  # 9 mm: the far rows' noise on a standing roller
+    assert not gate.standstill(shaky, 0.1, 0.0, 1 / 15)
+    assert gate.standstill(shaky, 0.1, 0.0, 1 / 15, settled=True)
+    # a real step is never taken for standing, nor a shaken camera's (vibration decides alone)
+    assert not MotionGate().standstill(np.array([0.0, 0.05]), 0.1, 0.0, 1 / 15, settled=True)
+    assert not MotionGate().standstill(shaky, 0.1, 0.8, 1 / 15, settled=True)

@@ -51,6 +51,12 @@ class TrackStep:
     cur_und: np.ndarray | None = None
 
 
+# `FeatureTracker.settled`: the median ground feature within this of its place (px) ...
+SETTLED_PX = 0.15
+SETTLED_FRAMES = 4  # ... for this many frames
+MIN_ANCHORED = 8  # ground features that have a place to compare with
+
+
 def maturity_of(age: np.ndarray) -> np.ndarray:
     """0 red, 1 yellow, 2 green from the number of tracked frames."""
     return (age >= YELLOW_AGE).astype(np.uint8) + (age >= GREEN_AGE).astype(np.uint8)
@@ -84,6 +90,9 @@ class FeatureTracker:
         self.age = np.zeros(0, np.int32)
         self.region = np.zeros(0, np.uint8)
         self.key_px = np.zeros((0, 2), np.float32)  # position in the keyframe (NaN: born later)
+        # position when the image last moved (NaN: born since), for `settled`
+        self.anchor_px = np.zeros((0, 2), np.float32)
+        self._anchor_age = 0
         # per feature: sums for its parallax (inverse distance) fit, kept by the tracker
         self.parallax = np.zeros((0, 2), np.float64)
         # per feature: sums of its lift fit (how far off the road plane, `vo.lift`): sums of
@@ -141,6 +150,8 @@ class FeatureTracker:
     def reset(self) -> None:
         """Forget all features (after a bad frame)."""
         self.key_px = np.zeros((0, 2), np.float32)
+        self.anchor_px = np.zeros((0, 2), np.float32)
+        self._anchor_age = 0
         self.parallax = np.zeros((0, 2), np.float64)
         self.lift = np.zeros((0, 4), np.float64)
         self.pts = np.zeros((0, 2), np.float32)
@@ -204,6 +215,7 @@ class FeatureTracker:
                 self.und = step.cur_und
             self.pts, self.age, self.region = step.cur_px, step.age, step.region
             self.key_px = self.key_px[ok]
+            self.anchor_px = self.anchor_px[ok]
             self.parallax = self.parallax[ok]
             self.lift = self.lift[ok]
         self._prev_pyr = pyr
@@ -428,6 +440,8 @@ class FeatureTracker:
         self.age = np.concatenate([self.age, np.zeros(len(pts), np.int32)])
         self.region = np.concatenate([self.region, reg])
         self.key_px = np.concatenate([self.key_px, np.full((len(pts), 2), np.nan, np.float32)])
+        nan = np.full((len(pts), 2), np.nan, np.float32)
+        self.anchor_px = np.concatenate([self.anchor_px, nan])
         self.parallax = np.concatenate([self.parallax, np.zeros((len(pts), 2))])
         self.lift = np.concatenate([self.lift, np.zeros((len(pts), 4))])
 
@@ -489,6 +503,31 @@ class FeatureTracker:
         return mask
 
     # ------------------------------------------------------------------ views
+    def settled(self) -> bool:
+        """The road has not moved in the image for SETTLED_FRAMES frames or more: the median
+        ground feature is within SETTLED_PX of where it was when the image last moved.
+
+        One frame's flow cannot tell a standing roller from a creeping one: sensor noise
+        moves each feature by a tenth of a pixel at random. Over several frames the features'
+        common displacement stays near zero while any real motion adds up."""
+        gnd = (self.region == REGION_GROUND) & np.isfinite(self.anchor_px[:, 0])
+        if np.count_nonzero(gnd) < MIN_ANCHORED:
+            self._reanchor()
+            return False
+        # the common displacement: each feature's own noise walks it at random, a fifth of a
+        # pixel in a few frames, and the median of thirty walks stays near zero
+        d = np.median(self.pts[gnd] - self.anchor_px[gnd], axis=0)
+        disp = float(np.hypot(d[0], d[1]))
+        if disp > SETTLED_PX:
+            self._reanchor()
+            return False
+        self._anchor_age += 1
+        return self._anchor_age >= SETTLED_FRAMES
+
+    def _reanchor(self) -> None:
+        self.anchor_px = self.pts.copy()
+        self._anchor_age = 0
+
     def set_keyframe(self) -> None:
         """Remember where every live feature is now (the keyframe)."""
         self.key_px = self.pts.copy()

@@ -49,6 +49,7 @@ NOISE_SIGMAS = 4.0
 NOISE_WINDOW = 31
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
+STANDSTILL_SETTLED_M = 0.02  # the largest step a settled image may have and still stand
 
 
 @dataclass(frozen=True)
@@ -150,8 +151,17 @@ class MotionGate:
         self.noise_m_s = 0.0  # their robust RMS: the steps' own noise
         self._standing = False  # the last frame was a standstill
 
-    def standstill(self, shift: np.ndarray, flow_px: float, jitter_gain: float, dt: float) -> bool:
-        """True when this frame's step (shift, common ground flow) is a roller standing."""
+    def standstill(
+        self,
+        shift: np.ndarray,
+        flow_px: float,
+        jitter_gain: float,
+        dt: float,
+        settled: bool = False,
+    ) -> bool:
+        """True when this frame's step (shift, common ground flow) is a roller standing;
+        `settled`: the road has not moved in the image for several frames
+        (`FeatureTracker.settled`)."""
         # under vibration the raw image flow shakes; the de-jittered shift decides alone
         still_flow = flow_px < STANDSTILL_PX or jitter_gain > 0.5
         still_m = STANDSTILL_M * (1.0 + jitter_gain) + 0.02 * dt
@@ -164,6 +174,12 @@ class MotionGate:
         # taken as motion, those millimetre steps add path (and could count a pass on a
         # cell's edge) while nothing moves. A real start passes still_m within a frame or two.
         standing = bool(small and slowing and (still_flow or self._standing))
+        if not standing and settled and jitter_gain <= 0.5:
+            # the fitted step shakes by several millimetres on a standing roller (the far
+            # rows' points, a metre per pixel, move with a tenth of a pixel of noise); taken
+            # as motion, that walked the roller back and forth by a centimetre a frame (at a
+            # reversal, 0.15 m of path in three seconds)
+            standing = math.hypot(*shift) < STANDSTILL_SETTLED_M
         self._standing = standing
         return standing
 

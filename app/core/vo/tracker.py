@@ -348,7 +348,7 @@ class Tracker:
         if joint is not None and ground.motion is not None and math.isfinite(joint.dheading_rad):
             dh = joint.dheading_rad
             shift = joint.shift_m
-            if self.gate.standstill(shift, ground.flow_px, gain, dt):
+            if self.gate.standstill(shift, ground.flow_px, gain, dt, self.features.settled()):
                 shift = np.zeros(2)
                 if abs(dh) < math.radians(0.02):
                     dh = 0.0
