@@ -38,6 +38,20 @@ def test_a_single_spike_is_held_and_dropped():
     assert st.held_seconds == pytest.approx(DT) and st.longest_hold_s == pytest.approx(DT)
 
 
+def test_frames_that_measured_only_a_rotation_keep_the_last_speed():
+    # a car turning at 5 m/s, 30 deg/s; for two frames the road has no features and only
+    # the sky's rotation is measured: the next measured step must not look like a start
+    gate = MotionGate()
+    for _ in range(5):
+        gate.judge(_step(5.0, 30.0), 0.0)
+    for _ in range(2):
+        d = gate.judge(Step(np.zeros(2), math.radians(30.0) * DT, DT), 0.0, translation=False)
+        assert not d.held
+    assert gate.last is not None and gate.last.speed == pytest.approx(5.0)
+    d = gate.judge(_step(5.0, 30.0), 0.0)
+    assert not d.held and gate.stats.held_frames == 0
+
+
 def test_a_sudden_change_within_the_profile_is_held_only_until_confirmed():
     gate = MotionGate()
     gate.judge(_step(1.0), 0.0)

@@ -202,6 +202,8 @@ class MotionGate:
     def judge(self, step: Step, jitter_gain: float, translation: bool = True) -> Decision:
         """Take, hold, or take with a catch-up, one measured step (`translation` False: the
         frame measured only a rotation)."""
+        if not translation:
+            step = self._rotation_only(step)
         fast, sharp = self.beyond(step, translation)
         pending, self._pending = self._pending, None
         if pending is not None:
@@ -250,6 +252,14 @@ class MotionGate:
             self.noise_m_s = 1.4826 * ordered[len(ordered) // 2]
         self._last = step
         return decision
+
+    def _rotation_only(self, step: Step) -> Step:
+        """A rotation-only step with the last known velocity (a frame that measured no
+        translation says nothing of the speed: the next one is compared with the last)."""
+        last = self._last
+        if last is None or last.dt <= 0:
+            return step
+        return Step(np.asarray(last.shift, np.float64) * (step.dt / last.dt), step.dh, step.dt)
 
     def settle(self, step: Step | None) -> None:
         """A frame without a judged step: standing (`step`, taken as it is) or nothing

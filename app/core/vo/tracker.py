@@ -89,6 +89,8 @@ BEYOND_PROFILE_CONFIDENCE = 0.4  # motion beyond the roller profile: tracked, lo
 # no mat-edge fixes while turning faster than this (deg/s): a roller follows its lane at well
 # under 1 deg/s and turns at the ends of a pass, where the lane's edges are not in view
 EDGE_MAX_TURN_DEG_S = 6.0
+# frames without ground features over which the last speed is kept (then: no translation)
+DEAD_RECKON_FRAMES = 3
 
 
 class Tracker:
@@ -159,6 +161,7 @@ class Tracker:
         self.checker = FrameChecker()
         self._distance = 0.0
         self._bad_run = 0
+        self._no_ground_run = 0  # frames in a row with the sky's rotation only
         self._moving_frames = 0
         self._fpn_travel = 0.0
         self._display_frame: np.ndarray | None = None
@@ -346,6 +349,7 @@ class Tracker:
         shift = np.zeros(2)
         joint, gain = ground.joint, self.jitter.gain
         if joint is not None and ground.motion is not None and math.isfinite(joint.dheading_rad):
+            self._no_ground_run = 0
             dh = joint.dheading_rad
             shift = joint.shift_m
             if self.gate.standstill(shift, ground.flow_px, gain, dt, self.features.settled()):
@@ -361,6 +365,13 @@ class Tracker:
             dh = rot_sky.dheading_rad
             status = FrameStatus.NO_GROUND
             confidence = 0.3
+            self._no_ground_run += 1
+            predicted = self.gate.predicted(dt)
+            if predicted is not None and self._no_ground_run <= DEAD_RECKON_FRAMES:
+                # a vehicle keeps its speed over a few frames without road features (a car
+                # swinging into a turn, the road leaving the view): standing still there
+                # lost half a metre a frame
+                shift = predicted[0]
         else:
             dh = 0.0
             few = len(self.features.pts) < 5
