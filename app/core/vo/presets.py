@@ -51,11 +51,11 @@ class Preset:
     slip_sigma_m: float = 0.003  # sideways slip of the camera per frame at 15 fps (motion model)
     vibration_smoothing: float = 0.35  # velocity smoothing factor while de-jitter is active
     jitter_leak: float = 0.9  # per-frame pull of the jitter estimate back to the mount's rest
-    fpn_filter: bool = True
+    fpn_filter: bool = True  # learn and remove the sensor's fixed-pattern noise (ground rows)
     # leave out of the motion fit the ground features whose own motion shows them off the
     # road plane (sidewalks behind a kerb, parked cars; `vo.lift`)
     off_plane_check: bool = True
-    prefilter_sigma: float = 0.0  # Gaussian blur of the tracking image (px; 0 = none)  # learn and remove the sensor's fixed-pattern noise (ground rows)
+    prefilter_sigma: float = 0.0  # Gaussian blur of the tracking image (px; 0 = none)
     min_contrast: float = 2.5  # grey-level std (10 px window) below which no corner is sought
     canny_low: float = 30.0
     canny_high: float = 90.0

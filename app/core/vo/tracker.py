@@ -262,7 +262,8 @@ class Tracker:
             self.axis_rad,
             self.gate.predicted(dt),
         )
-        learn_lift(self.features, ground)
+        if self._preset.off_plane_check:
+            learn_lift(self.features, ground)
         fixes, segments = self.edges.measure(
             grey,
             index,
@@ -352,7 +353,8 @@ class Tracker:
             self._no_ground_run = 0
             dh = joint.dheading_rad
             shift = joint.shift_m
-            if self.gate.standstill(shift, ground.flow_px, gain, dt, self.features.settled()):
+            settled = self.features.settled()  # (keeps its own anchor: once a frame)
+            if self.gate.standstill(shift, ground.flow_px, gain, dt, settled):
                 shift = np.zeros(2)
                 if abs(dh) < math.radians(0.02):
                     dh = 0.0
