@@ -79,6 +79,55 @@ def test_processes_creating_one_new_archive_at_once_all_succeed(tmp_path):
     assert not failures, failures
 
 
+def test_the_switch_to_wal_waits_for_a_writer_instead_of_failing(tmp_path):
+    """SQLite skips the busy handler when it changes the journal mode, so a creator that met
+    another creator's write transaction failed at once with "database is locked" (CI)."""
+    import threading
+
+    from app.core.archive.db import connect, ensure_wal
+
+    db = tmp_path / "rollback.sqlite"
+    with sqlite3.connect(db) as setup:
+        setup.execute("CREATE TABLE t (x)")
+    setup.close()
+    writer = sqlite3.connect(db, isolation_level=None, check_same_thread=False)
+    writer.execute("BEGIN IMMEDIATE")  # holds the reserved lock until it ends
+    writer.execute("INSERT INTO t VALUES (1)")
+    timer = threading.Timer(0.3, lambda: writer.execute("COMMIT"))
+    timer.start()
+    conn = connect(db, timeout_s=5.0)
+    t0 = time.monotonic()
+    ensure_wal(conn, db)
+    waited = time.monotonic() - t0
+    timer.join()
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert waited >= 0.2  # it waited for the writer to finish
+    assert conn.execute("SELECT x FROM t").fetchall() == [(1,)]
+    conn.close()
+    writer.close()
+
+
+def test_the_switch_to_wal_gives_up_after_the_busy_timeout(tmp_path):
+    from app.core.archive.db import connect, ensure_wal
+
+    db = tmp_path / "rollback.sqlite"
+    with sqlite3.connect(db) as setup:
+        setup.execute("CREATE TABLE t (x)")
+    setup.close()
+    writer = sqlite3.connect(db, isolation_level=None)
+    writer.execute("BEGIN IMMEDIATE")
+    conn = connect(db, timeout_s=0.2)
+    t0 = time.monotonic()
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        ensure_wal(conn, db)
+    assert time.monotonic() - t0 >= 0.15
+    writer.execute("COMMIT")
+    ensure_wal(conn, db)
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    conn.close()
+    writer.close()
+
+
 def _crashed_jobs(db: Path, *names: str) -> None:
     """Jobs left `recording` by a writer that died without closing them."""
     from app.core.archive.db import LiveJobs

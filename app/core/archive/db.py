@@ -22,6 +22,7 @@ import os
 import sqlite3
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -75,7 +76,21 @@ def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
 def ensure_wal(conn: sqlite3.Connection, path: Path) -> None:
     """Put the file in WAL mode (readers and one writer at once) before the first write; a file
     that is only read is never changed, not even its journal mode."""
-    mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+    # The switch needs the file to itself for a moment, and SQLite does not call the busy
+    # handler for it: another process that is only reading the file makes it fail at once
+    # ("database is locked"). So wait here, as long as the connection's busy timeout.
+    timeout_s = conn.execute("PRAGMA busy_timeout").fetchone()[0] / 1000.0
+    deadline = time.monotonic() + timeout_s
+    pause_s = 0.002
+    while True:
+        try:
+            mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+            break
+        except sqlite3.OperationalError as exc:
+            if not is_busy(exc) or time.monotonic() + pause_s > deadline:
+                raise
+            time.sleep(pause_s)
+            pause_s = min(2 * pause_s, 0.05)
     if str(mode).lower() != "wal":
         log.warning("archive %s: WAL mode not available (journal mode %s)", path, mode)
 
