@@ -1,4 +1,5 @@
-"""The keyframe's pitch and roll change, from the sky features seen at the keyframe and now.
+"""The keyframe's pitch and roll change, from the sky features seen at the keyframe and now;
+and how far its re-tracking may move a feature from where the frame-to-frame chain put it.
 
 While the camera vibrates, the level at the keyframe is otherwise the sum of eight or so
 frames' measured changes, whose errors add up; the distant features show the change between
@@ -10,10 +11,11 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from app.core.camera import CameraModel
 from app.core.ground import ground_from_height_tilt
-from app.core.vo.features import REGION_SKY
+from app.core.vo.features import REGION_GROUND, REGION_SKY
 from app.core.vo.geometry import ViewGeometry, small_rotation
 from app.core.vo.heading import sky_rotation
 from app.core.vo.keyframe import Keyframe, KeyframeCorrector
@@ -70,3 +72,47 @@ def test_too_few_sky_features_give_no_change():
     kc = KeyframeCorrector(geo)
     key = Keyframe(np.zeros((2, 2), np.uint8), 0.0, 0.0, 0.0, None)  # type: ignore[arg-type]
     assert kc.sky_level_change(key, PoseIntegrator(), features) is None  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ the re-tracking's reach
+def _textured(seed: int = 3, size: tuple[int, int] = (240, 320)) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = rng.normal(128, 40, size).astype(np.float32)
+    return np.clip(cv2.GaussianBlur(img, (0, 0), 1.5), 0, 255).astype(np.uint8)
+
+
+def _retrack(shift_px: float, chain_px: float):
+    """The keyframe's features re-tracked into an image moved `shift_px` down, starting where
+    a chain that read `chain_px` put them."""
+    key_img = _textured()
+    now_img = np.roll(key_img, int(shift_px), axis=0)
+    rng = np.random.default_rng(5)
+    pk = np.column_stack([rng.uniform(40, 280, 30), rng.uniform(30, 150, 30)]).astype(np.float32)
+    features = SimpleNamespace(
+        region=np.full(30, REGION_GROUND),
+        key_px=pk,
+        pts=(pk + [0.0, chain_px]).astype(np.float32),
+        lk_window=15,
+    )
+    kc = KeyframeCorrector(_geometry())
+    key = Keyframe(key_img, 0.0, 0.0, 0.0, None)  # type: ignore[arg-type]
+    return kc._retrack(now_img, key, features), pk  # type: ignore[arg-type]
+
+
+def test_a_chain_short_by_a_few_percent_of_a_long_travel_is_re_measured():
+    # 60 px of travel that the chain read 3 % short: 1.8 px to correct, beyond a fixed
+    # 1.5 px reach, but within the share a chain can fall short of the feature's own motion
+    pairs, pk = _retrack(60, 58.2)
+    assert pairs is not None
+    key_px, now_px = pairs
+    assert len(key_px) >= 20
+    assert np.median(now_px[:, 1] - key_px[:, 1]) == pytest.approx(60.0, abs=0.05)
+
+
+def test_a_match_far_from_a_short_travel_is_not_taken():
+    # 5 px of travel that the chain read as 2: a correction of 3 px is beyond any shortfall
+    # of the chain (1.5 px + 8 % of 2 px); the keyframe keeps out of it
+    pairs, _ = _retrack(5, 2.0)
+    assert pairs is None

@@ -34,7 +34,14 @@ from app.core.vo.status import FrameStatus
 KEYFRAME_STATUSES = (FrameStatus.OK, FrameStatus.STANDSTILL)  # a healthy feature set
 MAX_KEY_FRAMES = 15  # frames between re-measurements at the latest (a second at 15 frames/s)
 MIN_PAIRS = 10  # keyframe features needed for a re-measurement
-MAX_REFINE_PX = 1.5  # the re-tracked match may move this far from the chain's prediction
+# The re-tracked match may move this far from the chain's prediction: a fixed part for the
+# match's own noise, and a share of the feature's travel since the keyframe for the chain's
+# shortfall (1-5 %, see above), which grows with each feature's own motion. With a fixed
+# 1.5 px, the matches of the near road, where that shortfall and the match's noise together
+# reach 1.5 px, were cut off one-sidedly, and the ones kept leant towards the chain: the
+# travel read 0.4-0.5 % short on freeway-day-a (0.2-0.3 % with the share).
+MAX_REFINE_PX = 1.5
+MAX_REFINE_SHARE = 0.08
 MIN_SKY_LEVEL = 8  # sky features seen at the keyframe and now for their pitch change
 
 
@@ -136,7 +143,10 @@ class KeyframeCorrector:
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
         pn = pn.reshape(-1, 2)
-        ok = (st.ravel() == 1) & (np.abs(pn - pc.reshape(-1, 2)).max(axis=1) < MAX_REFINE_PX)
+        pc2 = pc.reshape(-1, 2)
+        travel_px = np.hypot(*(pc2 - pk.reshape(-1, 2)).T)
+        reach = MAX_REFINE_PX + MAX_REFINE_SHARE * travel_px
+        ok = (st.ravel() == 1) & (np.abs(pn - pc2).max(axis=1) < reach)
         if np.count_nonzero(ok) < MIN_PAIRS:
             return None
         # features on a straight edge (a kerb, a shadow line) cannot show motion along it:
