@@ -254,9 +254,18 @@ class StartupWindow(QMainWindow):
         dialog = SettingsDialog(self.ctx, self)
         accepted = dialog.exec() == SettingsDialog.DialogCode.Accepted
         if accepted:
-            self._show_settings_summary()
-            self.notice.setVisible(False)
+            self.settings_accepted()
         return accepted
+
+    def settings_accepted(self) -> None:
+        """After the Settings dialog: the summary, and the open forms' job defaults (an open
+        tracking form would otherwise write its older values back at its next Start)."""
+        self._show_settings_summary()
+        self.notice.setVisible(False)
+        for form in list(self.forms.values()):
+            apply = getattr(form, "apply_settings", None)
+            if callable(apply):
+                apply()
 
     # ------------------------------------------------------------------ forms
     def open_form(self, name: str, **kwargs) -> QWidget | None:

@@ -107,6 +107,7 @@ class TrackingForm(QWidget):
         self.setWindowTitle("Start Tracking — RollerPath")
 
         self.worker: GeneratorWorker | None = None
+        self._settings_pending = False  # settings accepted during a run, for the next one
         self._switch_interval = sys.getswitchinterval()
         self.control: RunControl | None = None
         self.job: Any = None
@@ -435,6 +436,17 @@ class TrackingForm(QWidget):
         return panel
 
     # ------------------------------------------------------------------ settings handling
+    def apply_settings(self) -> bool:
+        """Take the settings just accepted in the Settings dialog into the job panel, so that
+        the next Start does not write the panel's older values back over them. A run in
+        progress keeps its own; they show once it ends. Returns whether they were applied."""
+        if self.running:
+            self._settings_pending = True  # (applied when the run ends, see _on_done)
+            return False
+        self._settings_pending = False
+        self.settings_panel.apply_settings(self.ctx.settings)
+        return True
+
     def set_units(self, units: str) -> None:
         self.units = U.IMPERIAL if units == U.IMPERIAL else U.METRIC
         self.settings_panel.set_units(self.units)
@@ -938,6 +950,8 @@ class TrackingForm(QWidget):
                 "finished",
                 f"Finished: {self.frames_done} frames, {dist} driven{covered}. Recorded to {self.recorded_in}.",
             )
+        if self._settings_pending:
+            self.apply_settings()
         self._update_buttons()
 
     # ------------------------------------------------------------------ drawing (screen rate)

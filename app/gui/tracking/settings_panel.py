@@ -224,6 +224,21 @@ class TrackingSettingsPanel(QWidget):
         self.units_box.blockSignals(False)
         self._show_units()
 
+    def apply_settings(self, s: Settings) -> None:
+        """Show the settings' job defaults (after the Settings dialog was accepted): units,
+        roller width, required passes and preset. A preset the user tuned here is left as it
+        is when the settings name the same one."""
+        self.set_units(s.units if s.units in U.UNIT_SYSTEMS else U.METRIC)
+        self.unitsChanged.emit(self.units)
+        if abs(float(s.roller_width_m) - self.roller_width_m) > 1e-9:
+            self.roller_width_m = float(s.roller_width_m)
+            self._show_units()
+            self.rollerChanged.emit()
+        self.required.setValue(int(s.required_passes))  # (emits targetsChanged if it changed)
+        idx = self.preset.findData(s.preset)
+        if idx >= 0 and idx != self.preset.currentIndex():
+            self.preset.setCurrentIndex(idx)  # (preset_chosen: its table values)
+
     def _show_units(self) -> None:
         unit = U.length_unit(self.units)
         k = U.length_factor(self.units)
