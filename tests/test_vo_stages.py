@@ -206,6 +206,36 @@ def test_keyframe_is_frozen_and_corrects_a_short_chain(scene):
     assert tracker.keyframes.key.y == 0.46 and tracker.keyframes.frames == 0
 
 
+def test_an_edge_nudge_of_the_heading_is_no_rotation_for_the_keyframe(scene):
+    """The mat edges nudge the heading absolutely; the images between the keyframe and now
+    did not turn by it, so the re-measured travel must not change with it."""
+    from app.core.simulate.render import Pose
+
+    sc, ground = scene
+    tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high"))
+    tracker.process(sc.renderer.render(Pose(0.0, 0.0, 0.0), 0.0, None), 0.0)
+    key = tracker.keyframes.key
+    img = tracker._work_image(sc.renderer.render(Pose(0.0, 0.5, 0.0), 1 / FPS, None))
+    lk = tracker._tracking_image(img)
+    tracker.features.step(lk)
+
+    def corrected(nudge_deg: float) -> float:
+        pose = PoseIntegrator()
+        pose.apply(np.array([0.0, 0.46]), 0.0)  # the chain: 0.46 m on
+        pose.nudge(math.radians(nudge_deg), 0.0)  # an edge fix of the heading
+        assert pose.turned == 0.0  # measured rotation only
+        corr = tracker.keyframes.correction(
+            lk, key, pose, tracker.features, tracker.jitter, tracker.preset
+        )
+        assert corr is not None
+        return pose.y + corr[1]
+
+    straight = corrected(0.0)
+    assert straight == pytest.approx(0.5, abs=0.01)
+    assert corrected(0.4) == pytest.approx(straight, abs=0.001)
+    assert corrected(-0.4) == pytest.approx(straight, abs=0.001)
+
+
 # ------------------------------------------------------------------ mat edges
 def test_reference_edges_from_dict_or_object():
     class Plane:

@@ -54,6 +54,7 @@ class Keyframe:
     y: float
     heading: float
     jitter: JitterSnapshot
+    turned: float = 0.0  # the pose's measured rotation (`PoseIntegrator.turned`) here
 
 
 class KeyframeCorrector:
@@ -117,7 +118,9 @@ class KeyframeCorrector:
         jitter: JitterEstimator,
     ) -> None:
         features.set_keyframe()
-        self.key = Keyframe(lk_img, pose.x, pose.y, pose.heading, jitter.snapshot())
+        self.key = Keyframe(
+            lk_img, pose.x, pose.y, pose.heading, jitter.snapshot(), turned=pose.turned
+        )
         self.frames = 0
 
     def _retrack(
@@ -223,7 +226,11 @@ class KeyframeCorrector:
             return None
         r2 = np.maximum((g1 * g1).sum(1), 0.01) + geo.height_m**2
         scale = r2 / (geo.fy * geo.height_m)
-        dh_chain = pose.heading - key.heading
+        # the images' rotation since the keyframe: the frames' measured turns, not the
+        # heading's change, which also holds the mat edges' absolute nudges. A nudge is no
+        # rotation between the two images; taken as one, the fit explained it by moving the
+        # road along (by the features' mean lateral offset times the nudge)
+        dh_chain = pose.turned - key.turned
         m = ground_motion(g0, g1, scale, dh_chain)
         if not math.isfinite(m.dheading_rad) or m.n_inliers < 8:
             return None

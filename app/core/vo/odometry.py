@@ -154,6 +154,9 @@ class PoseIntegrator:
         self.x = 0.0
         self.y = 0.0
         self.heading = 0.0  # radians, + = left
+        # the camera's rotation as measured frame by frame (the edges' absolute nudges left
+        # out): what the images themselves turned by between two frames
+        self.turned = 0.0
 
     def apply(self, shift_cam: np.ndarray, dheading: float) -> tuple[float, float]:
         """Move by `shift_cam` (previous camera frame) and turn; returns the world (dx, dy)."""
@@ -161,6 +164,7 @@ class PoseIntegrator:
         self.x += float(dw[0])
         self.y += float(dw[1])
         self.heading += dheading
+        self.turned += dheading
         return float(dw[0]), float(dw[1])
 
     def nudge(self, dheading: float, dx: float) -> None:
