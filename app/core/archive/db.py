@@ -77,8 +77,9 @@ def ensure_wal(conn: sqlite3.Connection, path: Path) -> None:
     """Put the file in WAL mode (readers and one writer at once) before the first write; a file
     that is only read is never changed, not even its journal mode."""
     # The switch needs the file to itself for a moment, and SQLite does not call the busy
-    # handler for it: another process that is only reading the file makes it fail at once
-    # ("database is locked"). So wait here, as long as the connection's busy timeout.
+    # handler for it: while another connection holds a write transaction (a second process
+    # creating the same archive, in BEGIN IMMEDIATE) it fails at once with "database is
+    # locked". So wait here, as long as the connection's busy timeout.
     timeout_s = conn.execute("PRAGMA busy_timeout").fetchone()[0] / 1000.0
     deadline = time.monotonic() + timeout_s
     pause_s = 0.002

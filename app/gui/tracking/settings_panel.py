@@ -228,8 +228,8 @@ class TrackingSettingsPanel(QWidget):
         """Show the settings' job defaults (after the Settings dialog was accepted): units,
         roller width, required passes and preset. A preset the user tuned here is left as it
         is when the settings name the same one."""
-        self.set_units(s.units if s.units in U.UNIT_SYSTEMS else U.METRIC)
-        self.unitsChanged.emit(self.units)
+        # (a change of units goes the way of the user's own choice: unitsChanged -> the form)
+        self.units_box.setCurrentIndex(1 if s.units == U.IMPERIAL else 0)
         if abs(float(s.roller_width_m) - self.roller_width_m) > 1e-9:
             self.roller_width_m = float(s.roller_width_m)
             self._show_units()
