@@ -28,6 +28,14 @@ WEIGHT_POWER = 2.0
 # points within this many pixels of the predicted motion support it (`ground_motion`)
 PREDICTED_START_PX = 2.0
 PREDICTED_SUPPORT = 0.2  # ... and this share of the points at least
+# The road is one rigid plane: its points agree on the motion to within the tracking noise
+# (a few tenths of a pixel; the roller sites' fits end at 0.2-0.6 px RMS). A fit that ends
+# far beyond it has taken in a second group: points above the road (a parked car's side, a
+# kerb) read more motion the higher they are, so they scatter among themselves as well. The
+# fit is then taken again from the tightest group (`_tightest_group`).
+SPLIT_RMS_PX = 1.0
+GROUP_PX = 1.0  # points within this many pixels of one point's motion agree with it
+GROUP_SHARE = 0.3  # ... and the tightest group must hold this share of the points
 
 
 def rot(a: float) -> np.ndarray:
@@ -132,9 +140,20 @@ def ground_motion(
         if n_in < min_pairs:
             return GroundMotion(nan, nan, np.array([tx, ty]), inl, n_in, nan)
         a, tx, ty = rigid_fit(cx[inl], cy[inl], qx[inl], qy[inl], w[inl])
-    t = np.array([tx, ty])
     ri = residual_px(a, tx, ty)[inl]
     rms = math.sqrt(float(ri @ ri) / len(ri))
+    if rms > SPLIT_RMS_PX:
+        # a second group also bends the fit's rotation (points that read more motion on
+        # one side look like a turn): the groups are looked for at the prior's rotation too
+        group = _tightest_group(residual_px, (a, prior_dheading), qx, qy, cx, cy, min_pairs)
+        if group is not None:
+            a2, tx2, ty2 = rigid_fit(cx[group], cy[group], qx[group], qy[group], w[group])
+            r2 = residual_px(a2, tx2, ty2)[group]
+            rms2 = math.sqrt(float(r2 @ r2) / len(r2))
+            if rms2 < 0.5 * rms:
+                a, tx, ty, inl, rms = a2, tx2, ty2, group, rms2
+                n_in = int(np.count_nonzero(inl))
+    t = np.array([tx, ty])
     # standard error of the angle: residual noise over the spread of the points
     ws = w[inl]
     sw = float(ws.sum())
@@ -145,6 +164,29 @@ def ground_motion(
     noise_m = max(rms, 0.05) * math.sqrt(float(ws @ (pk * pk)) / sw)
     sigma = noise_m / math.sqrt(max(spread2, 1e-6) * max(n_in - 2, 1))
     return GroundMotion(a, sigma, t, inl, n_in, rms)
+
+
+def _tightest_group(
+    residual_px, angles: tuple[float, ...], qx, qy, cx, cy, min_pairs: int
+) -> np.ndarray | None:
+    """The largest set of points that move as one of them does (within `GROUP_PX`, for one
+    of the rotations `angles`), or None when no group holds `GROUP_SHARE` of the points (or
+    `min_pairs`). Each point's own translation is a candidate; ties go to the group whose
+    residuals are the smallest."""
+    best, best_key = None, (0, 0.0)
+    for a in angles:
+        c, s = math.cos(a), math.sin(a)
+        tx_all = qx - (c * cx - s * cy)
+        ty_all = qy - (s * cx + c * cy)
+        for j in range(len(qx)):
+            res = residual_px(a, float(tx_all[j]), float(ty_all[j]))
+            member = res < GROUP_PX
+            key = (int(np.count_nonzero(member)), -float(res[member].sum()))
+            if key > best_key:
+                best, best_key = member, key
+    if best is None or best_key[0] < max(min_pairs, GROUP_SHARE * len(qx)):
+        return None
+    return best
 
 
 class PoseIntegrator:

@@ -91,6 +91,10 @@ BEYOND_PROFILE_CONFIDENCE = 0.4  # motion beyond the roller profile: tracked, lo
 EDGE_MAX_TURN_DEG_S = 6.0
 # frames without ground features over which the last speed is kept (then: no translation)
 DEAD_RECKON_FRAMES = 3
+# A ground fit on fewer inliers than this cannot show an outlier among them (a rigid motion
+# has three unknowns): with the distant features' rotation and a last step at hand, such a
+# frame is dead-reckoned like one without ground features
+FEW_GROUND_INLIERS = 5
 
 
 class Tracker:
@@ -349,6 +353,16 @@ class Tracker:
         confidence = 1.0
         shift = np.zeros(2)
         joint, gain = ground.joint, self.jitter.gain
+        sky_ok = rot_sky is not None and _finite_rotation(rot_sky)
+        too_few = (
+            ground.motion is not None
+            and ground.motion.n_inliers < FEW_GROUND_INLIERS
+            and sky_ok
+            and self.gate.predicted(dt) is not None
+            and self._no_ground_run < DEAD_RECKON_FRAMES
+        )
+        if too_few:
+            joint = None
         if joint is not None and ground.motion is not None and math.isfinite(joint.dheading_rad):
             self._no_ground_run = 0
             dh = joint.dheading_rad
@@ -363,7 +377,8 @@ class Tracker:
             if warming:
                 status = FrameStatus.WARMING_UP if status is FrameStatus.OK else status
                 confidence = min(confidence, 0.6)
-        elif rot_sky is not None and _finite_rotation(rot_sky):
+        elif sky_ok:
+            assert rot_sky is not None
             dh = rot_sky.dheading_rad
             status = FrameStatus.NO_GROUND
             confidence = 0.3
