@@ -30,12 +30,22 @@ def test_a_single_spike_is_held_and_dropped():
     for _ in range(10):
         assert not gate.judge(_step(1.0), 0.0).held
     d = gate.judge(_step(60.0, 40.0), 0.0)  # 4 m in one frame and a sharp turn: a bump
-    assert d.held and gate.held_applied.tolist() == [0.0, 0.0]
+    # held: no turn, and the frame keeps the last speed (the vehicle did not stop)
+    assert d.held and np.allclose(gate.held_applied, _step(1.0).shift)
     d = gate.judge(_step(1.0), 0.0)  # the next frame continues the motion before
     assert not d.held and d.catch_up is None and d.dropped_spike
     st = gate.stats
     assert st.held_frames == 1 and st.spikes_dropped == 1 and st.holds_taken == 0
     assert st.held_seconds == pytest.approx(DT) and st.longest_hold_s == pytest.approx(DT)
+
+
+def test_a_held_frame_after_a_standstill_or_a_gap_does_not_move():
+    gate = MotionGate()
+    gate.settle(Step(np.zeros(2), 0.0, DT))  # standing
+    assert gate.judge(_step(60.0, 40.0), 0.0).held
+    assert gate.held_applied.tolist() == [0.0, 0.0]
+    gate.settle(None)  # a frame without any measurement: nothing to go on
+    assert gate.judge(_step(1.0), 0.0).held is False
 
 
 def test_frames_that_measured_only_a_rotation_keep_the_last_speed():
@@ -60,7 +70,8 @@ def test_a_sudden_change_within_the_profile_is_held_only_until_confirmed():
     # ... but when the next frame agrees, the motion is real: the held step is taken
     d = gate.judge(_step(7.1), 0.0)
     assert not d.held and d.catch_up is not None
-    assert d.catch_up.shift[1] == pytest.approx(7.0 * DT)
+    # (less what the held frame moved by: the 1 m/s it had)
+    assert d.catch_up.shift[1] == pytest.approx((7.0 - 1.0) * DT)
     assert gate.stats.holds_taken == 1
 
 

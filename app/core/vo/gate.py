@@ -8,7 +8,8 @@
 * **Implausible steps**: a step that breaks the roller profile (`max_speed_mps`,
   `max_turn_rate_dps`) or changes the speed faster than any vehicle can accelerate, and that
   disagrees with the motion before it, is held for one frame (a sudden jump, a bumped camera):
-  no turn, and the roller keeps its recent speed while vibrating (zero otherwise). The hold
+  no turn, and the roller keeps its recent speed (whatever jumped, the image or the
+  camera, the vehicle under it did not stop within a frame). The hold
   is decided by the next frame: when that step agrees with the held one, the motion is real
   and sustained, so the held step is taken after all (`Decision.catch_up`) and the motion is
   tracked on, flagged low-confidence while it stays beyond the profile. When the next step
@@ -215,10 +216,9 @@ class MotionGate:
             self.stats.spikes_dropped += 1
         if not self._suspect(step, translation, fast or sharp):
             return self._take(step, fast, sharp, Decision(dropped_spike=pending is not None))
-        # held: no turn, and the roller keeps the speed it had (zero while not vibrating:
-        # there the recent steps are exact and a jump is more likely a bumped camera)
+        # held: no turn, and the roller keeps the speed it had
         self._pending = step
-        self._held_applied = self.held_shift(jitter_gain)
+        self._held_applied = self.held_shift(jitter_gain, step.dt)
         st = self.stats
         st.held_frames += 1
         st.held_seconds += step.dt
@@ -318,9 +318,15 @@ class MotionGate:
             "warnings": warnings,
         }
 
-    def held_shift(self, jitter_gain: float) -> np.ndarray:
-        """The shift a held frame moves by: the recent speed while vibrating, else none."""
-        return self.smooth_shift.copy() if jitter_gain > 0 else np.zeros(2)
+    def held_shift(self, jitter_gain: float, dt: float) -> np.ndarray:
+        """The shift a held frame of `dt` moves by: the recent speed (smoothed while
+        vibrating; none after a gap or a standstill). A bumped camera or a bad frame says
+        nothing of the vehicle, which keeps moving as it did: standing still there lost a
+        car's metre of travel per held frame."""
+        if jitter_gain > 0:
+            return self.smooth_shift.copy()
+        predicted = self.predicted(dt)
+        return np.zeros(2) if predicted is None else predicted[0].copy()
 
     def smooth(
         self, shift: np.ndarray, standstill: bool, jitter_gain: float, smoothing: float
