@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.ground import ground_from_picks
+from app.core.jobs.output import ground_from_setup
 from app.core.vo import odometry
 from app.core.vo.heading import SkyRotation
 from app.core.vo.measure import GroundMeasurement
@@ -98,10 +98,7 @@ def tracker():
     from app.core.simulate.scenarios import make_scenario
 
     sc = make_scenario("freeway-day-a", seconds=1)
-    s = sc.setup
-    ground = ground_from_picks(
-        sc.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
-    )
+    ground = ground_from_setup(sc.camera, sc.setup)
     return lambda: Tracker(sc.camera, ground)
 
 
