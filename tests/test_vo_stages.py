@@ -236,6 +236,31 @@ def test_an_edge_nudge_of_the_heading_is_no_rotation_for_the_keyframe(scene):
     assert corrected(-0.4) == pytest.approx(straight, abs=0.001)
 
 
+def test_a_roller_that_stood_since_the_keyframe_is_not_re_measured(scene, monkeypatch):
+    """Standing since before the keyframe (the road has not moved in the image), a due
+    re-measurement could only add its own noise: the pose stays. Once the image has moved
+    since the keyframe, the re-measurement corrects the pose again."""
+    from app.core.vo.keyframe import MAX_KEY_FRAMES, KeyframeCorrector
+
+    sc, ground = scene
+    tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high"))
+    kf, ft = tracker.keyframes, tracker.features
+    img = np.zeros((ft.height, ft.width), np.uint8)
+    monkeypatch.setattr(KeyframeCorrector, "correction", lambda *a: (0.0, 0.012))
+
+    def stand(still_frames: int) -> float:
+        pose = PoseIntegrator()
+        kf.key = None
+        kf.step(img, FrameStatus.STANDSTILL, pose, ft, tracker.jitter, HIGH)  # the key
+        monkeypatch.setattr(type(ft), "still_frames", property(lambda self: still_frames))
+        for _ in range(MAX_KEY_FRAMES):  # a second standing: the re-measurement is due
+            kf.step(img, FrameStatus.STANDSTILL, pose, ft, tracker.jitter, HIGH)
+        return pose.y
+
+    assert stand(still_frames=MAX_KEY_FRAMES + 5) == 0.0
+    assert stand(still_frames=3) == pytest.approx(0.012)  # moved since: corrected
+
+
 # ------------------------------------------------------------------ mat edges
 def test_reference_edges_from_dict_or_object():
     class Plane:

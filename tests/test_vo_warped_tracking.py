@@ -113,6 +113,39 @@ def test_a_standing_road_settles_and_a_creeping_one_does_not():
     assert not any(run(0.02))  # 2 cm a frame: 0.3 m/s, a roller starting off
 
 
+def test_a_settled_road_that_drifts_slowly_stays_settled_and_a_start_does_not():
+    """The codec and the sensor pattern pull standing features by a tenth of a pixel over a
+    dozen frames; that drift must not open a window in which step noise reads as motion. A
+    real start, even a slow one, moves the road by more within a frame or two."""
+    w, h = 640, 200
+    cam = CameraModel.nominal(w, h, 80.0, 27.0)
+    geo = ViewGeometry(cam, ground_from_height_tilt(cam, 1.65, 9.0).homography)
+    tex = _road_texture()
+    rng = np.random.default_rng(6)
+
+    def run(moves_m: list[float]) -> list[bool]:
+        ft = FeatureTracker(w, h, 0, 60, PRESETS["high"], undistort=cam.undistort_points)
+        out, y = [], 0.0
+        for dy in moves_m:
+            y += dy
+            img = _render(tex, geo, y, (w, h)).astype(np.float32)
+            img += rng.normal(0.0, 3.0, img.shape).astype(np.float32)
+            ft.step(np.clip(img, 0, 255).astype(np.uint8))
+            out.append(ft.settled())
+        return out
+
+    # standing, then a drift of 1 mm a frame (about 0.005 px a frame: 0.1 px in 20 frames,
+    # twice the still image's noise here): settled throughout
+    drift = run([0.0] * 6 + [0.001] * 40)
+    assert all(drift[5:])
+    # standing, then a start at 1 cm a frame (0.15 m/s) and 2 cm: unsettled within a few
+    # frames, and kept so
+    slow = run([0.0] * 20 + [0.01] * 12)
+    assert all(slow[5:20]) and not any(slow[26:])
+    start = run([0.0] * 20 + [0.02] * 8)
+    assert all(start[5:20]) and not any(start[23:])
+
+
 def test_a_settled_image_makes_a_shaky_step_a_standstill():
     from app.core.vo.gate import MotionGate
 

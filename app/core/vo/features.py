@@ -54,6 +54,8 @@ class TrackStep:
 # `FeatureTracker.settled`: the median ground feature within this of its place (px) ...
 SETTLED_PX = 0.15
 SETTLED_FRAMES = 4  # ... for this many frames
+CREEP_PX_PER_FRAME = 0.02  # a settled image drifting slower than this stays settled
+CREEP_WINDOW = 8  # ... over this many frames
 MIN_ANCHORED = 8  # ground features that have a place to compare with
 
 
@@ -93,6 +95,9 @@ class FeatureTracker:
         # position when the image last moved (NaN: born since), for `settled`
         self.anchor_px = np.zeros((0, 2), np.float32)
         self._anchor_age = 0
+        self._still_run = 0  # frames settled in a row
+        self._creep_grace = False  # re-anchored on a creep: settled while the anchor is young
+        self._disp_hist: list[np.ndarray] = []  # the last frames' common displacements (px)
         # per feature: sums for its parallax (inverse distance) fit, kept by the tracker
         self.parallax = np.zeros((0, 2), np.float64)
         # per feature: sums of its lift fit (how far off the road plane, `vo.lift`): sums of
@@ -152,6 +157,9 @@ class FeatureTracker:
         self.key_px = np.zeros((0, 2), np.float32)
         self.anchor_px = np.zeros((0, 2), np.float32)
         self._anchor_age = 0
+        self._still_run = 0
+        self._creep_grace = False
+        self._disp_hist = []
         self.parallax = np.zeros((0, 2), np.float64)
         self.lift = np.zeros((0, 4), np.float64)
         self.pts = np.zeros((0, 2), np.float32)
@@ -509,7 +517,20 @@ class FeatureTracker:
 
         One frame's flow cannot tell a standing roller from a creeping one: sensor noise
         moves each feature by a tenth of a pixel at random. Over several frames the features'
-        common displacement stays near zero while any real motion adds up."""
+        common displacement stays near zero while any real motion adds up. A settled image
+        that drifts past SETTLED_PX slowly (a creep of `CREEP_PX_PER_FRAME`) stays settled."""
+        now = self._settled_now()
+        self._still_run = self._still_run + 1 if now else 0
+        return now
+
+    @property
+    def still_frames(self) -> int:
+        """Frames `settled` has said so in a row (the road has not moved since, beyond a
+        creep)."""
+        return self._still_run
+
+    def _settled_now(self) -> bool:
+        """`settled` of this frame, before the run of settled frames is counted."""
         gnd = (self.region == REGION_GROUND) & np.isfinite(self.anchor_px[:, 0])
         if np.count_nonzero(gnd) < MIN_ANCHORED:
             self._reanchor()
@@ -519,14 +540,39 @@ class FeatureTracker:
         d = np.median(self.pts[gnd] - self.anchor_px[gnd], axis=0)
         disp = float(np.hypot(d[0], d[1]))
         if disp > SETTLED_PX:
+            # A settled image whose features pass SETTLED_PX slowly (below CREEP_PX_PER_FRAME
+            # over the last frames, and by at most twice as much) stays settled from a new
+            # anchor:
+            # the codec and the sensor pattern pull standing features by a tenth of a pixel
+            # over a dozen frames. Unsettled there, the next frames' step noise (0.5 cm at
+            # 320x240) read as motion: a centimetre or two of path at each stop. The rate is
+            # judged again from the new anchor, so a real start, however slow, passes it
+            # within a few frames; what the chain snapped to a standstill meanwhile, the next
+            # keyframe's re-measurement puts back.
+            age = self._anchor_age
+            settled = age >= SETTLED_FRAMES or self._creep_grace
+            # the rate over the last CREEP_WINDOW frames (a long standstill before a start
+            # must not thin it out), from the anchor when it is younger
+            hist = self._disp_hist
+            back = hist[-CREEP_WINDOW] if len(hist) >= CREEP_WINDOW else np.zeros(2)
+            frames = min(len(hist), CREEP_WINDOW) if hist else 1
+            rate = float(np.hypot(*(d - back))) / frames
+            creeping = settled and rate < CREEP_PX_PER_FRAME and disp < 2.0 * SETTLED_PX
             self._reanchor()
-            return False
+            self._creep_grace = creeping
+            return creeping
+        self._disp_hist.append(d)
+        if len(self._disp_hist) > CREEP_WINDOW:
+            self._disp_hist.pop(0)
         self._anchor_age += 1
-        return self._anchor_age >= SETTLED_FRAMES
+        if self._anchor_age >= SETTLED_FRAMES:
+            self._creep_grace = False
+        return self._anchor_age >= SETTLED_FRAMES or self._creep_grace
 
     def _reanchor(self) -> None:
         self.anchor_px = self.pts.copy()
         self._anchor_age = 0
+        self._disp_hist = []
 
     def set_keyframe(self) -> None:
         """Remember where every live feature is now (the keyframe)."""

@@ -104,7 +104,11 @@ class KeyframeCorrector:
         self._last_status = status
         if moved < travel and self.frames < MAX_KEY_FRAMES and not stopping:
             return
-        corr = self.correction(lk_img, key, pose, features, jitter, preset)
+        # the road has not moved in the image since before the keyframe (`settled`): the
+        # roller stood all along, and a re-measurement could only add its own noise (at
+        # 320x240 about a centimetre, which walked a standing roller at each reversal)
+        still = status == FrameStatus.STANDSTILL and features.still_frames > self.frames
+        corr = None if still else self.correction(lk_img, key, pose, features, jitter, preset)
         if corr is not None:
             pose.x += corr[0]
             pose.y += corr[1]
