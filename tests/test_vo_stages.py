@@ -206,6 +206,32 @@ def test_keyframe_is_frozen_and_corrects_a_short_chain(scene):
     assert tracker.keyframes.key.y == 0.46 and tracker.keyframes.frames == 0
 
 
+def test_a_keyframe_puts_back_the_start_the_chain_snapped_to_a_standstill(scene):
+    """A slow start's first frames read as standing: the chain counts none of their travel,
+    and the keyframe's correction is larger than a tenth of the travel. It is taken when the
+    frames since the key were snapped to a standstill, and refused otherwise."""
+    from app.core.simulate.render import Pose
+
+    sc, ground = scene
+    tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high"))
+    tracker.process(sc.renderer.render(Pose(0.0, 0.0, 0.0), 0.0, None), 0.0)
+    kf = tracker.keyframes
+    key = kf.key
+    img = tracker._work_image(sc.renderer.render(Pose(0.0, 0.5, 0.0), 1 / FPS, None))
+    lk = tracker._tracking_image(img)
+    tracker.features.step(lk)
+
+    def correction(standing: int):
+        pose = PoseIntegrator()
+        pose.y = 0.38  # the chain: 12 cm short of the true 0.5 m
+        kf.frames, kf.standing = 10, standing
+        return kf.correction(lk, key, pose, tracker.features, tracker.jitter, tracker.preset)
+
+    assert correction(standing=0) is None  # 24 % short with every frame moving: implausible
+    corr = correction(standing=4)
+    assert corr is not None and corr[1] == pytest.approx(0.12, abs=0.01)
+
+
 def test_an_edge_nudge_of_the_heading_is_no_rotation_for_the_keyframe(scene):
     """The mat edges nudge the heading absolutely; the images between the keyframe and now
     did not turn by it, so the re-measured travel must not change with it."""

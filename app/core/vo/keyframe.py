@@ -70,6 +70,7 @@ class KeyframeCorrector:
         self.parallax = parallax
         self.key: Keyframe | None = None
         self.frames = 0  # frames since the keyframe
+        self.standing = 0  # ... of them snapped to a standstill (steady camera)
         self._last_status = ""
 
     def step(
@@ -88,6 +89,9 @@ class KeyframeCorrector:
             self._set(lk_img, pose, features, jitter)
             return
         self.frames += 1
+        # (not while vibrating: there a standing roller's re-measurements shake by
+        # centimetres, and the vibration's smoothing, not the snap, carries a start)
+        self.standing += int(status == FrameStatus.STANDSTILL and not jitter.active)
         moved = math.hypot(pose.x - key.x, pose.y - key.y)
         # also after a second of creeping: motion too slow for the frame-to-frame chain
         # (snapped to standstill) still shows against the keyframe
@@ -126,6 +130,7 @@ class KeyframeCorrector:
             lk_img, pose.x, pose.y, pose.heading, jitter.snapshot(), turned=pose.turned
         )
         self.frames = 0
+        self.standing = 0
 
     def _retrack(
         self, lk_img: np.ndarray, key: Keyframe, features: FeatureTracker
@@ -259,8 +264,12 @@ class KeyframeCorrector:
         hx, hy = -math.sin(pose.heading + self.axis_rad), math.cos(pose.heading + self.axis_rad)
         along = ex * hx + ey * hy
         travel = math.hypot(d[0], d[1])
-        if abs(along) > 0.1 * travel + 0.03:
-            return None  # implausible: keep the chain
+        # implausible beyond a tenth of the travel (keep the chain), and what the frames
+        # snapped to a standstill since the key hid: a slow start's first centimetres, which
+        # the chain counted as none (their share of the frames bounds their share of it)
+        snapped = self.standing / max(self.frames, 1)
+        if abs(along) > (0.1 + snapped) * travel + 0.03:
+            return None
         chain = math.hypot(pose.x - key.x, pose.y - key.y)
         if chain < 0.05 and abs(along) < 0.01:
             return None  # standing: the keyframe sees only its own noise
