@@ -114,11 +114,22 @@ def test_camera_lost_then_back_shows_state_and_the_job_continues(qtbot, ctx):
 
     form = create(ctx, source_factory=source, setup=_setup(), realtime=False)
     qtbot.addWidget(form)
+    # the frames tracked when the first loss shows (polling for the state can miss it on a
+    # busy machine and see the second, final loss instead)
+    first_loss: list[tuple[int, str]] = []
+    set_state = form._set_state
+
+    def spy(state: str, text: str) -> None:
+        if state == "lost" and not first_loss:
+            first_loss.append((form.frames_done, text))
+        set_state(state, text)
+
+    form._set_state = spy
     form.show()
     form.start()
-    qtbot.waitUntil(lambda: form.state == "lost", timeout=60_000)
-    assert "Camera lost" in form.banner.text() and "Reconnecting" in form.banner.text()
-    frames_before_loss = form.frames_done
+    qtbot.waitUntil(lambda: bool(first_loss), timeout=60_000)
+    frames_before_loss, banner = first_loss[0]
+    assert "Camera lost" in banner and "Reconnecting" in banner
     qtbot.waitUntil(lambda: any(k == "reconnected" for k, _ in form.events), timeout=60_000)
     _wait_finished(qtbot, form)
 
