@@ -542,21 +542,19 @@ class FeatureTracker:
         if disp > SETTLED_PX:
             # A settled image whose features pass SETTLED_PX slowly (below CREEP_PX_PER_FRAME
             # over the last frames, and by at most twice as much) stays settled from a new
-            # anchor:
-            # the codec and the sensor pattern pull standing features by a tenth of a pixel
-            # over a dozen frames. Unsettled there, the next frames' step noise (0.5 cm at
-            # 320x240) read as motion: a centimetre or two of path at each stop. The rate is
-            # judged again from the new anchor, so a real start, however slow, passes it
+            # anchor: the codec and the sensor pattern pull standing features by a tenth of a
+            # pixel over a dozen frames. Unsettled there, the next frames' step noise (0.5 cm
+            # at 320x240) read as motion: a centimetre or two of path at each stop. The rate
+            # is judged again from the new anchor, so a real start, however slow, passes it
             # within a few frames; what the chain snapped to a standstill meanwhile, the next
             # keyframe's re-measurement puts back.
             age = self._anchor_age
             settled = age >= SETTLED_FRAMES or self._creep_grace
             # the rate over the last CREEP_WINDOW frames (a long standstill before a start
             # must not thin it out), from the anchor when it is younger
-            hist = self._disp_hist
-            back = hist[-CREEP_WINDOW] if len(hist) >= CREEP_WINDOW else np.zeros(2)
-            frames = min(len(hist), CREEP_WINDOW) if hist else 1
-            rate = float(np.hypot(*(d - back))) / frames
+            hist = self._disp_hist  # (at most CREEP_WINDOW long)
+            back = hist[0] if len(hist) == CREEP_WINDOW else np.zeros(2)
+            rate = float(np.hypot(*(d - back))) / max(len(hist), 1)
             creeping = settled and rate < CREEP_PX_PER_FRAME and disp < 2.0 * SETTLED_PX
             self._reanchor()
             self._creep_grace = creeping
