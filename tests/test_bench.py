@@ -187,3 +187,23 @@ def test_a_case_is_set_up_by_the_job_set_up_with_the_scenes_mount_yaw(tmp_path):
         assert np.allclose(inputs.ground.homography, ground.homography)
     finally:
         inputs.source.close()
+
+
+def test_a_seeded_render_sits_beside_seed_0s_and_differs_from_it():
+    from app.core.evaluation.bench import scenario_folder
+
+    zero = scenario_folder("demo-night", "base", seconds=1.0)
+    one = scenario_folder("demo-night", "base", seconds=1.0, seed=1)
+    assert one != zero and "seed1" in one.name and "seed" not in zero.name
+    assert (zero / "video.avi").is_file() and (one / "video.avi").is_file()  # both kept
+    s0 = json.loads((zero / "setup.json").read_text())
+    s1 = json.loads((one / "setup.json").read_text())
+    assert (s0["seed"], s1["seed"]) == (0, 1)
+    assert s0["start_yaw_deg"] != s1["start_yaw_deg"]
+
+
+def test_bench_refuses_a_negative_seed(capsys):
+    from app.cli import main
+
+    assert main(["bench", "--seed", "-1", "--no-speed", "--scenarios", "demo-night"]) != 0
+    assert "--seed must be 0 or more" in capsys.readouterr().err

@@ -58,6 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="render only the first N seconds of each scenario",
     )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="the simulator's seed for the renders (default 0; others give the same sites with "
+        "other textures, start yaws and speeds)",
+    )
     parser.add_argument("--no-speed", action="store_true", help="skip the speed section")
     parser.add_argument(
         "--memory", action="store_true", help="also run the two-hour memory check (several minutes)"
@@ -115,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if seconds is not None and seconds <= 0:
         raise RollerPathError("--seconds must be positive.")
+    if args.seed < 0:
+        raise RollerPathError("--seed must be 0 or more.")
     if args.memory_frames < 2000:
         raise RollerPathError("--memory-frames must be at least 2000.")
 
@@ -122,7 +131,9 @@ def run(args: argparse.Namespace) -> int:
     n_cases = len(scenarios) * len(variants) * len(presets)
     with CliProgress("bench", total=n_cases, unit="cases") as bar:
         progress = bar.callback
-        cases = bench.run_accuracy(scenarios, variants, presets, seconds=seconds, progress=progress)
+        cases = bench.run_accuracy(
+            scenarios, variants, presets, seconds=seconds, progress=progress, seed=args.seed
+        )
         speed = [] if args.no_speed else bench.run_speed(seconds=speed_seconds, progress=progress)
         memory = bench.run_memory(args.memory_frames, progress=progress) if args.memory else None
     elapsed = time.perf_counter() - started
@@ -135,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
                     "speed": speed,
                     "memory": memory,
                     "seconds": seconds,
+                    "seed": args.seed,
                     "elapsed_s": round(elapsed, 1),
                 }
             )

@@ -111,6 +111,8 @@ def scenario_folder(
     options = dict(VARIANTS[variant], seconds=seconds, width=width, height=height, seed=seed)
     key = scenario_key(name, options)
     tag = f"{int(seconds)}s" if seconds else "full"
+    if seed:
+        tag += f"-seed{seed}"  # beside seed 0's render, not in place of it
     folder = cache_root() / f"{name}-{variant}-{width}x{height}-{tag}-{key}"
     if (folder / "video.avi").is_file() and (folder / ".complete").is_file():
         return folder

@@ -169,14 +169,19 @@ def run_accuracy(
     presets: Iterable[str],
     seconds: float | None = None,
     progress: Progress | None = None,
+    seed: int = 0,
 ) -> list[CaseResult]:
+    """Every scenario x variant x preset case, rendered with the simulator's `seed` (0: the
+    bench's own renders; others: the same sites with other textures, start yaws, speeds)."""
     out: list[CaseResult] = []
     scenarios, variants, presets = list(scenarios), list(variants), list(presets)
     total = len(scenarios) * len(variants) * len(presets)
     with single_threaded():
         for name in scenarios:
             for variant in variants:
-                folder = scenario_folder(name, variant, seconds=seconds, progress=progress)
+                folder = scenario_folder(
+                    name, variant, seconds=seconds, seed=seed, progress=progress
+                )
                 for preset in presets:
                     case = run_case(folder, name, variant, preset)
                     if progress:
