@@ -192,8 +192,9 @@ def test_a_case_is_set_up_by_the_job_set_up_with_the_scenes_mount_yaw(tmp_path):
 def test_a_seeded_render_sits_beside_seed_0s_and_differs_from_it():
     from app.core.evaluation.bench import scenario_folder
 
-    zero = scenario_folder("demo-night", "base", seconds=1.0)
+    # seed 1 first: seed 0's fresh render then sweeps its own stale renders, not seed 1's
     one = scenario_folder("demo-night", "base", seconds=1.0, seed=1)
+    zero = scenario_folder("demo-night", "base", seconds=1.0)
     assert one != zero and "seed1" in one.name and "seed" not in zero.name
     assert (zero / "video.avi").is_file() and (one / "video.avi").is_file()  # both kept
     s0 = json.loads((zero / "setup.json").read_text())

@@ -161,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
         print(bench.format_memory(memory))
     print()
     print(
-        f"({len(cases)} cases{', ' + str(int(seconds)) + ' s each' if seconds else ''}; "
+        f"({len(cases)} cases{', ' + str(int(seconds)) + ' s each' if seconds else ''}"
+        f"{', seed ' + str(args.seed) if args.seed else ''}; "
         f"bench took {elapsed:.0f} s)"
     )
     return 0 if all(not c.error for c in cases) else 1

@@ -112,7 +112,9 @@ def scenario_folder(
     key = scenario_key(name, options)
     tag = f"{int(seconds)}s" if seconds else "full"
     if seed:
-        tag += f"-seed{seed}"  # beside seed 0's render, not in place of it
+        # ahead of the length, so seed 0's stale-render sweep below (its prefix ends in the
+        # length) leaves the seeded renders alone, and theirs leaves seed 0's
+        tag = f"seed{seed}-{tag}"
     folder = cache_root() / f"{name}-{variant}-{width}x{height}-{tag}-{key}"
     if (folder / "video.avi").is_file() and (folder / ".complete").is_file():
         return folder
