@@ -320,3 +320,31 @@ def test_edge_fixer_finds_both_edges_and_pulls_the_pose(scene):
         assert abs(f.camera_x_m) < 0.03 and abs(math.degrees(f.heading_rad)) < 0.2
     fixer.correct(pose, fixes, moving=True)
     assert 0.07 < pose.x < 0.1 and 0.0 < pose.heading < math.radians(0.5)
+
+
+def test_the_path_takes_the_sideways_velocity_smoothed():
+    """Sideways steps that go back and forth (the fit's own error, a cab's sway) add no
+    length to the path, the steps along the axis are kept as measured, and a steady sideways
+    drift (a camera yawed on its mount) is kept (less its smoothing's lag)."""
+    dt = 1 / FPS
+    axis = math.radians(1.5)
+    fwd = np.array([-math.sin(axis), math.cos(axis)])
+    side = np.array([math.cos(axis), math.sin(axis)])
+    gate = MotionGate()
+    zig = [
+        gate.smooth_lateral(0.06 * fwd + (-1) ** i * 0.005 * side, axis, 0.0, dt, False)
+        for i in range(60)
+    ]
+    assert sum(abs(float(s @ side)) for s in zig) < 0.2 * 60 * 0.005
+    assert [float(s @ fwd) for s in zig] == pytest.approx([0.06] * 60, abs=1e-9)
+    gate = MotionGate()
+    drift = [
+        gate.smooth_lateral(0.06 * fwd + 0.002 * side, axis, 0.0, dt, False) for _ in range(60)
+    ]
+    assert float(drift[-1] @ side) == pytest.approx(0.002, rel=0.01)
+    lag_frames = 0.3 * FPS
+    assert sum(float(s @ side) for s in drift) == pytest.approx((60 - lag_frames) * 0.002, rel=0.02)
+    # standing: no sideways motion, and none carried over into the next start
+    assert gate.smooth_lateral(np.zeros(2), axis, 0.0, dt, True).tolist() == [0.0, 0.0]
+    first = gate.smooth_lateral(0.06 * fwd + 0.002 * side, axis, 0.0, dt, False)
+    assert float(first @ side) == pytest.approx(0.002 * dt / 0.3)

@@ -48,6 +48,14 @@ MAX_YAW_ACCEL_DEG_S2 = 300.0
 # the next): the tolerance grows by this many of the recent step-to-step changes' robust RMS.
 NOISE_SIGMAS = 4.0
 NOISE_WINDOW = 31
+# The camera's step across the vehicle's axis. The vehicle rolls along its axis; what the
+# ground shows across it from one frame to the next is mostly the fit's own error (it pairs
+# with the rotation's: 0.88 correlation on freeway-day-b, seed 2) and a cab's sway, both back
+# and forth (-0.25 correlation from one step to the next). Summed into the path they add
+# length: 7 m of sideways zigzag over 104 m read 0.6 % long. The path takes the sideways
+# velocity smoothed over LATERAL_TAU_S: the same sideways travel (a camera yawed on its
+# mount, a car's lever arm in a turn), without the zigzag.
+LATERAL_TAU_S = 0.3
 STANDSTILL_PX = 0.05  # common image flow of the ground below this = standing still
 STANDSTILL_M = 0.004
 STANDSTILL_SETTLED_M = 0.02  # the largest step a settled image may have and still stand
@@ -151,6 +159,7 @@ class MotionGate:
         self._changes: list[float] = []  # recent step-to-step speed changes (m/s)
         self.noise_m_s = 0.0  # their robust RMS: the steps' own noise
         self._standing = False  # the last frame was a standstill
+        self._lateral_m_s = 0.0  # the smoothed sideways velocity (`smooth_lateral`)
 
     def standstill(
         self,
@@ -270,6 +279,8 @@ class MotionGate:
             self._pending = None
         self.stats.current_hold_s = 0.0
         self._last = step
+        if step is None:
+            self._lateral_m_s = 0.0
 
     @property
     def last(self) -> Step | None:
@@ -340,6 +351,23 @@ class MotionGate:
             return self.smooth_shift
         self.smooth_shift = np.asarray(shift, np.float64)
         return shift
+
+    def smooth_lateral(
+        self, shift: np.ndarray, axis_rad: float, dh: float, dt: float, standstill: bool
+    ) -> np.ndarray:
+        """The shift with its part across the vehicle's axis (`axis_rad` in the camera's
+        ground frame, turned by half the frame's turn `dh`) smoothed over LATERAL_TAU_S."""
+        if standstill or dt <= 0:
+            self._lateral_m_s = 0.0
+            return shift
+        h = axis_rad + 0.5 * dh
+        c, s = math.cos(h), math.sin(h)
+        sx, sy = float(shift[0]), float(shift[1])
+        along = -sx * s + sy * c
+        across = sx * c + sy * s
+        self._lateral_m_s += min(1.0, dt / LATERAL_TAU_S) * (across / dt - self._lateral_m_s)
+        across = self._lateral_m_s * dt
+        return np.array([-along * s + across * c, along * c + across * s])
 
 
 def _agree(a: Step, b: Step, translation: bool, noise_m_s: float = 0.0) -> bool:

@@ -432,6 +432,9 @@ class Tracker:
             self.jitter.gain,
             self._preset.vibration_smoothing,
         )
+        shift = self.gate.smooth_lateral(
+            shift, self.axis_rad, dh, dt, status is FrameStatus.STANDSTILL
+        )
         pose.apply(shift, dh)
         # the step along the direction of travel (x right, y forward in the level frame)
         taz = self.parallax.travel_az
