@@ -322,6 +322,39 @@ def test_edge_fixer_finds_both_edges_and_pulls_the_pose(scene):
     assert 0.07 < pose.x < 0.1 and 0.0 < pose.heading < math.radians(0.5)
 
 
+def test_a_keyframe_is_re_measured_on_the_road_warped_by_its_motion():
+    """The keyframe's patches are warped by the road plane's motion (as the chain measured
+    it) and both images lose their local mean before re-tracking: over 0.6 m forward and
+    back, from four start points on two sites, the re-measured travel is within 0.42 % of
+    the truth on average (0.52 % matched unwarped, as before)."""
+    from app.core.simulate.render import Pose
+    from app.core.simulate.scenarios import make_scenario
+
+    errors = []
+    for name in ("freeway-day-a", "county-day"):
+        sc = make_scenario(name, seconds=1)
+        s = sc.setup
+        ground = ground_from_picks(
+            sc.camera, s["points_px"], s["lane_width_m"], s["d1_m"], s["d2_m"], s["d3_m"]
+        )
+        for y0 in (0.0, 3.0, 7.0, 12.0):
+            for travel in (0.6, -0.6):
+                tracker = Tracker(sc.camera, ground, TrackerConfig(preset="high"))
+                tracker.process(sc.renderer.render(Pose(0.0, y0, 0.0), 0.0, None), 0.0)
+                key = tracker.keyframes.key
+                img = sc.renderer.render(Pose(0.0, y0 + travel, 0.0), 1 / FPS, None)
+                lk = tracker._tracking_image(tracker._work_image(img))
+                tracker.features.step(lk)
+                pose = PoseIntegrator()
+                pose.y = 0.97 * travel  # the chain, 3 % short
+                corr = tracker.keyframes.correction(
+                    lk, key, pose, tracker.features, tracker.jitter, tracker.preset
+                )
+                assert corr is not None
+                errors.append(abs(pose.y + corr[1] - travel) / abs(travel))
+    assert float(np.mean(errors)) < 0.0042
+
+
 def test_the_path_takes_the_sideways_velocity_smoothed():
     """Sideways steps that go back and forth (the fit's own error, a cab's sway) add no
     length to the path, the steps along the axis are kept as measured, and a steady sideways

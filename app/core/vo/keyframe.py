@@ -45,6 +45,17 @@ MAX_REFINE_SHARE = 0.08
 MIN_SKY_LEVEL = 8  # sky features seen at the keyframe and now for their pitch change
 
 
+HIGH_PASS_SIGMA_PX = 4.0  # the local mean taken off both images of a re-measurement
+WARP_GRID_PX = 8  # the keyframe's warp is computed every this many pixels, interpolated between
+
+
+def _high_pass(img: np.ndarray) -> np.ndarray:
+    """The image less its local mean, re-centred on grey 128 (8-bit for Lucas-Kanade)."""
+    f = img.astype(np.float32)
+    hp = f - cv2.GaussianBlur(f, (0, 0), HIGH_PASS_SIGMA_PX) + 128.0
+    return np.clip(hp, 0, 255).astype(np.uint8)
+
+
 @dataclass(frozen=True)
 class Keyframe:
     """The image and the pose state a re-measurement starts from."""
@@ -133,41 +144,173 @@ class KeyframeCorrector:
         self.standing = 0
 
     def _retrack(
-        self, lk_img: np.ndarray, key: Keyframe, features: FeatureTracker
+        self,
+        lk_img: np.ndarray,
+        key: Keyframe,
+        features: FeatureTracker,
+        plane: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """Keyframe px and their re-tracked px now, of the ground features seen in both."""
+        """Keyframe px and their re-tracked px now, of the ground features seen in both.
+
+        `plane`: the key's and the current ground homographies and the chain's motion
+        between them (g_key = R(dh) g_now + d). With it, the view that saw the road from
+        further away is warped onto the nearer one first (`_warp_onto`); without it the
+        images are matched as they are."""
         ft = features
         sel = (ft.region == REGION_GROUND) & np.isfinite(ft.key_px[:, 0])
         if np.count_nonzero(sel) < MIN_PAIRS:
             return None
-        pk = ft.key_px[sel].reshape(-1, 1, 2)
-        pc = ft.pts[sel].reshape(-1, 1, 2)
-        win = (ft.lk_window, ft.lk_window)
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
-        pn, st, _ = cv2.calcOpticalFlowPyrLK(
-            key.image,
-            lk_img,
-            pk,
-            pc.copy(),
-            winSize=win,
-            maxLevel=1,
-            criteria=crit,
-            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-        )
-        pn = pn.reshape(-1, 2)
-        pc2 = pc.reshape(-1, 2)
-        travel_px = np.hypot(*(pc2 - pk.reshape(-1, 2)).T)
+        pk = ft.key_px[sel].reshape(-1, 2).astype(np.float64)
+        pc = ft.pts[sel].reshape(-1, 2).astype(np.float64)
+        window = ft.lk_window
+        if plane is None:
+            out = self._match(key.image, pk, pc, lk_img, window)
+            if out is None:
+                return None
+            pn, st = out
+            pairs = (pk, pn)
+        else:
+            h_key, h_now, dh, d = plane
+            view = (-math.sin(self.geometry.pan_rad), math.cos(self.geometry.pan_rad))
+            if float(d[0]) * view[0] + float(d[1]) * view[1] >= 0.0:
+                # moved on: the key saw the road further away; its warp onto today's view
+                warped = self._warp_onto(key.image, h_key, lk_img, h_now, dh, d, pk, pc, window)
+                if warped is None:
+                    return None
+                img, templ, origin = warped
+                out = self._match(img, templ - origin, pc - origin, lk_img, window, origin)
+                if out is None:
+                    return None
+                pn, st = out
+                pairs = (pk, pn)
+            else:
+                # backed off: today's view is the further one; warped onto the key's view,
+                # today's features are found in the key image
+                c, s = math.cos(dh), math.sin(dh)
+                back = (-dh, -np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]))
+                warped = self._warp_onto(lk_img, h_now, key.image, h_key, *back, pc, pk, window)
+                if warped is None:
+                    return None
+                img, templ, origin = warped
+                out = self._match(img, templ - origin, pk - origin, key.image, window, origin)
+                if out is None:
+                    return None
+                qk, st = out
+                pairs = (qk, pc)
+        travel_px = np.hypot(*(pc - pk).T)
         reach = MAX_REFINE_PX + MAX_REFINE_SHARE * travel_px
-        ok = (st.ravel() == 1) & (np.abs(pn - pc2).max(axis=1) < reach)
+        # the re-tracked match near the chain's own (today's px against the chain's, or the
+        # key px against the key feature's)
+        moved = np.abs(pairs[1] - pc).max(axis=1) + np.abs(pairs[0] - pk).max(axis=1)
+        ok = (st == 1) & (moved < reach)
         if np.count_nonzero(ok) < MIN_PAIRS:
             return None
         # features on a straight edge (a kerb, a shadow line) cannot show motion along it:
         # they would keep the chain's along-road travel whatever it was (kept when too few
         # others remain, as on a dim night road)
-        corner = ok & (aperture_ratio(lk_img, pn, ft.lk_window) >= APERTURE_MIN_RATIO)
+        corner = ok & (aperture_ratio(lk_img, pairs[1], window) >= APERTURE_MIN_RATIO)
         if np.count_nonzero(corner) >= MIN_PAIRS:
             ok = corner
-        return pk.reshape(-1, 2)[ok], pn[ok]
+        return pairs[0][ok], pairs[1][ok]
+
+    @staticmethod
+    def _match(
+        template_img: np.ndarray,
+        template_px: np.ndarray,
+        start_px: np.ndarray,
+        target_img: np.ndarray,
+        window: int,
+        origin: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Lucas-Kanade from `template_img` (at `template_px`, in its own coordinates) into
+        `target_img` (full size; its box at `origin` when the template is a box, else the
+        whole image), starting at `start_px` (box coordinates): (found px in the target's
+        full coordinates, status).
+        Both images lose their local mean first (`_high_pass`)."""
+        if origin is None:
+            origin = np.zeros(2)  # the whole images
+        bh, bw = template_img.shape[:2]
+        x0, y0 = int(origin[0]), int(origin[1])
+        target = target_img[y0 : y0 + bh, x0 : x0 + bw]
+        if target.shape[:2] != (bh, bw) or bw < window or bh < window:
+            return None
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
+        found, st, _ = cv2.calcOpticalFlowPyrLK(
+            _high_pass(template_img),
+            _high_pass(target),
+            template_px.astype(np.float32).reshape(-1, 1, 2),
+            start_px.astype(np.float32).reshape(-1, 1, 2),
+            winSize=(window, window),
+            maxLevel=1,
+            criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        return found.reshape(-1, 2).astype(np.float64) + origin, st.ravel()
+
+    def _warp_onto(
+        self,
+        src_img: np.ndarray,
+        h_src: np.ndarray,
+        dst_img: np.ndarray,
+        h_dst: np.ndarray,
+        dh: float,
+        d: np.ndarray,
+        src_px: np.ndarray,
+        dst_px: np.ndarray,
+        window: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(`src_img` warped by the road plane onto the other view, over the box around
+        `dst_px` there; `src_px` carried into that view; the box's origin), for the motion
+        g_src = R(dh) g_dst + d between the two views' ground frames.
+
+        Over a keyframe's 0.3-0.6 m a road patch grows or shrinks by several per cent, more
+        at its near edge than at its far one, and it moves through the lens's vignetting and
+        the gain's drift: matched as they were, the re-tracked travel read 0.8 % short
+        forward and 1.2 % reversing (freeway-day-a, seed 1, against the true projection).
+        Warped by the plane's motion as the chain measured it, a patch is only the chain's
+        shortfall (tenths of a pixel) away and keeps its shape; without their local means
+        the brightness changes fall out too (0.2 % and 0.4 %). The warp always magnifies: the
+        view from further away is warped onto the nearer one (shrunk by a bilinear warp, the
+        near view's fine texture is not the far view's: reversing, that read 0.7 % short)."""
+        geo = self.geometry
+        height, width = dst_img.shape[:2]
+        # room around the features for their windows and the high-pass's reach
+        margin = window + 2 + int(math.ceil(3.0 * HIGH_PASS_SIGMA_PX))
+        x0 = max(0, int(math.floor(float(dst_px[:, 0].min()))) - margin)
+        y0 = max(0, int(math.floor(float(dst_px[:, 1].min()))) - margin)
+        x1 = min(width, int(math.ceil(float(dst_px[:, 0].max()))) + margin + 1)
+        y1 = min(height, int(math.ceil(float(dst_px[:, 1].max()))) + margin + 1)
+        bw, bh = x1 - x0, y1 - y0
+        if bw < window or bh < window:
+            return None
+        c, s = math.cos(dh), math.sin(dh)
+        # the warp is smooth (a plane's homography through the lens): computed on a coarse
+        # grid and interpolated (cv2.resize samples node k at (k + 0.5) * size / n - 0.5)
+        nx = max(2, -(-bw // WARP_GRID_PX) + 1)
+        ny = max(2, -(-bh // WARP_GRID_PX) + 1)
+        gx = x0 + (np.arange(nx) + 0.5) * (bw / nx) - 0.5
+        gy = y0 + (np.arange(ny) + 0.5) * (bh / ny) - 0.5
+        nodes = np.column_stack([np.tile(gx, ny), np.repeat(gy, nx)])
+        g_dst = geo.to_ground(geo.undistort(nodes), h_dst)
+        g_src = np.column_stack(
+            [c * g_dst[:, 0] - s * g_dst[:, 1] + d[0], s * g_dst[:, 0] + c * g_dst[:, 1] + d[1]]
+        )
+        src = geo.camera.distort_points(geo.to_image(g_src, h_src))
+        if not np.all(np.isfinite(src)):
+            return None  # the box reaches past the horizon
+        coarse = src.astype(np.float32).reshape(ny, nx, 2)
+        maps = cv2.resize(coarse, (bw, bh), interpolation=cv2.INTER_LINEAR)
+        warped = cv2.remap(src_img, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        # the source features' place in the warp: their ground points carried over
+        q = geo.to_ground(geo.undistort(src_px), h_src) - d
+        carried = geo.camera.distort_points(
+            geo.to_image(
+                np.column_stack([c * q[:, 0] + s * q[:, 1], -s * q[:, 0] + c * q[:, 1]]), h_dst
+            )
+        )
+        if not np.all(np.isfinite(carried)):
+            return None
+        return warped, carried, np.array([x0, y0], np.float64)
 
     def sky_level_change(
         self, key: Keyframe, pose: PoseIntegrator, features: FeatureTracker
@@ -217,9 +360,6 @@ class KeyframeCorrector:
     ) -> tuple[float, float] | None:
         """The (dx, dy) that moves the pose to the keyframe's measurement along the road, or
         None when the re-measurement is not trustworthy."""
-        pairs = self._retrack(lk_img, key, features)
-        if pairs is None:
-            return None
         geo = self.geometry
         # the keyframe seen at today's jitter level minus the changes measured since
         key_pitch, key_roll = jitter.level_at(key.jitter)
@@ -227,19 +367,28 @@ class KeyframeCorrector:
             sky = self.sky_level_change(key, pose, features)
             if sky is not None:
                 key_pitch, key_roll = jitter.pitch - sky[0], jitter.roll - sky[1]
-        g0 = geo.to_ground(geo.undistort(pairs[0]), geo.jitter_homography(key_pitch, key_roll))
-        g1 = geo.to_ground(geo.undistort(pairs[1]), jitter.current_homography())
+        h_key = geo.jitter_homography(key_pitch, key_roll)
+        h_now = jitter.current_homography()
+        # the images' rotation since the keyframe: the frames' measured turns, not the
+        # heading's change, which also holds the mat edges' absolute nudges. A nudge is no
+        # rotation between the two images; taken as one, the fit explained it by moving the
+        # road along (by the features' mean lateral offset times the nudge)
+        dh_chain = pose.turned - key.turned
+        # the chain's shift since the key, in the key's camera frame
+        ck, sk = math.cos(key.heading), math.sin(key.heading)
+        wx, wy = pose.x - key.x, pose.y - key.y
+        d_chain = np.array([ck * wx + sk * wy, -sk * wx + ck * wy])
+        pairs = self._retrack(lk_img, key, features, (h_key, h_now, dh_chain, d_chain))
+        if pairs is None:
+            return None
+        g0 = geo.to_ground(geo.undistort(pairs[0]), h_key)
+        g1 = geo.to_ground(geo.undistort(pairs[1]), h_now)
         fin = np.all(np.isfinite(g0), 1) & np.all(np.isfinite(g1), 1)
         g0, g1 = g0[fin], g1[fin]
         if len(g0) < MIN_PAIRS:
             return None
         r2 = np.maximum((g1 * g1).sum(1), 0.01) + geo.height_m**2
         scale = r2 / (geo.fy * geo.height_m)
-        # the images' rotation since the keyframe: the frames' measured turns, not the
-        # heading's change, which also holds the mat edges' absolute nudges. A nudge is no
-        # rotation between the two images; taken as one, the fit explained it by moving the
-        # road along (by the features' mean lateral offset times the nudge)
-        dh_chain = pose.turned - key.turned
         m = ground_motion(g0, g1, scale, dh_chain)
         if not math.isfinite(m.dheading_rad) or m.n_inliers < 8:
             return None
