@@ -125,6 +125,9 @@ def test_track_simulated_clip_end_to_end(demo_clip, tmp_path, capsys):
     assert summary["distance_m"] == pytest.approx(metrics.estimated_length_m, rel=0.05)
     assert summary["preset"] == "high" and summary["status"] == "complete"
     assert summary["tracking"]["held_frames"] >= 0 and "stopped_at" not in summary
+    # places of the road laid for later passes (a short clip of one pass revisits none)
+    revisits = summary["tracking"]["revisits"]
+    assert revisits["places"] >= 1 and revisits["matches"] >= 0
     grid = load_passmap_csv(out / "passmap.csv")
     assert summary["coverage"]["cells_rolled"] == int(np.count_nonzero(grid.counts))
     assert summary["coverage"]["area_rolled_m2"] == pytest.approx(

@@ -500,6 +500,12 @@ def _report(args: argparse.Namespace, result: dict, bar: Any) -> None:
         f"{cov['required_passes']} passes)"
     )
     print(f"low confidence    {result['low_confidence_frames']} frames")
+    revisits = result["tracking"].get("revisits") if isinstance(result["tracking"], dict) else None
+    if revisits:
+        print(
+            f"revisits          {revisits['matches']} matches against {revisits['places']} places"
+            f" of earlier passes, {revisits['fed_m']:.2f} m fed back along the lane"
+        )
     if "stopped_at" in result:
         at = result["stopped_at"]
         print(f"stopped at        frame {at['frame']} ({at['time_s']:.1f} s): {at['reason']}")

@@ -10,8 +10,10 @@ ground and to azimuths (`geometry`), the sensor's fixed-pattern filter (`fpn`) a
 statistics the fits share (`robust`). The tracker's stages, each a class with its own state:
 the frame check (`frame.FrameChecker`), vibration (`jitter.JitterEstimator`), the per-pair
 measurements (`measure`), the mat-edge reference (`edgefix.EdgeFixer`), the motion gate and
-its roller profile (`gate.MotionGate`) and the keyframe re-measurement
-(`keyframe.KeyframeCorrector`); the per-frame driver that chains them into a pose is
+its roller profile (`gate.MotionGate`), the keyframe re-measurement
+(`keyframe.KeyframeCorrector`, on views warped by the road plane: `planewarp`) and the
+revisits of earlier passes that hold the position along the lane
+(`revisit.RevisitCorrector`); the per-frame driver that chains them into a pose is
 `tracker.Tracker`. Frame statuses are `status.FrameStatus`. Nothing outside `vo` knows how a
 pose is made; callers hand it frames and read `FrameResult`s and `Tracker.stats()`.
 """

@@ -35,7 +35,9 @@ class TrackerConfig:
     rectangle minus this yaw, plus the turn since the first frame.
     `max_speed_mps` and `max_turn_rate_dps` are the roller profile: a step beyond them that
     disagrees with the motion before it is held for a frame; sustained motion beyond them is
-    tracked with low confidence and a warning (`Tracker.stats`)."""
+    tracked with low confidence and a warning (`Tracker.stats`).
+    `revisits` re-measures the position along the lane where earlier passes went
+    (`revisit.RevisitCorrector`)."""
 
     preset: str = PresetName.AUTO
     sky_row: int | None = None
@@ -44,6 +46,7 @@ class TrackerConfig:
     mount_yaw_deg: float = 0.0
     max_speed_mps: float = MAX_SPEED_M_S
     max_turn_rate_dps: float = MAX_TURN_DEG_S
+    revisits: bool = True
 
     def __post_init__(self) -> None:
         checks = (

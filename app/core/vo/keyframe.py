@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from app.core.vo.features import (
@@ -28,6 +27,8 @@ from app.core.vo.geometry import ViewGeometry
 from app.core.vo.jitter import JitterEstimator, JitterSnapshot
 from app.core.vo.measure import SkyParallax
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
+from app.core.vo.planewarp import feature_box, match, warp_box
+from app.core.vo.revisit import RevisitCorrector
 from app.core.vo.robust import trimmed_lstsq
 from app.core.vo.status import FrameStatus
 
@@ -43,17 +44,6 @@ MIN_PAIRS = 10  # keyframe features needed for a re-measurement
 MAX_REFINE_PX = 1.5
 MAX_REFINE_SHARE = 0.08
 MIN_SKY_LEVEL = 8  # sky features seen at the keyframe and now for their pitch change
-
-
-HIGH_PASS_SIGMA_PX = 4.0  # the local mean taken off both images of a re-measurement
-WARP_GRID_PX = 8  # the keyframe's warp is computed every this many pixels, interpolated between
-
-
-def _high_pass(img: np.ndarray) -> np.ndarray:
-    """The image less its local mean, re-centred on grey 128 (8-bit for Lucas-Kanade)."""
-    f = img.astype(np.float32)
-    hp = f - cv2.GaussianBlur(f, (0, 0), HIGH_PASS_SIGMA_PX) + 128.0
-    return np.clip(hp, 0, 255).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -80,6 +70,8 @@ class KeyframeCorrector:
         # the sky features' distances (their rise between the keyframe and now)
         self.parallax = parallax
         self.key: Keyframe | None = None
+        # the places of earlier passes (along-lane drift), set by the tracker
+        self.revisits: RevisitCorrector | None = None
         self.frames = 0  # frames since the keyframe
         self.standing = 0  # ... of them snapped to a standstill (steady camera)
         self._last_status = ""
@@ -127,7 +119,19 @@ class KeyframeCorrector:
         if corr is not None:
             pose.x += corr[0]
             pose.y += corr[1]
+        rv = self.revisits
+        if rv is not None:
+            rv.odometer += moved
+            # (not while vibrating: a place's view and today's are then at unknown levels)
+            if not jitter.active and not still:
+                rv.measure(lk_img, pose, features, jitter.current_homography())
+            if moved >= 0.05:  # fed while moving only: a standing roller stays put
+                fx, fy = rv.feed(moved)
+                pose.x += fx
+                pose.y += fy
         self._set(lk_img, pose, features, jitter)
+        if rv is not None and status == FrameStatus.OK and not jitter.active:
+            rv.lay(lk_img, pose, jitter.current_homography(), features.ground_row)
 
     def _set(
         self,
@@ -224,9 +228,8 @@ class KeyframeCorrector:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """Lucas-Kanade from `template_img` (at `template_px`, in its own coordinates) into
         `target_img` (full size; its box at `origin` when the template is a box, else the
-        whole image), starting at `start_px` (box coordinates): (found px in the target's
-        full coordinates, status).
-        Both images lose their local mean first (`_high_pass`)."""
+        whole image), starting at `start_px` (box coordinates), both high-passed: (found px
+        in the target's full coordinates, status)."""
         if origin is None:
             origin = np.zeros(2)  # the whole images
         bh, bw = template_img.shape[:2]
@@ -234,18 +237,8 @@ class KeyframeCorrector:
         target = target_img[y0 : y0 + bh, x0 : x0 + bw]
         if target.shape[:2] != (bh, bw) or bw < window or bh < window:
             return None
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.002)
-        found, st, _ = cv2.calcOpticalFlowPyrLK(
-            _high_pass(template_img),
-            _high_pass(target),
-            template_px.astype(np.float32).reshape(-1, 1, 2),
-            start_px.astype(np.float32).reshape(-1, 1, 2),
-            winSize=(window, window),
-            maxLevel=1,
-            criteria=crit,
-            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-        )
-        return found.reshape(-1, 2).astype(np.float64) + origin, st.ravel()
+        found, st = match(template_img, target, template_px, start_px, window)
+        return found + origin, st
 
     def _warp_onto(
         self,
@@ -273,34 +266,13 @@ class KeyframeCorrector:
         view from further away is warped onto the nearer one (shrunk by a bilinear warp, the
         near view's fine texture is not the far view's: reversing, that read 0.7 % short)."""
         geo = self.geometry
-        height, width = dst_img.shape[:2]
-        # room around the features for their windows and the high-pass's reach
-        margin = window + 2 + int(math.ceil(3.0 * HIGH_PASS_SIGMA_PX))
-        x0 = max(0, int(math.floor(float(dst_px[:, 0].min()))) - margin)
-        y0 = max(0, int(math.floor(float(dst_px[:, 1].min()))) - margin)
-        x1 = min(width, int(math.ceil(float(dst_px[:, 0].max()))) + margin + 1)
-        y1 = min(height, int(math.ceil(float(dst_px[:, 1].max()))) + margin + 1)
-        bw, bh = x1 - x0, y1 - y0
-        if bw < window or bh < window:
+        box = feature_box(dst_px, dst_img.shape[1], dst_img.shape[0], window)
+        if box is None:
             return None
-        c, s = math.cos(dh), math.sin(dh)
-        # the warp is smooth (a plane's homography through the lens): computed on a coarse
-        # grid and interpolated (cv2.resize samples node k at (k + 0.5) * size / n - 0.5)
-        nx = max(2, -(-bw // WARP_GRID_PX) + 1)
-        ny = max(2, -(-bh // WARP_GRID_PX) + 1)
-        gx = x0 + (np.arange(nx) + 0.5) * (bw / nx) - 0.5
-        gy = y0 + (np.arange(ny) + 0.5) * (bh / ny) - 0.5
-        nodes = np.column_stack([np.tile(gx, ny), np.repeat(gy, nx)])
-        g_dst = geo.to_ground(geo.undistort(nodes), h_dst)
-        g_src = np.column_stack(
-            [c * g_dst[:, 0] - s * g_dst[:, 1] + d[0], s * g_dst[:, 0] + c * g_dst[:, 1] + d[1]]
-        )
-        src = geo.camera.distort_points(geo.to_image(g_src, h_src))
-        if not np.all(np.isfinite(src)):
+        warped = warp_box(geo, src_img, h_src, h_dst, dh, d, box)
+        if warped is None:
             return None  # the box reaches past the horizon
-        coarse = src.astype(np.float32).reshape(ny, nx, 2)
-        maps = cv2.resize(coarse, (bw, bh), interpolation=cv2.INTER_LINEAR)
-        warped = cv2.remap(src_img, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        c, s = math.cos(dh), math.sin(dh)
         # the source features' place in the warp: their ground points carried over
         q = geo.to_ground(geo.undistort(src_px), h_src) - d
         carried = geo.camera.distort_points(
@@ -310,7 +282,7 @@ class KeyframeCorrector:
         )
         if not np.all(np.isfinite(carried)):
             return None
-        return warped, carried, np.array([x0, y0], np.float64)
+        return warped, carried, np.array(box[:2], np.float64)
 
     def sky_level_change(
         self, key: Keyframe, pose: PoseIntegrator, features: FeatureTracker

@@ -69,6 +69,7 @@ from app.core.vo.measure import (
 )
 from app.core.vo.odometry import PoseIntegrator
 from app.core.vo.predict import bottom_px_per_m, motion_predictor, pyramid_levels
+from app.core.vo.revisit import RevisitCorrector
 from app.core.vo.status import FrameStatus
 
 __all__ = [
@@ -144,6 +145,8 @@ class Tracker:
         # pan against the picked rectangle, less the camera's yaw on its mount
         self.axis_rad = self.geometry.pan_rad - math.radians(config.mount_yaw_deg)
         self.keyframes = KeyframeCorrector(self.geometry, self.axis_rad)
+        if config.revisits:
+            self.keyframes.revisits = RevisitCorrector(self.geometry, self.axis_rad)
         self._low_frames = 0
         # the fastest profile motion in one frame, at most 1 m (what LK is built for)
         self._deep_levels = pyramid_levels(
@@ -217,6 +220,15 @@ class Tracker:
         out["low_confidence_frames"] = self._low_frames
         out["profile"]["mount_yaw_deg"] = cfg.mount_yaw_deg
         out["start_heading_deg"] = round(math.degrees(self.axis_rad), 4)
+        rv = self.keyframes.revisits
+        if rv is not None:
+            st = rv.stats
+            out["revisits"] = {
+                "places": st.places,
+                "matches": st.matches,
+                "rejected": st.rejected,
+                "fed_m": round(st.fed_m, 3),
+            }
         return out
 
     # ------------------------------------------------------------------ per frame
