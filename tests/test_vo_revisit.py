@@ -106,14 +106,25 @@ def test_no_place_is_matched_beyond_reach(road):
     assert rv.stats.matches == 0 and rv.stats.rejected == 0
 
 
-def test_a_view_of_another_road_is_refused(road):
+@pytest.mark.parametrize("threads", [0, 1])
+def test_a_view_of_another_road_is_refused(road, threads):
     """The pose says the roller is back at the place, but the image is of the road 9 m on
-    (a drift no pass can have): the fit finds no motion that agrees, nothing is corrected."""
-    rv = laid_place(road, 5.0)
-    rv.odometer += 50.0
-    tracker, lk = road(14.0)
-    pose = pose_at(0.0, 5.05)
-    assert rv.measure(lk, pose, tracker.features, tracker.jitter.current_homography()) is None
+    (a drift no pass can have): its look-alike texture does not track back to where it
+    started, and nothing is corrected. (With OpenCV's threads off, a few such matches once
+    passed the fit's checks and read 0.14 m.)"""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(threads)
+    try:
+        rv = laid_place(road, 5.0)
+        rv.odometer += 50.0
+        tracker, lk = road(14.0)
+        pose = pose_at(0.0, 5.05)
+        H = tracker.jitter.current_homography()
+        assert rv.measure(lk, pose, tracker.features, H) is None
+    finally:
+        cv2.setNumThreads(before)
     assert rv.pending == 0.0
     assert rv.stats.rejected == 1 and rv.stats.matches == 0
 

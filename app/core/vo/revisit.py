@@ -35,7 +35,7 @@ import numpy as np
 from app.core.vo.features import APERTURE_MIN_RATIO, REGION_GROUND, aperture_ratio
 from app.core.vo.geometry import ViewGeometry
 from app.core.vo.odometry import ground_motion
-from app.core.vo.planewarp import feature_box, match_in_box, rigid, warp_box
+from app.core.vo.planewarp import feature_box, match, match_in_box, rigid, warp_box
 
 PLACE_SPACING_M = 1.0  # a new place when none is within half of this
 MIN_TRAVEL_SINCE_M = 4.0  # odometer travel since a place was laid before it is revisited
@@ -44,6 +44,8 @@ REACH_ACROSS_M = 2.5  # ... and across the direction of travel (the next strip)
 REACH_HEADING_DEG = 4.0  # ... and the heading this close
 MIN_PAIRS = 12  # ground features in both views for a match
 MIN_INLIERS = 10  # ... that the rigid fit keeps
+MIN_INLIER_SHARE = 0.5  # ... and at least this share of them (the road is one rigid plane)
+MAX_ROUND_TRIP_PX = 0.3  # a match tracked back lands this close to where it started
 MAX_HEADING_DIFF_DEG = 0.5  # fit's rotation against the poses' difference
 MATCH_LEVELS = 2  # pyramid levels of the match (the first revisit may be decimetres off)
 MAX_MATCH_PX = 12.0  # the match may move this far from the pose's prediction
@@ -177,13 +179,25 @@ class RevisitCorrector:
         if warped is None:
             return None
         found, st = match_in_box(lk_img, warped, box, pts, window, MATCH_LEVELS)
-        good = (st == 1) & (np.abs(found - pts).max(axis=1) < MAX_MATCH_PX)
+        # and back: a true match returns to where it started, one that locked onto look-alike
+        # texture (a view of other road) mostly does not
+        origin = np.array(box[:2], np.float64)
+        templ = lk_img[box[1] : box[3], box[0] : box[2]]
+        back, st_b = match(warped, templ, found - origin, pts - origin, window, MATCH_LEVELS)
+        round_trip = np.hypot(*(back + origin - pts).T)
+        good = (
+            (st == 1)
+            & (st_b == 1)
+            & (round_trip < MAX_ROUND_TRIP_PX)
+            & (np.abs(found - pts).max(axis=1) < MAX_MATCH_PX)
+        )
         # straight edges (the mat's, lane lines) cannot show the motion along them (kept
         # when too few others remain, as on a dim night road: they hold the prediction)
         corner = good & (aperture_ratio(lk_img, pts, window) >= APERTURE_MIN_RATIO)
         if np.count_nonzero(corner) >= MIN_PAIRS:
             good = corner
         if np.count_nonzero(good) < MIN_PAIRS:
+            self.stats.rejected += 1
             return None
         g_now = g_now[good]
         g_place = rigid(geo.to_ground(geo.undistort(found[good]), homography), dh, d)
@@ -192,7 +206,7 @@ class RevisitCorrector:
         fit = ground_motion(g_place, g_now, scale, dh)
         if (
             not math.isfinite(fit.dheading_rad)
-            or fit.n_inliers < MIN_INLIERS
+            or fit.n_inliers < max(MIN_INLIERS, MIN_INLIER_SHARE * len(g_now))
             or abs(math.degrees(fit.dheading_rad - dh)) > MAX_HEADING_DIFF_DEG
         ):
             self.stats.rejected += 1
