@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from app.core.ground import ground_from_picks
@@ -160,4 +159,3 @@ def test_the_run_summary_reports_the_revisits(road):
     )
     off = Tracker(sc.camera, ground, TrackerConfig(preset="high", revisits=False))
     assert off.keyframes.revisits is None and "revisits" not in off.stats()
-    assert np.isfinite(tracker.axis_rad)

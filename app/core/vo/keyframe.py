@@ -27,7 +27,7 @@ from app.core.vo.geometry import ViewGeometry
 from app.core.vo.jitter import JitterEstimator, JitterSnapshot
 from app.core.vo.measure import SkyParallax
 from app.core.vo.odometry import PoseIntegrator, ground_motion, solve_motion
-from app.core.vo.planewarp import feature_box, match, warp_box
+from app.core.vo.planewarp import feature_box, inverse, match, rigid, warp_box
 from app.core.vo.revisit import RevisitCorrector
 from app.core.vo.robust import trimmed_lstsq
 from app.core.vo.status import FrameStatus
@@ -190,8 +190,7 @@ class KeyframeCorrector:
             else:
                 # backed off: today's view is the further one; warped onto the key's view,
                 # today's features are found in the key image
-                c, s = math.cos(dh), math.sin(dh)
-                back = (-dh, -np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]))
+                back = inverse(dh, d)
                 warped = self._warp_onto(lk_img, h_now, key.image, h_key, *back, pc, pk, window)
                 if warped is None:
                     return None
@@ -272,14 +271,9 @@ class KeyframeCorrector:
         warped = warp_box(geo, src_img, h_src, h_dst, dh, d, box)
         if warped is None:
             return None  # the box reaches past the horizon
-        c, s = math.cos(dh), math.sin(dh)
         # the source features' place in the warp: their ground points carried over
-        q = geo.to_ground(geo.undistort(src_px), h_src) - d
-        carried = geo.camera.distort_points(
-            geo.to_image(
-                np.column_stack([c * q[:, 0] + s * q[:, 1], -s * q[:, 0] + c * q[:, 1]]), h_dst
-            )
-        )
+        g_src = geo.to_ground(geo.undistort(src_px), h_src)
+        carried = geo.camera.distort_points(geo.to_image(rigid(g_src, *inverse(dh, d)), h_dst))
         if not np.all(np.isfinite(carried)):
             return None
         return warped, carried, np.array(box[:2], np.float64)

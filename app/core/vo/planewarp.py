@@ -35,6 +35,12 @@ def rigid(g: np.ndarray, dh: float, d: np.ndarray) -> np.ndarray:
     return np.column_stack([c * g[:, 0] - s * g[:, 1] + d[0], s * g[:, 0] + c * g[:, 1] + d[1]])
 
 
+def inverse(dh: float, d: np.ndarray) -> tuple[float, np.ndarray]:
+    """The motion (dh', d') that undoes g' = R(dh) g + d: g = R(dh') g' + d'."""
+    c, s = math.cos(dh), math.sin(dh)
+    return -dh, -np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
 def warp_box(
     geo: ViewGeometry,
     src_img: np.ndarray,

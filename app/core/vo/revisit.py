@@ -78,7 +78,6 @@ class RevisitStats:
     matches: int = 0  # places matched
     rejected: int = 0  # matches the checks refused
     fed_m: float = 0.0  # along-lane correction fed into the pose in all (m, absolute)
-    last_error_m: float = float("nan")  # the last match's along-lane difference
 
 
 class RevisitCorrector:
@@ -88,7 +87,8 @@ class RevisitCorrector:
         self.geometry = geometry
         self.axis_rad = float(axis_rad)
         self.places: list[Place] = []
-        self._xy = np.zeros((0, 3))  # x, y, heading of the places (for the nearest search)
+        # x, y, heading and odometer of the places (for the nearest search)
+        self._xy = np.zeros((0, 4))
         self._bytes = 0
         self.odometer = 0.0
         self.pending = 0.0  # along-lane correction still to feed (m)
@@ -108,7 +108,7 @@ class RevisitCorrector:
             return False
         place = Place(roi, row0, pose.x, pose.y, pose.heading, homography.copy(), self.odometer)
         self.places.append(place)
-        self._xy = np.vstack([self._xy, [pose.x, pose.y, pose.heading]])
+        self._xy = np.vstack([self._xy, [pose.x, pose.y, pose.heading, self.odometer]])
         self._bytes += roi.nbytes
         self.stats.places = len(self.places)
         return True
@@ -121,7 +121,7 @@ class RevisitCorrector:
         along = -dx * math.sin(h) + dy * math.cos(h)
         across = dx * math.cos(h) + dy * math.sin(h)
         dh = np.degrees(np.abs((self._xy[:, 2] - pose.heading + math.pi) % (2 * math.pi) - math.pi))
-        old = np.array([self.odometer - p.odometer >= MIN_TRAVEL_SINCE_M for p in self.places])
+        old = self.odometer - self._xy[:, 3] >= MIN_TRAVEL_SINCE_M
         ok = (
             old
             & (np.abs(along) <= REACH_ALONG_M)
@@ -221,7 +221,6 @@ class RevisitCorrector:
             self.stats.rejected += 1
             return None
         self.stats.matches += 1
-        self.stats.last_error_m = along
         # each match holds its place's own error (the pose's along-lane error when the place
         # was laid: centimetres from one place to the next), so the drift is the average
         # over several places (what is fed meanwhile comes off the next matches too)
