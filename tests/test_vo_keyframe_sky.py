@@ -15,7 +15,7 @@ import pytest
 
 from app.core.camera import CameraModel
 from app.core.ground import ground_from_height_tilt
-from app.core.vo.features import REGION_GROUND, REGION_SKY
+from app.core.vo.features import REGION_SKY
 from app.core.vo.geometry import ViewGeometry, small_rotation
 from app.core.vo.heading import sky_rotation
 from app.core.vo.keyframe import Keyframe, KeyframeCorrector
@@ -84,21 +84,18 @@ def _textured(seed: int = 3, size: tuple[int, int] = (240, 320)) -> np.ndarray:
 
 
 def _retrack(shift_px: float, chain_px: float):
-    """The keyframe's features re-tracked into an image moved `shift_px` down, starting where
-    a chain that read `chain_px` put them."""
+    """The keyframe's features matched in an image moved `shift_px` down, starting where a
+    chain that read `chain_px` put them, and the matches a re-measurement keeps."""
     key_img = _textured()
     now_img = np.roll(key_img, int(shift_px), axis=0)
     rng = np.random.default_rng(5)
     pk = np.column_stack([rng.uniform(40, 280, 30), rng.uniform(30, 150, 30)]).astype(np.float32)
-    features = SimpleNamespace(
-        region=np.full(30, REGION_GROUND),
-        key_px=pk,
-        pts=(pk + [0.0, chain_px]).astype(np.float32),
-        lk_window=15,
-    )
+    pc = (pk + [0.0, chain_px]).astype(np.float64)
     kc = KeyframeCorrector(_geometry())
-    key = Keyframe(key_img, 0.0, 0.0, 0.0, None)  # type: ignore[arg-type]
-    return kc._retrack(now_img, key, features), pk  # type: ignore[arg-type]
+    found = kc._match(key_img, pk.astype(np.float64), pc, now_img, 15)
+    assert found is not None
+    pn, st = found
+    return kc._keep_close((pk.astype(np.float64), pn), st, pk, pc, now_img, 15), pk
 
 
 def test_a_chain_short_by_a_few_percent_of_a_long_travel_is_re_measured():

@@ -168,7 +168,7 @@ def test_edge_features_leave_the_ground_fit_while_enough_others_remain():
 
 def test_keyframe_re_measurement_leaves_out_edge_features():
     from app.core.vo.features import PRESETS, FeatureTracker
-    from app.core.vo.keyframe import Keyframe, KeyframeCorrector
+    from app.core.vo.keyframe import KeyframeCorrector
 
     img = _edge_and_corner_image()
     ft = FeatureTracker(200, 120, 5, 10, PRESETS["high"])
@@ -176,12 +176,16 @@ def test_keyframe_re_measurement_leaves_out_edge_features():
     edges = [[120.0, 15.0 + 10 * i] for i in range(6)]
     ft.pts = np.array(corners + edges, np.float32)
     ft.key_px = ft.pts.copy()
-    ft.region = np.full(len(ft.pts), REGION_GROUND, np.uint8)
-    kc = KeyframeCorrector(None)  # type: ignore[arg-type]  (only the re-tracking is used)
-    key = Keyframe(img, 0.0, 0.0, 0.0, None)  # type: ignore[arg-type]
-    pairs = kc._retrack(img, key, ft)
+    pk = ft.pts.astype(np.float64)
+    found = KeyframeCorrector._match(img, pk, pk, img, ft.lk_window)
+    assert found is not None
+    pn, st = found
+    pairs = KeyframeCorrector._keep_close((pk, pn), st, pk, pk, img, ft.lk_window)
     assert pairs is not None and len(pairs[0]) == 12  # the corners only
     # with fewer than 10 corners, the edge features stay in
-    ft.region[:4] = 0
-    pairs = kc._retrack(img, key, ft)
+    keep = np.ones(len(pk), bool)
+    keep[:4] = False
+    pairs = KeyframeCorrector._keep_close(
+        (pk[keep], pn[keep]), st[keep], pk[keep], pk[keep], img, ft.lk_window
+    )
     assert pairs is not None and len(pairs[0]) == 14

@@ -152,14 +152,13 @@ class KeyframeCorrector:
         lk_img: np.ndarray,
         key: Keyframe,
         features: FeatureTracker,
-        plane: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None,
+        plane: tuple[np.ndarray, np.ndarray, float, np.ndarray],
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """Keyframe px and their re-tracked px now, of the ground features seen in both.
 
         `plane`: the key's and the current ground homographies and the chain's motion
-        between them (g_key = R(dh) g_now + d). With it, the view that saw the road from
-        further away is warped onto the nearer one first (`_warp_onto`); without it the
-        images are matched as they are."""
+        between them (g_key = R(dh) g_now + d). The view that saw the road from further away
+        is warped onto the nearer one first (`_warp_onto`), then matched there."""
         ft = features
         sel = (ft.region == REGION_GROUND) & np.isfinite(ft.key_px[:, 0])
         if np.count_nonzero(sel) < MIN_PAIRS:
@@ -167,45 +166,52 @@ class KeyframeCorrector:
         pk = ft.key_px[sel].reshape(-1, 2).astype(np.float64)
         pc = ft.pts[sel].reshape(-1, 2).astype(np.float64)
         window = ft.lk_window
-        if plane is None:
-            out = self._match(key.image, pk, pc, lk_img, window)
+        h_key, h_now, dh, d = plane
+        view = (-math.sin(self.geometry.pan_rad), math.cos(self.geometry.pan_rad))
+        if float(d[0]) * view[0] + float(d[1]) * view[1] >= 0.0:
+            # moved on: the key saw the road further away; its warp onto today's view
+            warped = self._warp_onto(key.image, h_key, lk_img, h_now, dh, d, pk, pc, window)
+            if warped is None:
+                return None
+            img, templ, origin = warped
+            out = self._match(img, templ - origin, pc - origin, lk_img, window, origin)
             if out is None:
                 return None
             pn, st = out
             pairs = (pk, pn)
         else:
-            h_key, h_now, dh, d = plane
-            view = (-math.sin(self.geometry.pan_rad), math.cos(self.geometry.pan_rad))
-            if float(d[0]) * view[0] + float(d[1]) * view[1] >= 0.0:
-                # moved on: the key saw the road further away; its warp onto today's view
-                warped = self._warp_onto(key.image, h_key, lk_img, h_now, dh, d, pk, pc, window)
-                if warped is None:
-                    return None
-                img, templ, origin = warped
-                out = self._match(img, templ - origin, pc - origin, lk_img, window, origin)
-                if out is None:
-                    return None
-                pn, st = out
-                pairs = (pk, pn)
-            else:
-                # backed off: today's view is the further one; warped onto the key's view,
-                # today's features are found in the key image
-                back = inverse(dh, d)
-                warped = self._warp_onto(lk_img, h_now, key.image, h_key, *back, pc, pk, window)
-                if warped is None:
-                    return None
-                img, templ, origin = warped
-                out = self._match(img, templ - origin, pk - origin, key.image, window, origin)
-                if out is None:
-                    return None
-                qk, st = out
-                pairs = (qk, pc)
-        travel_px = np.hypot(*(pc - pk).T)
+            # backed off: today's view is the further one; warped onto the key's view,
+            # today's features are found in the key image
+            back = inverse(dh, d)
+            warped = self._warp_onto(lk_img, h_now, key.image, h_key, *back, pc, pk, window)
+            if warped is None:
+                return None
+            img, templ, origin = warped
+            out = self._match(img, templ - origin, pk - origin, key.image, window, origin)
+            if out is None:
+                return None
+            qk, st = out
+            pairs = (qk, pc)
+        return self._keep_close(pairs, st, pk, pc, lk_img, window)
+
+    @staticmethod
+    def _keep_close(
+        pairs: tuple[np.ndarray, np.ndarray],
+        status: np.ndarray,
+        key_px: np.ndarray,
+        chain_px: np.ndarray,
+        lk_img: np.ndarray,
+        window: int,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The re-tracked (key px, px now) pairs worth a re-measurement: found, near the
+        chain's own match, and (while enough remain) not on a straight edge; None if fewer
+        than MIN_PAIRS."""
+        travel_px = np.hypot(*(chain_px - key_px).T)
         reach = MAX_REFINE_PX + MAX_REFINE_SHARE * travel_px
         # the re-tracked match near the chain's own (today's px against the chain's, or the
         # key px against the key feature's)
-        moved = np.abs(pairs[1] - pc).max(axis=1) + np.abs(pairs[0] - pk).max(axis=1)
-        ok = (st == 1) & (moved < reach)
+        moved = np.abs(pairs[1] - chain_px).max(axis=1) + np.abs(pairs[0] - key_px).max(axis=1)
+        ok = (status == 1) & (moved < reach)
         if np.count_nonzero(ok) < MIN_PAIRS:
             return None
         # features on a straight edge (a kerb, a shadow line) cannot show motion along it:
