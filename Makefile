@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(PY) -m ruff check app tests
 	$(PY) -m ruff format --check app tests
 	$(VENV)/bin/lint-imports
-	$(PY) -m mypy app/core
+	$(PY) -m mypy app/core app/commands
 	QT_QPA_PLATFORM=offscreen $(PY) -m pytest -q
 
 lint: $(STAMP)

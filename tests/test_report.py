@@ -335,6 +335,14 @@ def test_cli_list_show_export(archived, tmp_path, capsys):
     assert main(["archive", "show", "Demo job", "--archive", str(db), "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)
     assert set(shown["zones"]) == {"1", "2"} and shown["events"][0]["kind"] == "start"
+    # the text form names each zone with the same figures
+    assert main(["archive", "show", "Demo job", "--archive", str(db)]) == 0
+    text = capsys.readouterr().out
+    for zone, z in shown["zones"].items():
+        assert (
+            f"zone {zone}: {z['area_rolled_m2']:.1f} m2 rolled, {z['pct_at']:.1f} % at target"
+            in text
+        )
 
     base = ["--archive", str(db)]
     # georeference with two control points, then every export format

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 NAME = "archive"
 HELP = "list, show, set details, export, copy (export-job), merge, rename or delete archived jobs"
@@ -166,7 +167,7 @@ def _show(archive, args) -> int:
     from app.core.archive.exports import details_table, load_job_data
 
     data = load_job_data(archive, args.name)
-    zones = {}
+    zones: dict[str, dict[str, Any]] = {}
     for zone in data.zones:
         s = data.zone_stats(zone)
         zones[str(zone)] = {
@@ -188,12 +189,12 @@ def _show(archive, args) -> int:
         return 0
     for label, value in details_table(data):
         print(f"{label + ':':<17} {value}")
-    for zone, s in zones.items():
+    for name, z in zones.items():
         print(
-            f"zone {zone}: {s['area_rolled_m2']:.1f} m2 rolled, {s['pct_at']:.1f} % at target, "
-            f"{s['pct_below']:.1f} % below, {s['pct_above']:.1f} % over-rolled"
+            f"zone {name}: {z['area_rolled_m2']:.1f} m2 rolled, {z['pct_at']:.1f} % at target, "
+            f"{z['pct_below']:.1f} % below, {z['pct_above']:.1f} % over-rolled"
         )
-        hist = ", ".join(f"{k}: {v}" for k, v in s["histogram"].items())
+        hist = ", ".join(f"{k}: {v}" for k, v in z["histogram"].items())
         print(f"  cells per pass count: {hist or '-'}")
     if data.events:
         print("events:")

@@ -76,7 +76,8 @@ def parse_points(text: str) -> np.ndarray:
     from app.core.ground import GroundPlaneError
 
     pairs = [p for p in re.split(r"[\s;]+", text.strip()) if p]
-    pts = []
+    pts: list[tuple[float, float]] = []
+    readable = True
     for pair in pairs:
         parts = pair.split(",")
         try:
@@ -84,9 +85,9 @@ def parse_points(text: str) -> np.ndarray:
                 raise ValueError
             pts.append((float(parts[0]), float(parts[1])))
         except ValueError:
-            pts = None
+            readable = False
             break
-    if pts is None or len(pts) != 4:
+    if not readable or len(pts) != 4:
         raise GroundPlaneError(
             f'--points must be four pixel pairs "u1,v1 u2,v2 u3,v3 u4,v4" (NL NR FR FL); got '
             f'"{text}".'

@@ -144,8 +144,8 @@ def run(args: argparse.Namespace) -> int:
         raise RollerPathError("Give an output folder with --out DIR (or use --benchmark).")
     seconds = args.seconds
     if args.benchmark and seconds is None:
-        spec = SCENARIOS.get(args.scenario)
-        seconds = (max(2, args.frames) + 1) / float(getattr(spec, "fps", 15.0))
+        chosen = SCENARIOS.get(args.scenario)
+        seconds = (max(2, args.frames) + 1) / float(getattr(chosen, "fps", 15.0))
     t0 = time.perf_counter()
     scenario = make_scenario(
         args.scenario,

@@ -97,6 +97,9 @@ class SitePublisher(Link):
         self.georef = georef
         self.frame = "site" if georef is not None else "local"
         self.job_name = job_name
+        # the local archive and job this publisher's job is also recorded in (set by the
+        # command line; the georeference is then written there too), or None
+        self.archive_job: tuple[str, str] | None = None
         self.pose_interval_s = 1.0 / pose_hz if pose_hz > 0 else math.inf
         self.linger_s = linger_s
         self.spool = Spool(spool_path)
