@@ -90,7 +90,7 @@ def _check_video(folder: Path) -> str:
     import cv2
 
     path = folder / "check.avi"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (64, 48), False)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), 15, (64, 48), False)
     if not writer.isOpened():
         raise RuntimeError("OpenCV cannot write MJPG video")
     for i in range(10):

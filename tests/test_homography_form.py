@@ -158,10 +158,12 @@ def test_save_load_round_trip(form, qtbot, scene, tmp_path):
 def test_geometric_tab(form, scene):
     frame, camera, setup = _load_scene(form, scene)
     form.tabs.setCurrentIndex(1)
-    form.height.set_metres(2.8)
+    form.height_spin.set_metres(2.8)
     form.tilt.setValue(9.0)
     plane = form.compute()
     assert plane is not None and plane.inputs.mode == "geometric"
+    # the height box does not hide the widget's own height() (it once shadowed it)
+    assert isinstance(form.height(), int) and form.height_spin.metres() == pytest.approx(2.8)
     form.tabs.setCurrentIndex(0)
     form.set_picks(setup["points_px"])
     picks = form.compute()

@@ -278,7 +278,7 @@ class HomographyForm(QWidget):
 
         geo_tab = QWidget()
         gl = QFormLayout(geo_tab)
-        self.height = LengthSpin(2.8, imp, 0.0, 20.0)
+        self.height_spin = LengthSpin(2.8, imp, 0.0, 20.0)
         self.tilt = QDoubleSpinBox()
         self.tilt.setRange(0.0, 89.0)
         self.tilt.setDecimals(2)
@@ -291,7 +291,7 @@ class HomographyForm(QWidget):
         group = QButtonGroup(geo_tab)
         group.addButton(self.use_tilt)
         group.addButton(self.use_distance)
-        gl.addRow("Camera height H:", self.height)
+        gl.addRow("Camera height H:", self.height_spin)
         gl.addRow(self.use_tilt)
         gl.addRow("Tilt:", self.tilt)
         gl.addRow(self.use_distance)
@@ -323,7 +323,7 @@ class HomographyForm(QWidget):
         files.addWidget(self.save_button)
         files.addWidget(self.load_button)
         right.addLayout(files)
-        for spin in (self.lane_width, self.d1, self.d2, self.d3, self.height, self.distance):
+        for spin in (self.lane_width, self.d1, self.d2, self.d3, self.height_spin, self.distance):
             spin.valueChanged.connect(self._inputs_changed)
         self.tilt.valueChanged.connect(self._inputs_changed)
         self.use_tilt.toggled.connect(self._inputs_changed)
@@ -638,7 +638,7 @@ class HomographyForm(QWidget):
                 if self.use_tilt.isChecked():
                     plane = ground_from_height_tilt(
                         camera,
-                        self.height.metres(),
+                        self.height_spin.metres(),
                         self.tilt.value(),
                         image_size=image_size,
                         calibration_file=self.camera_label,
@@ -646,7 +646,7 @@ class HomographyForm(QWidget):
                 else:
                     plane = ground_from_height_tilt(
                         camera,
-                        self.height.metres(),
+                        self.height_spin.metres(),
                         None,
                         distance_m=self.distance.metres(),
                         image_size=image_size,
@@ -815,7 +815,7 @@ class HomographyForm(QWidget):
             self.canvas.set_picks(inp.points_px.reshape(-1, 2))
         elif isinstance(inp, GeometricInputs):
             self.tabs.setCurrentIndex(1)
-            self.height.set_metres(float(inp.height_m))
+            self.height_spin.set_metres(float(inp.height_m))
             self.tilt.setValue(float(inp.tilt_deg))
             self.use_tilt.setChecked(True)
 
@@ -845,7 +845,7 @@ class HomographyForm(QWidget):
         ):
             spin.set_metres(float(setup[key]))
         if "camera_height_m" in setup:
-            self.height.set_metres(float(setup["camera_height_m"]))
+            self.height_spin.set_metres(float(setup["camera_height_m"]))
             self.tilt.setValue(float(setup["tilt_deg"]))
         self.tabs.setCurrentIndex(0)
         self.canvas.set_picks(np.asarray(setup["points_px"], dtype=np.float64))
