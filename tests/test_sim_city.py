@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -53,30 +55,43 @@ def test_camera_and_motion_as_stated(car):
     )
 
 
-def _lane_line_columns(img: np.ndarray, row: int, u_guess: float, half: int = 25) -> float:
-    seg = img[row, max(0, int(u_guess) - half) : int(u_guess) + half + 1].astype(float)
-    seg = cv2.GaussianBlur(seg.reshape(1, -1), (1, 5), 1.0).ravel()
-    return max(0, int(u_guess) - half) + float(np.argmax(seg))
+def _line_offset_px(img: np.ndarray, row: int, u_guess: float, half: int = 15) -> float:
+    """Where a bright painted line crosses `row`, from `u_guess` (px): the centroid of what
+    stands above the window's 60th percentile (an argmax jumps between worn paint specks)."""
+    u0 = int(u_guess)
+    seg = img[row, u0 - half : u0 + half + 1]
+    w = np.clip(seg - np.percentile(seg, 60), 0, None)
+    return float((np.arange(-half, half + 1) * w).sum() / w.sum()) + u0 - u_guess
+
+
+def _line_offsets_m(car, img: np.ndarray, x_m: float) -> list[float]:
+    """How far (m, across) the painted line seen 7-12 m ahead of frame 0 is from x = x_m."""
+    out = []
+    for y in np.arange(7.0, 12.0, 0.5):
+        uv = car.project(0, np.array([[x_m, y, 0.0]]))[0]
+        out.append(_line_offset_px(img, int(round(uv[1])), uv[0]) * y / car.camera.fx)
+    return out
 
 
 def test_lane_edge_line_is_where_the_truth_projects_it(car):
     img = car.render_frame(0)
     assert img.shape == (370, 1226) and img.dtype == np.uint8
-    # the lane's solid edge line (x = +1.75 m in the homography frame) at 8-16 m ahead
-    errs = []
-    for y in (8.0, 11.0, 14.0, 16.0):
-        uv = car.project(0, np.array([[LANE_HALF_M, y, 0.0]]))[0]
-        found = _lane_line_columns(img, int(round(uv[1])), uv[0])
-        errs.append(found - uv[0])
-    assert np.max(np.abs(errs)) <= 2.0, errs
+    smooth = cv2.GaussianBlur(img.astype(float), (5, 5), 1.0)
+    # the lane's solid edge line (x = W - d1 in the homography frame: the rear axle starts on
+    # the lane's centre; a camera ahead of it is off the centre by its lever times the start
+    # yaw, test_camera_ahead_of_its_axle_swings_and_keeps_the_lane)
+    errs = _line_offsets_m(car, smooth, 2 * LANE_HALF_M - car.d1_m)
+    assert abs(float(np.median(errs))) <= 0.012, errs  # a pixel at 8.5 m
 
 
 def test_setup_picks_are_the_lane_and_give_its_frame(car):
     ground = ground_from_setup(car.camera, car.setup)
-    pts = np.array([[x, y, 0.0] for x in (-LANE_HALF_M, LANE_HALF_M) for y in (7.0, 12.0, 25.0)])
+    d1 = car.d1_m
+    pts = np.array([[x, y, 0.0] for x in (-d1, 2 * LANE_HALF_M - d1) for y in (7.0, 12.0, 25.0)])
     back = ground.to_ground(car.project(0, pts))
     assert np.max(np.abs(back - pts[:, :2])) < 0.01
-    assert car.setup["lane_width_m"] == 2 * LANE_HALF_M and car.setup["d1_m"] == LANE_HALF_M
+    assert car.setup["camera_lever_m"] == 0.0 and car.setup["reference_offset_m"] == 0.0
+    assert car.setup["lane_width_m"] == 2 * LANE_HALF_M and d1 == LANE_HALF_M
     assert car.setup["start_yaw_deg"] == pytest.approx(car.start_yaw_deg, abs=1e-6)
 
 
@@ -120,3 +135,35 @@ def test_bad_street_options_are_refused(capsys):
     rc = cli.main(["simulate", "city-car", "--out", "/tmp/never", "--passes", "3"])
     assert rc == 2
     assert "street scene" in capsys.readouterr().err
+
+
+def test_camera_ahead_of_its_axle_swings_and_keeps_the_lane():
+    """A roof camera 1.6 m ahead of the rear axle: it swings sideways by 1.6 m times each turn,
+    the axle (not the camera) starts on the lane's centre, and the drum line is behind it."""
+    lever = 1.6
+    car = make_scenario("city-car", seconds=30, camera_lever_m=lever)
+    tr = car.truth
+    assert car.setup["camera_lever_m"] == lever and car.setup["reference_offset_m"] == -lever
+    h = np.radians(tr.heading_deg)
+    mid = 0.5 * (h[1:] + h[:-1])
+    across = np.diff(tr.x_m) * np.cos(mid) + np.diff(tr.y_m) * np.sin(mid)  # right of heading
+    dh = np.diff(h)
+    turning = np.abs(dh) > math.radians(2.0)
+    assert np.count_nonzero(turning) > 10
+    assert np.allclose(across[turning], -lever * dh[turning], atol=0.004)
+    over = make_scenario("city-car", seconds=30).truth  # over the axle: along the heading
+    h0 = np.radians(over.heading_deg)
+    m0 = 0.5 * (h0[1:] + h0[:-1])
+    assert np.max(np.abs(np.diff(over.x_m) * np.cos(m0) + np.diff(over.y_m) * np.sin(m0))) < 0.004
+    yaw = math.radians(car.start_yaw_deg)
+    assert car.d1_m == pytest.approx(LANE_HALF_M - lever * math.sin(yaw))
+    # the rendered lane edge is where that puts it, not where a camera over the axle sees it
+    img = cv2.GaussianBlur(car.render_frame(0).astype(float), (5, 5), 1.0)
+    right = 2 * LANE_HALF_M - car.d1_m
+    found = _line_offsets_m(car, img, right)
+    assert abs(float(np.median(found))) <= 0.012, found
+    # 4 cm off where a camera over the axle would see it
+    off = LANE_HALF_M - right
+    assert abs(off) > 0.02
+    shifted = _line_offsets_m(car, img, LANE_HALF_M)
+    assert float(np.median(shifted)) == pytest.approx(-off, abs=0.015)

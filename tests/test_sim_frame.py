@@ -127,3 +127,43 @@ def test_bad_yaws_are_refused(capsys):
     assert rc == 2
     assert "mount yaw" in capsys.readouterr().err
     assert "city-car" in SCENARIOS and "city-roller" in SCENARIOS
+
+
+def test_a_camera_lever_beyond_a_vehicle_is_refused_and_one_within_is_recorded(tmp_path, capsys):
+    rc = cli.main(
+        ["simulate", "demo-night", "--out", str(tmp_path / "never"), "--camera-lever", "7"]
+    )
+    assert rc == 2
+    assert "ahead of the axle" in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
+    out = tmp_path / "lever"
+    rc = cli.main(
+        [
+            "simulate",
+            "demo-night",
+            "--seconds",
+            "0.5",
+            "--camera-lever",
+            "1.2",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert rc == 0
+    setup = json.loads((out / "setup.json").read_text())
+    assert setup["camera_lever_m"] == 1.2 and setup["reference_offset_m"] == -1.2
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["camera_lever_m"] == 1.2
+
+
+def test_a_roller_camera_ahead_of_its_drum_keeps_the_drum_on_its_strip():
+    roller = make_scenario("freeway-day-a", seconds=20, camera_lever_m=1.7)
+    plain = make_scenario("freeway-day-a", seconds=20)
+    yaw = math.radians(roller.start_yaw_deg)
+    # the drum starts on strip 0's line; the camera, 1.7 m ahead, is off it by the start yaw
+    assert roller.d1_m == pytest.approx(plain.d1_m - 1.7 * math.sin(yaw))
+    assert roller.setup["reference_offset_m"] == -1.7 and plain.setup["reference_offset_m"] == 0.0
+    h = np.radians(roller.truth.heading_deg)
+    drum_x = roller.truth.x_m + 1.7 * np.sin(h)  # back from the camera to its drum
+    assert np.allclose(drum_x - drum_x[0], plain.truth.x_m, atol=1e-9)
+    assert np.array_equal(plain.truth.heading_deg, roller.truth.heading_deg)

@@ -115,6 +115,15 @@ def _add_overrides(parser: argparse.ArgumentParser) -> None:
         metavar="DEG",
         help="the camera's yaw against the roller's axis, degrees, CCW positive (default 0)",
     )
+    parser.add_argument(
+        "--camera-lever",
+        type=float,
+        default=None,
+        metavar="M",
+        help="how far the camera rides ahead of the axle (drum) its frame turns about, "
+        "metres (default 0; a real roller's cab or car roof is 1-2 m); the drum line is that far "
+        "behind the camera",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -138,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
         "strips": args.strips,
         "start_yaw_deg": args.start_yaw,
         "mount_yaw_deg": args.mount_yaw,
+        "camera_lever_m": args.camera_lever,
     }
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if not args.benchmark and not args.out:
@@ -226,6 +236,7 @@ def _write(args: argparse.Namespace, scenario) -> int:
         "coverage_length_m": scenario.setup["coverage_length_m"],
         "start_yaw_deg": scenario.setup["start_yaw_deg"],
         "mount_yaw_deg": scenario.setup["mount_yaw_deg"],
+        "camera_lever_m": scenario.setup["camera_lever_m"],
         "render_fps": round(fps, 1),
     }
     if thermal is not None:

@@ -27,7 +27,11 @@ camera may be mounted with a yaw against the roller's axis (`mount_yaw_deg=`): t
 pan is then start yaw + mount yaw, while the truth's heading stays the roller's. The setup's
 picks are the mat rectangle's corners seen through the frame-0 camera (panned, without
 vibration), so the homography they give is the mat's frame. setup.json records start_yaw_deg,
-mount_yaw_deg and camera_pan_deg. The truth's extra columns: speed_m_s, pass (1-based, 0
+mount_yaw_deg and camera_pan_deg. The camera may ride ahead of the axle its frame turns
+about (`camera_lever_m=`, a roller's drum, a car's rear axle; 0 by default): the path is the
+axle's, and the camera swings sideways by the lever times every turn, as a real cab or roof
+camera does; the drum line is that far behind the camera (setup.json's reference_offset_m,
+camera_lever_m). The truth's extra columns: speed_m_s, pass (1-based, 0
 before the first), direction (+1 forward, -1 back, 0 standing), pitch_jitter_deg,
 roll_jitter_deg.
 

@@ -40,6 +40,31 @@ def seeded_start_yaw(world_seed: int, seed: int) -> float:
     return float(rng.choice([-1.0, 1.0]) * rng.uniform(lo, hi))
 
 
+MAX_CAMERA_LEVER_M = 5.0
+
+
+def check_lever(lever_m: float) -> None:
+    if not (math.isfinite(lever_m) and abs(lever_m) <= MAX_CAMERA_LEVER_M):
+        raise SimulationError(
+            f"The camera's distance ahead of the axle it turns about must be between "
+            f"-{MAX_CAMERA_LEVER_M:g} and {MAX_CAMERA_LEVER_M:g} m (got {lever_m})."
+        )
+
+
+def camera_ahead_of_axle(
+    x: np.ndarray, y: np.ndarray, heading_deg: np.ndarray, lever_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The camera's foot point when it rides `lever_m` ahead of the axle its frame turns about.
+
+    A vehicle's wheels (a roller's drums) roll without slipping sideways, so the axle a frame
+    turns about moves along the frame's axis; a point L ahead of it on the same frame (the
+    cab's camera) also swings sideways by L times the turn: a car's roof camera 1.6 m ahead
+    of its rear axle moves 80 mm sideways a frame at 30 deg/s and 10 frames/s. x, y is the
+    axle's path, heading the frame's (degrees, CCW from +y)."""
+    h = np.radians(heading_deg)
+    return x - lever_m * np.sin(h), y + lever_m * np.cos(h)
+
+
 def check_yaws(start_yaw_deg: float | None, mount_yaw_deg: float) -> None:
     if start_yaw_deg is not None and not (
         math.isfinite(start_yaw_deg) and abs(start_yaw_deg) <= 10

@@ -25,7 +25,9 @@ from app.core.simulate.common import (
     RENDERER_VERSION,
     SimulationCancelled,
     SimulationError,
+    camera_ahead_of_axle,
     check_image_size,
+    check_lever,
     check_run_options,
     check_yaws,
     cut_to,
@@ -153,8 +155,14 @@ class Scenario:
 
         pattern = _rolling_pattern(spec, self.start_yaw_deg)
         self.pattern = pattern
-        self.d1_m = pattern.d1_m
         truth = _roller_truth(pattern, self.fps, self.seed, self.vibration_deg, seconds)
+        check_lever(spec.camera_lever_m)
+        self.camera_lever_m = float(spec.camera_lever_m)
+        # the pattern is the drum axle's; the camera rides ahead of it (frame 0 is its origin)
+        xc, yc = camera_ahead_of_axle(truth.x_m, truth.y_m, truth.heading_deg, self.camera_lever_m)
+        truth.x_m, truth.y_m = xc - xc[0], yc - yc[0]
+        # the mat's left edge from the frame-0 camera (the axle is on strip 0's line)
+        self.d1_m = pattern.d1_m + float(xc[0])
         n = len(truth)
         self.truth: Trajectory = truth
         self.frame_count = n
@@ -371,7 +379,8 @@ class Scenario:
             "roller_width_m": spec.roller_width_m,
             "required_passes": spec.required_passes,
             "cell_size_m": 0.1,
-            "reference_offset_m": 0.0,
+            "reference_offset_m": 0.0 - self.camera_lever_m,  # the drum line (no -0.0)
+            "camera_lever_m": self.camera_lever_m,
             "pass_length_m": spec.pass_length_m,
             "coverage_length_m": round(self.truth.path_length_m(), 3),
             "nominal_coverage_length_m": spec.coverage_length_m,

@@ -40,6 +40,11 @@ class ScenarioSpec:
     # the camera's yaw against the roller's axis (degrees, CCW positive): its pan at frame 0
     # is start yaw + mount yaw
     mount_yaw_deg: float = 0.0
+    # how far the camera rides ahead (+) of the drum axle its frame turns about (m): 0 puts it
+    # over the axle; on a real roller's cab it is 1-2 m, and the cab swings sideways by that
+    # times every turn (common.camera_ahead_of_axle). The drum line is then that far behind
+    # the camera (setup.json's reference_offset_m).
+    camera_lever_m: float = 0.0
 
 
 SCENARIOS: dict[str, ScenarioSpec | CitySpec] = {

@@ -24,6 +24,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "moving": {"moving_objects": True},
     # the camera yawed 1.5 degrees on its mount (the tracker is told, as a user would be)
     "mount": {"mount_yaw_deg": 1.5},
+    # the camera 1.7 m ahead of the axle its frame turns about (a roller's drum, a car's rear
+    # axle): it swings sideways with every turn; the base scenes have it over the axle
+    "lever": {"camera_lever_m": 1.7},
 }
 DEFAULT_VARIANTS = ("base", "vibration", "moving")
 PRESET_NAMES = ("auto", "low", "medium", "high")
@@ -128,7 +131,7 @@ def scenario_folder(
         vibration_deg=options.get("vibration_deg", 0.0),
         moving_objects=options.get("moving_objects", False),
         seed=seed,
-        **({"mount_yaw_deg": options["mount_yaw_deg"]} if "mount_yaw_deg" in options else {}),
+        **{k: options[k] for k in ("mount_yaw_deg", "camera_lever_m") if k in options},
         seconds=seconds,
         width=width,
         height=height,

@@ -8,6 +8,7 @@ import numpy as np
 
 from app.core.evaluation.metrics import Trajectory
 from app.core.simulate.city.spec import ROAD_B_LENGTH_M, TURN_RADIUS_M, CitySpec
+from app.core.simulate.common import camera_ahead_of_axle
 
 
 # ===================================================================== route (truth)
@@ -84,9 +85,9 @@ def city_trajectory(spec: CitySpec, yaw_deg: float) -> tuple[Trajectory, tuple[f
     n = int(math.floor(duration * spec.fps)) + 1
     times = np.arange(n) / spec.fps
     sf = np.interp(times, t_path, s)
-    x = np.interp(sf, s, wx)
-    y = np.interp(sf, s, wy)
     h = np.interp(sf, s, wh)
+    # the route is the rear axle's; the camera rides ahead of it
+    x, y = camera_ahead_of_axle(np.interp(sf, s, wx), np.interp(sf, s, wy), h, spec.camera_lever_m)
     speed = np.interp(times, t_path, v, left=0.0, right=0.0)
     accel = np.gradient(speed, times) if n > 2 else np.zeros(n)
     yaw_rate = np.gradient(h, times) if n > 2 else np.zeros(n)

@@ -25,6 +25,7 @@ from app.core.simulate.common import (
     RENDERER_VERSION,
     SimulationError,
     check_image_size,
+    check_lever,
     check_run_options,
     check_yaws,
     cut_to,
@@ -73,7 +74,9 @@ class CityScenario:
         self.truth = truth
         self.frame_count = n
         self.start_world = start
-        self.d1_m = LANE_HALF_M
+        # the lane's left edge from the frame-0 camera (the axle starts on the lane's centre)
+        self.camera_lever_m = float(spec.camera_lever_m)
+        self.d1_m = LANE_HALF_M - self.camera_lever_m * math.sin(math.radians(self.start_yaw_deg))
         self.world = build_city(spec, self.seed, start, self.moving_objects)
         self.renderer = CityRenderer(
             self.camera, self.world, self.height_m, self.tilt_deg, self.seed
@@ -197,7 +200,8 @@ class CityScenario:
             "roller_width_m": spec.roller_width_m,
             "required_passes": spec.required_passes,
             "cell_size_m": 0.1,
-            "reference_offset_m": 0.0,
+            "reference_offset_m": 0.0 - self.camera_lever_m,  # the drum line (no -0.0)
+            "camera_lever_m": self.camera_lever_m,
             "coverage_length_m": round(self.truth.path_length_m(), 3),
             "passes": 1,
             "frame_count": self.frame_count,
@@ -229,6 +233,7 @@ def _check_options(spec: CitySpec, vibration_deg: float, seconds: float | None) 
     if not (5.0 <= spec.lead_m <= MAX_LEAD_M and 5.0 <= spec.tail_m <= MAX_TAIL_M):
         raise SimulationError("The street route needs a lead of 5-120 m and a tail of 5-100 m.")
     check_yaws(spec.start_yaw_deg, spec.mount_yaw_deg)
+    check_lever(spec.camera_lever_m)
 
 
 def _image_size(spec: CitySpec, width: int | None, height: int | None) -> tuple[int, int]:

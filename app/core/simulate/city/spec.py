@@ -203,6 +203,10 @@ class CitySpec:
     body_roll_deg_per_m_s2: float = 0.10  # and leans out of a turn
     start_yaw_deg: float | None = None
     mount_yaw_deg: float = 0.0
+    # how far the roof camera rides ahead of the rear axle the car turns about (m): it swings
+    # sideways by that times every turn (common.camera_ahead_of_axle). 0 keeps it over the
+    # axle; a real car's is 1-2 m (bench variant "lever")
+    camera_lever_m: float = 0.0
     roller_width_m: float = 1.8
     required_passes: int = 1
     d2_m: float = 8.0
