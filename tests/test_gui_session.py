@@ -49,3 +49,17 @@ def test_settings_dialog_keeps_the_session_archive_out_unless_changed(qtbot, pri
     dialog.accept()
     assert load_settings(settings_file()).archive_path == mine
     assert not ctx.is_session_only("archive_path")
+
+
+def test_the_camera_lever_is_a_roller_setting_saved_from_the_dialog(qtbot, private_home):
+    from app.gui.settings_dialog import SettingsDialog
+
+    ctx = make_context()
+    dialog = SettingsDialog(ctx)
+    qtbot.addWidget(dialog)
+    assert dialog.lever.value() == 0.0 and dialog.lever.suffix() == " m"
+    assert (dialog.lever.minimum(), dialog.lever.maximum()) == (-5.0, 5.0)
+    dialog.lever.setValue(1.7)
+    dialog.accept()
+    assert load_settings(settings_file()).roller_camera_lever_m == 1.7
+    assert ctx.settings.roller_camera_lever_m == 1.7

@@ -88,6 +88,7 @@ RANGES: dict[str, Range] = {
     # the roller profile: motion beyond it is held for a frame or tracked with a warning
     "roller_max_speed_kmh": Range(1.0, 200.0, "roller maximum speed", "km/h"),
     "roller_max_turn_rate_dps": Range(1.0, 360.0, "roller maximum turn rate", "deg/s"),
+    "roller_camera_lever_m": Range(-5.0, 5.0, "camera ahead of the turning axle", "m"),
     # the ground plane (homography form)
     "lane_width_m": Range(0.0, 50.0, "lane width W", "m", low_open=True),
     "d1_m": Range(-50.0, 50.0, "d1", "m"),
@@ -144,6 +145,9 @@ class Settings:
     # any roller (rolling 3-12 km/h, turning ~10-20 deg/s), so only impossible steps are held
     roller_max_speed_kmh: float = 54.0
     roller_max_turn_rate_dps: float = 60.0
+    # how far the camera sits ahead (+) of the drum axle its frame turns about (a tape
+    # measure along the roller, TrackerConfig.camera_lever_m): it swings sideways in turns
+    roller_camera_lever_m: float = 0.0
     preset: str = "auto"
     last_calibration: str = ""
     last_homography: str = ""
@@ -177,6 +181,7 @@ class Settings:
             "cell_size_m",
             "roller_max_speed_kmh",
             "roller_max_turn_rate_dps",
+            "roller_camera_lever_m",
             "emissivity",
             "reflected_temp_c",
             "cessation_temp_c",

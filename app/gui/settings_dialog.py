@@ -153,6 +153,13 @@ class SettingsDialog(QDialog):
         self.max_turn = _number_box("roller_max_turn_rate_dps", s.roller_max_turn_rate_dps, 1)
         self.max_turn.setToolTip("Turn rate above which a step is treated as implausible.")
         form.addRow("Roller maximum turn rate", self.max_turn)
+        self.lever = _number_box("roller_camera_lever_m", s.roller_camera_lever_m, 2, step=0.05)
+        self.lever.setToolTip(
+            "Measure along the roller from the drum axle under the cab to the camera (negative "
+            "if the camera is behind it). In every turn the camera swings sideways by this "
+            "times the turn; the tracker expects that swing. 0: the camera is over the axle."
+        )
+        form.addRow("Camera ahead of the drum axle", self.lever)
         self.emissivity = _number_box("emissivity", s.emissivity, 2, step=0.01)
         form.addRow("Mat emissivity (radiometric camera)", self.emissivity)
         self.reflected = _number_box("reflected_temp_c", s.reflected_temp_c, 1)
@@ -228,6 +235,7 @@ class SettingsDialog(QDialog):
             archive_path=self.archive.text().strip(),
             roller_max_speed_kmh=self.max_speed.value(),
             roller_max_turn_rate_dps=self.max_turn.value(),
+            roller_camera_lever_m=round(self.lever.value(), 3),
             emissivity=self.emissivity.value(),
             reflected_temp_c=self.reflected.value(),
             cessation_temp_c=self.cessation.value(),

@@ -238,6 +238,9 @@ def tracker_config_for(
         max_turn_rate_dps=float(s.roller_max_turn_rate_dps),
         # the camera's yaw on its mount, known to the user (a simulator setup records it)
         mount_yaw_deg=float((scene or {}).get("mount_yaw_deg") or 0.0),
+        # the camera's distance ahead of its turning axle: the roller profile's, or the one a
+        # simulator setup records
+        camera_lever_m=float((scene or {}).get("camera_lever_m", s.roller_camera_lever_m) or 0.0),
     )
 
 

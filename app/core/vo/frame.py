@@ -33,6 +33,11 @@ class TrackerConfig:
     against the mat (both pan the camera), so it is an input: 0 assumes the camera looks
     along the roller's axis. The reported heading is the camera's pan against the picked
     rectangle minus this yaw, plus the turn since the first frame.
+    `camera_lever_m` is how far the camera rides ahead (+) of the axle its frame turns about
+    (a roller's drum under the cab, a car's rear axle; metres along the axis, measured with
+    a tape): the wheels do not slip sideways, so in every turn the camera swings across the
+    axis by this times the turn, and the motion model and the distant features' step
+    direction expect that swing. 0 puts the camera over the axle.
     `max_speed_mps` and `max_turn_rate_dps` are the roller profile: a step beyond them that
     disagrees with the motion before it is held for a frame; sustained motion beyond them is
     tracked with low confidence and a warning (`Tracker.stats`).
@@ -44,6 +49,7 @@ class TrackerConfig:
     ground_row: int | None = None
     overrides: dict = field(default_factory=dict)
     mount_yaw_deg: float = 0.0
+    camera_lever_m: float = 0.0
     max_speed_mps: float = MAX_SPEED_M_S
     max_turn_rate_dps: float = MAX_TURN_DEG_S
     revisits: bool = True
@@ -51,6 +57,7 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         checks = (
             ("mount_yaw_deg", self.mount_yaw_deg, -45.0, 45.0),
+            ("camera_lever_m", self.camera_lever_m, -5.0, 5.0),
             ("max_speed_mps", self.max_speed_mps, 0.1, 100.0),
             ("max_turn_rate_dps", self.max_turn_rate_dps, 1.0, 720.0),
         )

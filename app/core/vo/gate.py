@@ -353,10 +353,18 @@ class MotionGate:
         return shift
 
     def smooth_lateral(
-        self, shift: np.ndarray, axis_rad: float, dh: float, dt: float, standstill: bool
+        self,
+        shift: np.ndarray,
+        axis_rad: float,
+        dh: float,
+        dt: float,
+        standstill: bool,
+        lever_m: float = 0.0,
     ) -> np.ndarray:
         """The shift with its part across the vehicle's axis (`axis_rad` in the camera's
-        ground frame, turned by half the frame's turn `dh`) smoothed over LATERAL_TAU_S."""
+        ground frame, turned by half the frame's turn `dh`) smoothed over LATERAL_TAU_S;
+        the camera's swing about its turning axle (-lever_m * dh, `odometry.solve_motion`) is this
+        frame's own and is not smoothed."""
         if standstill or dt <= 0:
             self._lateral_m_s = 0.0
             return shift
@@ -364,9 +372,10 @@ class MotionGate:
         c, s = math.cos(h), math.sin(h)
         sx, sy = float(shift[0]), float(shift[1])
         along = -sx * s + sy * c
-        across = sx * c + sy * s
+        swing = -lever_m * dh
+        across = sx * c + sy * s - swing
         self._lateral_m_s += min(1.0, dt / LATERAL_TAU_S) * (across / dt - self._lateral_m_s)
-        across = self._lateral_m_s * dt
+        across = self._lateral_m_s * dt + swing
         return np.array([-along * s + across * c, along * c + across * s])
 
 

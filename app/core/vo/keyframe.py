@@ -72,6 +72,8 @@ class KeyframeCorrector:
         self.key: Keyframe | None = None
         # the places of earlier passes (along-lane drift), set by the tracker
         self.revisits: RevisitCorrector | None = None
+        # the camera's distance ahead of the axle it turns about (the motion model's swing)
+        self.lever_m = 0.0
         self.frames = 0  # frames since the keyframe
         self.standing = 0  # ... of them snapped to a standstill (steady camera)
         self._last_status = ""
@@ -375,6 +377,7 @@ class KeyframeCorrector:
             (dh_chain, math.radians(0.05)),
             preset.slip_sigma_m * max(self.frames, 1),
             axis_rad=self.axis_rad,
+            lever_m=self.lever_m,
         )
         c, s = math.cos(key.heading), math.sin(key.heading)
         d = joint.shift_m

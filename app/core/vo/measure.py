@@ -71,6 +71,11 @@ class SkyParallax:
 
     def __init__(self, travel_az: float = 0.0) -> None:
         self.last_forward = 0.0  # the last frame's forward step (m)
+        # ... and its swing across the axis (m, positive right): a camera ahead of the axle
+        # it turns about swings sideways in every turn, and a close feature's azimuth moves
+        # with that swing as it does with the forward step
+        self.last_sideways = 0.0
+        self.lever_m = 0.0  # the camera's distance ahead of its turning axle (m)
         self.inv_dist_common = 0.0  # the sky features' common 1 / distance (1/m)
         # the direction of travel as a level-frame azimuth (rad, positive right): the
         # roller's axis against the set-up's +y. Parallax grows with the angle from it.
@@ -83,9 +88,31 @@ class SkyParallax:
             num_den[:, 1] + self.PRIOR_W
         )
 
-    def rise(self, inv_d: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
+    def _approach(self, az: np.ndarray) -> np.ndarray:
+        """How far the last step brought the camera towards a feature at azimuth `az` (m)."""
         rel = az - self.travel_az
-        return self.last_forward * inv_d * np.sin(el) * np.cos(el) * np.cos(rel)
+        return self.last_forward * np.cos(rel) + self.last_sideways * np.sin(rel)
+
+    def _passing(self, az: np.ndarray) -> np.ndarray:
+        """The last step across the ray to a feature at azimuth `az` (m, to its left): the
+        feature's azimuth drifts outwards by this / distance."""
+        rel = az - self.travel_az
+        return self.last_forward * np.sin(rel) - self.last_sideways * np.cos(rel)
+
+    def chord_az(self, dheading_rad: float) -> float:
+        """The level-frame azimuth of this frame's step: the axis turned by half the turn,
+        and off it by the lever's swing (-lever * turn) across the forward step. A car's
+        camera 1.6 m ahead of its rear axle turning 3 degrees a frame at 0.8 m a frame steps
+        6 degrees off its axis; taken along the axis, the distant features' epipolar
+        rotation read such turns 0.28 degrees a frame too large (city-car-overcast)."""
+        az = self.travel_az - 0.5 * dheading_rad
+        s = self.last_forward
+        if abs(s) > 1e-3:
+            az += math.atan(-self.lever_m * dheading_rad / s)
+        return az
+
+    def rise(self, inv_d: np.ndarray, az: np.ndarray, el: np.ndarray) -> np.ndarray:
+        return self._approach(az) * inv_d * np.sin(el) * np.cos(el)
 
     def drift_weight(self) -> float:
         """How much of each feature's own parallax to remove: none at a roller's pace (its
@@ -101,7 +128,7 @@ class SkyParallax:
         w = self.drift_weight()
         if w == 0.0:
             return np.zeros(len(az))
-        return w * self.last_forward * inv_d * np.sin(az - self.travel_az)
+        return w * inv_d * self._passing(az)
 
     def learn(
         self,
@@ -134,7 +161,7 @@ class SkyParallax:
         (city-car, 130 s, final heading auto / high: +4.97 / +3.83 -> +2.32 / +0.43 deg;
         city-roller +0.16 / +1.52 -> +0.22 / -0.76)."""
         s = self.last_forward
-        if not math.isfinite(rot_sky.dheading_rad) or abs(s) < 0.01:
+        if not math.isfinite(rot_sky.dheading_rad) or math.hypot(s, self.last_sideways) < 0.01:
             return
         if math.isfinite(rot_sky.inv_dist):
             # the fit saw what the per-feature correction left of the common drift
@@ -147,7 +174,7 @@ class SkyParallax:
         rise = elevations is not None and math.isfinite(rot_sky.dpitch_rad)
         if not rise:
             # the azimuth drift only where the rise cannot be used (a vibrating camera)
-            x = np.sin(az0 - self.travel_az) * s
+            x = self._passing(az0)
             y = az1 - az0 - rot_sky.dheading_rad
             # a moving object or a bad track would poison the sums: judged against the drift
             # the feature's own fit expects, give or take a feature 1 / INV_D_SLACK closer or
@@ -164,7 +191,7 @@ class SkyParallax:
         lift = rot_sky.dpitch_rad * np.cos(az0)
         if math.isfinite(rot_sky.droll_rad):
             lift = lift - rot_sky.droll_rad * cos_tilt * np.sin(az0)
-        xe = s * np.sin(el0) * np.cos(el0) * np.cos(az0 - self.travel_az)
+        xe = self._approach(az0) * np.sin(el0) * np.cos(el0)
         ye = el1 - el0 - lift
         ok = np.abs(ye - xe * inv_d_used) < 5e-3 + INV_D_SLACK * np.abs(xe)
         par[idx[ok], 0] += xe[ok] * ye[ok]
@@ -188,17 +215,26 @@ def measure_sky(
     az1, el1 = geo.azimuth_elevation(step.cur_und[sky])
     idx = np.flatnonzero(sky)
     inv_d = parallax.inverse_distances(features, idx)
+
     # each feature's azimuth freed of its own parallax: close buildings and trees drift
     # outwards with the translation, truly distant features do not
-    rot = sky_rotation(
-        az0,
-        el0,
-        az1 - parallax.drift(inv_d, az0),
-        el1,
-        cos_tilt=geo.cos_tilt,
-        el_parallax=parallax.rise(inv_d, az0, el0),
-        travel_az=parallax.travel_az,
-    )
+    def fit(travel_az: float) -> SkyRotation:
+        return sky_rotation(
+            az0,
+            el0,
+            az1 - parallax.drift(inv_d, az0),
+            el1,
+            cos_tilt=geo.cos_tilt,
+            el_parallax=parallax.rise(inv_d, az0, el0),
+            travel_az=travel_az,
+        )
+
+    rot = fit(parallax.travel_az)
+    if parallax.lever_m and math.isfinite(rot.dheading_rad):
+        # the features' common outward drift is about the step's own direction, which a
+        # camera ahead of its turning axle swings off the axis (at a roller's 3 km/h turning
+        # 5 deg/s, 10 degrees for a camera 1.7 m ahead): fitted again about that direction
+        rot = fit(parallax.chord_az(rot.dheading_rad))
     # the rise only while the camera is steady: a vibrating camera's elevations shake by
     # its pitch, and the fitted pitch takes that off less well than the parallax needs
     # (measured: the roller sites' vibration variants came out worse with it)
@@ -207,8 +243,8 @@ def measure_sky(
     w = parallax.drift_weight()
     if w > 0 and math.isfinite(rot.dheading_rad):
         # at a car's pace, the rotation that needs no distances (`epipolar_rotation`); the
-        # chord of the step runs half the turn off the axis
-        epi = epipolar_rotation(az0, el0, az1, el1, parallax.travel_az - 0.5 * rot.dheading_rad)
+        # chord of the step runs half the turn off the axis, and the lever's swing off that
+        epi = epipolar_rotation(az0, el0, az1, el1, parallax.chord_az(rot.dheading_rad))
         if epi is not None:
             dh = rot.dheading_rad + w * (epi[0] - rot.dheading_rad)
             sigma = math.hypot((1.0 - w) * rot.sigma_rad, w * epi[1])
@@ -244,11 +280,13 @@ def measure_ground(
     px_angle: float,
     axis_rad: float = 0.0,
     predicted: tuple[np.ndarray, float] | None = None,
+    lever_m: float = 0.0,
 ) -> GroundMeasurement:
     """The ground's motion of this pair; `axis_rad` is the roller's forward axis in the
     camera's ground frame (the motion model's direction, `odometry.solve_motion`),
     `predicted` the last step's shift for this frame and the most a vehicle can change it by
-    (`odometry.ground_motion`)."""
+    (`odometry.ground_motion`), `lever_m` the camera's distance ahead of the axle it turns
+    about (the model's sideways swing)."""
     out = GroundMeasurement()
     if int(np.count_nonzero(gnd)) < MIN_GROUND:
         return out
@@ -291,7 +329,7 @@ def measure_ground(
     slip = preset.slip_sigma_m * dt * REFERENCE_FPS
     start = (motion.dheading_rad, motion.shift_m)
     out.joint = solve_motion(
-        g0[inl], gi, sigma_x, sigma_y, start, sky_meas, slip, axis_rad=axis_rad
+        g0[inl], gi, sigma_x, sigma_y, start, sky_meas, slip, axis_rad=axis_rad, lever_m=lever_m
     )
     if sky_meas is not None and rot_sky is not None and rot_sky.n >= MIN_SKY_PIN:
         # The ground's fit and the distant features disagree far beyond their errors: the
@@ -302,7 +340,15 @@ def measure_ground(
         if gap > SKY_PIN_SIGMAS * sky_meas[1] + SKY_PIN_MIN_RAD:
             pinned = (sky_meas[0], sky_meas[1] * 1e-3)
             out.joint = solve_motion(
-                g0[inl], gi, sigma_x, sigma_y, start, pinned, slip, axis_rad=axis_rad
+                g0[inl],
+                gi,
+                sigma_x,
+                sigma_y,
+                start,
+                pinned,
+                slip,
+                axis_rad=axis_rad,
+                lever_m=lever_m,
             )
     out.samples, out.weights = ground_rotation_samples(g0, g1, out.joint.shift_m, inl, px_angle)
     return out

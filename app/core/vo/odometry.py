@@ -291,6 +291,7 @@ def solve_motion(
     slip_sigma_m: float = 0.003,
     iterations: int = 2,
     axis_rad: float = 0.0,
+    lever_m: float = 0.0,
 ) -> JointMotion:
     """Rotation and shift from ground points, the sky's rotation and the roller's motion model.
 
@@ -304,7 +305,12 @@ def solve_motion(
     its mount yaw): a roller started 1.7 degrees off the mat moves 3 cm sideways per metre in
     that frame, and a model along +y instead reads that as a turn (0.02 degrees a frame at
     walking pace, which the mat edges then have to pull back). Weighted Gauss-Newton on
-    p_prev = R(dh) p_cur + d with each point's own along- and across-road precision."""
+    p_prev = R(dh) p_cur + d with each point's own along- and across-road precision.
+
+    `lever_m` is how far the camera rides ahead of the axle the vehicle turns about: the
+    wheels do not slip sideways, so the axle moves along the axis and the camera swings by
+    -lever * dh across it (`TrackerConfig.camera_lever_m`); the model's sideways shift is
+    that, not zero."""
     a, d = float(start[0]), np.asarray(start[1], np.float64).copy()
     wx = 1.0 / np.maximum(sigma_x_m, 1e-5) ** 2
     wy = 1.0 / np.maximum(sigma_y_m, 1e-5) ** 2
@@ -338,8 +344,8 @@ def solve_motion(
             g[0] += w * (sky[0] - a)
         if slip_sigma_m > 0:
             h2c, h2s = math.cos(axis_rad + a / 2), math.sin(axis_rad + a / 2)
-            cval = d[0] * h2c + d[1] * h2s
-            jc = np.array([0.5 * (-d[0] * h2s + d[1] * h2c), h2c, h2s])
+            cval = d[0] * h2c + d[1] * h2s + lever_m * a
+            jc = np.array([0.5 * (-d[0] * h2s + d[1] * h2c) + lever_m, h2c, h2s])
             w = 1.0 / slip_sigma_m**2
             n += w * np.outer(jc, jc)
             g -= w * jc * cval

@@ -145,6 +145,7 @@ class Tracker:
         # pan against the picked rectangle, less the camera's yaw on its mount
         self.axis_rad = self.geometry.pan_rad - math.radians(config.mount_yaw_deg)
         self.keyframes = KeyframeCorrector(self.geometry, self.axis_rad)
+        self.keyframes.lever_m = float(config.camera_lever_m)
         if config.revisits:
             self.keyframes.revisits = RevisitCorrector(self.geometry, self.axis_rad)
         self._low_frames = 0
@@ -160,6 +161,7 @@ class Tracker:
         # distant features drift away from the direction of travel: the roller's axis
         # (counter-clockwise) is azimuth -axis (positive right) in the level frame
         self.parallax = SkyParallax(travel_az=-self.axis_rad)
+        self.parallax.lever_m = float(config.camera_lever_m)
         # the keyframe's level change from the sky features takes off their rise
         self.keyframes.parallax = self.parallax
         self.fpn = FixedPatternFilter(self.width, self.height, max(0, self.ground_row - 8))
@@ -219,6 +221,7 @@ class Tracker:
         out["frames"] = self._frames
         out["low_confidence_frames"] = self._low_frames
         out["profile"]["mount_yaw_deg"] = cfg.mount_yaw_deg
+        out["profile"]["camera_lever_m"] = cfg.camera_lever_m
         out["start_heading_deg"] = round(math.degrees(self.axis_rad), 4)
         rv = self.keyframes.revisits
         if rv is not None:
@@ -277,6 +280,7 @@ class Tracker:
             self._px_angle,
             self.axis_rad,
             self.gate.predicted(dt),
+            self.config.camera_lever_m,
         )
         if self._preset.off_plane_check:
             learn_lift(self.features, ground)
@@ -445,12 +449,22 @@ class Tracker:
             self._preset.vibration_smoothing,
         )
         shift = self.gate.smooth_lateral(
-            shift, self.axis_rad, dh, dt, status is FrameStatus.STANDSTILL
+            shift,
+            self.axis_rad,
+            dh,
+            dt,
+            status is FrameStatus.STANDSTILL,
+            self.config.camera_lever_m,
         )
         pose.apply(shift, dh)
         # the step along the direction of travel (x right, y forward in the level frame)
         taz = self.parallax.travel_az
         self.parallax.last_forward = float(shift[0] * math.sin(taz) + shift[1] * math.cos(taz))
+        # ... and the lever's swing across it (the model's, not the fit's sideways noise: over
+        # its axle the camera does not move sideways, and a vibrating roller's few millimetres
+        # of fitted sideways shake taught the sky's distances noise, freeway-day-b vibration
+        # high 0.39 -> 0.83 % per pass)
+        self.parallax.last_sideways = -self.config.camera_lever_m * dh
         self.keyframes.step(lk_img, status, pose, self.features, self.jitter, self._preset)
         moving = status in (FrameStatus.OK, FrameStatus.WARMING_UP)
         self.edges.correct(pose, fixes, moving)
