@@ -20,6 +20,7 @@ from app.core.settings import RANGES
         ("--cell-size", "0", "between 0.01 and 2 m"),
         ("--cell-size", "inf", "between 0.01 and 2 m"),
         ("--reference-offset", "1e308", "between -10 and 10 m"),
+        ("--camera-lever", "6", "--camera-lever must be a number between -5 and 5 m"),
         ("--fps", "-5", "--fps must be a number more than 0 and at most 1000 frames/s"),
         ("--fps", "nan", "frames/s"),
         ("--max-frames", "0", "--max-frames must be a whole number at least 1"),

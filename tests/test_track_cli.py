@@ -363,3 +363,16 @@ def test_progress_into_a_log_file_has_no_carriage_returns(demo_clip, tmp_path):
     assert progress and progress[-1].startswith("track: 40/40 frames (100.0 %)")
     assert "frames/s" in progress[-1] and "left" in progress[-1]
     assert any(ln.startswith("results in") for ln in lines)
+
+
+def test_the_camera_lever_is_taken_from_the_option_over_the_scene(demo_clip, tmp_path, capsys):
+    """--camera-lever wins over setup.json's (0 here), and the summary records what was used."""
+    used = []
+    for extra in ([], ["--camera-lever", "1.3"]):
+        out = tmp_path / f"run{len(used)}"
+        argv = ["track", str(demo_clip / "video.avi"), "--out", str(out), "--max-frames", "20"]
+        rc = main([*argv, "--json", *extra])
+        captured = capsys.readouterr()
+        assert rc == 0, captured.err
+        used.append(json.loads(captured.out)["tracking"]["profile"]["camera_lever_m"])
+    assert used == [0.0, 1.3]

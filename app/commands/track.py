@@ -88,6 +88,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="roller reference line's distance ahead (+) of the camera foot point",
     )
     parser.add_argument(
+        "--camera-lever",
+        type=in_range("roller_camera_lever_m", "--camera-lever"),
+        default=None,
+        metavar="M",
+        help="how far the camera sits ahead (+) of the drum axle its frame turns about; it "
+        "swings sideways in turns (default: setup.json or the settings' roller profile)",
+    )
+    parser.add_argument(
         "--fps",
         type=in_range("fps", "--fps"),
         default=None,
@@ -242,6 +250,7 @@ def _plan(args: argparse.Namespace, settings: Any) -> Any:
         required_passes=args.required_passes,
         cell_size_m=args.cell_size,
         reference_offset_m=args.reference_offset,
+        camera_lever_m=args.camera_lever,
         fps=args.fps,
         backend=args.backend,
         realtime=args.realtime,

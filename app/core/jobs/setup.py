@@ -81,6 +81,7 @@ class JobPlan:
     required_passes: int | None = None
     cell_size_m: float | None = None
     reference_offset_m: float | None = None
+    camera_lever_m: float | None = None  # the camera ahead of its turning axle (m)
     over_margin: int | None = None
     fps: float | None = None
     backend: str | None = None
@@ -238,9 +239,11 @@ def tracker_config_for(
         max_turn_rate_dps=float(s.roller_max_turn_rate_dps),
         # the camera's yaw on its mount, known to the user (a simulator setup records it)
         mount_yaw_deg=float((scene or {}).get("mount_yaw_deg") or 0.0),
-        # the camera's distance ahead of its turning axle: the roller profile's, or the one a
-        # simulator setup records
-        camera_lever_m=float((scene or {}).get("camera_lever_m", s.roller_camera_lever_m) or 0.0),
+        # the camera's distance ahead of its turning axle: the caller's, the one a simulator
+        # setup records, or the roller profile's
+        camera_lever_m=_pick(
+            plan.camera_lever_m, scene or {}, "camera_lever_m", float(s.roller_camera_lever_m)
+        ),
     )
 
 
