@@ -150,13 +150,13 @@ class Scenario:
         self.tilt_deg = math.degrees(math.atan((self.camera.cy - horizon_v) / self.camera.fy))
         self.height_m = float(spec.camera_height_m)
         check_yaws(spec.start_yaw_deg, spec.mount_yaw_deg)
+        check_lever(spec.camera_lever_m)
         self.start_yaw_deg = start_yaw_of(spec, self.seed)
         self.mount_yaw_deg = float(spec.mount_yaw_deg)
 
         pattern = _rolling_pattern(spec, self.start_yaw_deg)
         self.pattern = pattern
         truth = _roller_truth(pattern, self.fps, self.seed, self.vibration_deg, seconds)
-        check_lever(spec.camera_lever_m)
         self.camera_lever_m = float(spec.camera_lever_m)
         # the pattern is the drum axle's; the camera rides ahead of it (frame 0 is its origin)
         xc, yc = camera_ahead_of_axle(truth.x_m, truth.y_m, truth.heading_deg, self.camera_lever_m)

@@ -218,14 +218,17 @@ def measure_sky(
 
     # each feature's azimuth freed of its own parallax: close buildings and trees drift
     # outwards with the translation, truly distant features do not
+    az1_own = az1 - parallax.drift(inv_d, az0)
+    rise = parallax.rise(inv_d, az0, el0)
+
     def fit(travel_az: float) -> SkyRotation:
         return sky_rotation(
             az0,
             el0,
-            az1 - parallax.drift(inv_d, az0),
+            az1_own,
             el1,
             cos_tilt=geo.cos_tilt,
-            el_parallax=parallax.rise(inv_d, az0, el0),
+            el_parallax=rise,
             travel_az=travel_az,
         )
 
